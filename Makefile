@@ -1,0 +1,44 @@
+# Corki-HW. Every target creates .venv from pyproject.toml on first use.
+PY      := .venv/bin/python
+STAMP   := .venv/.installed
+JOBS    ?= 2
+
+.PHONY: setup test test-all sim bench numerics synth bitstream sensitivity policy-sweep clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || python3 -m venv .venv
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[dev]'
+	touch $@
+
+test: $(STAMP)
+	$(PY) -m pytest -q -n $(JOBS) -m "not slow" tests
+
+test-all: $(STAMP)
+	$(PY) -m pytest -q -n $(JOBS) tests
+
+sim: $(STAMP)
+	$(PY) -m sim.run summary
+
+bench: $(STAMP)
+	$(PY) -m golden.bench
+
+numerics: $(STAMP)
+	$(PY) -m golden.numerics
+
+synth: $(STAMP)
+	$(PY) -m hw.synth
+
+bitstream: $(STAMP)
+	$(PY) -m hw.synth --bitstream
+
+sensitivity: $(STAMP)
+	$(PY) -m golden.sensitivity
+
+policy-sweep: $(STAMP)
+	$(PY) -m policy.sweep
+
+clean:
+	rm -rf build sim_build .pytest_cache
