@@ -24,6 +24,7 @@ sim: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) -m golden.bench
+	$(PY) -m policy.bench
 
 numerics: $(STAMP)
 	$(PY) -m golden.numerics
