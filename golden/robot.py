@@ -156,7 +156,7 @@ def load_robot(name_or_urdf="panda", ee_frame: str | None = None) -> Robot:
     for j in chain:
         kind = full.joints[j].shortname()
         nm = full.names[j]
-        if "Prismatic" in kind or kind.startswith("JointModelP"):
+        if "Prismatic" in kind or kind in ("JointModelPX", "JointModelPY", "JointModelPZ"):
             raise ValueError(f"{urdf.name}: joint {nm!r} on the chain to {ee!r} is prismatic; "
                              "only revolute joints are supported")
         if "FreeFlyer" in kind or "Planar" in kind or "Spherical" in kind or "Composite" in kind:
