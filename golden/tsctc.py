@@ -28,6 +28,13 @@ def skew(v):
                      np.stack([-y, x, z], -1)], -2)
 
 
+def cross(a, b):
+    """Batched 3-vector cross product (np.cross's generality costs 3x here)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def axis_rotation(axis, angle):
     """Rodrigues: rotation by `angle` (B,) about the unit `axis` (3,) -> (B, 3, 3)."""
     K = skew(np.asarray(axis, dtype=float))
@@ -77,17 +84,17 @@ def link_pass(robot: Robot, q, dq) -> LinkPass:
         p[:, i] = p_prev + _mv(R_prev, r)
         sd = s * dq[:, i:i + 1]                                      # velocity unit
         w[:, i] = _mtv(Rr, w_prev) + sd
-        v[:, i] = _mtv(Rr, v_prev + np.cross(w_prev, r))
-        dw[:, i] = _mtv(Rr, dw_prev) + np.cross(w[:, i], sd)         # acceleration unit
-        a[:, i] = _mtv(Rr, a_prev + np.cross(dw_prev, r)) + np.cross(v[:, i], sd)
+        v[:, i] = _mtv(Rr, v_prev + cross(w_prev, r))
+        dw[:, i] = _mtv(Rr, dw_prev) + cross(w[:, i], sd)         # acceleration unit
+        a[:, i] = _mtv(Rr, a_prev + cross(dw_prev, r)) + cross(v[:, i], sd)
         mass, c, Ic = robot.mass[i], robot.com[i], robot.inertia[i]   # force unit
         Io = Ic - mass * (skew(c) @ skew(c))
         ag = a[:, i] + _mtv(R[:, i], g_world)
-        L = mass * (v[:, i] + np.cross(w[:, i], c))
-        H = _mv(Io, w[:, i]) + mass * np.cross(c, v[:, i])
-        f[:, i] = mass * (ag + np.cross(dw[:, i], c)) + np.cross(w[:, i], L)
-        m[:, i] = (_mv(Io, dw[:, i]) + mass * np.cross(c, ag) + np.cross(w[:, i], H)
-                   + np.cross(v[:, i], L))
+        L = mass * (v[:, i] + cross(w[:, i], c))
+        H = _mv(Io, w[:, i]) + mass * cross(c, v[:, i])
+        f[:, i] = mass * (ag + cross(dw[:, i], c)) + cross(w[:, i], L)
+        m[:, i] = (_mv(Io, dw[:, i]) + mass * cross(c, ag) + cross(w[:, i], H)
+                   + cross(v[:, i], L))
         R_prev, p_prev = R[:, i], p[:, i]
         v_prev, w_prev, a_prev, dw_prev = v[:, i], w[:, i], a[:, i], dw[:, i]
     h = np.empty((B, n))                                             # torque unit (backward)
@@ -97,7 +104,7 @@ def link_pass(robot: Robot, q, dq) -> LinkPass:
         mi = m[:, i] + m_child
         h[:, i] = mi @ robot.axis[i]
         f_child = _mv(R_rel[:, i], fi)
-        m_child = _mv(R_rel[:, i], mi) + np.cross(robot.p_parent[i], f_child)
+        m_child = _mv(R_rel[:, i], mi) + cross(robot.p_parent[i], f_child)
     return LinkPass(R=R, p=p, v=v, w=w, a=a, dw=dw, f=f, m=m, h=h)
 
 
@@ -124,7 +131,7 @@ def end_effector(robot: Robot, lp: LinkPass):
 def jacobian(robot: Robot, lp: LinkPass, p_ee):
     """Geometric Jacobian (B, 6, n), world axes at the end-effector origin, from link poses."""
     z = np.einsum("bnij,nj->bni", lp.R, robot.axis)
-    lin = np.cross(z, p_ee[:, None, :] - lp.p)
+    lin = cross(z, p_ee[:, None, :] - lp.p)
     return np.concatenate([lin, z], axis=-1).transpose(0, 2, 1)
 
 
@@ -132,22 +139,42 @@ def bias_acceleration(robot: Robot, lp: LinkPass):
     """dJdq: classical acceleration of the end-effector origin at ddq = 0, world axes."""
     Rn, r = lp.R[:, -1], robot.p_ee
     v, w, a, dw = lp.v[:, -1], lp.w[:, -1], lp.a[:, -1], lp.dw[:, -1]
-    v_pt = v + np.cross(w, r)
-    a_pt = a + np.cross(dw, r) + np.cross(w, v_pt)
+    v_pt = v + cross(w, r)
+    a_pt = a + cross(dw, r) + cross(w, v_pt)
     return np.concatenate([_mv(Rn, a_pt), _mv(Rn, dw)], axis=-1)
 
 
 def mass_matrix(robot: Robot, lp: LinkPass):
-    """M = sum over links of Jc^T m Jc + Jw^T I_world Jw, from the shared link poses and axes."""
+    """M from the shared link poses by composite bodies (CRBA), world axes.
+
+    Composite body k = links k..n. For a unit rate of joint k (axis z_k through p_k) it has
+    linear momentum L_k = z_k x (s_k - m_k p_k) and angular momentum H_k = I_k(p_k) z_k about
+    p_k, where m_k, s_k (first moment) and I_k are suffix sums over the links. Joint j <= k feels
+    M[j, k] = z_j . (H_k + (p_k - p_j) x L_k).
+    """
     z = np.einsum("bnij,nj->bni", lp.R, robot.axis)                  # joint axes, world
     c = lp.p + np.einsum("bnij,nj->bni", lp.R, robot.com)            # link COMs, world
-    n = robot.n
-    below = np.tril(np.ones((n, n)))                                 # [link i, joint j]: j <= i
-    lin = np.cross(z[:, None, :, :], c[:, :, None, :] - lp.p[:, None, :, :]) * below[None, :, :, None]
-    I_world = lp.R @ robot.inertia[None] @ lp.R.transpose(0, 1, 3, 2)
-    ang = z[:, None, :, :] * below[None, :, :, None]
-    return (np.einsum("i,bija,bika->bjk", robot.mass, lin, lin)
-            + np.einsum("bija,biac,bikc->bjk", ang, I_world, ang))
+    mc = robot.mass[::-1].cumsum()[::-1]                             # composite masses
+    first = robot.mass[None, :, None] * c
+    I_origin = (lp.R @ robot.inertia[None] @ lp.R.transpose(0, 1, 3, 2)
+                + robot.mass[None, :, None, None] * (np.einsum("bni,bni->bn", c, c)[..., None, None]
+                                                    * np.eye(3) - c[..., :, None] * c[..., None, :]))
+    s = first[:, ::-1].cumsum(axis=1)[:, ::-1]
+    Io = I_origin[:, ::-1].cumsum(axis=1)[:, ::-1]
+    p = lp.p
+    sp = np.einsum("bni,bni->bn", s, p)
+    pp = np.einsum("bni,bni->bn", p, p)
+    I_joint = (Io + (mc * pp - 2 * sp)[..., None, None] * np.eye(3)
+               + s[..., :, None] * p[..., None, :] + p[..., :, None] * s[..., None, :]
+               - mc[None, :, None, None] * p[..., :, None] * p[..., None, :])
+    L = cross(z, s - mc[None, :, None] * p)                        # (B, k, 3)
+    H = _mv(I_joint, z)
+    lever = p[:, None, :, :] - p[:, :, None, :]                      # [j, k]: p_k - p_j
+    moment = H[:, None, :, :] + cross(lever, L[:, None, :, :])
+    upper = np.einsum("bji,bjki->bjk", z, moment)                    # valid where j <= k
+    keep = np.triu(np.ones((robot.n, robot.n), dtype=bool))
+    upper = np.where(keep, upper, 0.0)
+    return upper + np.triu(upper, 1).transpose(0, 2, 1)
 
 
 def _batched(q, dq):
@@ -192,7 +219,7 @@ def terms(robot: Robot, q, dq, damping: float = 0.0) -> Terms:
 
 def orientation_error(R, R_d):
     """e_o = 1/2 sum_i R[:, i] x R_d[:, i], world axes."""
-    return 0.5 * np.cross(R.swapaxes(-1, -2), R_d.swapaxes(-1, -2)).sum(axis=-2)
+    return 0.5 * cross(R.swapaxes(-1, -2), R_d.swapaxes(-1, -2)).sum(axis=-2)
 
 
 def _gain(k, B):
