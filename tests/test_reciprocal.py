@@ -1,0 +1,144 @@
+"""Reciprocal unit: RTL == bit-accurate model (amaranth.sim), and model vs exact 1/x error bound."""
+from fractions import Fraction
+
+import numpy as np
+import pytest
+from amaranth.sim import Simulator
+
+from golden.fixed import reciprocal as model
+from hw.reciprocal import LATENCY, Reciprocal
+
+SEED = 20261213
+# (w_in, f_in, w_out, f_out): a generic format and one with a left shift on output (s < 0)
+FORMATS = [(40, 30, 40, 24), (36, 20, 44, 40), (24, 10, 30, 4)]
+
+
+def edge_inputs(w_in):
+    top = (1 << (w_in - 1)) - 1
+    return [0, -1, -(1 << (w_in - 1)), 1, 2, 3, top, top - 1, 1 << (w_in - 2),
+            (1 << (w_in - 2)) - 1, 1 << (w_in // 2), 5, 1000]
+
+
+def stimuli(w_in, count, rng):
+    top = (1 << (w_in - 1)) - 1
+    # log-uniform magnitudes so every normalisation shift is exercised
+    bits = rng.integers(1, w_in, count)
+    vals = [int(rng.integers(1 << (b - 1), 1 << b)) if b > 1 else 1 for b in bits]
+    vals = [min(v, top) for v in vals]
+    return edge_inputs(w_in) + vals + [-v for v in vals[:10]]
+
+
+def run_rtl(fmt, xs, rng):
+    dut = Reciprocal(*fmt)
+    got, accepted_at, out_at = [], [], []
+
+    async def producer(ctx):
+        for x in xs:
+            while rng.random() < 0.3:                 # random gaps on the input
+                ctx.set(dut.i.valid, 0)
+                await ctx.tick()
+            ctx.set(dut.i.payload, x)
+            ctx.set(dut.i.valid, 1)
+            _, _, ready = await ctx.tick().sample(dut.i.ready)
+            while not ready:
+                _, _, ready = await ctx.tick().sample(dut.i.ready)
+            accepted_at.append(ctx_cycle[0])
+        ctx.set(dut.i.valid, 0)
+
+    ctx_cycle = [0]
+
+    async def consumer(ctx):
+        while len(got) < len(xs):
+            ctx.set(dut.o.ready, int(rng.random() < 0.7))   # random back-pressure
+            _, _, valid, ready, payload = await ctx.tick().sample(
+                dut.o.valid, dut.o.ready, dut.o.payload)
+            if valid and ready:
+                got.append((payload.value, payload.nonpositive, payload.saturated))
+                out_at.append(ctx_cycle[0])
+            ctx_cycle[0] += 1
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    sim.add_testbench(producer)
+    sim.add_testbench(consumer)
+    sim.run()
+    return got
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_rtl_equals_model_under_backpressure(fmt):
+    rng = np.random.default_rng(SEED)
+    print(f"seed {SEED}")
+    xs = stimuli(fmt[0], 250, rng)
+    got = run_rtl(fmt, xs, rng)
+    y, flags = model.reciprocal(np.array(xs, dtype=object), *fmt)
+    want = [(int(v), int(f & model.NONPOSITIVE != 0), int(f & model.SATURATED != 0))
+            for v, f in zip(y, flags)]
+    mism = [(x, g, w) for x, g, w in zip(xs, got, want) if g != w]
+    assert len(got) == len(xs)
+    assert not mism, f"{len(mism)} mismatches, first {mism[:3]}"
+
+
+def test_latency_is_documented():
+    dut = Reciprocal(*FORMATS[0])
+    seen = []
+
+    async def tb(ctx):
+        ctx.set(dut.o.ready, 1)
+        ctx.set(dut.i.payload, 12345)
+        ctx.set(dut.i.valid, 1)
+        await ctx.tick()                       # accepted at this edge (ready is 1 while empty)
+        ctx.set(dut.i.valid, 0)
+        for cycle in range(1, 3 * LATENCY):
+            _, _, valid = await ctx.tick().sample(dut.o.valid)
+            if valid:
+                seen.append(cycle)
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    sim.add_testbench(tb)
+    sim.run()
+    assert seen == [LATENCY]
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_model_within_documented_error_of_exact_reciprocal(fmt):
+    w_in, f_in, w_out, f_out = fmt
+    rng = np.random.default_rng(SEED + 1)
+    print(f"seed {SEED + 1}")
+    xs = [x for x in stimuli(w_in, 4000, rng) if x > 0]
+    y, flags = model.reciprocal(np.array(xs, dtype=object), *fmt)
+    ymax = (1 << (w_out - 1)) - 1
+    checked = 0
+    for x, v, f in zip(xs, y, flags):
+        exact = Fraction(1 << (f_in + f_out), x)
+        if exact > ymax + Fraction(1, 2):
+            assert v == ymax and f == model.SATURATED, (x, v, f)
+            continue
+        bound = Fraction(1, 2) + 2 * exact * Fraction(model.relative_error_bound())
+        assert abs(v - exact) <= bound, (x, v, float(exact))
+        checked += 1
+    assert checked > 1000
+
+
+def test_zero_and_negative_saturate_with_flag():
+    fmt = FORMATS[0]
+    y, flags = model.reciprocal(np.array([0, -1, -(1 << 39)], dtype=object), *fmt)
+    assert all(v == (1 << 39) - 1 for v in y)
+    assert all(f == model.NONPOSITIVE | model.SATURATED for f in flags)
+
+
+def test_internal_widths_hold_for_every_seed_interval():
+    # the worst cases of the Newton-Raphson steps sit at the ends of the seed intervals
+    MF = model.M_FRAC
+    ms = []
+    for i in range(1 << model.SEED_INDEX):
+        a = (1 << MF) + (i << (MF - model.SEED_INDEX))
+        b = a + (1 << (MF - model.SEED_INDEX)) - 1
+        ms += [a, a + 1, (a + b) // 2, b - 1, b]
+    st = model.stages(np.array(ms, dtype=object), MF + 2, MF, 40, 30)
+    assert max(abs(int(v)) for v in st["d"]) < 1 << (model.D_BITS - 1)
+    assert max(int(v) for v in st["y1"]) < 1 << (model.Y1_FRAC + 1)
+    assert max(int(v) for v in st["y2"]) < 1 << (model.Y2_FRAC + 1)
+    rel = max(abs(Fraction(int(y2) * int(m), 1 << (2 * MF)) - 1) for y2, m in zip(st["y2"], ms))
+    assert rel < model.relative_error_bound()
