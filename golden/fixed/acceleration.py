@@ -1,0 +1,43 @@
+"""Acceleration unit model: link i's spatial acceleration at ddq = 0, without gravity.
+
+RTL: hw/acceleration.py. Inputs: Rr (ROT), the link's v (LIN_VEL), w (ANG_VEL), dq_i. Carried:
+the parent's a_prev (LIN_ACC), dw_prev (ANG_ACC), zero for the base link (folded). Gravity is
+added by the force unit (R^T g), as in golden.tsctc.link_pass:
+
+    sd = s dq                                (ANG_VEL; zero components folded away)
+    dw = Rr^T dw_prev + w x sd               (ANG_ACC)
+    t  = a_prev + dw_prev x r                (LIN_ACC)
+    a  = Rr^T t + v x sd                     (LIN_ACC)
+"""
+from golden.fixed.formats import ANG_ACC, ANG_VEL, JOINT_VEL, LIN_ACC, LIN_VEL, ROT
+from golden.fixed.program import UnitBuilder, UnitSpec, cross
+from golden.fixed.symbols import flat, mat, vec
+
+INPUTS = {**{x: ROT for x in flat(mat("Rr"))}, **{x: LIN_VEL for x in vec("v")},
+          **{x: ANG_VEL for x in vec("w")}, "dq": JOINT_VEL}
+OUTPUTS = {**{x: LIN_ACC for x in vec("a")}, **{x: ANG_ACC for x in vec("dw")}}
+CARRY = {**dict(zip(vec("aprev"), vec("a"))), **dict(zip(vec("dwprev"), vec("dw")))}
+CARRY_FMT = {**{x: LIN_ACC for x in vec("aprev")}, **{x: ANG_ACC for x in vec("dwprev")}}
+
+
+def link_program(robot, i):
+    s, r = robot.axis[i], robot.p_parent[i]
+    known = {x: 0.0 for x in CARRY_FMT} if i == 0 else {}
+    b = UnitBuilder({**INPUTS, **CARRY_FMT}, known)
+    Rr, sd, t = mat("Rr"), vec("sd"), vec("t")
+    for k in range(3):
+        b.stmt(sd[k], ANG_VEL, [("dq", s[k])])
+    wxsd, vxsd = cross(vec("w"), sd), cross(vec("v"), sd)
+    dwxr = cross(vec("dwprev"), list(r))
+    for k in range(3):
+        b.stmt(vec("dw")[k], ANG_ACC, [(Rr[j][k], vec("dwprev")[j]) for j in range(3)] + wxsd[k])
+    for j in range(3):
+        b.stmt(t[j], LIN_ACC, [(vec("aprev")[j], 1.0)] + dwxr[j])
+    for k in range(3):
+        b.stmt(vec("a")[k], LIN_ACC, [(Rr[j][k], t[j]) for j in range(3)] + vxsd[k])
+    return b.program(list(OUTPUTS))
+
+
+def unit(robot) -> UnitSpec:
+    return UnitSpec("acceleration", INPUTS, OUTPUTS, CARRY, CARRY_FMT,
+                    [link_program(robot, i) for i in range(robot.n)], list(range(robot.n)))
