@@ -1,0 +1,1 @@
+"""cocotb testbenches and runners for the Corki-HW RTL (see sim/run.py)."""

@@ -1,0 +1,14 @@
+"""Acceleration unit: link acceleration at ddq = 0 (no gravity) from the parent's.
+
+Model and equations: golden/fixed/acceleration.py (the same per-link programs, scheduled here as
+microcode onto `lanes` multiply-accumulate lanes; see hw/engine.py for the stream contract and
+timing). Input stream fields: hw.fields.VELOCITY_OUT; output: hw.fields.ACCELERATION_OUT.
+"""
+from golden.fixed import acceleration as model
+from hw import fields
+from hw.engine import DataflowUnit
+
+
+class AccelerationUnit(DataflowUnit):
+    def __init__(self, robot, lanes=1):
+        super().__init__(model.unit(robot), robot.n, fields.VELOCITY_OUT, fields.ACCELERATION_OUT, lanes=lanes)

@@ -1,0 +1,14 @@
+"""End-effector unit: p, R, twist dx and dJdq of the end-effector frame (last link only).
+
+Model and equations: golden/fixed/end_effector.py (the same per-link programs, scheduled here as
+microcode onto `lanes` multiply-accumulate lanes; see hw/engine.py for the stream contract and
+timing). Input stream fields: hw.fields.ACCELERATION_OUT; output: hw.fields.END_EFFECTOR_OUT.
+"""
+from golden.fixed import end_effector as model
+from hw import fields
+from hw.engine import DataflowUnit
+
+
+class EndEffectorUnit(DataflowUnit):
+    def __init__(self, robot, lanes=2):
+        super().__init__(model.unit(robot), robot.n, fields.ACCELERATION_OUT, fields.END_EFFECTOR_OUT, lanes=lanes)

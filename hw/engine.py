@@ -1,0 +1,273 @@
+"""Microcoded multiply-accumulate engine: the datapath shared by every dataflow unit.
+
+A unit (pose, velocity, ...) is described once in golden/fixed/<unit>.py as one program of
+rounded sums of products per link (golden.fixed.program). Here those very programs are
+list-scheduled onto `lanes` MacLane multipliers and stored as microcode in a ROM per lane, with
+the robot's constants as immediates: the robot-specific part of the RTL is generated data.
+
+`DataflowUnit` contract (one per unit, instantiated by hw/<unit>.py):
+    i      In  stream: payload {meta, <in_fields> (signed 32 each)}
+    o      Out stream: payload {meta, <out_fields>}; fields that are not unit results are passed
+                       through from the input item unchanged
+    busy   Out       the unit holds an item (for the no-pipelining ablation's idle test)
+    meta = {link (robot link index), mask (consumer bits), flags (status bits)}; a saturation
+    inside the unit ORs FLAG_OVERFLOW into flags.
+
+Per item: 1 cycle to accept, `slots[link]` issue cycles, then LAT_SLOTS cycles until every
+result is written back, then the result is captured into the output register (the next item
+may be accepted in that same cycle). The carried state (the previous link's pose, velocity,
+...) is copied from the results at capture. No stall can happen inside a run: the output
+register is the only place an item waits.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from amaranth.hdl import Array, Const, Module, Mux, Signal, signed, unsigned
+from amaranth.lib import data, memory, stream, wiring
+from amaranth.lib.wiring import In, Out
+
+from golden.fixed.formats import FLAG_OVERFLOW, WORD
+from hw.mac import LATENCY as MAC_LATENCY, SHIFT_BITS, SHL_BITS, MacLane
+
+LAT_SLOTS = MAC_LATENCY + 1       # ROM read (1) + lane latency: slots from last term to readable
+LINK_BITS = 4
+MASK_BITS = 5
+FLAG_BITS = 4
+META = data.StructLayout({"link": unsigned(LINK_BITS), "mask": unsigned(MASK_BITS),
+                          "flags": unsigned(FLAG_BITS)})
+B_REG, B_IMM, B_ONE = 0, 1, 2
+
+
+def payload_layout(fields):
+    return data.StructLayout({"meta": META, **{f: signed(WORD) for f in fields}})
+
+
+@dataclass
+class Schedule:
+    registers: list          # register names, index = address
+    slots: list              # per program: list over lanes of list (per slot) of instr dict|None
+    lengths: list            # per program: issue slots
+    acc_width: int
+
+
+def _acc_width(programs):
+    width = 64
+    for prog in programs:
+        for s in prog.stmts:
+            nbits = max(1, len(s.terms)).bit_length()
+            width = max(width, 62 + max(t.shl for t in s.terms) + nbits + 2)
+    return width
+
+
+def schedule(spec, lanes: int) -> Schedule:
+    """List-schedule each link's statements onto `lanes` lanes (one term per lane per slot).
+
+    A statement's terms occupy consecutive slots of one lane; it may start once every register
+    it reads is written back (LAT_SLOTS after its producer's last term). Among ready statements
+    the one that can start earliest goes first, ties broken by the longest chain behind it."""
+    regs = list(spec.inputs) + list(spec.carry_fmt)
+    for prog in spec.programs:
+        for s in prog.stmts:
+            if s.dst not in regs:
+                regs.append(s.dst)
+    index = {r: k for k, r in enumerate(regs)}
+    all_slots, lengths = [], []
+    for prog in spec.programs:
+        stmts = prog.stmts
+        prod = {s.dst: k for k, s in enumerate(stmts)}
+        deps = [{prod[x] for t in s.terms for x in (t.a, t.b) if x in prod} for s in stmts]
+        users = [[] for _ in stmts]
+        for k, d in enumerate(deps):
+            for j in d:
+                users[j].append(k)
+        chain = [0] * len(stmts)
+        for k in reversed(range(len(stmts))):
+            chain[k] = len(stmts[k].terms) + max((chain[u] + LAT_SLOTS for u in users[k]),
+                                                 default=0)
+        lane_free = [0] * lanes
+        finish = {}
+        lane_slots = [[] for _ in range(lanes)]
+        todo = set(range(len(stmts)))
+        while todo:
+            best = None
+            for k in todo:
+                if not deps[k] <= finish.keys():
+                    continue
+                ready = max((finish[j] + LAT_SLOTS for j in deps[k]), default=0)
+                lane = min(range(lanes), key=lambda l: max(lane_free[l], ready))
+                start = max(lane_free[lane], ready)
+                key = (start, -chain[k], k)
+                if best is None or key < best[0]:
+                    best = (key, k, lane, start)
+            _, k, lane, start = best
+            todo.discard(k)
+            s = stmts[k]
+            sl = lane_slots[lane]
+            sl.extend([None] * (start - len(sl)))
+            for n, t in enumerate(s.terms):
+                sl.append({
+                    "valid": 1,
+                    "a": index[t.a] if t.kind in ("vv", "vc") else 0,
+                    "a_imm": int(t.kind == "c"),
+                    "b": index[t.b] if t.kind == "vv" else 0,
+                    "b_mode": {"vv": B_REG, "vc": B_IMM, "c": B_ONE}[t.kind],
+                    "imm": t.imm, "neg": int(t.neg), "shl": t.shl,
+                    "first": int(n == 0), "last": int(n == len(s.terms) - 1),
+                    "shift": s.shift, "dst": index[s.dst],
+                })
+            lane_free[lane] = start + len(s.terms)
+            finish[k] = start + len(s.terms) - 1
+        length = max(lane_free)
+        for sl in lane_slots:
+            sl.extend([None] * (length - len(sl)))
+        all_slots.append(lane_slots)
+        lengths.append(length)
+    return Schedule(registers=regs, slots=all_slots, lengths=lengths,
+                    acc_width=_acc_width(spec.programs))
+
+
+def instr_layout(reg_bits):
+    return data.StructLayout({
+        "valid": 1, "a": unsigned(reg_bits), "a_imm": 1, "b": unsigned(reg_bits),
+        "b_mode": unsigned(2), "imm": signed(WORD), "neg": 1, "shl": unsigned(SHL_BITS),
+        "first": 1, "last": 1, "shift": unsigned(SHIFT_BITS), "dst": unsigned(reg_bits)})
+
+
+class DataflowUnit(wiring.Component):
+    """See module docstring. spec: golden.fixed.program.UnitSpec; n_links: links of the robot."""
+
+    def __init__(self, spec, n_links, in_fields, out_fields, lanes=1):
+        self.spec = spec
+        self.n_links = n_links
+        self.in_fields = list(in_fields)
+        self.out_fields = list(out_fields)
+        self.lanes = lanes
+        missing = [x for x in spec.inputs if x not in self.in_fields]
+        if missing:
+            raise ValueError(f"{spec.name}: inputs {missing} not in the input stream")
+        self.sched = schedule(spec, lanes)
+        super().__init__({
+            "i": In(stream.Signature(payload_layout(self.in_fields))),
+            "o": Out(stream.Signature(payload_layout(self.out_fields))),
+            "busy": Out(1),
+        })
+
+    @property
+    def cycles_per_link(self):
+        """Cycles an item occupies the unit, per program (accept + issue + write-back)."""
+        return [1 + n + LAT_SLOTS for n in self.sched.lengths]
+
+    def elaborate(self, platform):
+        m = Module()
+        sch, spec = self.sched, self.spec
+        regs_n = len(sch.registers)
+        reg_bits = max(1, (regs_n - 1).bit_length())
+        ilay = instr_layout(reg_bits)
+        index = {r: k for k, r in enumerate(sch.registers)}
+
+        # Microcode: program k occupies [start[k], start[k] + lengths[k]) in every lane's ROM.
+        starts, total = [], 0
+        for n in sch.lengths:
+            starts.append(total)
+            total += n
+        prog_of_link = [0] * (1 << LINK_BITS)
+        for k, link in enumerate(spec.link_order):
+            prog_of_link[link] = k
+        zero = {f: 0 for f in ilay.members}
+        roms = []
+        for lane in range(self.lanes):
+            init = [ins or zero for prog in sch.slots for ins in prog[lane]]
+            rom = memory.Memory(shape=ilay, depth=max(1, total), init=init or [zero])
+            m.submodules[f"rom{lane}"] = rom
+            roms.append(rom.read_port())
+
+        regs = [Signal(signed(WORD), name=f"r_{name}") for name in sch.registers]
+        regs_arr = Array(regs)
+        lanes = []
+        for lane in range(self.lanes):
+            mac = MacLane(acc_width=sch.acc_width, tag_bits=reg_bits)
+            m.submodules[f"mac{lane}"] = mac
+            lanes.append(mac)
+
+        # Control.
+        st_idle, st_run, st_capture = 0, 1, 2
+        state = Signal(2)
+        pc = Signal(range(max(2, total + 1)))
+        count = Signal(range(max(sch.lengths) + LAT_SLOTS + 2))
+        meta = Signal(META)
+        saturated = Signal()
+        held = Signal(payload_layout(self.in_fields))        # pass-through copy of the item
+        start_of = Array(Const(starts[prog_of_link[l]], pc.shape()) for l in range(1 << LINK_BITS))
+        wait_of = Array(Const(sch.lengths[prog_of_link[l]] + LAT_SLOTS, count.shape())
+                        for l in range(1 << LINK_BITS))
+        issuing = Signal()
+        out_valid = Signal()
+        out_payload = Signal(payload_layout(self.out_fields))
+        m.d.comb += [self.o.valid.eq(out_valid), self.o.payload.eq(out_payload)]
+        with m.If(self.o.ready):
+            m.d.sync += out_valid.eq(0)
+        can_capture = (state == st_capture) & (~out_valid | self.o.ready)
+        m.d.comb += [self.i.ready.eq((state == st_idle) | can_capture),
+                     self.busy.eq((state != st_idle) | out_valid)]
+
+        for rp in roms:
+            m.d.comb += [rp.addr.eq(pc), rp.en.eq(1)]
+        issued = Signal()               # the ROM data this cycle belongs to an issued slot
+        m.d.sync += issued.eq(issuing)
+
+        with m.If(state == st_run):
+            m.d.sync += count.eq(count - 1)
+            with m.If(count == 1):              # last write-back lands this cycle
+                m.d.sync += state.eq(st_capture)
+            # Issue while slots remain (count > LAT_SLOTS means issue slots left).
+            m.d.comb += issuing.eq(count > LAT_SLOTS)
+            with m.If(issuing):
+                m.d.sync += pc.eq(pc + 1)
+
+        # Capture: results -> output register, carried state <- results.
+        with m.If(can_capture):
+            m.d.sync += [out_valid.eq(1), state.eq(st_idle),
+                         out_payload.meta.eq(meta),
+                         out_payload.meta.flags.eq(meta.flags | Mux(saturated, FLAG_OVERFLOW, 0))]
+            for f in self.out_fields:
+                src = regs[index[f]] if f in spec.outputs else getattr(held, f)
+                m.d.sync += getattr(out_payload, f).eq(src)
+            for dst, src in spec.carry.items():
+                m.d.sync += regs[index[dst]].eq(regs[index[src]])
+
+        # Accept.
+        with m.If(self.i.valid & self.i.ready):
+            link = self.i.payload.meta.link
+            m.d.sync += [state.eq(st_run), meta.eq(self.i.payload.meta), saturated.eq(0),
+                         held.eq(self.i.payload), pc.eq(start_of[link]),
+                         count.eq(wait_of[link])]
+            for f in spec.inputs:
+                m.d.sync += regs[index[f]].eq(getattr(self.i.payload, f))
+
+        # Operand fetch -> lanes; write-back from lanes.
+        writers = {k: [] for k in range(regs_n)}
+        for lane, (rp, mac) in enumerate(zip(roms, lanes)):
+            ins = rp.data
+            op = mac.op.payload
+            m.d.comb += [
+                mac.op.valid.eq(issued & ins.valid),
+                op.a.eq(Mux(ins.a_imm, ins.imm, regs_arr[ins.a])),
+                op.b.eq(Mux(ins.b_mode == B_REG, regs_arr[ins.b],
+                            Mux(ins.b_mode == B_IMM, ins.imm, 1))),
+                op.neg.eq(ins.neg), op.shl.eq(ins.shl), op.first.eq(ins.first),
+                op.last.eq(ins.last), op.shift.eq(ins.shift), op.dst.eq(ins.dst),
+            ]
+            with m.If(mac.result.valid & mac.result.payload.saturated):
+                m.d.sync += saturated.eq(1)
+            for prog in sch.slots:
+                for ins_d in prog[lane]:
+                    if ins_d and ins_d["last"]:
+                        if lane not in writers[ins_d["dst"]]:
+                            writers[ins_d["dst"]].append(lane)
+        for k, ls in writers.items():
+            for lane in ls:
+                res = lanes[lane].result
+                with m.If(res.valid & (res.payload.dst == k)):
+                    m.d.sync += regs[k].eq(res.payload.value)
+        return m

@@ -1,0 +1,98 @@
+"""Rounding fixed-point multiply-accumulate lane (the only multiplier of the dataflow units).
+
+Computes, for a run of operations first .. last:
+
+    result = sat( round( sum_k (+-a_k * b_k) << shl_k , shift ) )
+
+exactly as golden.fixed.program.execute: exact 64-bit products, exact wide accumulation, one
+round-half-up right shift, saturation to a signed 32-bit word with a `saturated` flag.
+
+Ports (always-ready streams: the lane never stalls, its owner schedules it statically):
+    op      In   a, b (signed 32), neg, shl, first, last, shift, dst (tag)
+    result  Out  value (signed 32), saturated, dst       valid for the `last` op of a run
+
+Timing: fully pipelined, one op per cycle; `result.valid` rises LATENCY cycles after the `last`
+op was presented. Every multiplier input and output is registered (a 32x32 product maps to four
+DSP48E1 with their input/output registers): no path holds more than one multiplier.
+
+  cycle c     op presented                  -> registered (a, b)
+  c+1         product a*b                   -> registered
+  c+2         +-(product << shl)            -> registered
+  c+3         acc = (first ? 0 : acc) + .   -> registered
+  c+4         (acc >> (shift-1)) + 1) >> 1  -> registered      (round half up)
+  c+5         result = sat(rounded)            combinational from the last register
+"""
+from amaranth.hdl import Const, Module, Mux, Signal, signed, unsigned
+from amaranth.lib import data, stream, wiring
+from amaranth.lib.wiring import In, Out
+
+from golden.fixed.formats import WORD, WORD_MAX, WORD_MIN
+
+LATENCY = 5
+SHL_BITS = 7
+SHIFT_BITS = 7
+
+
+def op_layout(tag_bits):
+    return data.StructLayout({"a": signed(WORD), "b": signed(WORD), "neg": 1,
+                              "shl": unsigned(SHL_BITS), "first": 1, "last": 1,
+                              "shift": unsigned(SHIFT_BITS), "dst": unsigned(tag_bits)})
+
+
+def result_layout(tag_bits):
+    return data.StructLayout({"value": signed(WORD), "saturated": 1, "dst": unsigned(tag_bits)})
+
+
+class MacLane(wiring.Component):
+    """See module docstring. acc_width: accumulator bits (>= 62 + max shl + log2(terms) + 2)."""
+
+    def __init__(self, acc_width=100, tag_bits=8):
+        self.acc_width = acc_width
+        super().__init__({
+            "op": In(stream.Signature(op_layout(tag_bits), always_ready=True)),
+            "result": Out(stream.Signature(result_layout(tag_bits), always_ready=True)),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        W = self.acc_width
+        op = self.op.payload
+
+        # Stage 0: operand registers (DSP A/B registers).
+        a0, b0 = Signal(signed(WORD)), Signal(signed(WORD))
+        v0 = Signal()
+        c0 = Signal.like(op)
+        m.d.sync += [a0.eq(op.a), b0.eq(op.b), v0.eq(self.op.valid), c0.eq(op)]
+        # Stage 1: the product (DSP M/P registers).
+        prod = Signal(signed(2 * WORD))
+        v1, c1 = Signal(), Signal.like(op)
+        m.d.sync += [prod.eq(a0 * b0), v1.eq(v0), c1.eq(c0)]
+        # Stage 2: align the product to the statement's binary point, sign.
+        aligned = Signal(signed(W))
+        v2, c2 = Signal(), Signal.like(op)
+        shifted = (prod << c1.shl)[:W].as_signed()
+        m.d.sync += [aligned.eq(Mux(c1.neg, -shifted, shifted)), v2.eq(v1), c2.eq(c1)]
+        # Stage 3: accumulate.
+        acc = Signal(signed(W))
+        v3, c3 = Signal(), Signal.like(op)
+        with m.If(v2):
+            m.d.sync += acc.eq(Mux(c2.first, 0, acc) + aligned)
+        m.d.sync += [v3.eq(v2), c3.eq(c2)]
+        # Stage 4: round half up: floor((acc + 2^(s-1)) / 2^s) = ((acc >> (s-1)) + 1) >> 1.
+        rounded = Signal(signed(W + 1))
+        v4, c4 = Signal(), Signal.like(op)
+        part = Signal(signed(W))
+        m.d.comb += part.eq(acc >> (c3.shift - 1)[:SHIFT_BITS])
+        m.d.sync += [rounded.eq(Mux(c3.shift == 0, acc, (part + 1) >> 1)),
+                     v4.eq(v3 & c3.last), c4.eq(c3)]
+        # Output: saturate to the word.
+        hi, lo = rounded > WORD_MAX, rounded < WORD_MIN
+        m.d.comb += [
+            self.result.valid.eq(v4),
+            self.result.payload.value.eq(Mux(hi, Const(WORD_MAX, signed(WORD)),
+                                             Mux(lo, Const(WORD_MIN, signed(WORD)),
+                                                 rounded[:WORD].as_signed()))),
+            self.result.payload.saturated.eq(hi | lo),
+            self.result.payload.dst.eq(c4.dst),
+        ]
+        return m

@@ -1,0 +1,14 @@
+"""Pose unit: link transforms from sin/cos of q and the URDF's fixed transforms.
+
+Model and equations: golden/fixed/pose.py (the same per-link programs, scheduled here as
+microcode onto `lanes` multiply-accumulate lanes; see hw/engine.py for the stream contract and
+timing). Input stream fields: hw.fields.POSE_IN; output: hw.fields.POSE_OUT.
+"""
+from golden.fixed import pose as model
+from hw import fields
+from hw.engine import DataflowUnit
+
+
+class PoseUnit(DataflowUnit):
+    def __init__(self, robot, lanes=2):
+        super().__init__(model.unit(robot), robot.n, fields.POSE_IN, fields.POSE_OUT, lanes=lanes)

@@ -1,0 +1,14 @@
+"""Velocity unit: link twist (v, w) in the link frame from the parent's.
+
+Model and equations: golden/fixed/velocity.py (the same per-link programs, scheduled here as
+microcode onto `lanes` multiply-accumulate lanes; see hw/engine.py for the stream contract and
+timing). Input stream fields: hw.fields.POSE_OUT; output: hw.fields.VELOCITY_OUT.
+"""
+from golden.fixed import velocity as model
+from hw import fields
+from hw.engine import DataflowUnit
+
+
+class VelocityUnit(DataflowUnit):
+    def __init__(self, robot, lanes=1):
+        super().__init__(model.unit(robot), robot.n, fields.POSE_OUT, fields.VELOCITY_OUT, lanes=lanes)

@@ -1,0 +1,48 @@
+"""Test vectors from the bit-accurate model: every stream field of every link, per state.
+
+`link_fields(out)` merges the model's unit traces (golden.fixed.dataflow.run_dataflow(...)
+["units"]) into {link: {field: (B,) int64}}, i.e. the value every stream word carries for each
+link; unit testbenches drive a unit's input fields from it and compare its output fields.
+"""
+import numpy as np
+
+
+def link_fields(out):
+    n = out["q_clamped"].shape[1]
+    per = {i: {"q": out["q_clamped"][:, i], "dq": out["dq_clamped"][:, i],
+               "s": out["s"][:, i], "c": out["c"][:, i]} for i in range(n)}
+    for name, (ins, outs) in out["units"].items():
+        if name == "end_effector":
+            per.setdefault("ee", {}).update(outs[0])
+            continue
+        order = list(reversed(range(n))) if name == "torque" else list(range(n))
+        for k, link in enumerate(order):
+            per[link].update(ins[k])
+            per[link].update(outs[k])
+    return per
+
+
+def unit_items(out, unit_name, in_fields, out_fields):
+    """Items (per state, in the order the unit sees links) as lists of (link, {field: int})."""
+    per = link_fields(out)
+    n = out["q_clamped"].shape[1]
+    B = out["q_clamped"].shape[0]
+    if unit_name == "torque":
+        order = list(reversed(range(n)))
+    elif unit_name == "end_effector":
+        order = [n - 1]
+    else:
+        order = list(range(n))
+    ins, exp = [], []
+    for b in range(B):
+        for link in order:
+            src = dict(per[link])
+            if unit_name == "end_effector":
+                res = per["ee"]
+                ins.append((link, {f: int(src[f][b]) for f in in_fields}))
+                exp.append((link, {f: int(res[f][b]) if f in res else int(src[f][b])
+                                   for f in out_fields}))
+            else:
+                ins.append((link, {f: int(src[f][b]) for f in in_fields}))
+                exp.append((link, {f: int(src[f][b]) for f in out_fields}))
+    return ins, exp

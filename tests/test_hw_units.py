@@ -1,0 +1,83 @@
+"""amaranth.sim: each dataflow unit's RTL == the bit-accurate model, with stalls on both sides."""
+import numpy as np
+import pytest
+from amaranth.sim import Simulator
+
+from golden.fixed.dataflow import fixed_constants, quantize_states, run_dataflow
+from golden.robot import load_robot
+from hw.acceleration import AccelerationUnit
+from hw.end_effector import EndEffectorUnit
+from hw.force import ForceUnit
+from hw.pose import PoseUnit
+from hw.torque import TorqueUnit
+from hw.velocity import VelocityUnit
+from sim.vectors import unit_items
+
+SEED = 4401
+UNITS = [("pose", PoseUnit), ("velocity", VelocityUnit), ("acceleration", AccelerationUnit),
+         ("force", ForceUnit), ("torque", TorqueUnit), ("end_effector", EndEffectorUnit)]
+
+
+@pytest.fixture(scope="module")
+def panda_model():
+    robot = load_robot("panda")
+    rng = np.random.default_rng(SEED)
+    print(f"seed {SEED}")
+    q, dq = robot.random_states(6, rng)
+    qf, dqf, _ = quantize_states(q, dq)
+    return robot, run_dataflow(fixed_constants(robot), qf, dqf)
+
+
+def run_unit(dut, items, rng, stall_in=0.3, stall_out=0.3):
+    got = []
+
+    async def source(ctx):
+        for link, fields in items:
+            while rng.random() < stall_in:
+                await ctx.tick()
+            ctx.set(dut.i.payload.meta.link, link)
+            ctx.set(dut.i.payload.meta.mask, 0b11111)
+            for f, v in fields.items():
+                ctx.set(getattr(dut.i.payload, f), v)
+            ctx.set(dut.i.valid, 1)
+            await ctx.tick().until(dut.i.ready)
+            ctx.set(dut.i.valid, 0)
+
+    async def sink(ctx):
+        while len(got) < len(items):
+            ready = rng.random() >= stall_out
+            ctx.set(dut.o.ready, ready)
+            await ctx.tick()
+            if ready and ctx.get(dut.o.valid):
+                pass
+        ctx.set(dut.o.ready, 0)
+
+    async def monitor(ctx):
+        async for _clk, _rst, valid, ready, payload in ctx.tick().sample(
+                dut.o.valid, dut.o.ready, dut.o.payload):
+            if valid and ready:
+                got.append((payload.meta.link,
+                            {f: getattr(payload, f) for f in dut.out_fields}))
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    sim.add_testbench(source)
+    sim.add_testbench(sink)
+    sim.add_process(monitor)
+    sim.run_until(1e-8 * 200 * (len(items) + 5))
+    return got
+
+
+@pytest.mark.parametrize("name,cls", UNITS)
+@pytest.mark.parametrize("lanes", [1, 3])
+def test_unit_rtl_matches_fixed_model_bit_exact(panda_model, name, cls, lanes):
+    robot, out = panda_model
+    dut = cls(robot, lanes=lanes)
+    ins, exp = unit_items(out, name, dut.in_fields, dut.out_fields)
+    rng = np.random.default_rng(SEED + lanes)
+    got = run_unit(dut, ins, rng)
+    assert len(got) == len(exp)
+    for k, ((gl, gf), (el, ef)) in enumerate(zip(got, exp)):
+        assert gl == el, f"item {k}: link {gl} != {el}"
+        bad = {f: (gf[f], ef[f]) for f in ef if gf[f] != ef[f]}
+        assert not bad, f"{name} item {k} (link {el}) mismatches (rtl, model): {bad}"
