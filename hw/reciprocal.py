@@ -16,7 +16,8 @@ Timing: fully pipelined, one result per cycle, LATENCY = 10 cycles from the cycl
 accepted (i.valid & i.ready) to the cycle it is presented on o (o.valid). Back-pressure stalls
 the whole pipeline (i.ready = o.ready | ~o.valid), so nothing is dropped or duplicated.
 Every multiplier output is registered; no combinational path crosses two multipliers.
-DSP48E1 use: 1 (m1*y0, 24x17 unsigned) + 1 (y0*e1) + 3 (m*y1, 37x24) + 2 (y1*d, 24x24) = 7.
+DSP48E1 use (model.MULTIPLIERS, counted by golden/numerics.py): 1 (m1*y0, 24x17 unsigned)
++ 2 (y0*e1, 17x25) + 3 (m*y1, 37x24) + 2 (y1*d, 24x24 signed) = 8.
 """
 from __future__ import annotations
 

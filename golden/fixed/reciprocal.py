@@ -39,6 +39,13 @@ D_FRAC = 40        # residual d with 40 fraction bits, |d| < 2^-18: 24 bits sign
 Y2_FRAC = 36       # y2 as 1.36 (37 bits unsigned)
 D_BITS = 24        # width of the residual register (signed): |d| < 2^22 measured over every seed interval
 
+# The unit's multipliers as signed operand widths (an unsigned operand needs one bit more):
+# used by the DSP48E1 count in golden/numerics.py (1 + 2 + 3 + 2 = 8 slices).
+MULTIPLIERS = (("m1 * y0", M1_FRAC + 2, SEED_FRAC + 1),
+               ("y0 * (2 - t1)", SEED_FRAC + 1, E1_FRAC + 3),
+               ("m * y1", M_FRAC + 2, Y1_FRAC + 2),
+               ("y1 * d", Y1_FRAC + 2, D_BITS))
+
 NONPOSITIVE = 1    # flag bits
 SATURATED = 2
 

@@ -69,7 +69,8 @@ G_TS = _f("ts_jminvh", 35, 27, "m/s^2", "g = J M^-1 h and b = g - dJdq (Panda <=
 ORI_ERR = _f("ts_ori_err", 32, 30, "rad", "orientation error e_o = 1/2 sum R_i x R_d,i")
 GAIN = _f("ts_gain", 32, 19, "1/s^2 or 1/s", "gains kp, kv per task axis (<= 4096)")
 U_TS = _f("ts_u", 35, 24, "m/s^2", "u = ddx_d + kp e + kv de (commanded acceleration)")
-FORCE_TS = _f("ts_force", 48, 30, "N or N m", "hx and F = Lambda u + hx")
+FORCE_TS = _f("ts_force", 48, 24, "N or N m",
+              "hx and F = Lambda u + hx (<= 1/damping^2 * |u|: Panda regular poses <= 1e4)")
 DAMPING = _f("ts_damping", 32, 30, "", "damping (register); damping^2 is added in A_TS")
 
 TS_FORMATS = {f.name: f for f in (LEVER, MLEVER, IWORLD, IWZ, MASS_TS, L_M, RECIP_M, Y_J, Y_H,
@@ -102,6 +103,7 @@ class Ops:
         self.batch = batch
         self.sat = np.zeros(batch, dtype=bool)
         self.mults = {}          # (unit, wa, wb) -> multiplies per state
+        self.sat_by = {}         # format name -> (B,) bool: states where it saturated
         self.unit = "?"
 
     def count(self, wa, wb, k):
@@ -118,7 +120,9 @@ class Ops:
         hi, lo = acc > fmt.max_int, acc < fmt.min_int
         bad = np.asarray(hi | lo, dtype=bool)
         if bad.any():
-            self.sat |= bad.reshape(self.batch, -1).any(axis=1)
+            per_state = bad.reshape(self.batch, -1).any(axis=1)
+            self.sat |= per_state
+            self.sat_by[fmt.name] = self.sat_by.get(fmt.name, False) | per_state
             acc = np.where(hi, fmt.max_int, np.where(lo, fmt.min_int, acc)).astype(object)
         return acc
 
@@ -438,6 +442,7 @@ class TaskSpaceOut:
     tau: np.ndarray          # TORQUE ints, clamped
     flags: np.ndarray        # FLAG_* bits (B,)
     mults: dict              # (unit, width a, width b) -> multiplies per state
+    sat_by: dict             # format name -> (B,) bool, states where that format saturated
 
     def si(self) -> dict:
         """Float views of the main outputs in SI units."""
@@ -511,4 +516,5 @@ def run_taskspace(robot, df: dict, p_d, R_d, dx_d, ddx_d, kp, kv,
     flags |= np.where(near, FLAG_NEAR_SINGULAR, 0)
     flags |= np.where(clamped, FLAG_TAU_CLAMPED, 0)
     return TaskSpaceOut(J=J, M=M, A=A, Lambda=Lam, g=g, hx=hx, e=e, de=de, u=u, F=F,
-                        tau_raw=tau_raw, tau=tau, flags=flags, mults=ops.mults)
+                        tau_raw=tau_raw, tau=tau, flags=flags, mults=ops.mults,
+                        sat_by=ops.sat_by)

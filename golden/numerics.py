@@ -1,0 +1,406 @@
+"""Numerics study of the whole fixed-point TS-CTC chain (`make numerics`).
+
+    python -m golden.numerics [--robot panda] [--states 10000] [--seed 4] [--no-write]
+
+1. Formats of every quantity: the dataflow's from golden/fixed/formats.py, the task space's
+   from golden/fixed/taskspace.py (rendered here, never restated by hand).
+2. DSP48E1 cost of each multiply, counted from the models' own statements (dataflow programs,
+   task-space units), and an estimate of the task-space DSP budget.
+3. Error of the complete chain (bit-accurate dataflow model -> task-space model) against the
+   float golden (golden.tsctc.control) on seeded random states within limits, binned by
+   sigma_min(J), with the pass/fail verdict of SPEC §4.
+
+The tables are written into docs/NUMERICS.md between the GENERATED markers (the hand-written
+text around them is kept). Exit status 1 if SPEC §4 is not met.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+from fractions import Fraction
+import sys
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from golden.fixed import dataflow as dfm
+from golden.fixed import reciprocal as recip
+from golden.fixed import sincos
+from golden.fixed import taskspace as ts
+from golden.fixed.formats import (ANGLE, FLAG_OVERFLOW, OUTPUT_FORMATS, TRIG, WORD, QFormat,
+                                  format_table_markdown)
+from golden.robot import load_robot
+from golden.tsctc import axis_rotation, clamp_torque, control, terms
+
+DOC = Path(__file__).resolve().parent.parent / "docs" / "NUMERICS.md"
+BEGIN = "<!-- BEGIN GENERATED: make numerics -->"
+END = "<!-- END GENERATED -->"
+
+SIGMA_BINS = [0.0, 0.005, 0.01, 0.02, 0.05, 0.1, np.inf]
+SIGMA_OK = 0.05                  # SPEC §4: the bound holds where sigma_min(J) >= 0.05
+RMS_BOUND, MAX_BOUND = 1e-3, 1e-2
+
+# Control inputs of the study (what a tracking controller sees in practice)
+KP, KV = 400.0, 40.0
+POS_ERR_STD = 0.02               # m, per axis: tracking errors of a few cm
+ORI_ERR_STD = 0.05               # rad, rotation about a random axis
+VEL_ERR_STD = 0.05               # m/s and rad/s, per component of dx_d - dx
+ACC_STD = 1.0                    # m/s^2 and rad/s^2, per component of ddx_d
+
+
+# ---- DSP48E1 cost -------------------------------------------------------------------------
+
+def _pieces(width: int, port: int) -> int:
+    """Signed operand of `width` bits on a `port`-bit signed DSP input: the top limb is signed
+    (port bits), lower limbs unsigned (port - 1 bits)."""
+    return 1 if width <= port else 1 + math.ceil((width - port) / (port - 1))
+
+
+def dsp_cost(wa: int, wb: int) -> int:
+    """DSP48E1 slices of one signed wa x wb multiplier (25 x 18 ports, limbs tiled)."""
+    return min(_pieces(wa, 25) * _pieces(wb, 18), _pieces(wb, 25) * _pieces(wa, 18))
+
+
+def reciprocal_dsp() -> int:
+    """DSP48E1 slices of the reciprocal unit, from its multiplier widths."""
+    return sum(dsp_cost(wa, wb) for _, wa, wb in recip.MULTIPLIERS)
+
+
+def dataflow_mults(consts) -> dict:
+    """unit -> multiplies per step (register x register or register x immediate), all
+    WORD x WORD, counted from the dataflow programs themselves."""
+    out = {}
+    for name, unit in consts.units.items():
+        out[name] = sum(1 for prog in unit.programs for s in prog.stmts for t in s.terms
+                        if t.kind in ("vv", "vc"))
+    return out
+
+
+# ---- the error study ----------------------------------------------------------------------
+
+@dataclass
+class Study:
+    seed: int
+    states: int
+    sigma: np.ndarray
+    err_raw: np.ndarray          # |tau_fixed - tau_float| before the clamp, (B, n)
+    err_clamped: np.ndarray      # after clamping both to tau_max
+    flags: np.ndarray
+    tau_float: np.ndarray
+    damping_effect: np.ndarray   # |tau(damping) - tau(0)| of the float golden, (B, n)
+    term_err: dict               # name -> (B,) relative max error of an intermediate
+    dataflow_err: dict           # name -> max abs error of the dataflow outputs
+    mults: dict
+    sat_by: dict
+    seconds: float
+
+
+def make_targets(robot, t, rng):
+    """Desired pose/twist/acceleration near the current state: tracking errors of a few cm."""
+    B = t.p.shape[0]
+    p_d = t.p + rng.normal(0.0, POS_ERR_STD, (B, 3))
+    axis = rng.normal(size=(B, 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    angle = rng.normal(0.0, ORI_ERR_STD, B)
+    R_d = np.einsum("bij,bjk->bik", t.R,
+                    np.stack([axis_rotation(axis[b], angle[b:b + 1])[0] for b in range(B)]))
+    dx_d = t.dx + rng.normal(0.0, VEL_ERR_STD, (B, 6))
+    ddx_d = rng.normal(0.0, ACC_STD, (B, 6))
+    return p_d, R_d, dx_d, ddx_d
+
+
+def run_study(robot, states: int, seed: int, damping: float = ts.DEFAULT_DAMPING) -> Study:
+    t0 = time.time()
+    rng = np.random.default_rng(seed)
+    q, dq = robot.random_states(states, rng)
+    tf = terms(robot, q, dq, damping=damping)
+    p_d, R_d, dx_d, ddx_d = make_targets(robot, tf, rng)
+    consts = dfm.fixed_constants(robot)
+    qf, dqf, in_flags = dfm.quantize_states(q, dq)
+    df = dfm.run_dataflow(consts, qf, dqf)
+    df["flags"] = df["flags"] | in_flags
+    out = ts.run_taskspace(robot, df, p_d, R_d, dx_d, ddx_d, KP, KV, damping=damping)
+    tau_f = control(robot, q, dq, p_d, R_d, dx_d, ddx_d, KP, KV, damping=damping)
+    tau_0 = control(robot, q, dq, p_d, R_d, dx_d, ddx_d, KP, KV, damping=0.0)
+    si = out.si()
+    err_raw = np.abs(si["tau_raw"] - tau_f)
+    err_cl = np.abs(si["tau"] - clamp_torque(robot, tau_f)[0])
+    sigma = np.linalg.svd(tf.J, compute_uv=False)[:, -1]
+
+    def rel(a, b):
+        ax = tuple(range(1, a.ndim))
+        return np.abs(a - b).max(axis=ax) / np.maximum(np.abs(b).max(axis=ax), 1e-300)
+
+    term_err = {"J": rel(si["J"], tf.J), "M": rel(si["M"], tf.M),
+                "Lambda": rel(si["Lambda"], tf.Lambda), "hx": rel(si["hx"], tf.hx)}
+    dsi = dfm.to_si(df)
+    dataflow_err = {k: float(np.abs(dsi[k] - getattr(tf, k)).max())
+                    for k in ("p", "R", "dx", "dJdq", "h")}
+    return Study(seed=seed, states=states, sigma=sigma, err_raw=err_raw, err_clamped=err_cl,
+                 flags=out.flags, tau_float=tau_f, damping_effect=np.abs(tau_f - tau_0),
+                 term_err=term_err, dataflow_err=dataflow_err, mults=out.mults, sat_by=out.sat_by,
+                 seconds=time.time() - t0)
+
+
+def bin_rows(st: Study):
+    """Per sigma bin: dict of statistics (also the SPEC row sigma >= SIGMA_OK)."""
+    rows = []
+    edges = list(zip(SIGMA_BINS[:-1], SIGMA_BINS[1:])) + [(SIGMA_OK, np.inf)]
+    for k, (lo, hi) in enumerate(edges):
+        sel = (st.sigma >= lo) & (st.sigma < hi)
+        if not sel.any():
+            continue
+        e, ec = st.err_raw[sel], st.err_clamped[sel]
+        fl = st.flags[sel]
+        near = (fl & ts.FLAG_NEAR_SINGULAR) != 0
+        unflagged = e[~near] if (~near).any() else None
+        rows.append(dict(
+            label=(f"[{lo:g}, {hi:g})" if k < len(edges) - 1 else f"all >= {SIGMA_OK:g} (SPEC)"),
+            spec=(k == len(edges) - 1), n=int(sel.sum()),
+            rms=float(np.sqrt((e ** 2).mean())), max=float(e.max()),
+            rms_c=float(np.sqrt((ec ** 2).mean())), max_c=float(ec.max()),
+            max_unflagged=None if unflagged is None else float(unflagged.max()),
+            near=float(near.mean()), overflow=float(((fl & FLAG_OVERFLOW) != 0).mean()),
+            pivot=float(((fl & ts.FLAG_PIVOT) != 0).mean()),
+            clamp=float(((fl & ts.FLAG_TAU_CLAMPED) != 0).mean()),
+            tau_max=float(np.abs(st.tau_float[sel]).max()),
+            damp=float(st.damping_effect[sel].max())))
+    return rows
+
+
+@contextmanager
+def all_32bit_taskspace():
+    """Ablation: every task-space format narrowed to a 32-bit word with the same range (the
+    dataflow's word), i.e. frac reduced by width - 32. Restores the real formats on exit."""
+    saved = {k: v for k, v in vars(ts).items()
+             if isinstance(v, QFormat) and v.name in ts.TS_FORMATS and v.width > WORD}
+    try:
+        for k, f in saved.items():
+            setattr(ts, k, QFormat(name=f.name, frac=f.frac - (f.width - WORD), unit=f.unit,
+                                   why=f.why, width=WORD))
+        yield
+    finally:
+        for k, f in saved.items():
+            setattr(ts, k, f)
+
+
+def ablation_32bit(robot, states: int, seed: int, damping: float):
+    """(rms, max) raw torque error where sigma_min >= SIGMA_OK with all-32-bit formats."""
+    with all_32bit_taskspace():
+        st = run_study(robot, states, seed, damping)
+    row = next(r for r in bin_rows(st) if r["spec"])
+    return row["rms"], row["max"], states
+
+
+# ---- side measurements: sin/cos and reciprocal units ----------------------------------------
+
+def sincos_error(points: int = 200001) -> float:
+    """Max |sin - s|, |cos - c| of the CORDIC model over the +-2 pi angle range."""
+    qi = np.linspace(-2 * np.pi, 2 * np.pi, points)
+    qf, _ = ANGLE.to_fixed(qi)
+    s, c = sincos.sincos(qf)
+    ang = ANGLE.to_float(qf)
+    return float(max(np.abs(TRIG.to_float(s) - np.sin(ang)).max(),
+                     np.abs(TRIG.to_float(c) - np.cos(ang)).max()))
+
+
+def reciprocal_error(fmt_in, fmt_out, count: int = 20000, seed: int = 0):
+    """(max error in output LSBs for outputs below 2^36 LSBs, max relative error beyond half an
+    LSB) over log-uniform positive inputs that do not saturate."""
+    rng = np.random.default_rng(seed)
+    bits = rng.integers(2, fmt_in.width, count)
+    xs = [int(rng.integers(1 << (b - 1), 1 << b)) for b in bits]
+    y, fl = recip.reciprocal(np.array(xs, dtype=object), fmt_in.width, fmt_in.frac,
+                             fmt_out.width, fmt_out.frac)
+    worst_lsb, worst_rel = 0.0, 0.0
+    for x, v, f in zip(xs, y, fl):
+        if f:
+            continue
+        exact = Fraction(1 << (fmt_in.frac + fmt_out.frac), x)
+        err = abs(int(v) - exact)
+        if exact < (1 << 36):        # outputs where the rounding, not the mantissa, dominates
+            worst_lsb = max(worst_lsb, float(err))
+        worst_rel = max(worst_rel, float(max(Fraction(0), err - Fraction(1, 2)) / exact))
+    return worst_lsb, worst_rel
+
+
+# ---- report -------------------------------------------------------------------------------
+
+def ts_format_table() -> str:
+    rows = ["| quantity | width | Q format | range | lsb | unit | what |",
+            "|---|---|---|---|---|---|---|"]
+    for f in ts.TS_FORMATS.values():
+        rows.append(f"| {f.name} | {f.width} | Q{f.width - 1 - f.frac}.{f.frac} | "
+                    f"+-{f.max_value:.4g} | {f.lsb:.2g} | {f.unit} | {f.why} |")
+    return "\n".join(rows)
+
+
+def dsp_tables(st: Study, consts) -> str:
+    lines = ["DSP48E1 slices of one multiplier: signed a x b on the 25 x 18 ports, operands "
+             "wider than a port split into limbs (`golden.numerics.dsp_cost`). Counts are "
+             "multiplies per control step, from the models' own statements.", "",
+             "Dataflow part (every word 32 bits: one 32 x 32 multiply = "
+             f"{dsp_cost(WORD, WORD)} DSP48E1):", "",
+             "| unit | multiplies / step | DSP per multiplier |", "|---|---|---|"]
+    for name, k in dataflow_mults(consts).items():
+        lines.append(f"| {name} | {k} | {dsp_cost(WORD, WORD)} |")
+    lines += ["", "Task-space part (widths from the format tables):", "",
+              "| unit | operand widths | multiplies / step | DSP per multiplier |",
+              "|---|---|---|---|"]
+    per_unit = {}
+    for (unit, wa, wb), k in sorted(st.mults.items()):
+        c = dsp_cost(wa, wb)
+        lines.append(f"| {unit} | {wa} x {wb} | {k} | {c} |")
+        u = per_unit.setdefault(unit, [0, 0])
+        u[0] += k
+        u[1] = max(u[1], c)
+    rc = reciprocal_dsp()
+    lines += ["", "Estimate of the task-space DSP budget with ONE pipelined multiply-accumulate "
+              "lane per unit (the lane is as wide as the unit's widest multiply; a unit's cycles "
+              "are then about its multiplies, all units in sequence) plus one reciprocal unit "
+              f"shared by both factorisations ({rc} DSP48E1, hw/reciprocal.py: "
+              + ", ".join(f"{nm} {wa}x{wb} {dsp_cost(wa, wb)}" for nm, wa, wb in recip.MULTIPLIERS)
+              + "):", "",
+              "| unit | multiplies / step | lane DSP48E1 | ~cycles |", "|---|---|---|---|"]
+    total_dsp, total_cyc = rc, 0
+    for unit, (k, c) in per_unit.items():
+        lines.append(f"| {unit} | {k} | {c} | {k} |")
+        total_dsp += c
+        total_cyc += k
+    lines += [f"| reciprocal (13 pivots) | - | {rc} | {13 + 10} |",
+              f"| **total task space** | {sum(v[0] for v in per_unit.values())} | "
+              f"**{total_dsp}** | ~{total_cyc + 23} |", "",
+              f"At 200 MHz that is about {(total_cyc + 23) / 200:.0f} us per full update of the "
+              "task-space terms (the approximation gate skips most updates of J, M, Lambda); "
+              "the paper's total is 122 DSP48E1, the dataflow part's budget 60."]
+    return "\n".join(lines)
+
+
+def render(st: Study, robot, consts, damping, ablation=None) -> str:
+    rows = bin_rows(st)
+    spec = next(r for r in rows if r["spec"])
+    ok = spec["rms"] <= RMS_BOUND and spec["max"] <= MAX_BOUND
+    sc = sincos_error()
+    rm = reciprocal_error(ts.MASS_TS, ts.RECIP_M)
+    ra = reciprocal_error(ts.A_TS, ts.RECIP_A)
+    L = [BEGIN, "",
+         f"Generated by `make numerics` (`python -m golden.numerics --states {st.states} "
+         f"--seed {st.seed}`), robot `{robot.name}`, {st.states} states, seed {st.seed}, "
+         f"{st.seconds:.0f} s.", "",
+         "### Formats: dataflow part (golden/fixed/formats.py)", "",
+         format_table_markdown(), "",
+         "Dataflow outputs: " + ", ".join(f"{k} {v.name}" for k, v in OUTPUT_FORMATS.items())
+         + ".", "",
+         "### Formats: task-space part (golden/fixed/taskspace.py)", "",
+         ts_format_table(), "",
+         "J is in the dataflow table's `jacobian` format; tau in its `torque` format; the "
+         "control law's targets p_d, R_d, dx_d, ddx_d in pos, rot, lin_vel;ang_vel, "
+         "lin_acc;ang_acc. The `mass` row of formats.py is provisional and NOT used: the task "
+         "space's M is `ts_mass` (35 bits) because the mass matrix's small pivots (Panda "
+         "0.005 kg m^2) need more than 24 fraction bits.", "",
+         "Rounding: every result is an exact sum of products rounded once, half up, then "
+         "saturated to its width with FLAG_OVERFLOW; the reciprocal unit saturates and flags "
+         "(FLAG_PIVOT) a pivot <= 0 or one whose reciprocal exceeds the output range.", "",
+         "### Arithmetic units", "",
+         f"- sin/cos (CORDIC, golden/fixed/sincos.py): measured max |error| over +-2 pi: "
+         f"{sc:.2e} (TRIG lsb {TRIG.lsb:.1e}).",
+         f"- reciprocal (golden/fixed/reciprocal.py): mantissa 1.{recip.M_FRAC}, seed table "
+         f"2^{recip.SEED_INDEX} x {recip.SEED_FRAC} bits, two Newton-Raphson steps; measured "
+         f"on 20,000 log-uniform inputs each for {ts.MASS_TS.name} -> {ts.RECIP_M.name} and "
+         f"{ts.A_TS.name} -> {ts.RECIP_A.name}: max error {max(rm[0], ra[0]):.3f} lsb where the "
+         f"result is below 2^36 lsb; beyond half an lsb the error is <= "
+         f"{max(rm[1], ra[1]):.1e} of the value (bound {recip.relative_error_bound():.1e} "
+         "from the mantissa: 1.36 bits); inputs <= 0 or whose reciprocal exceeds the range "
+         "give the largest output and the flags.", "",
+         "### DSP48E1 cost", "", dsp_tables(st, consts), "",
+         "### Error of the fixed chain against the float golden", "",
+         f"Control inputs: kp = {KP:g}, kv = {KV:g} on all six task axes; p_d = p + N(0, "
+         f"{POS_ERR_STD:g} m) per axis; R_d = R rotated by N(0, {ORI_ERR_STD:g} rad) about a "
+         f"random axis; dx_d = dx + N(0, {VEL_ERR_STD:g}) per component; ddx_d = N(0, "
+         f"{ACC_STD:g}) per component; damping = {damping:g} in both the fixed chain and the "
+         "float golden (`golden.tsctc.control(..., damping=...)`). States uniform within the "
+         "joint position and velocity limits. Torque errors in N m over all joints; "
+         "'raw' = before the clamp (the SPEC §4 figure), 'clamped' = both clamped to tau_max.",
+         "",
+         "| sigma_min(J) | states | rms raw | max raw | rms clamped | max clamped | "
+         "max unflagged | near-singular flag | overflow flag | pivot flag | tau clamped | "
+         "max abs tau (float) | max damping effect |",
+         "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        b = "**" if r["spec"] else ""  # noqa: the SPEC row in bold
+        L.append(f"| {b}{r['label']}{b} | {r['n']} | {b}{r['rms']:.2e}{b} | {b}{r['max']:.2e}{b} "
+                 f"| {r['rms_c']:.2e} | {r['max_c']:.2e} | "
+                 f"{'-' if r['max_unflagged'] is None else format(r['max_unflagged'], '.2e')} | "
+                 f"{100 * r['near']:.1f} % | {100 * r['overflow']:.1f} % | "
+                 f"{100 * r['pivot']:.1f} % | {100 * r['clamp']:.1f} % | {r['tau_max']:.3g} | "
+                 f"{r['damp']:.3g} |")
+    okmask = st.sigma >= SIGMA_OK
+    L += ["", f"**SPEC §4 (sigma_min(J) >= {SIGMA_OK:g}): torque rms {spec['rms']:.2e} N m "
+          f"(bound {RMS_BOUND:g}), max {spec['max']:.2e} N m (bound {MAX_BOUND:g}): "
+          f"{'MET' if ok else 'NOT MET'}.**", "",
+          "'max unflagged' is the largest raw error among states without FLAG_NEAR_SINGULAR; "
+          "'max damping effect' is |tau(damping) - tau(0)| of the float golden, i.e. what the "
+          "damping changes in the control law itself (not a numerics error).", "",
+          "Saturations (states, of all): " + (", ".join(
+              f"{k} {int(v.sum())}" for k, v in st.sat_by.items()) or "none") + ".", "",
+          f"Intermediate terms, max over states with sigma_min >= {SIGMA_OK:g} of the relative "
+          "error max|fixed - float| / max|float| per state:", "",
+          "| term | max relative error | median |", "|---|---|---|"]
+    for k, v in st.term_err.items():
+        L.append(f"| {k} | {v[okmask].max():.2e} | {np.median(v[okmask]):.2e} |")
+    if ablation is not None:
+        L += ["", f"Ablation, all task-space words narrowed to {WORD} bits with the same ranges "
+              f"({ablation[2]} states, same seed): torque rms {ablation[0]:.2e} N m, max "
+              f"{ablation[1]:.2e} N m where sigma_min(J) >= {SIGMA_OK:g} "
+              f"({'meets' if ablation[0] <= RMS_BOUND and ablation[1] <= MAX_BOUND else 'misses'}"
+              " SPEC §4): why the task-space words are wider than the dataflow's."]
+    L += ["", "Dataflow outputs (bit-accurate dataflow model, golden.fixed.dataflow) against "
+          "the float golden, max abs error over all states:", "",
+          "| output | max abs error |", "|---|---|"]
+    for k, v in st.dataflow_err.items():
+        L.append(f"| {k} | {v:.2e} |")
+    L += ["", END]
+    return "\n".join(L), ok
+
+
+def write_doc(text: str, path: Path = DOC):
+    if path.exists():
+        old = path.read_text()
+        if BEGIN in old and END in old:
+            new = old[:old.index(BEGIN)] + text + old[old.index(END) + len(END):]
+        else:
+            new = old.rstrip() + "\n\n" + text + "\n"
+    else:
+        new = "# Numerics\n\n" + text + "\n"
+    path.write_text(new)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--robot", default="panda")
+    ap.add_argument("--states", type=int, default=10000)
+    ap.add_argument("--seed", type=int, default=4)
+    ap.add_argument("--damping", type=float, default=ts.DEFAULT_DAMPING)
+    ap.add_argument("--no-write", action="store_true", help="print only, leave docs alone")
+    ap.add_argument("--no-ablation", action="store_true", help="skip the all-32-bit ablation")
+    args = ap.parse_args(argv)
+    robot = load_robot(args.robot)
+    print(f"numerics study: robot {robot.name}, {args.states} states, seed {args.seed}, "
+          f"damping {args.damping:g}", flush=True)
+    st = run_study(robot, args.states, args.seed, args.damping)
+    abl = None if args.no_ablation else ablation_32bit(robot, min(args.states, 2000), args.seed,
+                                                       args.damping)
+    text, ok = render(st, robot, dfm.fixed_constants(robot), args.damping, abl)
+    body = text.replace(BEGIN, "").replace(END, "").strip()
+    print(body)
+    if not args.no_write:
+        write_doc(text)
+        print(f"\nwrote {DOC.relative_to(DOC.parent.parent)}")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
