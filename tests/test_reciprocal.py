@@ -6,11 +6,15 @@ import pytest
 from amaranth.sim import Simulator
 
 from golden.fixed import reciprocal as model
+from golden.fixed import taskspace as ts
 from hw.reciprocal import LATENCY, Reciprocal
 
 SEED = 20261213
-# (w_in, f_in, w_out, f_out): a generic format and one with a left shift on output (s < 0)
-FORMATS = [(40, 30, 40, 24), (36, 20, 44, 40), (24, 10, 30, 4)]
+# (w_in, f_in, w_out, f_out): the two pivot formats of the task-space model, a generic one,
+# one with a left shift on the output (s < 0) and a narrow one
+FORMATS = [(ts.MASS_TS.width, ts.MASS_TS.frac, ts.RECIP_M.width, ts.RECIP_M.frac),
+           (ts.A_TS.width, ts.A_TS.frac, ts.RECIP_A.width, ts.RECIP_A.frac),
+           (40, 30, 40, 24), (36, 20, 44, 40), (24, 10, 30, 4)]
 
 
 def edge_inputs(w_in):
@@ -122,10 +126,11 @@ def test_model_within_documented_error_of_exact_reciprocal(fmt):
 
 
 def test_zero_and_negative_saturate_with_flag():
-    fmt = FORMATS[0]
-    y, flags = model.reciprocal(np.array([0, -1, -(1 << 39)], dtype=object), *fmt)
-    assert all(v == (1 << 39) - 1 for v in y)
-    assert all(f == model.NONPOSITIVE | model.SATURATED for f in flags)
+    for fmt in FORMATS:
+        w_in, _, w_out, _ = fmt
+        y, flags = model.reciprocal(np.array([0, -1, -(1 << (w_in - 1))], dtype=object), *fmt)
+        assert all(v == (1 << (w_out - 1)) - 1 for v in y)
+        assert all(f == model.NONPOSITIVE | model.SATURATED for f in flags)
 
 
 def test_internal_widths_hold_for_every_seed_interval():

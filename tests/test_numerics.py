@@ -1,0 +1,101 @@
+"""The numerics study's machinery: the fixed chain meets SPEC §4 on regular states, flags fire
+at singular poses and on bad pivots, saturations are flagged, DSP counting, doc writing."""
+import numpy as np
+import pytest
+
+from golden import numerics as nm
+from golden.fixed import dataflow as dfm
+from golden.fixed import reciprocal as recip
+from golden.fixed import taskspace as ts
+from golden.fixed.formats import FLAG_OVERFLOW, TORQUE
+from golden.robot import load_robot
+from golden.tsctc import terms
+
+SEED = 11
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return load_robot("panda")
+
+
+@pytest.fixture(scope="module")
+def study(panda):
+    print(f"seed {SEED}")
+    return nm.run_study(panda, 300, SEED)
+
+
+def test_fixed_chain_meets_spec_on_regular_states(study):
+    ok = study.sigma >= nm.SIGMA_OK
+    assert ok.sum() > 100
+    e = study.err_raw[ok]
+    assert np.sqrt((e ** 2).mean()) <= nm.RMS_BOUND
+    assert e.max() <= nm.MAX_BOUND
+    assert not np.any(study.flags[ok] & ts.FLAG_NEAR_SINGULAR)
+
+
+def test_bins_partition_the_states(study):
+    rows = nm.bin_rows(study)
+    assert sum(r["n"] for r in rows if not r["spec"]) == study.states
+    spec = next(r for r in rows if r["spec"])
+    assert spec["n"] == int((study.sigma >= nm.SIGMA_OK).sum())
+
+
+def _chain(robot, q, dq, **kw):
+    t = terms(robot, q, dq)
+    df = dfm.run_dataflow(dfm.fixed_constants(robot), *dfm.quantize_states(q, dq)[:2])
+    args = dict(p_d=t.p, R_d=t.R, dx_d=t.dx, ddx_d=np.zeros((len(q), 6)), kp=400.0, kv=40.0)
+    args.update(kw)
+    return ts.run_taskspace(robot, df, **args), t
+
+
+def test_near_singular_flag_fires_and_torque_stays_bounded(panda):
+    rng = np.random.default_rng(SEED)
+    q, dq = panda.random_states(2000, rng)
+    s = np.linalg.svd(terms(panda, q, dq).J, compute_uv=False)[:, -1]
+    pick = np.argsort(s)[:5]                  # the five most singular states of the batch
+    assert s[pick].max() < 0.005
+    out, t = _chain(panda, q[pick], dq[pick], p_d=terms(panda, q[pick], dq[pick]).p + 0.05)
+    assert np.all(out.flags & ts.FLAG_NEAR_SINGULAR)
+    lim = ts.tau_limit(panda)
+    assert np.all(np.abs(out.tau) <= lim)
+    lam = np.stack([out.Lambda[:, k, k] for k in range(6)], -1).astype(float) * ts.LAMBDA.lsb
+    assert lam.max() <= 1.0 / ts.DEFAULT_DAMPING ** 2 * 1.01   # bounded by the damping
+
+
+def test_clamp_flag_and_overflow_flag(panda):
+    q = np.array([panda.q_home])
+    dq = np.zeros((1, panda.n))
+    t = terms(panda, q, dq)
+    out, _ = _chain(panda, q, dq, p_d=t.p + 0.5, kp=4000.0)    # 2000 m/s^2 commanded
+    assert out.flags[0] & FLAG_OVERFLOW                          # u saturated, flagged
+    assert out.flags[0] & ts.FLAG_TAU_CLAMPED
+    assert np.all(np.abs(out.tau) <= ts.tau_limit(panda))
+    assert np.abs(out.tau_raw).max() <= TORQUE.max_int
+
+
+def test_pivot_flag_on_indefinite_matrix():
+    ops = ts.Ops(2)
+    one = 1 << ts.MASS_TS.frac
+    A = np.array([[[one, 0], [0, one]], [[one, 2 * one], [2 * one, one]]], dtype=object)
+    L, r, piv = ts.ldlt(ops, A, ts.MASS_TS, ts.L_M, ts.RECIP_M)
+    assert list(piv) == [False, True]
+    assert r[1, 1] == ts.RECIP_M.max_int                           # saturated, not garbage
+    exact = 1 << ts.RECIP_M.frac                                   # 1/1
+    assert abs(r[0, 0] - exact) <= 0.5 + exact * recip.relative_error_bound()
+
+
+def test_dsp_cost_matches_device_facts():
+    # REFERENCES.md: a 32x32 signed multiply maps to 4 DSP48E1, 25x18 to one
+    assert nm.dsp_cost(25, 18) == 1
+    assert nm.dsp_cost(18, 25) == 1
+    assert nm.dsp_cost(32, 32) == 4
+    assert nm.dsp_cost(26, 18) == 2
+
+
+def test_write_doc_replaces_only_the_generated_section(tmp_path):
+    doc = tmp_path / "N.md"
+    doc.write_text(f"# hand\nkeep me\n{nm.BEGIN}\nold\n{nm.END}\ntail\n")
+    nm.write_doc(f"{nm.BEGIN}\nnew\n{nm.END}", doc)
+    text = doc.read_text()
+    assert "keep me" in text and "tail" in text and "new" in text and "old" not in text
