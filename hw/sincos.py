@@ -1,0 +1,78 @@
+"""Sin/cos unit: range reduction + pipelined rotation-mode CORDIC, one angle per cycle.
+
+Bit-accurate model and error: golden/fixed/sincos.py (same stages, same constants).
+Ports:
+    i   In  stream {meta, q (ANGLE), dq (JOINT_VEL)}   q already clamped to the joint limits
+    o   Out stream {meta, s, c (TRIG), dq}              meta and dq passed through
+    busy Out  an angle is inside the pipeline
+Latency ITERATIONS + 2 cycles; the whole pipeline advances when its last stage is empty or
+taken (a stalled output holds every stage, nothing is dropped). No multipliers: shifts and adds.
+"""
+from amaranth.hdl import Module, Mux, Signal, signed
+from amaranth.lib import stream, wiring
+from amaranth.lib.wiring import In, Out
+
+from golden.fixed import sincos as model
+from golden.fixed.formats import WORD
+from hw import fields
+from hw.engine import META, payload_layout
+
+STAGES = model.ITERATIONS + 2
+
+
+class SinCosUnit(wiring.Component):
+    def __init__(self):
+        super().__init__({
+            "i": In(stream.Signature(payload_layout(fields.SINCOS_IN))),
+            "o": Out(stream.Signature(payload_layout(fields.POSE_IN))),
+            "busy": Out(1),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        n = model.ITERATIONS
+        valid = [Signal(name=f"valid{k}") for k in range(n + 2)]
+        meta = [Signal(META, name=f"meta{k}") for k in range(n + 2)]
+        dq = [Signal(signed(WORD), name=f"dq{k}") for k in range(n + 2)]
+        flip = [Signal(name=f"flip{k}") for k in range(n + 1)]
+        x = [Signal(signed(WORD), name=f"x{k}") for k in range(n + 1)]
+        y = [Signal(signed(WORD), name=f"y{k}") for k in range(n + 1)]
+        z = [Signal(signed(WORD), name=f"z{k}") for k in range(n + 1)]
+        s_out, c_out = Signal(signed(WORD)), Signal(signed(WORD))
+
+        advance = ~valid[-1] | self.o.ready
+        m.d.comb += [self.i.ready.eq(advance), self.o.valid.eq(valid[-1]),
+                     self.o.payload.meta.eq(meta[-1]), self.o.payload.dq.eq(dq[-1]),
+                     self.o.payload.s.eq(s_out), self.o.payload.c.eq(c_out),
+                     self.busy.eq(sum(valid) != 0)]
+
+        # Stage 0: reduce to |q| <= pi, then to |q| <= pi/2 with a sign flip.
+        q = self.i.payload.q
+        q1 = Signal(signed(WORD + 1))
+        q2 = Signal(signed(WORD + 1))
+        m.d.comb += [
+            q1.eq(Mux(q > model.PI, q - model.TWO_PI, Mux(q < -model.PI, q + model.TWO_PI, q))),
+            q2.eq(Mux(q1 > model.HALF_PI, q1 - model.PI,
+                      Mux(q1 < -model.HALF_PI, q1 + model.PI, q1))),
+        ]
+        with m.If(advance):
+            m.d.sync += [valid[0].eq(self.i.valid), meta[0].eq(self.i.payload.meta),
+                         dq[0].eq(self.i.payload.dq),
+                         flip[0].eq((q1 > model.HALF_PI) | (q1 < -model.HALF_PI)),
+                         z[0].eq(q2 << model.ZSHIFT), x[0].eq(model.X0), y[0].eq(0)]
+            # Stages 1..n: CORDIC iterations.
+            for i in range(n):
+                d = z[i] >= 0
+                m.d.sync += [
+                    valid[i + 1].eq(valid[i]), meta[i + 1].eq(meta[i]), dq[i + 1].eq(dq[i]),
+                    flip[i + 1].eq(flip[i]),
+                    x[i + 1].eq(Mux(d, x[i] - (y[i] >> i), x[i] + (y[i] >> i))),
+                    y[i + 1].eq(Mux(d, y[i] + (x[i] >> i), y[i] - (x[i] >> i))),
+                    z[i + 1].eq(Mux(d, z[i] - model.ATAN[i], z[i] + model.ATAN[i])),
+                ]
+            # Last stage: undo the half-turn.
+            m.d.sync += [valid[n + 1].eq(valid[n]), meta[n + 1].eq(meta[n]),
+                         dq[n + 1].eq(dq[n]),
+                         s_out.eq(Mux(flip[n], -y[n], y[n])),
+                         c_out.eq(Mux(flip[n], -x[n], x[n]))]
+        return m
