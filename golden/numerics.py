@@ -95,6 +95,7 @@ class Study:
     dataflow_err: dict           # name -> max abs error of the dataflow outputs
     mults: dict
     sat_by: dict
+    peak: dict
     seconds: float
 
 
@@ -142,6 +143,7 @@ def run_study(robot, states: int, seed: int, damping: float = ts.DEFAULT_DAMPING
     return Study(seed=seed, states=states, sigma=sigma, err_raw=err_raw, err_clamped=err_cl,
                  flags=out.flags, tau_float=tau_f, damping_effect=np.abs(tau_f - tau_0),
                  term_err=term_err, dataflow_err=dataflow_err, mults=out.mults, sat_by=out.sat_by,
+                 peak=out.peak,
                  seconds=time.time() - t0)
 
 
@@ -187,6 +189,17 @@ def all_32bit_taskspace():
             setattr(ts, k, f)
 
 
+def other_arms(names, states: int, seed: int, damping: float):
+    """The same study on other arms: [(name, spec row, saturated states, states)]."""
+    out = []
+    for name in names:
+        st = run_study(load_robot(name), states, seed, damping)
+        row = next(r for r in bin_rows(st) if r["spec"])
+        sat = int(np.any(np.stack(list(st.sat_by.values())), axis=0).sum()) if st.sat_by else 0
+        out.append((name, row, sat, states))
+    return out
+
+
 def ablation_32bit(robot, states: int, seed: int, damping: float):
     """(rms, max) raw torque error where sigma_min >= SIGMA_OK with all-32-bit formats."""
     with all_32bit_taskspace():
@@ -229,12 +242,13 @@ def reciprocal_error(fmt_in, fmt_out, count: int = 20000, seed: int = 0):
 
 # ---- report -------------------------------------------------------------------------------
 
-def ts_format_table() -> str:
-    rows = ["| quantity | width | Q format | range | lsb | unit | what |",
-            "|---|---|---|---|---|---|---|"]
+def ts_format_table(peak: dict) -> str:
+    rows = ["| quantity | width | Q format | range | lsb | peak in study | unit | what |",
+            "|---|---|---|---|---|---|---|---|"]
     for f in ts.TS_FORMATS.values():
+        pk = f"{peak[f.name] * f.lsb:.3g}" if f.name in peak else "-"
         rows.append(f"| {f.name} | {f.width} | Q{f.width - 1 - f.frac}.{f.frac} | "
-                    f"+-{f.max_value:.4g} | {f.lsb:.2g} | {f.unit} | {f.why} |")
+                    f"+-{f.max_value:.4g} | {f.lsb:.2g} | {pk} | {f.unit} | {f.why} |")
     return "\n".join(rows)
 
 
@@ -279,7 +293,7 @@ def dsp_tables(st: Study, consts) -> str:
     return "\n".join(lines)
 
 
-def render(st: Study, robot, consts, damping, ablation=None) -> str:
+def render(st: Study, robot, consts, damping, ablation=None, others=()) -> str:
     rows = bin_rows(st)
     spec = next(r for r in rows if r["spec"])
     ok = spec["rms"] <= RMS_BOUND and spec["max"] <= MAX_BOUND
@@ -295,7 +309,10 @@ def render(st: Study, robot, consts, damping, ablation=None) -> str:
          "Dataflow outputs: " + ", ".join(f"{k} {v.name}" for k, v in OUTPUT_FORMATS.items())
          + ".", "",
          "### Formats: task-space part (golden/fixed/taskspace.py)", "",
-         ts_format_table(), "",
+         ts_format_table(st.peak), "",
+         "'peak in study' is the largest magnitude of the quantity over all states of the "
+         "study below (before any saturation); the 'what' column quotes maxima measured on "
+         "the Panda and the UR10 (the widest ranges of the supported arms).", "",
          "J is in the dataflow table's `jacobian` format; tau in its `torque` format; the "
          "control law's targets p_d, R_d, dx_d, ddx_d in pos, rot, lin_vel;ang_vel, "
          "lin_acc;ang_acc. The `mass` row of formats.py is provisional and NOT used: the task "
@@ -357,6 +374,14 @@ def render(st: Study, robot, consts, damping, ablation=None) -> str:
               f"{ablation[1]:.2e} N m where sigma_min(J) >= {SIGMA_OK:g} "
               f"({'meets' if ablation[0] <= RMS_BOUND and ablation[1] <= MAX_BOUND else 'misses'}"
               " SPEC §4): why the task-space words are wider than the dataflow's."]
+    if others:
+        L += ["", f"Other arms, same formats, control inputs and seed, {others[0][3]} states each "
+              "(SPEC §4 is contracted for the default robot, the Panda):", "",
+              f"| robot | states with sigma_min >= {SIGMA_OK:g} | rms raw | max raw | "
+              "near-singular flag | states with a saturation (all) |", "|---|---|---|---|---|---|"]
+        for name, row, sat, _ in others:
+            L.append(f"| {name} | {row['n']} | {row['rms']:.2e} | {row['max']:.2e} | "
+                     f"{100 * row['near']:.1f} % | {sat} |")
     L += ["", "Dataflow outputs (bit-accurate dataflow model, golden.fixed.dataflow) against "
           "the float golden, max abs error over all states:", "",
           "| output | max abs error |", "|---|---|"]
@@ -385,7 +410,8 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=4)
     ap.add_argument("--damping", type=float, default=ts.DEFAULT_DAMPING)
     ap.add_argument("--no-write", action="store_true", help="print only, leave docs alone")
-    ap.add_argument("--no-ablation", action="store_true", help="skip the all-32-bit ablation")
+    ap.add_argument("--no-ablation", action="store_true",
+                    help="skip the all-32-bit ablation and the other arms")
     args = ap.parse_args(argv)
     robot = load_robot(args.robot)
     print(f"numerics study: robot {robot.name}, {args.states} states, seed {args.seed}, "
@@ -393,7 +419,10 @@ def main(argv=None):
     st = run_study(robot, args.states, args.seed, args.damping)
     abl = None if args.no_ablation else ablation_32bit(robot, min(args.states, 2000), args.seed,
                                                        args.damping)
-    text, ok = render(st, robot, dfm.fixed_constants(robot), args.damping, abl)
+    others = () if args.no_ablation else other_arms(
+        [a for a in ("ur3", "ur5", "ur10") if a != robot.name], min(args.states, 2000),
+        args.seed, args.damping)
+    text, ok = render(st, robot, dfm.fixed_constants(robot), args.damping, abl, others)
     body = text.replace(BEGIN, "").replace(END, "").strip()
     print(body)
     if not args.no_write:

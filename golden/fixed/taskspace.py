@@ -50,19 +50,19 @@ def _f(name, width, frac, unit, why):
 
 
 LEVER = _f("ts_lever", 32, 29, "m", "z_j x (c_i - p_j), COM lever arms of the mass matrix")
-MLEVER = _f("ts_mlever", 32, 27, "kg m", "m_i (z_j x (c_i - p_j)): link mass times lever")
+MLEVER = _f("ts_mlever", 32, 26, "kg m", "m_i (z_j x (c_i - p_j)): link mass times lever (UR10: 13 kg)")
 IWORLD = _f("ts_inertia", 32, 31, "kg m^2", "R_i I_i R_i^T, link inertia about its COM, world")
 IWZ = _f("ts_inertia_axis", 32, 31, "kg m^2", "(R_i I_i R_i^T) z_k")
-MASS_TS = _f("ts_mass", 35, 31, "kg m^2", "mass matrix M and its LDL^T unscaled columns E")
+MASS_TS = _f("ts_mass", 35, 30, "kg m^2", "mass matrix M and its LDL^T unscaled columns (Panda 3.7, UR10 11.4)")
 L_M = _f("ts_ldl_m", 35, 31, "", "unit lower factor of M (Panda |L| <= 2.9)")
-RECIP_M = _f("ts_recip_m", 48, 38, "1/(kg m^2)", "1/pivot of M (Panda <= 205)")
+RECIP_M = _f("ts_recip_m", 48, 36, "1/(kg m^2)", "1/pivot of M (Panda 205, UR10 2e3)")
 Y_J = _f("ts_y", 35, 31, "m or 1", "Y = L^-1 J^T (Panda <= 2.9)")
-Y_H = _f("ts_w", 35, 27, "N m", "w = L^-1 h (Panda <= 75)")
-Z_J = _f("ts_z", 48, 36, "", "D^-1 Y (Panda <= 600)")
-A_TS = _f("ts_lambda_inv", 48, 38, "1/kg", "A = J M^-1 J^T + damping^2 I and its LDL^T columns")
-L_A = _f("ts_ldl_a", 35, 27, "", "unit lower factor of A (<= 104 at singular poses)")
+Y_H = _f("ts_w", 35, 26, "N m", "w = L^-1 h (Panda 70, UR10 143)")
+Z_J = _f("ts_z", 48, 36, "", "Z = D^-1 Y (Panda 155, UR10 1.9e3)")
+A_TS = _f("ts_lambda_inv", 48, 36, "1/kg", "A = J M^-1 J^T + damping^2 I, its LDL^T columns (UR10 1.9e3)")
+L_A = _f("ts_ldl_a", 35, 25, "", "unit lower factor of A (<= 255 near singularities)")
 RECIP_A = _f("ts_recip_a", 48, 32, "kg", "1/pivot of A (<= 1/damping^2)")
-LINV = _f("ts_linv", 35, 25, "", "L_A^-1 (<= 216 at singular poses, <= 28 regular)")
+LINV = _f("ts_linv", 35, 23, "", "L_A^-1 (Panda 207, UR10 1.3e3 near singularities)")
 W_TS = _f("ts_dlinv", 48, 24, "kg", "D_A^-1 L_A^-1 (<= 1/damping^2 * 216)")
 LAMBDA = _f("ts_lambda", 48, 32, "kg or kg m", "Lambda = A^-1 (<= 1/damping^2)")
 G_TS = _f("ts_jminvh", 35, 27, "m/s^2", "g = J M^-1 h and b = g - dJdq (Panda <= 90)")
@@ -104,6 +104,7 @@ class Ops:
         self.sat = np.zeros(batch, dtype=bool)
         self.mults = {}          # (unit, wa, wb) -> multiplies per state
         self.sat_by = {}         # format name -> (B,) bool: states where it saturated
+        self.peak = {}           # format name -> largest |value| before saturation (int)
         self.unit = "?"
 
     def count(self, wa, wb, k):
@@ -117,6 +118,9 @@ class Ops:
             acc = (acc + (1 << (s - 1))) >> s
         elif s < 0:
             acc = acc * (1 << -s)
+        if np.size(acc):
+            peak = max(int(np.max(acc)), -int(np.min(acc)))
+            self.peak[fmt.name] = max(self.peak.get(fmt.name, 0), peak)
         hi, lo = acc > fmt.max_int, acc < fmt.min_int
         bad = np.asarray(hi | lo, dtype=bool)
         if bad.any():
@@ -126,7 +130,12 @@ class Ops:
             acc = np.where(hi, fmt.max_int, np.where(lo, fmt.min_int, acc)).astype(object)
         return acc
 
-    def sum(self, fmt: QFormat, terms, ncount=None):
+    def note(self, fmt: QFormat, values):
+        """Record the peak of values produced outside finish (the reciprocal unit's output)."""
+        if np.size(values):
+            self.peak[fmt.name] = max(self.peak.get(fmt.name, 0), int(np.max(np.abs(values))))
+
+    def sum(self, fmt: QFormat, terms):
         """fmt <- round(sum of terms); terms: [(value_obj_array, frac)], already products.
         Products are aligned to the finest binary point (exact), summed, rounded once."""
         S = max(max(f for _, f in terms), fmt.frac)
@@ -273,6 +282,7 @@ def ldlt(ops: Ops, A, fmt_a: QFormat, fmt_l: QFormat, fmt_r: QFormat, unit="ldlt
         ops.count(fmt_a.width, fmt_l.width, j * (n - j))
         rj, fl = recip.reciprocal(E[:, j, j], fmt_a.width, fmt_a.frac, fmt_r.width, fmt_r.frac)
         r[:, j] = rj
+        ops.note(fmt_r, rj[fl == 0])
         pivot |= fl != 0
         for i in range(j + 1, n):
             L[:, i, j] = ops.finish(E[:, i, j] * rj, fmt_a.frac + fmt_r.frac, fmt_l)
@@ -443,6 +453,7 @@ class TaskSpaceOut:
     flags: np.ndarray        # FLAG_* bits (B,)
     mults: dict              # (unit, width a, width b) -> multiplies per state
     sat_by: dict             # format name -> (B,) bool, states where that format saturated
+    peak: dict               # format name -> largest |integer| seen before saturation
 
     def si(self) -> dict:
         """Float views of the main outputs in SI units."""
@@ -517,4 +528,4 @@ def run_taskspace(robot, df: dict, p_d, R_d, dx_d, ddx_d, kp, kv,
     flags |= np.where(clamped, FLAG_TAU_CLAMPED, 0)
     return TaskSpaceOut(J=J, M=M, A=A, Lambda=Lam, g=g, hx=hx, e=e, de=de, u=u, F=F,
                         tau_raw=tau_raw, tau=tau, flags=flags, mults=ops.mults,
-                        sat_by=ops.sat_by)
+                        sat_by=ops.sat_by, peak=ops.peak)
