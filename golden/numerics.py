@@ -174,19 +174,53 @@ def bin_rows(st: Study):
 
 
 @contextmanager
-def all_32bit_taskspace():
-    """Ablation: every task-space format narrowed to a 32-bit word with the same range (the
-    dataflow's word), i.e. frac reduced by width - 32. Restores the real formats on exit."""
+def taskspace_formats(transform):
+    """Temporarily replace every task-space format f by transform(f) (ablations, sensitivity);
+    the real formats are restored on exit."""
     saved = {k: v for k, v in vars(ts).items()
-             if isinstance(v, QFormat) and v.name in ts.TS_FORMATS and v.width > WORD}
+             if isinstance(v, QFormat) and v.name in ts.TS_FORMATS}
     try:
         for k, f in saved.items():
-            setattr(ts, k, QFormat(name=f.name, frac=f.frac - (f.width - WORD), unit=f.unit,
-                                   why=f.why, width=WORD))
+            setattr(ts, k, transform(f))
         yield
     finally:
         for k, f in saved.items():
             setattr(ts, k, f)
+
+
+def to_32bit(f: QFormat) -> QFormat:
+    """Same range, 32-bit word (the dataflow's): frac reduced by width - 32."""
+    if f.width <= WORD:
+        return f
+    return QFormat(name=f.name, frac=f.frac - (f.width - WORD), unit=f.unit, why=f.why,
+                   width=WORD)
+
+
+def widened(bits: int):
+    """Same range, `bits` more (or fewer) fraction bits and word bits."""
+    return lambda f: QFormat(name=f.name, frac=f.frac + bits, unit=f.unit, why=f.why,
+                             width=f.width + bits)
+
+
+def spec_row(robot, states, seed, damping, transform=None):
+    if transform is None:
+        st = run_study(robot, states, seed, damping)
+    else:
+        with taskspace_formats(transform):
+            st = run_study(robot, states, seed, damping)
+    return next(r for r in bin_rows(st) if r["spec"])
+
+
+def ablation_32bit(robot, states: int, seed: int, damping: float):
+    """(rms, max, states) raw torque error where sigma_min >= SIGMA_OK, all-32-bit formats."""
+    row = spec_row(robot, states, seed, damping, to_32bit)
+    return row["rms"], row["max"], states
+
+
+def sensitivity(robot, states: int, seed: int, damping: float, shifts=(-8, -6, -4, -2)):
+    """[(bits, spec row, states)] with every task-space format `bits` wider (negative:
+    narrower)."""
+    return [(b, spec_row(robot, states, seed, damping, widened(b)), states) for b in shifts]
 
 
 def other_arms(names, states: int, seed: int, damping: float):
@@ -198,14 +232,6 @@ def other_arms(names, states: int, seed: int, damping: float):
         sat = int(np.any(np.stack(list(st.sat_by.values())), axis=0).sum()) if st.sat_by else 0
         out.append((name, row, sat, states))
     return out
-
-
-def ablation_32bit(robot, states: int, seed: int, damping: float):
-    """(rms, max) raw torque error where sigma_min >= SIGMA_OK with all-32-bit formats."""
-    with all_32bit_taskspace():
-        st = run_study(robot, states, seed, damping)
-    row = next(r for r in bin_rows(st) if r["spec"])
-    return row["rms"], row["max"], states
 
 
 # ---- side measurements: sin/cos and reciprocal units ----------------------------------------
@@ -293,7 +319,7 @@ def dsp_tables(st: Study, consts) -> str:
     return "\n".join(lines)
 
 
-def render(st: Study, robot, consts, damping, ablation=None, others=()) -> str:
+def render(st: Study, robot, consts, damping, ablation=None, others=(), sens=()) -> str:
     rows = bin_rows(st)
     spec = next(r for r in rows if r["spec"])
     ok = spec["rms"] <= RMS_BOUND and spec["max"] <= MAX_BOUND
@@ -374,6 +400,14 @@ def render(st: Study, robot, consts, damping, ablation=None, others=()) -> str:
               f"{ablation[1]:.2e} N m where sigma_min(J) >= {SIGMA_OK:g} "
               f"({'meets' if ablation[0] <= RMS_BOUND and ablation[1] <= MAX_BOUND else 'misses'}"
               " SPEC §4): why the task-space words are wider than the dataflow's."]
+    if sens:
+        L += ["", f"Margin of the chosen formats: every task-space format k bits wider (negative: "
+              f"narrower; same range), {sens[0][2]} states, same seed, sigma_min >= {SIGMA_OK:g}:", "",
+              "| k | rms raw | max raw | SPEC §4 |", "|---|---|---|---|"]
+        for b, row, _ in sens:
+            met = row["rms"] <= RMS_BOUND and row["max"] <= MAX_BOUND
+            L.append(f"| {b:+d} | {row['rms']:.2e} | {row['max']:.2e} | "
+                     f"{'met' if met else 'missed'} |")
     if others:
         L += ["", f"Other arms, same formats, control inputs and seed, {others[0][3]} states each "
               "(SPEC §4 is contracted for the default robot, the Panda):", "",
@@ -411,18 +445,29 @@ def main(argv=None):
     ap.add_argument("--damping", type=float, default=ts.DEFAULT_DAMPING)
     ap.add_argument("--no-write", action="store_true", help="print only, leave docs alone")
     ap.add_argument("--no-ablation", action="store_true",
-                    help="skip the all-32-bit ablation and the other arms")
+                    help="skip the all-32-bit ablation, the margin rows and the other arms")
+    ap.add_argument("--extra-bits", type=int, default=0,
+                    help="widen every task-space format by this many bits (print only)")
     args = ap.parse_args(argv)
     robot = load_robot(args.robot)
     print(f"numerics study: robot {robot.name}, {args.states} states, seed {args.seed}, "
           f"damping {args.damping:g}", flush=True)
+    if args.extra_bits:
+        with taskspace_formats(widened(args.extra_bits)):
+            st = run_study(robot, args.states, args.seed, args.damping)
+            text, ok = render(st, robot, dfm.fixed_constants(robot), args.damping)
+        print(text.replace(BEGIN, "").replace(END, "").strip())
+        print(f"\n(every task-space format {args.extra_bits:+d} bits; docs not written)")
+        return 0 if ok else 1
     st = run_study(robot, args.states, args.seed, args.damping)
+    sens = () if args.no_ablation else sensitivity(robot, min(args.states, 2000), args.seed,
+                                                   args.damping)
     abl = None if args.no_ablation else ablation_32bit(robot, min(args.states, 2000), args.seed,
                                                        args.damping)
     others = () if args.no_ablation else other_arms(
         [a for a in ("ur3", "ur5", "ur10") if a != robot.name], min(args.states, 2000),
         args.seed, args.damping)
-    text, ok = render(st, robot, dfm.fixed_constants(robot), args.damping, abl, others)
+    text, ok = render(st, robot, dfm.fixed_constants(robot), args.damping, abl, others, sens)
     body = text.replace(BEGIN, "").replace(END, "").strip()
     print(body)
     if not args.no_write:

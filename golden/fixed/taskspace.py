@@ -371,19 +371,20 @@ def lambda_matrix(ops: Ops, LA, rA):
     return Lam, np.asarray(near, dtype=bool)
 
 
-def _twist_to(v, f_lin, f_ang, f_dst):
-    """Align a (lin; ang) 6-vector with two binary points to one point (exact left shifts)."""
-    v = _obj(v)
-    return np.concatenate([v[..., :3] * (1 << (f_dst - f_lin)),
-                           v[..., 3:] * (1 << (f_dst - f_ang))], axis=-1)
+def _twist_at(v, f_lin, f_ang):
+    """A (lin; ang) 6-vector with two binary points, aligned exactly (left shifts) to the finer
+    one: -> (values, binary point)."""
+    v, f = _obj(v), max(f_lin, f_ang)
+    return np.concatenate([v[..., :3] * (1 << (f - f_lin)),
+                           v[..., 3:] * (1 << (f - f_ang))], axis=-1), f
 
 
 def bias_force(ops: Ops, Lam, g, dJdq):
-    """Bias-force unit: b = g - dJdq (G_TS, exact alignment), hx = Lambda b (FORCE_TS)."""
+    """Bias-force unit: b = g - dJdq (G_TS, one rounding), hx = Lambda b (FORCE_TS)."""
     ops.unit = "bias_force"
     Lam = _obj(Lam)
-    b = ops.finish(_obj(g) - _twist_to(dJdq, LIN_ACC.frac, ANG_ACC.frac, G_TS.frac),
-                   G_TS.frac, G_TS)
+    dj, fj = _twist_at(dJdq, LIN_ACC.frac, ANG_ACC.frac)
+    b = ops.sum(G_TS, [(_obj(g), G_TS.frac), (-dj, fj)])
     hx = ops.finish(np.einsum("bij,bj->bi", Lam, b), LAMBDA.frac + G_TS.frac, FORCE_TS)
     ops.count(LAMBDA.width, G_TS.width, 36)
     return hx
