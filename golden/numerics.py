@@ -402,7 +402,8 @@ def render(st: Study, robot, consts, damping, ablation=None, others=(), sens=())
               " SPEC §4): why the task-space words are wider than the dataflow's."]
     if sens:
         L += ["", f"Margin of the chosen formats: every task-space format k bits wider (negative: "
-              f"narrower; same range), {sens[0][2]} states, same seed, sigma_min >= {SIGMA_OK:g}:", "",
+              f"narrower; same range), {sens[0][2]} states, same seed, "
+              f"sigma_min >= {SIGMA_OK:g}:", "",
               "| k | rms raw | max raw | SPEC §4 |", "|---|---|---|---|"]
         for b, row, _ in sens:
             met = row["rms"] <= RMS_BOUND and row["max"] <= MAX_BOUND

@@ -15,7 +15,7 @@ Algorithm (one stage per line, see hw/reciprocal.py for the pipeline registers):
     4. t1 = m1 * y0            m1 = m truncated to 1.M1_FRAC (25-bit DSP port)
     5. y1 = y0 * (2 - t1)      Newton-Raphson step, (2 - t1) truncated to 1.E1_FRAC;
                                y1 rounded to 1.Y1_FRAC
-    6. d  = 1 - m * y1         residual, truncated to D_FRAC fraction bits, |d| < 2^-16
+    6. d  = 1 - m * y1         residual, truncated to D_FRAC fraction bits, |d| < 2^-18
     7. y2 = y1 + y1 * d        second Newton-Raphson step in residual form (narrow multiply),
                                rounded to 1.Y2_FRAC
     8. y  = y2 * 2^(f_in + f_out - b - Y2_FRAC), rounded half up, saturated
@@ -37,7 +37,7 @@ E1_FRAC = 23       # 2 - t1 as 1.23
 Y1_FRAC = 23       # y1 as 1.23 (24 bits unsigned)
 D_FRAC = 40        # residual d with 40 fraction bits, |d| < 2^-18: 24 bits signed
 Y2_FRAC = 36       # y2 as 1.36 (37 bits unsigned)
-D_BITS = 24        # width of the residual register (signed): |d| < 2^22 measured over every seed interval
+D_BITS = 24        # residual register width (signed): |d| < 2^22 over every seed interval
 
 # The unit's multipliers as signed operand widths (an unsigned operand needs one bit more):
 # used by the DSP48E1 count in golden/numerics.py (1 + 2 + 3 + 2 = 8 slices).

@@ -49,28 +49,32 @@ def _f(name, width, frac, unit, why):
     return QFormat(name=name, frac=frac, unit=unit, why=why, width=width)
 
 
-LEVER = _f("ts_lever", 32, 29, "m", "z_j x (c_i - p_j), COM lever arms of the mass matrix")
-MLEVER = _f("ts_mlever", 32, 26, "kg m", "m_i (z_j x (c_i - p_j)): link mass times lever (UR10: 13 kg)")
-IWORLD = _f("ts_inertia", 32, 31, "kg m^2", "R_i I_i R_i^T, link inertia about its COM, world")
+# The "why" strings quote maxima measured over random states of the Panda and the UR10 (the
+# widest ranges of the supported arms); docs/NUMERICS.md shows the peaks of its own study.
+LEVER = _f("ts_lever", 32, 29, "m", "z_j x (c_i - p_j): COM lever arms of the mass matrix")
+MLEVER = _f("ts_mlever", 32, 26, "kg m", "m_i (z_j x (c_i - p_j)) (UR10 link mass 13 kg)")
+IWORLD = _f("ts_inertia", 32, 31, "kg m^2", "R_i I_i R_i^T: link inertia about its COM, world")
 IWZ = _f("ts_inertia_axis", 32, 31, "kg m^2", "(R_i I_i R_i^T) z_k")
-MASS_TS = _f("ts_mass", 35, 30, "kg m^2", "mass matrix M and its LDL^T unscaled columns (Panda 3.7, UR10 11.4)")
-L_M = _f("ts_ldl_m", 35, 31, "", "unit lower factor of M (Panda |L| <= 2.9)")
+MASS_TS = _f("ts_mass", 35, 30, "kg m^2",
+             "M and its LDL^T unscaled columns E (Panda 3.7, UR10 11.4)")
+L_M = _f("ts_ldl_m", 35, 31, "", "unit lower factor of M (<= 2.9)")
 RECIP_M = _f("ts_recip_m", 48, 36, "1/(kg m^2)", "1/pivot of M (Panda 205, UR10 2e3)")
-Y_J = _f("ts_y", 35, 31, "m or 1", "Y = L^-1 J^T (Panda <= 2.9)")
+Y_J = _f("ts_y", 35, 31, "m or 1", "Y = L^-1 J^T (<= 2.9)")
 Y_H = _f("ts_w", 35, 26, "N m", "w = L^-1 h (Panda 70, UR10 143)")
 Z_J = _f("ts_z", 48, 36, "", "Z = D^-1 Y (Panda 155, UR10 1.9e3)")
-A_TS = _f("ts_lambda_inv", 48, 36, "1/kg", "A = J M^-1 J^T + damping^2 I, its LDL^T columns (UR10 1.9e3)")
+A_TS = _f("ts_lambda_inv", 48, 36, "1/kg",
+          "A = J M^-1 J^T + damping^2 I and its LDL^T columns (Panda 151, UR10 1.9e3)")
 L_A = _f("ts_ldl_a", 35, 25, "", "unit lower factor of A (<= 255 near singularities)")
 RECIP_A = _f("ts_recip_a", 48, 32, "kg", "1/pivot of A (<= 1/damping^2)")
 LINV = _f("ts_linv", 35, 23, "", "L_A^-1 (Panda 207, UR10 1.3e3 near singularities)")
-W_TS = _f("ts_dlinv", 48, 24, "kg", "D_A^-1 L_A^-1 (<= 1/damping^2 * 216)")
+W_TS = _f("ts_dlinv", 48, 24, "kg", "D_A^-1 L_A^-1 (<= 1/damping^2 * max L_A^-1)")
 LAMBDA = _f("ts_lambda", 48, 32, "kg or kg m", "Lambda = A^-1 (<= 1/damping^2)")
-G_TS = _f("ts_jminvh", 35, 27, "m/s^2", "g = J M^-1 h and b = g - dJdq (Panda <= 90)")
+G_TS = _f("ts_jminvh", 35, 27, "m/s^2", "g = J M^-1 h and b = g - dJdq (Panda 64)")
 ORI_ERR = _f("ts_ori_err", 32, 30, "rad", "orientation error e_o = 1/2 sum R_i x R_d,i")
 GAIN = _f("ts_gain", 32, 19, "1/s^2 or 1/s", "gains kp, kv per task axis (<= 4096)")
 U_TS = _f("ts_u", 35, 24, "m/s^2", "u = ddx_d + kp e + kv de (commanded acceleration)")
 FORCE_TS = _f("ts_force", 48, 24, "N or N m",
-              "hx and F = Lambda u + hx (<= 1/damping^2 * |u|: Panda regular poses <= 1e4)")
+              "hx and F = Lambda u + hx (<= 1/damping^2 * |u|)")
 DAMPING = _f("ts_damping", 32, 30, "", "damping (register); damping^2 is added in A_TS")
 
 TS_FORMATS = {f.name: f for f in (LEVER, MLEVER, IWORLD, IWZ, MASS_TS, L_M, RECIP_M, Y_J, Y_H,
