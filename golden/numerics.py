@@ -319,7 +319,8 @@ def dsp_tables(st: Study, consts) -> str:
     return "\n".join(lines)
 
 
-def render(st: Study, robot, consts, damping, ablation=None, others=(), sens=()) -> str:
+def render(st: Study, robot, consts, damping, ablation=None, others=(), sens=(),
+           undamped=None) -> str:
     rows = bin_rows(st)
     spec = next(r for r in rows if r["spec"])
     ok = spec["rms"] <= RMS_BOUND and spec["max"] <= MAX_BOUND
@@ -394,6 +395,13 @@ def render(st: Study, robot, consts, damping, ablation=None, others=(), sens=())
           "| term | max relative error | median |", "|---|---|---|"]
     for k, v in st.term_err.items():
         L.append(f"| {k} | {v[okmask].max():.2e} | {np.median(v[okmask]):.2e} |")
+    if undamped is not None:
+        met = undamped["rms"] <= RMS_BOUND and undamped["max"] <= MAX_BOUND
+        L += ["", f"With damping = 0 (SPEC §2's default; the DAMPING register set to 0), same "
+              f"{st.states} states: torque rms {undamped['rms']:.2e} N m, max "
+              f"{undamped['max']:.2e} N m where sigma_min(J) >= {SIGMA_OK:g} "
+              f"({'meets' if met else 'misses'} SPEC §4); near singularities Lambda then "
+              "saturates its format (flagged) instead of being bounded by the damping."]
     if ablation is not None:
         L += ["", f"Ablation, all task-space words narrowed to {WORD} bits with the same ranges "
               f"({ablation[2]} states, same seed): torque rms {ablation[0]:.2e} N m, max "
@@ -468,7 +476,10 @@ def main(argv=None):
     others = () if args.no_ablation else other_arms(
         [a for a in ("ur3", "ur5", "ur10") if a != robot.name], min(args.states, 2000),
         args.seed, args.damping)
-    text, ok = render(st, robot, dfm.fixed_constants(robot), args.damping, abl, others, sens)
+    undamped = None if args.no_ablation or args.damping == 0 else spec_row(
+        robot, args.states, args.seed, 0.0)
+    text, ok = render(st, robot, dfm.fixed_constants(robot), args.damping, abl, others, sens,
+                      undamped)
     body = text.replace(BEGIN, "").replace(END, "").strip()
     print(body)
     if not args.no_write:

@@ -12,6 +12,9 @@ Ports:
                                    nonpositive: 1 (x <= 0), saturated: 1 (1/x > max or x <= 0)}
        On either flag the value is the largest positive output, 2^(w_out-1) - 1.
 
+Error: |value - 2^(f_in+f_out)/x| <= 0.5 LSB + 2^-33 |value| (1.36-bit mantissa, two
+Newton-Raphson steps; tests/test_reciprocal.py checks it against exact rationals).
+
 Timing: fully pipelined, one result per cycle, LATENCY = 10 cycles from the cycle a payload is
 accepted (i.valid & i.ready) to the cycle it is presented on o (o.valid). Back-pressure stalls
 the whole pipeline (i.ready = o.ready | ~o.valid), so nothing is dropped or duplicated.

@@ -3,6 +3,7 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
+from amaranth.hdl import ClockDomain, Module
 from amaranth.sim import Simulator
 
 from golden.fixed import reciprocal as model
@@ -147,3 +148,46 @@ def test_internal_widths_hold_for_every_seed_interval():
     assert max(int(v) for v in st["y2"]) < 1 << (model.Y2_FRAC + 1)
     rel = max(abs(Fraction(int(y2) * int(m), 1 << (2 * MF)) - 1) for y2, m in zip(st["y2"], ms))
     assert rel < model.relative_error_bound()
+
+
+def test_reset_mid_stream_then_clean_restart():
+    fmt = FORMATS[0]
+    dut = Reciprocal(*fmt)
+    top = Module()
+    top.domains.sync = sync = ClockDomain()          # a domain whose reset the bench drives
+    top.submodules.dut = dut
+    rng = np.random.default_rng(SEED + 2)
+    print(f"seed {SEED + 2}")
+    before = [int(v) for v in rng.integers(1, 1 << 30, 5)]
+    after = [int(v) for v in rng.integers(1, 1 << 30, 8)]
+    got = []
+
+    async def tb(ctx):
+        ctx.set(dut.o.ready, 0)                       # fill the pipeline, nothing leaves
+        for x in before:
+            ctx.set(dut.i.payload, x)
+            ctx.set(dut.i.valid, 1)
+            await ctx.tick()
+        ctx.set(dut.i.valid, 0)
+        ctx.set(sync.rst, 1)                          # reset in the middle of the work
+        await ctx.tick()
+        ctx.set(sync.rst, 0)
+        ctx.set(dut.o.ready, 1)
+        for x in after:
+            ctx.set(dut.i.payload, x)
+            ctx.set(dut.i.valid, 1)
+            _, _, valid, payload = await ctx.tick().sample(dut.o.valid, dut.o.payload)
+            if valid:
+                got.append(payload.value)
+        ctx.set(dut.i.valid, 0)
+        for _ in range(2 * LATENCY):
+            _, _, valid, payload = await ctx.tick().sample(dut.o.valid, dut.o.payload)
+            if valid:
+                got.append(payload.value)
+
+    sim = Simulator(top)
+    sim.add_clock(1e-8)
+    sim.add_testbench(tb)
+    sim.run()
+    want, _ = model.reciprocal(np.array(after, dtype=object), *fmt)
+    assert got == [int(v) for v in want]              # nothing from before the reset survives
