@@ -99,3 +99,26 @@ def test_write_doc_replaces_only_the_generated_section(tmp_path):
     nm.write_doc(f"{nm.BEGIN}\nnew\n{nm.END}", doc)
     text = doc.read_text()
     assert "keep me" in text and "tail" in text and "new" in text and "old" not in text
+
+
+def test_jacobian_unit_with_a_general_axis(panda):
+    # the column-select shortcut only applies to +-e_k axes; a tilted axis takes the MAC path
+    import dataclasses
+    from golden.fixed.formats import JACOBIAN, POS, ROT
+    from golden.tsctc import jacobian, link_pass, end_effector
+    axis = panda.axis.copy()
+    axis[2] = np.array([0.0, 0.6, 0.8])
+    robot = dataclasses.replace(panda, axis=axis)
+    rng = np.random.default_rng(SEED + 3)
+    q, dq = robot.random_states(50, rng)
+    lp = link_pass(robot, q, dq)
+    _, p_ee = end_effector(robot, lp)
+    J_float = jacobian(robot, lp, p_ee)
+    ops = ts.Ops(50)
+    _, J = ts.jacobian(ops, robot, ROT.to_fixed(lp.R)[0], POS.to_fixed(lp.p)[0],
+                       POS.to_fixed(p_ee)[0])
+    err = np.abs(J.astype(float) * JACOBIAN.lsb - J_float).max()
+    # worst case: inputs rounded to ROT / POS (half an lsb each, two products per entry, levers
+    # <= 1.3 m), z rounded once on the MAC path, J rounded once: about 3.3 JACOBIAN lsb
+    assert err <= 4 * JACOBIAN.lsb
+    assert not ops.sat.any()
