@@ -96,6 +96,7 @@ class Study:
     mults: dict
     sat_by: dict
     peak: dict
+    acc_bits: dict
     seconds: float
 
 
@@ -143,7 +144,7 @@ def run_study(robot, states: int, seed: int, damping: float = ts.DEFAULT_DAMPING
     return Study(seed=seed, states=states, sigma=sigma, err_raw=err_raw, err_clamped=err_cl,
                  flags=out.flags, tau_float=tau_f, damping_effect=np.abs(tau_f - tau_0),
                  term_err=term_err, dataflow_err=dataflow_err, mults=out.mults, sat_by=out.sat_by,
-                 peak=out.peak,
+                 peak=out.peak, acc_bits=out.acc_bits,
                  seconds=time.time() - t0)
 
 
@@ -304,15 +305,19 @@ def dsp_tables(st: Study, consts) -> str:
               f"shared by both factorisations ({rc} DSP48E1, hw/reciprocal.py: "
               + ", ".join(f"{nm} {wa}x{wb} {dsp_cost(wa, wb)}" for nm, wa, wb in recip.MULTIPLIERS)
               + "):", "",
-              "| unit | multiplies / step | lane DSP48E1 | ~cycles |", "|---|---|---|---|"]
+              "| unit | multiplies / step | lane DSP48E1 | ~cycles | exact accumulator (bits, "
+              "seen) |", "|---|---|---|---|---|"]
     total_dsp, total_cyc = rc, 0
     for unit, (k, c) in per_unit.items():
-        lines.append(f"| {unit} | {k} | {c} | {k} |")
+        lines.append(f"| {unit} | {k} | {c} | {k} | {st.acc_bits.get(unit, '-')} |")
         total_dsp += c
         total_cyc += k
-    lines += [f"| reciprocal (13 pivots) | - | {rc} | {13 + 10} |",
+    lines += [f"| reciprocal (13 pivots) | - | {rc} | {13 + 10} | - |",
               f"| **total task space** | {sum(v[0] for v in per_unit.values())} | "
-              f"**{total_dsp}** | ~{total_cyc + 23} |", "",
+              f"**{total_dsp}** | ~{total_cyc + 23} | |", "",
+              "The accumulator column is the widest exact sum of products (products aligned to "
+              "their finest binary point) seen in the study: what an RTL lane must hold before "
+              "its single rounding.", "",
               f"At 200 MHz that is about {(total_cyc + 23) / 200:.0f} us per full update of the "
               "task-space terms (the approximation gate skips most updates of J, M, Lambda); "
               "the paper's total is 122 DSP48E1, the dataflow part's budget 60."]

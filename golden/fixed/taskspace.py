@@ -109,6 +109,7 @@ class Ops:
         self.mults = {}          # (unit, wa, wb) -> multiplies per state
         self.sat_by = {}         # format name -> (B,) bool: states where it saturated
         self.peak = {}           # format name -> largest |value| before saturation (int)
+        self.acc_bits = {}       # unit -> widest exact accumulator seen (signed bits)
         self.unit = "?"
 
     def count(self, wa, wb, k):
@@ -117,6 +118,10 @@ class Ops:
 
     def finish(self, acc, frac_acc, fmt: QFormat):
         """Round an exact accumulator at binary point frac_acc to fmt, saturate, flag."""
+        if np.size(acc):
+            wide = max(int(np.max(acc)), -int(np.min(acc)))
+            self.acc_bits[self.unit] = max(self.acc_bits.get(self.unit, 0),
+                                           wide.bit_length() + 1)
         s = frac_acc - fmt.frac
         if s > 0:
             acc = (acc + (1 << (s - 1))) >> s
@@ -459,6 +464,7 @@ class TaskSpaceOut:
     mults: dict              # (unit, width a, width b) -> multiplies per state
     sat_by: dict             # format name -> (B,) bool, states where that format saturated
     peak: dict               # format name -> largest |integer| seen before saturation
+    acc_bits: dict           # unit -> widest exact accumulator seen (signed bits)
 
     def si(self) -> dict:
         """Float views of the main outputs in SI units."""
@@ -533,4 +539,4 @@ def run_taskspace(robot, df: dict, p_d, R_d, dx_d, ddx_d, kp, kv,
     flags |= np.where(clamped, FLAG_TAU_CLAMPED, 0)
     return TaskSpaceOut(J=J, M=M, A=A, Lambda=Lam, g=g, hx=hx, e=e, de=de, u=u, F=F,
                         tau_raw=tau_raw, tau=tau, flags=flags, mults=ops.mults,
-                        sat_by=ops.sat_by, peak=ops.peak)
+                        sat_by=ops.sat_by, peak=ops.peak, acc_bits=ops.acc_bits)
