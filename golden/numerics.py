@@ -114,7 +114,23 @@ def make_targets(robot, t, rng):
     return p_d, R_d, dx_d, ddx_d
 
 
-def run_study(robot, states: int, seed: int, damping: float = ts.DEFAULT_DAMPING) -> Study:
+def rounded_dataflow(robot, q, dq, t) -> dict:
+    """The float golden's dataflow outputs rounded to the dataflow formats: what the chain would
+    see from a dataflow part with no internal rounding (isolates the task-space error)."""
+    from golden.fixed.formats import ANG_ACC, ANG_VEL, LIN_ACC, LIN_VEL, POS, ROT, TORQUE
+    from golden.tsctc import link_pass
+    lp = link_pass(robot, q, dq)
+
+    def tw(v, fl, fa):
+        return np.concatenate([fl.to_fixed(v[:, :3])[0], fa.to_fixed(v[:, 3:])[0]], -1)
+    return {"p": POS.to_fixed(t.p)[0], "R": ROT.to_fixed(t.R)[0],
+            "dx": tw(t.dx, LIN_VEL, ANG_VEL), "dJdq": tw(t.dJdq, LIN_ACC, ANG_ACC),
+            "h": TORQUE.to_fixed(t.h)[0], "link_R": ROT.to_fixed(lp.R)[0],
+            "link_p": POS.to_fixed(lp.p)[0], "flags": np.zeros(len(q), dtype=np.int64)}
+
+
+def run_study(robot, states: int, seed: int, damping: float = ts.DEFAULT_DAMPING,
+              exact_dataflow: bool = False) -> Study:
     t0 = time.time()
     rng = np.random.default_rng(seed)
     q, dq = robot.random_states(states, rng)
@@ -124,6 +140,8 @@ def run_study(robot, states: int, seed: int, damping: float = ts.DEFAULT_DAMPING
     qf, dqf, in_flags = dfm.quantize_states(q, dq)
     df = dfm.run_dataflow(consts, qf, dqf)
     df["flags"] = df["flags"] | in_flags
+    if exact_dataflow:
+        df = rounded_dataflow(robot, q, dq, tf)
     out = ts.run_taskspace(robot, df, p_d, R_d, dx_d, ddx_d, KP, KV, damping=damping)
     tau_f = control(robot, q, dq, p_d, R_d, dx_d, ddx_d, KP, KV, damping=damping)
     tau_0 = control(robot, q, dq, p_d, R_d, dx_d, ddx_d, KP, KV, damping=0.0)
@@ -210,6 +228,19 @@ def spec_row(robot, states, seed, damping, transform=None):
         with taskspace_formats(transform):
             st = run_study(robot, states, seed, damping)
     return next(r for r in bin_rows(st) if r["spec"])
+
+
+def error_budget(robot, states: int, seed: int, damping: float, bits: int = 8):
+    """Where the error comes from: [(label, spec row)] for the chain as built, with the dataflow
+    part replaced by rounded float outputs, and with one task-space format `bits` wider."""
+    rows = [("chain as built", spec_row(robot, states, seed, damping))]
+    st = run_study(robot, states, seed, damping, exact_dataflow=True)
+    rows.append(("dataflow outputs = float golden rounded to their formats",
+                 next(r for r in bin_rows(st) if r["spec"])))
+    for name in ts.TS_FORMATS:
+        one = (lambda f, nm=name: widened(bits)(f) if f.name == nm else f)
+        rows.append((f"{name} {bits:+d} bits", spec_row(robot, states, seed, damping, one)))
+    return rows
 
 
 def ablation_32bit(robot, states: int, seed: int, damping: float):
@@ -325,7 +356,7 @@ def dsp_tables(st: Study, consts) -> str:
 
 
 def render(st: Study, robot, consts, damping, ablation=None, others=(), sens=(),
-           undamped=None) -> str:
+           undamped=None, budget=()) -> str:
     rows = bin_rows(st)
     spec = next(r for r in rows if r["spec"])
     ok = spec["rms"] <= RMS_BOUND and spec["max"] <= MAX_BOUND
@@ -422,6 +453,13 @@ def render(st: Study, robot, consts, damping, ablation=None, others=(), sens=(),
             met = row["rms"] <= RMS_BOUND and row["max"] <= MAX_BOUND
             L.append(f"| {b:+d} | {row['rms']:.2e} | {row['max']:.2e} | "
                      f"{'met' if met else 'missed'} |")
+    if budget:
+        L += ["", f"Error budget (sigma_min >= {SIGMA_OK:g}, {budget[0][2]} states, same seed): "
+              "the chain as built, then with one change each; a row well below the first "
+              "names a quantity whose rounding matters:", "",
+              "| variant | rms raw | max raw |", "|---|---|---|"]
+        for label, row, _ in budget:
+            L.append(f"| {label} | {row['rms']:.2e} | {row['max']:.2e} |")
     if others:
         L += ["", f"Other arms, same formats, control inputs and seed, {others[0][3]} states each "
               "(SPEC §4 is contracted for the default robot, the Panda):", "",
@@ -483,8 +521,11 @@ def main(argv=None):
         args.seed, args.damping)
     undamped = None if args.no_ablation or args.damping == 0 else spec_row(
         robot, args.states, args.seed, 0.0)
+    nb = min(args.states, 1000)
+    budget = () if args.no_ablation else [
+        (label, row, nb) for label, row in error_budget(robot, nb, args.seed, args.damping)]
     text, ok = render(st, robot, dfm.fixed_constants(robot), args.damping, abl, others, sens,
-                      undamped)
+                      undamped, budget)
     body = text.replace(BEGIN, "").replace(END, "").strip()
     print(body)
     if not args.no_write:

@@ -20,7 +20,8 @@ rounded ONCE to the destination format (round half up: add half an LSB, arithmet
 then saturated to the destination's width with a flag. Operation order inside a sum does not
 matter (exact accumulation); the order *between* roundings is what the functions below fix.
 Robot constants (masses, COMs, inertias, axes) are signed 32-bit immediates at the finest
-binary point that fits (golden.fixed.program.const_frac), as in the dataflow part.
+binary point that fits (golden.fixed.program.const_frac; one shared point per COM vector or
+inertia matrix), independent of the other formats.
 
 Singular poses: the hardware always adds damping^2 I to J M^-1 J^T (register DAMPING, default
 0.01), so Lambda <= 1/damping^2 stays inside LAMBDA's range; pivots are inverted by the
@@ -83,7 +84,8 @@ TS_FORMATS = {f.name: f for f in (LEVER, MLEVER, IWORLD, IWZ, MASS_TS, L_M, RECI
 # Inputs of the control law taken in the dataflow's formats: p_d POS, R_d ROT, dx_d
 # LIN_VEL;ANG_VEL, ddx_d LIN_ACC;ANG_ACC (what the trajectory unit produces). tau: TORQUE.
 
-CONST_BITS = 32                # robot constants: signed 32-bit immediates
+CONST_BITS = 32                # robot constants: signed 32-bit immediates ...
+CONST_FRAC_LIMIT = 62          # ... at the finest binary point that fits (capped here)
 DEFAULT_DAMPING = 0.01
 LAMBDA_SINGULAR = 100.0        # max_k Lambda_kk above this: FLAG_NEAR_SINGULAR (Panda: regular
                                # poses, sigma_min(J) >= 0.05, stay below 80; docs/NUMERICS.md)
@@ -227,11 +229,11 @@ def mass_matrix(ops: Ops, robot, link_R, link_p, z):
     c = np.empty(p.shape, dtype=object)
     Iw = np.empty(R.shape, dtype=object)
     for i in range(n):
-        com, fc = _const_array(robot.com[i], POS.frac + 32 - ROT.frac)
+        com, fc = _const_array(robot.com[i], CONST_FRAC_LIMIT)
         prod = sum(R[:, i, :, k] * com[k] for k in range(3))
         c[:, i] = ops.sum(POS, [(p[:, i], POS.frac), (prod, ROT.frac + fc)])
         ops.count(ROT.width, CONST_BITS, 9)
-        inertia, fi = _const_array(robot.inertia[i], IWORLD.frac + 32 - ROT.frac)
+        inertia, fi = _const_array(robot.inertia[i], CONST_FRAC_LIMIT)
         RI = ops.finish(np.einsum("bjk,kl->bjl", R[:, i], inertia), ROT.frac + fi, IWORLD)
         Iw[:, i] = ops.finish(np.einsum("bjl,bkl->bjk", RI, R[:, i]), IWORLD.frac + ROT.frac,
                               IWORLD)
@@ -242,7 +244,7 @@ def mass_matrix(ops: Ops, robot, link_R, link_p, z):
     ma = np.zeros((B, n, n, 3), dtype=object)
     u = np.zeros((B, n, n, 3), dtype=object)
     for i in range(n):
-        mass, fm = _const(robot.mass[i], MLEVER.frac + 32 - LEVER.frac)
+        mass, fm = _const(robot.mass[i], CONST_FRAC_LIMIT)
         for j in range(i + 1):
             r = ops.finish(c[:, i] - p[:, j], POS.frac, POS)
             a[:, i, j] = ops.finish(_cross(zz[:, j], r), ROT.frac + POS.frac, LEVER)
