@@ -17,10 +17,9 @@ DSP48E1 with their input/output registers): no path holds more than one multipli
 
   cycle c     op presented                  -> registered (a, b)
   c+1         product a*b                   -> registered
-  c+2         +-(product << shl)            -> registered
-  c+3         acc = (first ? 0 : acc) + .   -> registered
-  c+4         (acc >> (shift-1)) + 1) >> 1  -> registered      (round half up)
-  c+5         result = sat(rounded)            combinational from the last register
+  c+2         acc = (first ? 0 : acc) +- (product << shl)   -> registered
+  c+3         (acc >> (shift-1)) + 1) >> 1  -> registered      (round half up)
+  c+4         result = sat(rounded)            combinational from the last register
 """
 from amaranth.hdl import Const, Module, Mux, Signal, signed, unsigned
 from amaranth.lib import data, stream, wiring
@@ -28,7 +27,7 @@ from amaranth.lib.wiring import In, Out
 
 from golden.fixed.formats import WORD, WORD_MAX, WORD_MIN
 
-LATENCY = 5
+LATENCY = 4
 SHL_BITS = 7
 SHIFT_BITS = 7
 
@@ -67,18 +66,15 @@ class MacLane(wiring.Component):
         prod = Signal(signed(2 * WORD))
         v1, c1 = Signal(), Signal.like(op)
         m.d.sync += [prod.eq(a0 * b0), v1.eq(v0), c1.eq(c0)]
-        # Stage 2: align the product to the statement's binary point, sign.
-        aligned = Signal(signed(W))
-        v2, c2 = Signal(), Signal.like(op)
-        shifted = (prod << c1.shl)[:W].as_signed()
-        m.d.sync += [aligned.eq(Mux(c1.neg, -shifted, shifted)), v2.eq(v1), c2.eq(c1)]
-        # Stage 3: accumulate.
+        # Stage 2: align the product to the statement's binary point and accumulate.
         acc = Signal(signed(W))
         v3, c3 = Signal(), Signal.like(op)
-        with m.If(v2):
-            m.d.sync += acc.eq(Mux(c2.first, 0, acc) + aligned)
-        m.d.sync += [v3.eq(v2), c3.eq(c2)]
-        # Stage 4: round half up: floor((acc + 2^(s-1)) / 2^s) = ((acc >> (s-1)) + 1) >> 1.
+        aligned = (prod << c1.shl)[:W].as_signed()
+        base = Mux(c1.first, 0, acc)
+        with m.If(v1):
+            m.d.sync += acc.eq(Mux(c1.neg, base - aligned, base + aligned))
+        m.d.sync += [v3.eq(v1), c3.eq(c1)]
+        # Stage 3: round half up: floor((acc + 2^(s-1)) / 2^s) = ((acc >> (s-1)) + 1) >> 1.
         rounded = Signal(signed(W + 1))
         v4, c4 = Signal(), Signal.like(op)
         part = Signal(signed(W))

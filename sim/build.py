@@ -31,7 +31,7 @@ BUILD = ROOT / "build"
 
 def _source_digest():
     h = hashlib.sha256()
-    for folder in ("golden/fixed", "hw"):
+    for folder in ("golden/fixed", "hw", "sim"):
         for p in sorted((ROOT / folder).glob("*.py")):
             h.update(p.name.encode())
             h.update(p.read_bytes())
@@ -51,6 +51,11 @@ def make_design(robot, top="dataflow", **options):
     if top == "dataflow":
         from hw.dataflow import Dataflow
         return Dataflow(fixed_constants(robot), **options)
+    if top == "units":
+        from sim.unit_wrapper import UnitWrapper
+        return UnitWrapper({name: make_design(robot, name) for name in
+                            ("sincos", "pose", "velocity", "acceleration", "force", "torque",
+                             "end_effector")})
     if top == "sincos":
         from hw.sincos import SinCosUnit
         return SinCosUnit()
