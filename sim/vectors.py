@@ -46,3 +46,27 @@ def unit_items(out, unit_name, in_fields, out_fields):
                 ins.append((link, {f: int(src[f][b]) for f in in_fields}))
                 exp.append((link, {f: int(src[f][b]) for f in out_fields}))
     return ins, exp
+
+
+def edge_states(robot):
+    """Edge cases within limits: every joint at q_min / q_max / mid, zero, +max, -max and
+    alternating-sign maximum velocities; and (second value) states beyond the limits."""
+    lo, hi, mid, vmax = robot.q_min, robot.q_max, robot.q_home, robot.dq_max
+    alt = np.where(np.arange(robot.n) % 2 == 0, 1.0, -1.0)
+    qs = [lo, hi, mid, np.where(alt > 0, lo, hi), np.where(alt > 0, hi, lo)]
+    dqs = [np.zeros(robot.n), vmax, -vmax, alt * vmax, -alt * vmax]
+    q = np.array([a for a in qs for _ in dqs])
+    dq = np.array([b for _ in qs for b in dqs])
+    beyond_q = np.array([lo - 0.5, hi + 0.5, np.where(alt > 0, lo - 1.0, hi + 1.0),
+                         mid, mid, np.full(robot.n, 1e6)])
+    beyond_dq = np.array([np.zeros(robot.n), vmax, -vmax, 2 * vmax, -3 * vmax,
+                          np.full(robot.n, -1e6)])
+    return (q, dq), (beyond_q, beyond_dq)
+
+
+def pinocchio_outputs(robot, q, dq):
+    """The referee's p R dx dJdq h (Pinocchio, golden.referee) stacked over states."""
+    from golden.referee import PinocchioReferee
+    ref = PinocchioReferee(robot)
+    rows = [ref.state(a, b) for a, b in zip(np.atleast_2d(q), np.atleast_2d(dq))]
+    return {k: np.stack([r[k] for r in rows]) for k in ("p", "R", "dx", "dJdq", "h")}

@@ -23,6 +23,13 @@ from golden.fixed.formats import (ANG_ACC, ANG_VEL, ANGLE, FLAG_DQ_CLAMPED, FLAG
 from golden.fixed.symbols import flat, mat, vec
 
 
+# Accuracy of the dataflow outputs converted to SI against the float golden / Pinocchio, for
+# states within the limits (max abs error; tests/test_fixed_dataflow.py measures the actual
+# maxima, about 5x below these: p 1.6e-8 m, R 2.4e-8, dx 1.5e-7, dJdq 1.5e-6, h 3.1e-5 N m on
+# 1,000 Panda states). The RTL is bit-exact to this model, so the same bounds hold for it.
+SI_TOLERANCE = {"p": 1e-7, "R": 1e-7, "dx": 1e-6, "dJdq": 1e-5, "h": 2e-4}
+
+
 @dataclass
 class FixedConstants:
     """Everything the hardware needs to know about one robot, generated from golden.robot."""
@@ -38,10 +45,11 @@ def fixed_constants(robot) -> FixedConstants:
     units = {u.name: u for u in (pose.unit(robot), velocity.unit(robot),
                                  acceleration.unit(robot), force.unit(robot),
                                  torque.unit(robot), end_effector.unit(robot))}
-    # Limits rounded inwards so a clamped angle never lies outside the real limit.
-    q_min = np.ceil(robot.q_min * 2.0 ** ANGLE.frac).astype(np.int64)
-    q_max = np.floor(robot.q_max * 2.0 ** ANGLE.frac).astype(np.int64)
-    dq_max = np.floor(robot.dq_max * 2.0 ** JOINT_VEL.frac).astype(np.int64)
+    # Limits rounded like the states (to nearest), so a state exactly on a limit is not flagged;
+    # a clamped value is then within half an lsb (1.9e-9 rad, 3.7e-9 rad/s) of the URDF limit.
+    q_min = np.round(robot.q_min * 2.0 ** ANGLE.frac).astype(np.int64)
+    q_max = np.round(robot.q_max * 2.0 ** ANGLE.frac).astype(np.int64)
+    dq_max = np.round(robot.dq_max * 2.0 ** JOINT_VEL.frac).astype(np.int64)
     if np.any(np.abs(q_min) > ANGLE.max_int) or np.any(np.abs(q_max) > ANGLE.max_int):
         raise ValueError(f"{robot.name}: joint limits exceed the angle format's range "
                          f"+-{ANGLE.max_value:.3g} rad")
