@@ -343,13 +343,17 @@ def dsp_tables(st: Study, consts) -> str:
         lines.append(f"| {unit} | {k} | {c} | {k} | {st.acc_bits.get(unit, '-')} |")
         total_dsp += c
         total_cyc += k
-    lines += [f"| reciprocal (13 pivots) | - | {rc} | {13 + 10} | - |",
+    from hw.reciprocal import LATENCY
+    piv = 13                                  # 7 pivots of M, 6 of A
+    rcyc = piv * LATENCY                      # each pivot's reciprocal gates its column
+    lines += [f"| reciprocal ({piv} pivots, {LATENCY}-cycle latency each on the "
+              f"factorisations' critical path) | - | {rc} | {rcyc} | - |",
               f"| **total task space** | {sum(v[0] for v in per_unit.values())} | "
-              f"**{total_dsp}** | ~{total_cyc + 23} | |", "",
+              f"**{total_dsp}** | ~{total_cyc + rcyc} | |", "",
               "The accumulator column is the widest exact sum of products (products aligned to "
               "their finest binary point) seen in the study: what an RTL lane must hold before "
               "its single rounding.", "",
-              f"At 200 MHz that is about {(total_cyc + 23) / 200:.0f} us per full update of the "
+              f"At 200 MHz that is about {(total_cyc + rcyc) / 200:.0f} us per full update of the "
               "task-space terms (the approximation gate skips most updates of J, M, Lambda); "
               "the paper's total is 122 DSP48E1, the dataflow part's budget 60."]
     return "\n".join(lines)
