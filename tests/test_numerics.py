@@ -122,3 +122,11 @@ def test_jacobian_unit_with_a_general_axis(panda):
     # <= 1.3 m), z rounded once on the MAC path, J rounded once: about 3.3 JACOBIAN lsb
     assert err <= 4 * JACOBIAN.lsb
     assert not ops.sat.any()
+
+
+def test_study_command_runs_and_reports_the_spec_verdict(capsys):
+    rc = nm.main(["--states", "200", "--seed", str(SEED), "--no-write", "--no-ablation"])
+    out = capsys.readouterr().out
+    assert rc == 0
+    assert f"seed {SEED}" in out and "SPEC §4 (sigma_min(J) >= 0.05)" in out and "MET" in out
+    assert "| ts_lambda |" in out and "| rot |" in out          # both format tables rendered
