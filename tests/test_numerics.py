@@ -128,5 +128,6 @@ def test_study_command_runs_and_reports_the_spec_verdict(capsys):
     rc = nm.main(["--states", "200", "--seed", str(SEED), "--no-write", "--no-ablation"])
     out = capsys.readouterr().out
     assert rc == 0
-    assert f"seed {SEED}" in out and "SPEC §4 (sigma_min(J) >= 0.05)" in out and "MET" in out
+    assert f"seed {SEED}" in out and "SPEC §4 (sigma_min(J) >= 0.05)" in out
+    assert "N m (bound 0.01): MET." in out
     assert "| ts_lambda |" in out and "| rot |" in out          # both format tables rendered
