@@ -134,11 +134,14 @@ def run_dataflow(consts: FixedConstants, q_fixed, dq_fixed) -> dict:
 
 
 def to_si(out: dict) -> dict:
-    """Fixed outputs -> float SI: p m, R, dx (m/s; rad/s), dJdq (m/s^2; rad/s^2), h N m."""
-    dx = np.concatenate([LIN_VEL.to_float(out["dx"][..., :3]),
-                         ANG_VEL.to_float(out["dx"][..., 3:])], -1)
-    dJdq = np.concatenate([LIN_ACC.to_float(out["dJdq"][..., :3]),
-                           ANG_ACC.to_float(out["dJdq"][..., 3:])], -1)
-    return {"p": POS.to_float(out["p"]), "R": ROT.to_float(out["R"]), "dx": dx, "dJdq": dJdq,
-            "h": TORQUE.to_float(out["h"]), "link_R": ROT.to_float(out["link_R"]),
-            "link_p": POS.to_float(out["link_p"])}
+    """Fixed outputs -> float SI: p m, R, dx (m/s; rad/s), dJdq (m/s^2; rad/s^2), h N m,
+    link_R, link_p (those of the keys present in `out`)."""
+    conv = {
+        "p": POS.to_float, "R": ROT.to_float, "h": TORQUE.to_float, "link_R": ROT.to_float,
+        "link_p": POS.to_float,
+        "dx": lambda x: np.concatenate([LIN_VEL.to_float(x[..., :3]),
+                                        ANG_VEL.to_float(x[..., 3:])], -1),
+        "dJdq": lambda x: np.concatenate([LIN_ACC.to_float(x[..., :3]),
+                                          ANG_ACC.to_float(x[..., 3:])], -1),
+    }
+    return {k: f(out[k]) for k, f in conv.items() if k in out}

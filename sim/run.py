@@ -1,0 +1,182 @@
+"""Command line: run the dataflow RTL on states, or print the verification summary.
+
+    python -m sim.run dataflow --robot NAME_OR_URDF [--ee-frame F] --states IN.npz
+                               --out OUT.npz [--sim icarus|verilator] [--seed S]
+        IN.npz: float q, dq (B, n) in rad, rad/s. OUT.npz: p (B,3), R (B,3,3), dx (B,6),
+        dJdq (B,6), h (B,n) in SI units converted from the RTL's outputs, cycles (B,) (state
+        accepted -> result, from the RTL's counter), flags (B,) status bits (golden.fixed.formats
+        FLAG_*: 1 q clamped to a joint limit, 2 dq clamped to the velocity limit, 4 internal
+        saturation, 8 host float->fixed conversion saturated). The RTL is generated for the
+        robot; its outputs are also checked bit for bit against the fixed model (exit code 1 on
+        any mismatch).
+
+    python -m sim.run summary [--states N] [--seed S]      (= make sim)
+        Builds the RTL, runs the chain testbench on a seeded batch on each available simulator
+        and prints: states, bit-exact mismatches, max error vs Pinocchio per output, latency and
+        initiation interval; then the ablation (pipelining / data reuse) in cycles.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import numpy as np
+
+OUTPUTS = ("p", "R", "dx", "dJdq", "h")
+PAPER = {"reuse": 54.0, "pipelining": 69.6, "total": 86.0}
+
+
+def _mismatches(res):
+    rtl, model = res.get("rtl"), res["model"]
+    B = len(model["h"])
+    if rtl is None:
+        return B
+    bad = np.zeros(B, dtype=bool)
+    for k in OUTPUTS + ("flags",):
+        got = rtl[k].reshape(model[k].shape) if len(rtl[k]) == B else None
+        if got is None:
+            return B
+        bad |= (got != model[k]).reshape(B, -1).any(axis=1)
+    return int(bad.sum())
+
+
+def cmd_dataflow(args):
+    from golden.fixed.dataflow import fixed_constants, input_stage, quantize_states, to_si
+    from golden.robot import load_robot
+    from sim.chain import run_chain
+    from sim.runner import available_simulators
+    try:
+        robot = load_robot(args.robot, args.ee_frame)
+    except ValueError as exc:
+        sys.exit(f"error: {exc}")
+    try:
+        z = np.load(args.states)
+        q, dq = np.asarray(z["q"], float), np.asarray(z["dq"], float)
+    except (OSError, KeyError, ValueError) as exc:
+        sys.exit(f"error: {args.states} must be an .npz with float arrays q and dq: {exc}")
+    if q.ndim == 1:
+        q, dq = q[None], dq[None]
+    if q.shape != dq.shape or q.ndim != 2 or q.shape[1] != robot.n:
+        sys.exit(f"error: q and dq must both be (B, {robot.n}) for {robot.name}, "
+                 f"got {q.shape} and {dq.shape}")
+    if args.sim not in available_simulators():
+        sys.exit(f"error: simulator {args.sim} not available (found {available_simulators()})")
+    qf, dqf, host_flags = quantize_states(q, dq)
+    t0 = time.time()
+    res = run_chain(args.robot, qf, dqf, sim=args.sim, seed=args.seed, ee_frame=args.ee_frame,
+                    robot=robot, tests="chain", stall_in=0.0, stall_out=0.0)
+    if "rtl" not in res:
+        sys.exit(f"error: the RTL produced no results (see {res['results']})")
+    rtl = res["rtl"]
+    B = len(q)
+    shaped = {k: rtl[k].reshape(res["model"][k].shape) for k in OUTPUTS}
+    si = to_si(shaped)
+    np.savez(args.out, p=si["p"], R=si["R"], dx=si["dx"], dJdq=si["dJdq"], h=si["h"],
+             cycles=rtl["cycles"].astype(np.int64),
+             flags=(rtl["flags"] | host_flags).astype(np.int64))
+    bad = _mismatches(res)
+    print(f"{robot.name}: {B} states on {args.sim} in {time.time() - t0:.1f} s, "
+          f"bit-exact mismatches vs fixed model: {bad}, flagged states: "
+          f"{int(np.count_nonzero(rtl['flags'] | host_flags))}, cycles per state "
+          f"{int(rtl['cycles'].min())}..{int(rtl['cycles'].max())}; wrote {args.out}")
+    return 1 if bad or res["fails"] else 0
+
+
+def cmd_summary(args):
+    from golden.fixed.dataflow import quantize_states, to_si
+    from golden.robot import load_robot
+    from hw.dataflow import DEFAULT_LANES
+    from sim.chain import run_chain
+    from sim.runner import available_simulators
+    from sim.vectors import edge_states, pinocchio_outputs
+    robot = load_robot("panda")
+    rng = np.random.default_rng(args.seed)
+    q, dq = robot.random_states(args.states, rng)
+    (eq, edq), _ = edge_states(robot)
+    q, dq = np.concatenate([q, eq]), np.concatenate([dq, edq])
+    qf, dqf, _ = quantize_states(q, dq)
+    ref = pinocchio_outputs(robot, q, dq)
+    sims = available_simulators()
+    print(f"Corki-HW dataflow pipeline, {robot.name} (n={robot.n}), seed {args.seed}, "
+          f"{len(q)} states ({args.states} random within limits + {len(eq)} edge cases), "
+          f"lanes {DEFAULT_LANES}; random input gaps / output stalls 30 %")
+    head = ("simulator", "states", "mismatches") + tuple(f"max|{k}|err" for k in OUTPUTS) + (
+        "latency", "II", "status")
+    rows = []
+    status = 0
+    for sim in sims:
+        t0 = time.time()
+        res = run_chain("panda", qf, dqf, sim=sim, seed=args.seed, robot=robot,
+                        tests="timing,chain,reset_mid_step")
+        bad = _mismatches(res)
+        errs = []
+        if "rtl" in res and len(res["rtl"]["h"]) == len(q):
+            si = to_si({k: res["rtl"][k].reshape(res["model"][k].shape) for k in OUTPUTS})
+            errs = [f"{np.abs(si[k] - ref[k]).max():.2e}" for k in OUTPUTS]
+        else:
+            errs = ["-"] * len(OUTPUTS)
+        t = res.get("timing", {})
+        ok = res["fails"] == 0 and bad == 0
+        status |= not ok
+        rows.append((sim, str(len(q)), str(bad), *errs, f"{t.get('latency', 0):.0f}",
+                     f"{t.get('ii', 0):.1f}",
+                     f"{'PASS' if ok else 'FAIL'} ({res['tests'] - res['fails']}/{res['tests']}"
+                     f" cocotb tests, {time.time() - t0:.0f} s)"))
+    _table(head, rows)
+
+    # Ablation: cycles of one state alone, on the fastest-compiling simulator.
+    sim = "icarus" if "icarus" in sims else sims[0]
+    configs = [("no reuse, no pipelining (baseline)", dict(pipelined=False, reuse=False)),
+               ("data reuse, no pipelining", dict(pipelined=False, reuse=True)),
+               ("data reuse + pipelining (default)", dict(pipelined=True, reuse=True)),
+               ("no reuse, pipelining", dict(pipelined=True, reuse=False))]
+    lat = {}
+    rows = []
+    for name, opts in configs:
+        res = run_chain("panda", qf[:4], dqf[:4], sim=sim, seed=args.seed, robot=robot,
+                        tests="timing", **opts)
+        t = res.get("timing", {})
+        lat[name] = t.get("latency", float("nan"))
+        status |= res["fails"] != 0
+        rows.append((name, f"{t.get('latency', 0):.0f}", f"{t.get('ii', 0):.1f}",
+                     "PASS" if res["fails"] == 0 else "FAIL"))
+    base, reuse, full = (lat[c[0]] for c in configs[:3])
+    print(f"\nAblation ({sim}, Panda, cycles of one state; II of a burst of 4):")
+    _table(("configuration", "latency", "II", "bit-exact"), rows)
+    print(f"data reuse: {100 * (1 - reuse / base):.1f} % latency (paper -{PAPER['reuse']} %); "
+          f"+ pipelining: a further {100 * (1 - full / reuse):.1f} % (paper "
+          f"-{PAPER['pipelining']} %); total {100 * (1 - full / base):.1f} % (paper "
+          f"-{PAPER['total']} %)")
+    return status
+
+
+def _table(head, rows):
+    widths = [max(len(str(r[k])) for r in [head] + rows) for k in range(len(head))]
+    line = "  ".join(str(h).ljust(w) for h, w in zip(head, widths))
+    print(line)
+    print("-" * len(line))
+    for r in rows:
+        print("  ".join(str(c).ljust(w) for c, w in zip(r, widths)))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m sim.run", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    d = sub.add_parser("dataflow", help="run the dataflow RTL on states from an .npz")
+    d.add_argument("--robot", default="panda")
+    d.add_argument("--ee-frame", default=None)
+    d.add_argument("--states", required=True)
+    d.add_argument("--out", required=True)
+    d.add_argument("--sim", default="icarus", choices=["icarus", "verilator"])
+    d.add_argument("--seed", type=int, default=1)
+    s = sub.add_parser("summary", help="verification summary table (make sim)")
+    s.add_argument("--states", type=int, default=200)
+    s.add_argument("--seed", type=int, default=2026)
+    args = ap.parse_args(argv)
+    return cmd_dataflow(args) if args.cmd == "dataflow" else cmd_summary(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,175 @@
+"""amaranth.sim: the primitives bit-exact against the model's arithmetic.
+
+MacLane (rounding multiply-accumulate) against golden.fixed.program.execute; the CORDIC sin/cos
+unit against golden.fixed.sincos under output stalls; the line buffer reverses link order; the
+stream fork neither loses nor duplicates items when one branch stalls."""
+import numpy as np
+import pytest
+from amaranth.sim import Simulator
+
+from golden.fixed import sincos as sincos_model
+from golden.fixed.formats import ANGLE, ROT, WORD_MAX, WORD_MIN
+from golden.fixed.program import Program, Stmt, Term, execute
+from hw import fields
+from hw.engine import payload_layout
+from hw.line_buffer import LineBuffer
+from hw.mac import LATENCY, MacLane
+from hw.sincos import SinCosUnit
+from hw.stream_fork import StreamFork
+
+SEED = 4405
+
+
+def _sim(dut, *benches, cycles=5000):
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    for b in benches:
+        sim.add_testbench(b)
+    sim.run_until(1e-8 * cycles)
+
+
+def test_mac_lane_matches_model_rounding_and_saturation():
+    rng = np.random.default_rng(SEED)
+    print(f"seed {SEED}")
+    runs = []
+    for _ in range(300):
+        k = int(rng.integers(1, 6))
+        terms = []
+        for _ in range(k):
+            a = int(rng.integers(WORD_MIN, WORD_MAX + 1))
+            b = int(rng.integers(WORD_MIN, WORD_MAX + 1)) if rng.random() < 0.8 else \
+                int(rng.integers(-5, 6))
+            terms.append((a, b, bool(rng.random() < 0.3), int(rng.integers(0, 8))))
+        shift = int(rng.choice([0, 1, 2, 17, 30, 45, 62]))
+        runs.append((terms, shift))
+    # The model: one statement per run, operands as registers.
+    expected = []
+    for terms, shift in runs:
+        regs, ts = {}, []
+        for j, (a, b, neg, shl) in enumerate(terms):
+            regs[f"a{j}"], regs[f"b{j}"] = np.array([a]), np.array([b])
+            ts.append(Term("vv", f"a{j}", f"b{j}", 0, shl, neg))
+        regs, sat = execute(Program([Stmt("z", ROT, tuple(ts), shift)], {}), regs, 1)
+        expected.append((int(regs["z"][0]), bool(sat[0])))
+    dut = MacLane(acc_width=80, tag_bits=8)
+    got = []
+
+    async def drive(ctx):
+        for r, (terms, shift) in enumerate(runs):
+            for j, (a, b, neg, shl) in enumerate(terms):
+                op = dut.op.payload
+                for name, v in (("a", a), ("b", b), ("neg", int(neg)), ("shl", shl),
+                                ("first", int(j == 0)), ("last", int(j == len(terms) - 1)),
+                                ("shift", shift), ("dst", r % 256)):
+                    ctx.set(getattr(op, name), v)
+                ctx.set(dut.op.valid, 1)
+                await ctx.tick()
+            if rng.random() < 0.3:
+                ctx.set(dut.op.valid, 0)
+                await ctx.tick()
+        ctx.set(dut.op.valid, 0)
+
+    async def collect(ctx):
+        while len(got) < len(runs):
+            await ctx.tick()
+            if ctx.get(dut.result.valid):
+                got.append((ctx.get(dut.result.payload.value),
+                            bool(ctx.get(dut.result.payload.saturated))))
+
+    _sim(dut, drive, collect, cycles=4000)
+    assert got == expected
+    assert LATENCY == 4
+
+
+def test_sincos_unit_matches_model_under_output_stalls():
+    rng = np.random.default_rng(SEED + 1)
+    angles = np.concatenate([rng.uniform(-2 * np.pi, 2 * np.pi, 300),
+                             [0, np.pi, -np.pi, np.pi / 2, -np.pi / 2, 2 * np.pi, -2 * np.pi]])
+    qf, _ = ANGLE.to_fixed(angles)
+    s, c = sincos_model.sincos(qf)
+    dut = SinCosUnit()
+    got = []
+
+    async def drive(ctx):
+        for k, q in enumerate(qf):
+            ctx.set(dut.i.payload.q, int(q))
+            ctx.set(dut.i.payload.dq, k)
+            ctx.set(dut.i.payload.meta.link, k % 7)
+            ctx.set(dut.i.valid, 1)
+            await ctx.tick().until(dut.i.ready)
+        ctx.set(dut.i.valid, 0)
+
+    async def take(ctx):
+        while len(got) < len(qf):
+            ready = rng.random() < 0.6
+            ctx.set(dut.o.ready, ready)
+            valid, s_, c_, dq = (ctx.get(dut.o.valid), ctx.get(dut.o.payload.s),
+                                 ctx.get(dut.o.payload.c), ctx.get(dut.o.payload.dq))
+            await ctx.tick()
+            if ready and valid:
+                got.append((s_, c_, dq))
+
+    _sim(dut, drive, take, cycles=2000)
+    assert [g[2] for g in got] == list(range(len(qf))), "lost, duplicated or reordered"
+    assert [g[0] for g in got] == list(s) and [g[1] for g in got] == list(c)
+
+
+@pytest.mark.parametrize("n", [6, 7])
+def test_line_buffer_reverses_link_order_for_two_steps(n):
+    dut = LineBuffer(n, fields.TORQUE_OUT)
+    items = [(step, link) for step in range(3) for link in range(n)]
+    got = []
+
+    async def drive(ctx):
+        for step, link in items:
+            ctx.set(dut.i.payload.meta.link, link)
+            ctx.set(dut.i.payload.h, 100 * step + link)
+            ctx.set(dut.i.valid, 1)
+            await ctx.tick().until(dut.i.ready)
+        ctx.set(dut.i.valid, 0)
+
+    async def take(ctx):
+        rng = np.random.default_rng(SEED)
+        while len(got) < len(items):
+            ready = rng.random() < 0.5
+            ctx.set(dut.o.ready, ready)
+            valid, h = ctx.get(dut.o.valid), ctx.get(dut.o.payload.h)
+            await ctx.tick()
+            if ready and valid:
+                got.append(h)
+
+    _sim(dut, drive, take, cycles=1500)
+    assert got == [100 * s + l for s in range(3) for l in reversed(range(n))]
+
+
+def test_stream_fork_delivers_each_item_once_per_needing_branch():
+    dut = StreamFork(payload_layout(fields.TORQUE_OUT))
+    rng = np.random.default_rng(SEED + 2)
+    N = 200
+    need = [(bool(rng.random() < 0.7), bool(rng.random() < 0.5)) for _ in range(N)]
+    got_a, got_b = [], []
+
+    async def drive(ctx):
+        for k in range(N):
+            ctx.set(dut.i.payload.h, k)
+            ctx.set(dut.need_a, need[k][0])
+            ctx.set(dut.need_b, need[k][1])
+            ctx.set(dut.i.valid, 1)
+            await ctx.tick().until(dut.i.ready)
+        ctx.set(dut.i.valid, 0)
+
+    async def take(ctx):
+        for _ in range(1500):
+            ra, rb = rng.random() < 0.5, rng.random() < 0.3
+            ctx.set(dut.a.ready, ra)
+            ctx.set(dut.b.ready, rb)
+            va, vb, h = ctx.get(dut.a.valid), ctx.get(dut.b.valid), ctx.get(dut.a.payload.h)
+            await ctx.tick()
+            if ra and va:
+                got_a.append(h)
+            if rb and vb:
+                got_b.append(h)
+
+    _sim(dut, drive, take, cycles=1600)
+    assert got_a == [k for k in range(N) if need[k][0]]
+    assert got_b == [k for k in range(N) if need[k][1]]

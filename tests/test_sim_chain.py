@@ -1,0 +1,100 @@
+"""cocotb, whole dataflow chain on the generated Verilog, Icarus and Verilator.
+
+1,000 seeded random Panda states within limits + edge cases (joint limits, zero / maximum
+velocity) + states beyond the limits: every output bit-exact against the fixed model (checked
+in the testbench and again here), SI outputs against Pinocchio within SI_TOLERANCE, random gaps
+and back-pressure (nothing lost, duplicated, reordered), reset mid-step then a clean restart,
+per-link poses in the scratchpad. Each design is built once per session (sim/build.py cache).
+"""
+import numpy as np
+import pytest
+
+from golden.fixed.dataflow import (SI_TOLERANCE, fixed_constants, input_stage, quantize_states,
+                                   to_si)
+from golden.fixed.formats import ANGLE, FLAG_DQ_CLAMPED, FLAG_Q_CLAMPED, JOINT_VEL
+from golden.robot import load_robot
+from sim.chain import run_chain
+from sim.runner import available_simulators
+from sim.vectors import edge_states, pinocchio_outputs
+
+SEED = 4403
+STATES = 1000
+SIMS = available_simulators()
+
+
+def panda_states():
+    robot = load_robot("panda")
+    rng = np.random.default_rng(SEED)
+    q, dq = robot.random_states(STATES, rng)
+    (eq, edq), (bq, bdq) = edge_states(robot)
+    return robot, np.concatenate([q, eq, bq]), np.concatenate([dq, edq, bdq]), len(bq)
+
+
+@pytest.fixture(scope="module", params=SIMS)
+def chain_run(request):
+    sim = request.param
+    robot, q, dq, n_beyond = panda_states()
+    qf, dqf, host_flags = quantize_states(q, dq)
+    print(f"sim={sim} seed={SEED} states={len(q)} (random {STATES}, beyond limits {n_beyond})")
+    res = run_chain("panda", qf, dqf, sim=sim, seed=SEED, robot=robot,
+                    tests="timing,chain,reset_mid_step")
+    return robot, q, dq, qf, dqf, n_beyond, res
+
+
+def test_all_cocotb_chain_tests_pass(chain_run):
+    *_, res = chain_run
+    assert res["tests"] == 3 and res["fails"] == 0, f"see {res['results']}"
+
+
+@pytest.mark.parametrize("name", ["p", "R", "dx", "dJdq", "h", "flags"])
+def test_rtl_outputs_equal_fixed_model(chain_run, name):
+    *_, res = chain_run
+    rtl, model = res["rtl"], res["model"]
+    got = rtl[name].reshape(model[name].shape)
+    assert np.array_equal(got, model[name]), f"{np.sum(got != model[name])} words differ"
+
+
+@pytest.mark.parametrize("name", ["p", "R", "dx", "dJdq", "h"])
+def test_rtl_outputs_in_si_match_pinocchio(chain_run, name):
+    robot, q, dq, qf, dqf, n_beyond, res = chain_run
+    K = fixed_constants(robot)
+    qc, dqc, _ = input_stage(K, qf, dqf)          # beyond-limit states: referee the clamped
+    ref = pinocchio_outputs(robot, ANGLE.to_float(qc), JOINT_VEL.to_float(dqc))
+    shape = res["model"][name].shape
+    si = to_si({k: res["rtl"][k].reshape(res["model"][k].shape) for k in ("p", "R", "dx",
+                                                                             "dJdq", "h")})
+    err = np.abs(si[name] - ref[name]).reshape(shape[0], -1).max()
+    print(f"{name}: max abs err vs Pinocchio {err:.3g}")
+    assert err <= SI_TOLERANCE[name]
+
+
+def test_beyond_limit_states_are_flagged_not_wrapped(chain_run):
+    robot, q, dq, qf, dqf, n_beyond, res = chain_run
+    flags = res["rtl"]["flags"]
+    assert not flags[:-n_beyond].any(), "a state within limits was flagged"
+    beyond = flags[-n_beyond:]
+    assert ((beyond & (FLAG_Q_CLAMPED | FLAG_DQ_CLAMPED)) != 0).all()
+
+
+def test_cycle_counts_are_reported(chain_run):
+    *_, res = chain_run
+    t = res["timing"]
+    print(f"latency {t['latency']:.0f} cycles, II {t['ii']:.1f} cycles")
+    assert t["latency"] == t["hw_cycles"] > 0
+    assert (res["rtl"]["cycles"] >= t["latency"]).all()
+
+
+@pytest.mark.parametrize("sim", SIMS)
+def test_second_arm_ur5_chain_bit_exact(sim):
+    robot = load_robot("ur5")
+    rng = np.random.default_rng(SEED + 1)
+    print(f"sim={sim} seed={SEED + 1}")
+    q, dq = robot.random_states(40, rng)
+    qf, dqf, _ = quantize_states(q, dq)
+    res = run_chain("ur5", qf, dqf, sim=sim, seed=SEED + 1, robot=robot, tests="chain")
+    assert res["tests"] == 1 and res["fails"] == 0, f"see {res['results']}"
+    assert np.array_equal(res["rtl"]["h"], res["model"]["h"])
+
+
+def test_both_simulators_are_available():
+    assert SIMS == ["icarus", "verilator"], f"found only {SIMS}"
