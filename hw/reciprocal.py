@@ -9,11 +9,15 @@ mirrors it stage by stage (the stage numbers below are the model's step numbers)
 Ports:
     i  stream in,  payload signed(w_in): x, value x * 2^-f_in
     o  stream out, payload struct {value: signed(w_out) (value * 2^-f_out),
+                                   mantissa: unsigned(MANT_FRAC + 1), exponent: signed,
                                    nonpositive: 1 (x <= 0), saturated: 1 (1/x > max or x <= 0)}
-       On either flag the value is the largest positive output, 2^(w_out-1) - 1.
+       Fixed form: on either flag the value is the largest positive output, 2^(w_out-1) - 1.
+       Floating form: 1/x = mantissa * 2^(exponent - MANT_FRAC), mantissa in [1, 2) as 1.33,
+       never saturating (a pivot x <= 0 is taken as one LSB: the largest reciprocal).
 
 Error: |value - 2^(f_in+f_out)/x| <= 0.5 LSB + 2^-33 |value| (1.36-bit mantissa, two
-Newton-Raphson steps; tests/test_reciprocal.py checks it against exact rationals).
+Newton-Raphson steps); the floating form is within 2^-33 relative. tests/test_reciprocal.py
+checks both against exact rationals.
 
 Timing: fully pipelined, one result per cycle, LATENCY = 14 cycles from the cycle a payload is
 accepted (i.valid & i.ready) to the cycle it is presented on o (o.valid). Back-pressure stalls
@@ -40,8 +44,16 @@ from golden.fixed import reciprocal as model
 LATENCY = 14
 
 
-def output_layout(w_out: int) -> data.StructLayout:
-    return data.StructLayout({"value": signed(w_out), "nonpositive": 1, "saturated": 1})
+def exponent_shape(w_in: int, f_in: int):
+    lo, hi = model.exp_range(w_in, f_in)
+    return signed(max(abs(lo), abs(hi)).bit_length() + 1)
+
+
+def output_layout(w_in: int, f_in: int, w_out: int) -> data.StructLayout:
+    return data.StructLayout({"value": signed(w_out),
+                              "mantissa": unsigned(model.MANT_FRAC + 1),
+                              "exponent": exponent_shape(w_in, f_in),
+                              "nonpositive": 1, "saturated": 1})
 
 
 class Reciprocal(wiring.Component):
@@ -53,7 +65,7 @@ class Reciprocal(wiring.Component):
         self.w_in, self.f_in, self.w_out, self.f_out = w_in, f_in, w_out, f_out
         super().__init__({
             "i": In(stream.Signature(signed(w_in))),
-            "o": Out(stream.Signature(output_layout(w_out))),
+            "o": Out(stream.Signature(output_layout(w_in, f_in, w_out))),
         })
 
     def elaborate(self, platform):
@@ -157,11 +169,24 @@ class Reciprocal(wiring.Component):
         y2 = stage("y2", unsigned(Y2F + 1), y2_v)
         carry(1)
         # stage 13: q = floor(y2 * 2^-(s-1)), s = Y2F + b - f_in - f_out      [barrel shift]
+        #           and, in parallel, the floating form mant, exp              [add]
         s_lo, s_hi = model.shift_range(w_in, f_in, f_out)
         k = max(0, 1 - s_lo)                              # pre-shift so that s + k >= 1
         sk_half = Signal(range(s_hi + k))
         m.d.comb += sk_half.eq(b + (Y2F - f_in - f_out + k - 1))
         q13 = stage("q13", unsigned(Y2F + 1 + k), (y2 << k) >> sk_half)
+        MTF = model.MANT_FRAC
+        below_one = ~y2[Y2F]
+        k_lo, k_hi = Y2F - MTF - 1, Y2F - MTF             # shift when y2 < 1 / when y2 == 1
+        mant_r = Signal(unsigned(MTF + 2))
+        m.d.comb += mant_r.eq(Mux(below_one, (y2 + (1 << (k_lo - 1))) >> k_lo,
+                                  (y2 + (1 << (k_hi - 1))) >> k_hi))
+        carried = mant_r[MTF + 1]                         # rounded up to 2.0
+        eshape = exponent_shape(w_in, f_in)
+        mant13 = stage("mant13", unsigned(MTF + 1), Mux(carried, 1 << MTF, mant_r))
+        exp_v = Signal(eshape)
+        m.d.comb += exp_v.eq(Const(f_in, eshape) - b - below_one + carried)
+        exp13 = stage("exp13", eshape, exp_v)
         carry(1)
         # stage 14: y = (q + 1) >> 1 (= round half up of y2 * 2^-s), saturate      [add]
         rounded = Signal(unsigned(Y2F + 1 + k))
@@ -169,9 +194,11 @@ class Reciprocal(wiring.Component):
         ymax = (1 << (w_out - 1)) - 1
         over = Signal()
         m.d.comb += over.eq(rounded > ymax)
-        out = Signal(output_layout(w_out))
+        out = Signal(output_layout(w_in, f_in, w_out))
         with m.If(ce):
             m.d.sync += [
+                out.mantissa.eq(mant13),
+                out.exponent.eq(exp13),
                 out.value.eq(Mux(nonpos | over, ymax, rounded)),
                 out.nonpositive.eq(nonpos),
                 out.saturated.eq(nonpos | over),

@@ -58,7 +58,8 @@ def run_rtl(fmt, xs, rng):
             _, _, valid, ready, payload = await ctx.tick().sample(
                 dut.o.valid, dut.o.ready, dut.o.payload)
             if valid and ready:
-                got.append((payload.value, payload.nonpositive, payload.saturated))
+                got.append((payload.value, payload.nonpositive, payload.saturated,
+                            payload.mantissa, payload.exponent))
                 out_at.append(ctx_cycle[0])
             ctx_cycle[0] += 1
 
@@ -76,9 +77,9 @@ def test_rtl_equals_model_under_backpressure(fmt):
     print(f"seed {SEED}")
     xs = stimuli(fmt[0], 250, rng)
     got = run_rtl(fmt, xs, rng)
-    y, flags = model.reciprocal(np.array(xs, dtype=object), *fmt)
-    want = [(int(v), int(f & model.NONPOSITIVE != 0), int(f & model.SATURATED != 0))
-            for v, f in zip(y, flags)]
+    st = model.stages(np.array(xs, dtype=object), *fmt)
+    want = [(int(v), int(f & model.NONPOSITIVE != 0), int(f & model.SATURATED != 0), int(mt),
+             int(e)) for v, f, mt, e in zip(st["y"], st["flags"], st["mant"], st["exp"])]
     mism = [(x, g, w) for x, g, w in zip(xs, got, want) if g != w]
     assert len(got) == len(xs)
     assert not mism, f"{len(mism)} mismatches, first {mism[:3]}"
@@ -191,3 +192,23 @@ def test_reset_mid_stream_then_clean_restart():
     sim.run()
     want, _ = model.reciprocal(np.array(after, dtype=object), *fmt)
     assert got == [int(v) for v in want]              # nothing from before the reset survives
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_floating_form_within_documented_error(fmt):
+    w_in, f_in, _, _ = fmt
+    rng = np.random.default_rng(SEED + 4)
+    print(f"seed {SEED + 4}")
+    xs = [x for x in stimuli(w_in, 3000, rng) if x > 0]
+    mant, exp, flags = model.reciprocal_float(np.array(xs, dtype=object), w_in, f_in)
+    lo, hi = model.exp_range(w_in, f_in)
+    for x, mt, e, f in zip(xs, mant, exp, flags):
+        assert f == 0
+        assert (1 << model.MANT_FRAC) <= mt < (2 << model.MANT_FRAC) and lo <= e <= hi
+        value = Fraction(int(mt)) * Fraction(2) ** (int(e) - model.MANT_FRAC)
+        assert abs(value * x / (1 << f_in) - 1) < Fraction(1, 1 << 33)
+    mant, exp, flags = model.reciprocal_float(np.array([0, -5], dtype=object), w_in, f_in)
+    # a pivot <= 0 is taken as one LSB: reciprocal 2^f_in, flagged
+    assert list(flags) == [model.NONPOSITIVE] * 2
+    assert all(Fraction(int(mt)) * Fraction(2) ** (int(e) - model.MANT_FRAC)
+               == Fraction(1 << f_in) for mt, e in zip(mant, exp))

@@ -19,6 +19,14 @@ Algorithm (one stage per line, see hw/reciprocal.py for the pipeline registers):
     7. y2 = y1 + y1 * d        second Newton-Raphson step in residual form (narrow multiply),
                                rounded to 1.Y2_FRAC
     8. y  = y2 * 2^(f_in + f_out - b - Y2_FRAC), rounded half up, saturated
+    8'. in parallel, the floating form: mant = y2 normalised to [1, 2) as 1.MANT_FRAC (rounded
+       half up), exp = f_in - b - (1 if y2 < 1 else 0) (+1 if the rounding carried to 2), so
+       1/x = mant * 2^(exp - MANT_FRAC) over the whole input range, never saturating. The
+       LDL^T units use this form: a product a * (1/x) is a * mant followed by a variable
+       rounding shift (see golden/fixed/taskspace.py, times_reciprocal).
+
+A pivot x <= 0 is replaced by one LSB (x = 1) before step 1, so both output forms are defined
+(the largest reciprocal) and flagged NONPOSITIVE.
 
 Rounding everywhere is "add half an LSB, arithmetic shift right" (round half up); truncation
 (plain shift) where stated. Relative error of y2 against 1/m: below 2^-34 (seed error <= 2^-9,
@@ -38,6 +46,7 @@ Y1_FRAC = 23       # y1 as 1.23 (24 bits unsigned)
 D_FRAC = 40        # residual d with 40 fraction bits, |d| < 2^-18: 24 bits signed
 Y2_FRAC = 36       # y2 as 1.36 (37 bits unsigned)
 D_BITS = 24        # residual register width (signed): |d| < 2^22 over every seed interval
+MANT_FRAC = 33     # floating output: mantissa 1.33 in [1, 2) (34 bits unsigned: two 18-bit limbs)
 
 # The unit's multipliers as signed operand widths (an unsigned operand needs one bit more):
 # used by the DSP48E1 count in golden/numerics.py (1 + 2 + 3 + 2 = 8 slices).
@@ -69,6 +78,19 @@ def _rshift_round(v, s):
 def shift_range(w_in: int, f_in: int, f_out: int) -> tuple[int, int]:
     """Range of the final right-shift amount s = Y2_FRAC + b - f_in - f_out over b."""
     return Y2_FRAC - f_in - f_out, Y2_FRAC + (w_in - 2) - f_in - f_out
+
+
+def reciprocal_float(x, w_in: int, f_in: int):
+    """Floating form: x (ints, signed w_in bits, binary point f_in) -> (mant, exp, flags) with
+    1/x = mant * 2^(exp - MANT_FRAC), mant in [2^MANT_FRAC, 2^(MANT_FRAC+1)); flags has
+    NONPOSITIVE only (this form cannot saturate)."""
+    st = stages(x, w_in, f_in, w_in, 0)
+    return st["mant"], st["exp"], st["flags"] & NONPOSITIVE
+
+
+def exp_range(w_in: int, f_in: int) -> tuple[int, int]:
+    """Range of the floating form's exponent."""
+    return f_in - (w_in - 2) - 1, f_in + 1
 
 
 def reciprocal(x, w_in: int, f_in: int, w_out: int, f_out: int):
@@ -120,7 +142,14 @@ def stages(x, w_in: int, f_in: int, w_out: int, f_out: int) -> dict:
     sat = nonpos | np.asarray(y > ymax, dtype=bool)
     y = np.where(sat, ymax, y).astype(object)
     flags = np.where(nonpos, NONPOSITIVE, 0) | np.where(sat, SATURATED, 0)
-    return dict(b=b, m=m, y0=y0, t1=t1, e1=e1, y1=y1, t2=t2, d=d, y2=y2, y=y,
+    # 8'. floating form
+    below_one = np.asarray(y2 < (1 << Y2_FRAC), dtype=bool)
+    k1 = np.where(below_one, Y2_FRAC - MANT_FRAC - 1, Y2_FRAC - MANT_FRAC).astype(object)
+    mant = (y2 + (np.ones_like(k1) << (k1 - 1))) >> k1
+    carried = np.asarray(mant >= (2 << MANT_FRAC), dtype=bool)      # rounded up to 2.0
+    mant = np.where(carried, 1 << MANT_FRAC, mant).astype(object)
+    exp = (f_in - b - np.where(below_one, 1, 0) + np.where(carried, 1, 0)).astype(object)
+    return dict(b=b, m=m, y0=y0, t1=t1, e1=e1, y1=y1, t2=t2, d=d, y2=y2, y=y, mant=mant, exp=exp,
                 flags=flags.astype(np.int64))
 
 
