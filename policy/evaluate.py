@@ -1,0 +1,287 @@
+"""Closed-loop evaluation in the kinematic world (synthetic tasks, not CALVIN).
+
+    python -m policy.evaluate --runs runs/policy [--data runs/policy/demos.npz] [--out FILE.json]
+
+For every checkpoint RUNS/*/model.pt, on the seen (test) and unseen splits:
+
+- single tasks: each test demonstration's start pose and task parameters, rolled out for at most
+  MAX_STEPS steps: observe, predict, execute T steps open loop (skipped frames enter the LSTM
+  window as the mask embedding), observe again. Success per task family; trajectory RMSE and
+  maximum distance (mm) of the executed tool positions against the demonstration's, time-aligned
+  over the demonstration's length (a finished rollout holds its last position); model inferences
+  per episode and executed steps per inference (the frequency reduction against per-frame).
+- sequences of 5 tasks (CALVIN style): the five families in a random order, task parameters from
+  the split, each task starting where the previous one left the tool; a task that is not done
+  within MAX_STEPS ends the sequence. Average completed length (0..5).
+
+Observations carry perception noise (policy.sim.OBS_NOISE) from a seeded generator that is the
+same for every model (common random numbers). Corki-ADAP executes
+adaptive_length(points, gripper, 0.5) steps of each prediction; close-loop models get one
+intermediate observation per trajectory with probability 0.5 ("feedback on") or never ("off").
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from policy import data as demos
+from policy.actions import CLOSED, OPEN, points_to_actions
+from policy.model import TrajectoryPolicy, load_checkpoint
+from policy.sim import FAMILIES, Tasks, World
+from policy.waypoints import adaptive_length
+
+MAX_STEPS = 300
+SEQUENCE_LENGTH = 5
+
+
+@dataclass
+class Rollout:
+    completed: np.ndarray       # (B,) tasks completed in order
+    success: np.ndarray         # (B,) first task done
+    steps: np.ndarray           # (B,) steps of the first task
+    inferences: np.ndarray      # (B,) model calls during the first task
+    positions: np.ndarray       # (B, MAX_STEPS + 1, 3) tool positions during the first task
+    segments: list              # per scene: [(t0_step, p0, R0, poses (L, 3), rots (L, 3, 3))]
+
+
+class Planner:
+    """Turns model outputs into executable plans; holds the per-scene LSTM windows."""
+
+    def __init__(self, model: TrajectoryPolicy, B: int, feedback: bool, rng):
+        self.model, self.cfg = model, model.cfg
+        W, D = self.cfg.window, self.cfg.obs_dim
+        self.obs = np.zeros((B, W, D), np.float32)
+        self.real = np.zeros((B, W), bool)
+        self.cl_obs = np.zeros((B, W, D), np.float32)
+        self.cl_flag = np.zeros((B, W), bool)
+        self.filled = np.zeros(B, int)
+        self.feedback = feedback and self.cfg.close_loop
+        self.rng = rng
+        self.pending_cl = np.zeros((B, D), np.float32)
+        self.has_cl = np.zeros(B, bool)
+
+    def reset(self, which):
+        self.filled[which] = 0
+        self.real[which] = False
+        self.has_cl[which] = False
+
+    def push(self, which, obs, real):
+        """Append this frame's token (real observation or mask) for scenes `which`."""
+        idx = np.flatnonzero(which)
+        full = idx[self.filled[idx] == self.cfg.window]
+        for arr in (self.obs, self.real, self.cl_obs, self.cl_flag):
+            arr[full] = np.roll(arr[full], -1, axis=1)
+        self.filled[full] -= 1
+        pos = self.filled[idx]
+        self.obs[idx, pos] = obs[idx]
+        self.real[idx, pos] = real[idx]
+        send = real[idx] & self.has_cl[idx]
+        self.cl_obs[idx, pos] = np.where(send[:, None], self.pending_cl[idx], 0.0)
+        self.cl_flag[idx, pos] = send
+        self.has_cl[idx[real[idx]]] = False
+        self.filled[idx] += 1
+
+    def predict(self, idx):
+        """Model call for scenes idx: (points (k, P, 6), open probability (k, P))."""
+        with torch.no_grad():
+            pts, logits, _ = self.model(self.obs[idx], self.real[idx],
+                                        self.cl_obs[idx] if self.cfg.close_loop else None,
+                                        self.cl_flag[idx] if self.cfg.close_loop else None)
+        last = self.filled[idx] - 1
+        rows = np.arange(len(idx))
+        return pts.numpy()[rows, last], torch.sigmoid(logits).numpy()[rows, last]
+
+    def length(self, points, grip):
+        if self.cfg.variant == "baseline":
+            return 1
+        if self.cfg.adaptive:
+            return adaptive_length(points[:, :3], grip, self.cfg.adaptive_threshold_eval)
+        return self.cfg.take
+
+
+def rollout(model, seq_tasks: list, init_p, init_R, seed=0, feedback=True, max_steps=MAX_STEPS,
+            record_segments=False) -> Rollout:
+    """Roll out B scenes through the task list seq_tasks (K Tasks of B each), batched."""
+    B, K = len(seq_tasks[0]), len(seq_tasks)
+    world = World(seq_tasks[0], init_p, init_R)
+    rng = np.random.default_rng(seed)            # perception noise (same for every model)
+    cl_rng = np.random.default_rng(seed + 7919)  # close-loop sends
+    planner = Planner(model, B, feedback, cl_rng)
+    P = model.cfg.n_points
+    plan = np.zeros((B, P, 7))
+    plan_len = np.zeros(B, int)
+    plan_pos = np.zeros(B, int)
+    cl_step = np.full(B, -1)
+    task = np.zeros(B, int)
+    t_task = np.zeros(B, int)
+    done = np.zeros(B, bool)
+    completed = np.zeros(B, int)
+    first_steps = np.full(B, max_steps)
+    first_inf = np.zeros(B, int)
+    positions = np.repeat(world.ee_p[:, None], max_steps + 1, axis=1)
+    segments = [[] for _ in range(B)]
+    while not np.all(done):
+        active = ~done
+        obs = world.observe(rng).astype(np.float32)
+        need = active & (plan_pos >= plan_len)
+        # a close-loop feature: the observation at the chosen intermediate step of the plan
+        grab = active & (plan_pos == cl_step) & ~need
+        planner.pending_cl[grab] = obs[grab]
+        planner.has_cl[grab] = True
+        planner.push(active, obs, need)
+        idx = np.flatnonzero(need)
+        if len(idx):
+            pts, grip = planner.predict(idx)
+            steps6 = points_to_actions(pts)
+            for j, b in enumerate(idx):
+                L = planner.length(pts[j], grip[j])
+                plan[b, :L, :6] = steps6[j, :L]
+                plan[b, :L, 6] = np.where(grip[j, :L] > 0.5, OPEN, CLOSED)
+                plan_len[b], plan_pos[b] = L, 0
+                cl_step[b] = (int(cl_rng.integers(1, L)) if planner.feedback and L >= 2
+                              and cl_rng.random() < 0.5 else -1)
+                if task[b] == 0:
+                    first_inf[b] += 1
+                if record_segments and task[b] == 0:
+                    segments[b].append([int(t_task[b]), world.ee_p[b].copy(), world.ee_R[b].copy(),
+                                        [], []])
+        act = plan[np.arange(B), np.minimum(plan_pos, P - 1)]
+        world.step(act, active=active)
+        plan_pos[active] += 1
+        t_task[active] += 1
+        if record_segments:
+            for b in np.flatnonzero(active & (task == 0)):
+                segments[b][-1][3].append(world.ee_p[b].copy())
+                segments[b][-1][4].append(world.ee_R[b].copy())
+        first = active & (task == 0)
+        positions[first, np.minimum(t_task[first], max_steps)] = world.ee_p[first]
+        ok = world.success() & active
+        timeout = active & ~ok & (t_task >= max_steps)
+        first_steps[ok & (task == 0)] = t_task[ok & (task == 0)]
+        completed[ok] += 1
+        nxt = ok & (task + 1 < K)
+        done |= timeout | (ok & (task + 1 >= K))
+        for b in np.flatnonzero(first & (ok | timeout)):
+            positions[b, t_task[b]:] = world.ee_p[b]
+        if np.any(nxt):
+            task[nxt] += 1
+            for k in np.unique(task[nxt]):
+                sel = nxt & (task == k)
+                world.set_tasks(sel, seq_tasks[k].take(np.flatnonzero(sel)))
+            planner.reset(nxt)
+            plan_len[nxt] = plan_pos[nxt] = 0
+            t_task[nxt] = 0
+    return Rollout(completed=completed, success=completed >= 1, steps=first_steps,
+                   inferences=first_inf, positions=positions, segments=segments)
+
+
+def trajectory_errors(positions, ds: demos.DemoSet):
+    """Per-episode RMSE and max distance (mm) of rollout positions vs the demonstrations."""
+    rmse, worst = np.zeros(ds.n_episodes), np.zeros(ds.n_episodes)
+    for e in range(ds.n_episodes):
+        gt = ds.trajectory(e)
+        d = np.linalg.norm(positions[e, :len(gt)] - gt, axis=1) * 1e3
+        rmse[e], worst[e] = np.sqrt(np.mean(d ** 2)), d.max()
+    return rmse, worst
+
+
+def sequence_tasks(split_unseen: bool, count: int, seed: int):
+    rng = np.random.default_rng(seed)
+    order = np.stack([rng.permutation(len(FAMILIES)) for _ in range(count)])
+    seq = []
+    for k in range(SEQUENCE_LENGTH):
+        parts = [demos.sample_tasks(rng, int(f), 1, split_unseen) for f in order[:, k]]
+        seq.append(Tasks.concat(parts))
+    p0, y0 = demos.sample_starts(rng, count)
+    from policy.actions import yaw_down
+    return seq, p0, yaw_down(y0)
+
+
+def evaluate_model(model, sets: dict, sequences=50, seed=0, feedback=True, keep_positions=False):
+    """Metrics dict for one model on the test (seen) and unseen splits."""
+    out = {"name": model.cfg.name + ("" if not model.cfg.close_loop else
+                                     (" feedback on" if feedback else " feedback off"))}
+    for split, key in (("test", "seen"), ("unseen", "unseen")):
+        ds = sets[split]
+        t = time.perf_counter()
+        r = rollout(model, [ds.tasks()], ds.init_p, ds.init_R, seed=seed, feedback=feedback)
+        rmse, worst = trajectory_errors(r.positions, ds)
+        seq, p0, R0 = sequence_tasks(split == "unseen", sequences, seed + 1)
+        rs = rollout(model, seq, p0, R0, seed=seed + 2, feedback=feedback)
+        m = {
+            "success": float(np.mean(r.success)),
+            "success_per_task": {FAMILIES[f]: float(np.mean(r.success[ds.ep_family == f]))
+                                 for f in range(len(FAMILIES))},
+            "avg_len": float(np.mean(rs.completed)),
+            "rmse_mm": float(np.mean(rmse)),
+            "max_dist_mm": float(np.mean(worst)),
+            "inferences": float(np.mean(r.inferences)),
+            "steps": float(np.mean(r.steps)),
+            "steps_per_inference": float(np.sum(np.minimum(r.steps, MAX_STEPS)) / np.sum(r.inferences)),
+            "episodes": int(ds.n_episodes),
+            "sequences": int(sequences),
+            "seconds": time.perf_counter() - t,
+        }
+        if keep_positions:
+            m["positions"] = r.positions
+        out[key] = m
+    return out
+
+
+def find_checkpoints(runs):
+    return sorted(Path(runs).glob("*/model.pt"))
+
+
+def table(results) -> str:
+    """Markdown table of evaluate_model results."""
+    head = ("| policy | split | success | " + " | ".join(FAMILIES) +
+            " | avg len (5) | traj RMSE mm | max dist mm | inferences / episode | steps / inference |")
+    sep = "|" + "---|" * (head.count("|") - 1)
+    rows = [head, sep]
+    for res in results:
+        for key in ("seen", "unseen"):
+            m = res[key]
+            rows.append(f"| {res['name']} | {key} | {m['success']:.2f} | " +
+                        " | ".join(f"{m['success_per_task'][f]:.2f}" for f in FAMILIES) +
+                        f" | {m['avg_len']:.2f} | {m['rmse_mm']:.1f} | {m['max_dist_mm']:.1f} | "
+                        f"{m['inferences']:.1f} | {m['steps_per_inference']:.2f} |")
+    return "\n".join(rows)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--runs", default="runs/policy", help="directory of RUN/model.pt checkpoints")
+    ap.add_argument("--data", default="runs/policy/demos.npz")
+    ap.add_argument("--data-seed", type=int, default=0)
+    ap.add_argument("--sequences", type=int, default=50)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--out", default=None, help="write results JSON here")
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    from policy.train import load_sets
+    sets = load_sets(args.data, args.data_seed)
+    ckpts = find_checkpoints(args.runs)
+    if not ckpts:
+        raise SystemExit(f"no checkpoints under {args.runs}/*/model.pt")
+    print(f"evaluation seed {args.seed} (synthetic tasks, not CALVIN)")
+    results = []
+    for path in ckpts:
+        model, _ = load_checkpoint(path)
+        modes = (True, False) if model.cfg.close_loop else (True,)
+        for fb in modes:
+            results.append(evaluate_model(model, sets, args.sequences, args.seed, fb))
+            print(f"{path.parent.name}: {results[-1]['name']} done")
+    print(table(results))
+    if args.out:
+        Path(args.out).write_text(json.dumps(results, indent=1))
+
+
+if __name__ == "__main__":
+    main()

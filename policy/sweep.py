@@ -1,0 +1,242 @@
+"""The policy sweep, one command: `make policy-sweep` (= `python -m policy.sweep`).
+
+Generates the default demonstrations (seeded), trains the per-frame baseline, Corki-1/3/5/7/9,
+Corki-ADAP and Corki-5 with the close-loop feature (default training configuration each),
+evaluates all of them in closed loop on the seen and unseen splits (policy.evaluate), and writes
+
+    runs/policy/sweep/            demos.npz, one RUN/model.pt per variant, results.json
+    docs/figures/policy_trajectories.png   x / y / z of one test episode: ground truth,
+                                           baseline, Corki-5 (like the paper's figure)
+    docs/figures/policy_loss.png           validation loss curves
+    docs/RESULTS.md               the table, inside the policy section only
+
+Existing checkpoints whose config matches are reused unless --retrain. Every number is on
+synthetic tasks, not CALVIN.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from policy import data as demos
+from policy.evaluate import MAX_STEPS, evaluate_model, table
+from policy.model import PolicyConfig, load_checkpoint
+from policy.report import RESULTS, update_results
+from policy.sim import FAMILIES, PICK_PLACE
+from policy.train import DEFAULT_STEPS
+
+VARIANTS = {
+    "baseline": PolicyConfig(variant="baseline", take=1),
+    "corki1": PolicyConfig(take=1),
+    "corki3": PolicyConfig(take=3),
+    "corki5": PolicyConfig(take=5),
+    "corki7": PolicyConfig(take=7),
+    "corki9": PolicyConfig(take=9),
+    "corki_adap": PolicyConfig(adaptive=True),
+    "corki5_cl": PolicyConfig(take=5, close_loop=True),
+}
+FIGURES = RESULTS.parent / "figures"
+
+
+def train_command(name, cfg: PolicyConfig, out: Path, data_path: Path, steps, seed, threads):
+    cmd = [sys.executable, "-m", "policy.train", "--variant", cfg.variant, "--out", str(out / name),
+           "--data", str(data_path), "--steps", str(steps), "--seed", str(seed),
+           "--threads", str(threads), "--quiet"]
+    if cfg.variant == "corki":
+        cmd += ["--take", str(cfg.take)]
+    if cfg.adaptive:
+        cmd.append("--adaptive")
+    if cfg.close_loop:
+        cmd.append("--close-loop")
+    return cmd
+
+
+def usable(path: Path, cfg, steps, seed):
+    if not path.exists():
+        return False
+    try:
+        model, ckpt = load_checkpoint(path)
+    except ValueError as exc:
+        print(f"{path}: retraining ({exc})")
+        return False
+    args = ckpt.get("args", {})
+    return model.cfg == cfg and args.get("steps") == steps and args.get("seed") == seed
+
+
+def train_all(names, out: Path, data_path: Path, steps, seed, jobs, threads, retrain):
+    """Train the variants as `python -m policy.train` processes, `jobs` at a time."""
+    todo = [n for n in names if retrain or not usable(out / n / "model.pt", VARIANTS[n], steps, seed)]
+    for n in set(names) - set(todo):
+        print(f"{n}: reusing {out / n / 'model.pt'}")
+    running = []
+    while todo or running:
+        while todo and len(running) < jobs:
+            n = todo.pop(0)
+            (out / n).mkdir(parents=True, exist_ok=True)
+            log = open(out / n / "train.log", "w")
+            running.append((n, subprocess.Popen(train_command(n, VARIANTS[n], out, data_path, steps,
+                                                              seed, threads),
+                                                stdout=log, stderr=subprocess.STDOUT), log))
+            print(f"{n}: training ({threads} thread(s))", flush=True)
+        time.sleep(2)
+        for item in list(running):
+            n, proc, log = item
+            if proc.poll() is not None:
+                log.close()
+                running.remove(item)
+                if proc.returncode != 0:
+                    raise SystemExit(f"{n}: training failed, see {out / n / 'train.log'}")
+                print((out / n / "train.log").read_text().strip().splitlines()[-1], flush=True)
+    models, histories = {}, {}
+    for n in names:
+        models[n], ckpt = load_checkpoint(out / n / "model.pt")
+        histories[n] = ckpt["history"]
+    return models, histories
+
+
+def figure_trajectories(sets, results_by_name, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    ds = sets["test"]
+    e = int(np.flatnonzero(ds.ep_family == PICK_PLACE)[0])
+    gt = ds.trajectory(e)
+    n = len(gt) + 20
+    t = np.arange(n) / 30.0
+    fig, axes = plt.subplots(3, 1, figsize=(7, 6.5), sharex=True)
+    for k, ax in enumerate(axes):
+        ax.plot(t[:len(gt)], gt[:, k], "k-", lw=2.5, label="ground truth (expert)")
+        for name, style in (("baseline", "C0--"), ("Corki-5", "C3-")):
+            pos = results_by_name[name]["seen"]["positions"][e, :n]
+            ax.plot(t[:len(pos)], pos[:, k], style, lw=1.5, label=name)
+        ax.set_ylabel(f"{'xyz'[k]} (m)")
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="best", fontsize=8)
+    axes[-1].set_xlabel("time (s)")
+    fig.suptitle(f"Closed-loop tool position, test pick_place episode {e} "
+                 "(synthetic tasks, not CALVIN)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return e
+
+
+def figure_loss(histories, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    for name, h in histories.items():
+        ax.plot(h["step"], h["val"], label=name)
+    ax.set_yscale("log")
+    ax.set_xlabel("training step")
+    ax.set_ylabel("validation loss")
+    ax.legend(fontsize=7, ncol=2)
+    ax.grid(alpha=0.3)
+    ax.set_title("Validation loss (synthetic tasks, not CALVIN)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", default="runs/policy/sweep")
+    ap.add_argument("--data-seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--steps", type=int, default=DEFAULT_STEPS)
+    ap.add_argument("--sequences", type=int, default=50)
+    ap.add_argument("--variants", default=",".join(VARIANTS))
+    ap.add_argument("--retrain", action="store_true")
+    ap.add_argument("--jobs", type=int, default=2, help="trainings at once")
+    ap.add_argument("--threads", type=int, default=1,
+                    help="torch threads per training / for evaluation (on a shared 2-core "
+                         "machine 2 jobs x 1 thread beat 1 job x 2 threads by far)")
+    ap.add_argument("--no-write", action="store_true", help="do not touch docs/")
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    t_all = time.perf_counter()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    data_path = out / "demos.npz"
+    t = time.perf_counter()
+    if data_path.exists() and int(np.load(data_path)["seed"]) == args.data_seed:
+        sets = demos.load(data_path)
+    else:
+        sets = demos.generate(args.data_seed, verbose=True)
+        demos.save(data_path, sets, args.data_seed)
+    t_data = time.perf_counter() - t
+    print(f"data seed {args.data_seed}: " + ", ".join(
+        f"{s} {d.n_episodes} demos / {len(d.episode)} frames" for s, d in sets.items()))
+
+    names = [n for n in args.variants.split(",") if n]
+    models, histories = train_all(names, out, data_path, args.steps, args.seed, args.jobs,
+                                  args.threads, args.retrain)
+    results = []
+    for name in names:
+        model = models[name]
+        for fb in ((True, False) if model.cfg.close_loop else (True,)):
+            res = evaluate_model(model, sets, args.sequences, args.seed, fb, keep_positions=True)
+            res["train_seconds"] = histories[name]["seconds"]
+            results.append(res)
+            print(f"evaluated {res['name']}")
+    by_name = {r["name"]: r for r in results}
+    tab = table(results)
+    print(tab)
+    (out / "results.json").write_text(json.dumps(
+        [{k: ({kk: vv for kk, vv in v.items() if kk != "positions"} if isinstance(v, dict) else v)
+          for k, v in r.items()} for r in results], indent=1))
+    if args.no_write:
+        return
+    FIGURES.mkdir(parents=True, exist_ok=True)
+    lines = [f"Command: `make policy-sweep` (`python -m policy.sweep`), data seed {args.data_seed}, "
+             f"training seed {args.seed}, evaluation seed {args.seed}; "
+             f"{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, "
+             f"{time.perf_counter() - t_all:.0f} s wall in all on 2 CPU cores "
+             f"(data generation {t_data:.0f} s). **Synthetic tasks, not CALVIN.**", ""]
+    lines.append("Demonstrations: " + ", ".join(
+        f"{s} {d.n_episodes} ({len(d.episode)} frames)" for s, d in sets.items()) +
+        f"; {len(FAMILIES)} task families ({', '.join(FAMILIES)}); unseen = held-out "
+        "task-parameter combinations. Training: " + ", ".join(
+            f"{n} {h['seconds']:.0f} s" for n, h in histories.items()) +
+        f" ({args.steps} steps, batch 64, {args.jobs} trainings at once, {args.threads} "
+        "thread each, wall clock on a shared machine).")
+    lines += ["", f"Single tasks: one episode per test / unseen demonstration, at most {MAX_STEPS} "
+              f"steps; avg len: {args.sequences} sequences of 5 tasks per split; RMSE / max dist: "
+              "executed vs expert tool positions, time-aligned, mean over episodes.", "", tab, ""]
+    if "baseline" in by_name and "Corki-5" in by_name:
+        for split in ("seen", "unseen"):
+            b, c = by_name["baseline"][split], by_name["Corki-5"][split]
+            ratio = c["rmse_mm"] / b["rmse_mm"]
+            lines.append(f"- Target Corki-5 RMSE <= 0.75 x baseline, {split}: {c['rmse_mm']:.1f} / "
+                         f"{b['rmse_mm']:.1f} mm = {ratio:.2f} x -> "
+                         f"{'met' if ratio <= 0.75 else 'MISSED'}.")
+    if "baseline" in by_name and "Corki-ADAP" in by_name:
+        for split in ("seen", "unseen"):
+            b, a = by_name["baseline"][split], by_name["Corki-ADAP"][split]
+            red = b["inferences"] / a["inferences"]
+            ok = red >= 3 and a["success"] >= b["success"]
+            lines.append(f"- Target Corki-ADAP >= 3x fewer inferences with success >= baseline, "
+                         f"{split}: {b['inferences']:.1f} / {a['inferences']:.1f} = {red:.1f}x fewer, "
+                         f"success {a['success']:.2f} vs {b['success']:.2f} -> "
+                         f"{'met' if ok else 'MISSED'}.")
+    if "baseline" in by_name and "Corki-5" in by_name:
+        e = figure_trajectories(sets, by_name, FIGURES / "policy_trajectories.png")
+        lines += ["", f"![x/y/z of test pick_place episode {e}: ground truth, baseline, Corki-5]"
+                  "(figures/policy_trajectories.png)"]
+    figure_loss(histories, FIGURES / "policy_loss.png")
+    lines += ["", "![validation loss curves](figures/policy_loss.png)"]
+    update_results("policy-sweep", "\n".join(lines))
+    print(f"wrote {RESULTS} (policy section) and {FIGURES}/policy_*.png")
+
+
+if __name__ == "__main__":
+    main()
