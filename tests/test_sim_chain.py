@@ -1,7 +1,8 @@
 """cocotb, whole dataflow chain on the generated Verilog, Icarus and Verilator.
 
-1,000 seeded random Panda states within limits + edge cases (joint limits, zero / maximum
-velocity) + states beyond the limits: every output bit-exact against the fixed model (checked
+Seeded random Panda states within limits (1,000 on Verilator; 200 on Icarus, which simulates
+this design ~10x slower: the 1,000-state Icarus run is marked slow, `make test-all`) + edge
+cases (joint limits, zero / maximum velocity) + states beyond the limits: every output bit-exact against the fixed model (checked
 in the testbench and again here), SI outputs against Pinocchio within SI_TOLERANCE, random gaps
 and back-pressure (nothing lost, duplicated, reordered), reset mid-step then a clean restart,
 per-link poses in the scratchpad. Each design is built once per session (sim/build.py cache).
@@ -18,24 +19,29 @@ from sim.runner import available_simulators
 from sim.vectors import edge_states, pinocchio_outputs
 
 SEED = 4403
-STATES = 1000
+STATES = {"verilator": 1000, "icarus": 200, "icarus-1000": 1000}
 SIMS = available_simulators()
+RUNS = [pytest.param(s, id=s) for s in SIMS] + (
+    [pytest.param("icarus-1000", id="icarus-1000", marks=pytest.mark.slow)]
+    if "icarus" in SIMS else [])
 
 
-def panda_states():
+def panda_states(count):
     robot = load_robot("panda")
     rng = np.random.default_rng(SEED)
-    q, dq = robot.random_states(STATES, rng)
+    q, dq = robot.random_states(count, rng)
     (eq, edq), (bq, bdq) = edge_states(robot)
     return robot, np.concatenate([q, eq, bq]), np.concatenate([dq, edq, bdq]), len(bq)
 
 
-@pytest.fixture(scope="module", params=SIMS)
+@pytest.fixture(scope="module", params=RUNS)
 def chain_run(request):
-    sim = request.param
-    robot, q, dq, n_beyond = panda_states()
+    run = request.param
+    sim = run.split("-")[0]
+    robot, q, dq, n_beyond = panda_states(STATES[run])
     qf, dqf, host_flags = quantize_states(q, dq)
-    print(f"sim={sim} seed={SEED} states={len(q)} (random {STATES}, beyond limits {n_beyond})")
+    print(f"sim={sim} seed={SEED} states={len(q)} (random {STATES[run]}, "
+          f"beyond limits {n_beyond})")
     res = run_chain("panda", qf, dqf, sim=sim, seed=SEED, robot=robot,
                     tests="timing,chain,reset_mid_step")
     return robot, q, dq, qf, dqf, n_beyond, res
@@ -84,7 +90,8 @@ def test_cycle_counts_are_reported(chain_run):
     assert (res["rtl"]["cycles"] >= t["latency"]).all()
 
 
-@pytest.mark.parametrize("sim", SIMS)
+@pytest.mark.parametrize("sim", [pytest.param(s, marks=pytest.mark.slow) if s == "verilator"
+                                 else s for s in SIMS])
 def test_second_arm_ur5_chain_bit_exact(sim):
     robot = load_robot("ur5")
     rng = np.random.default_rng(SEED + 1)
