@@ -77,12 +77,32 @@ def test_clamp_flag_and_overflow_flag(panda):
 def test_pivot_flag_on_indefinite_matrix():
     ops = ts.Ops(2)
     one = 1 << ts.MASS_TS.frac
-    A = np.array([[[one, 0], [0, one]], [[one, 2 * one], [2 * one, one]]], dtype=object)
-    L, r, piv = ts.ldlt(ops, A, ts.MASS_TS, ts.L_M, ts.RECIP_M)
-    assert list(piv) == [False, True]
-    assert r[1, 1] == ts.RECIP_M.max_int                           # saturated, not garbage
-    exact = 1 << ts.RECIP_M.frac                                   # 1/1
-    assert abs(r[0, 0] - exact) <= 0.5 + exact * recip.relative_error_bound()
+    A = np.array([[[one, 0, 0], [0, one, 0], [0, 0, one]],
+                  [[one, 2 * one, one], [2 * one, one, one], [one, one, one]]], dtype=object)
+    L, mant, expo, piv = ts.ldlt(ops, A, ts.MASS_TS, ts.L_M)
+    assert list(piv) == [False, True]                               # second pivot is -3
+
+    def value(k, j):
+        return float(mant[k, j]) * 2.0 ** (int(expo[k, j]) - recip.MANT_FRAC)
+    assert value(0, 0) == pytest.approx(1.0, rel=2.0 ** -33)      # 1/1
+    assert value(1, 1) == 2.0 ** ts.MASS_TS.frac                    # pivot -3 -> one LSB
+    assert ops.sat[1] and not ops.sat[0]                            # L_32 saturated, flagged
+    assert L[1, 2, 1] == ts.L_M.max_int or L[1, 2, 1] == ts.L_M.min_int
+
+
+def test_times_reciprocal_rounds_and_shifts_like_a_division():
+    rng = np.random.default_rng(SEED + 5)
+    print(f"seed {SEED + 5}")
+    fa, fy = ts.A_TS, ts.L_A
+    x = np.array([int(v) for v in rng.integers(1, 1 << 40, 200)], dtype=object)
+    a = np.array([int(v) for v in rng.integers(-(1 << 40), 1 << 40, 200)], dtype=object)
+    mant, expo, _ = recip.reciprocal_float(x, fa.width, fa.frac)
+    ops = ts.Ops(200)
+    y = ts.times_reciprocal(ops, a, fa.frac, mant, expo, fy)
+    exact = np.array([float(ai) / float(xi) for ai, xi in zip(a, x)]) * 2.0 ** fy.frac
+    ok = ~ops.sat
+    err = np.abs(y[ok].astype(float) - exact[ok])
+    assert np.all(err <= 0.5 + np.abs(exact[ok]) * 2.0 ** -33 + 1e-6)
 
 
 def test_dsp_cost_matches_device_facts():

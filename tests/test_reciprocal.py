@@ -11,10 +11,9 @@ from golden.fixed import taskspace as ts
 from hw.reciprocal import LATENCY, Reciprocal
 
 SEED = 20261213
-# (w_in, f_in, w_out, f_out): the two pivot formats of the task-space model, a generic one,
-# one with a left shift on the output (s < 0) and a narrow one
-FORMATS = [(ts.MASS_TS.width, ts.MASS_TS.frac, ts.RECIP_M.width, ts.RECIP_M.frac),
-           (ts.A_TS.width, ts.A_TS.frac, ts.RECIP_A.width, ts.RECIP_A.frac),
+# (w_in, f_in, w_out, f_out): the two pivot input formats of the task-space model (with fixed
+# outputs of 48 bits), a generic one, one with a left shift on the output (s < 0), a narrow one
+FORMATS = [(ts.MASS_TS.width, ts.MASS_TS.frac, 48, 36), (ts.A_TS.width, ts.A_TS.frac, 48, 32),
            (40, 30, 40, 24), (36, 20, 44, 40), (24, 10, 30, 4)]
 
 

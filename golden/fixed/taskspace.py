@@ -5,9 +5,9 @@ One function per future RTL unit, vectorised over states (B,), integer arithmeti
 
     jacobian      link R, p, p_ee            -> z (joint axes, world), J (6 x n)
     mass_matrix   link R, p, z               -> M (n x n)
-    ldlt          M  (and again A)           -> L (unit lower), r = 1/pivots   [reciprocal unit]
-    project       L, r of M, J, h            -> A = J M^-1 J^T + damping^2 I,  g = J M^-1 h
-    lambda_matrix L, r of A                  -> Lambda = A^-1 (explicit: the approximation gate
+    ldlt          M  (and again A)           -> L (unit lower), 1/pivots       [reciprocal unit]
+    project       L, 1/pivots of M, J, h     -> A = J M^-1 J^T + damping^2 I,  g = J M^-1 h
+    lambda_matrix L, 1/pivots of A           -> Lambda = A^-1 (explicit: the approximation gate
                                                 reuses it), near-singular flag
     bias_force    Lambda, g, dJdq            -> hx = Lambda (g - dJdq)
     control_law   p, R, dx, targets, gains   -> e, de, u, F = Lambda u + hx
@@ -25,7 +25,8 @@ inertia matrix), independent of the other formats.
 
 Singular poses: the hardware always adds damping^2 I to J M^-1 J^T (register DAMPING, default
 0.01), so Lambda <= 1/damping^2 stays inside LAMBDA's range; pivots are inverted by the
-reciprocal unit, which saturates and flags (FLAG_PIVOT) a pivot <= 0 or too small;
+reciprocal unit (floating form: mantissa and exponent, no saturation; a pivot <= 0 is taken as
+one LSB and flagged FLAG_PIVOT);
 FLAG_NEAR_SINGULAR is raised when max_k Lambda_kk > LAMBDA_SINGULAR (the task-space inertia,
 which is what amplifies errors and torques near singularities); every saturation raises
 formats.FLAG_OVERFLOW; the final torque is clamped to tau_max with FLAG_TAU_CLAMPED.
@@ -59,14 +60,14 @@ IWZ = _f("ts_inertia_axis", 32, 31, "kg m^2", "(R_i I_i R_i^T) z_k")
 MASS_TS = _f("ts_mass", 35, 30, "kg m^2",
              "M and its LDL^T unscaled columns E (Panda 3.7, UR10 11.4)")
 L_M = _f("ts_ldl_m", 35, 31, "", "unit lower factor of M (<= 2.9)")
-RECIP_M = _f("ts_recip_m", 48, 36, "1/(kg m^2)", "1/pivot of M (Panda 205, UR10 2e3)")
 Y_J = _f("ts_y", 35, 31, "m or 1", "Y = L^-1 J^T (<= 2.9)")
 Y_H = _f("ts_w", 35, 26, "N m", "w = L^-1 h (Panda 70, UR10 143)")
 Z_J = _f("ts_z", 48, 36, "", "Z = D^-1 Y (Panda 155, UR10 1.9e3)")
 A_TS = _f("ts_lambda_inv", 48, 36, "1/kg",
           "A = J M^-1 J^T + damping^2 I and its LDL^T columns (Panda 151, UR10 1.9e3)")
-L_A = _f("ts_ldl_a", 35, 25, "", "unit lower factor of A (<= 255 near singularities)")
-RECIP_A = _f("ts_recip_a", 48, 32, "kg", "1/pivot of A (<= 1/damping^2)")
+L_A = _f("ts_ldl_a", 43, 33, "", "unit lower factor of A (<= 255 near singularities)")
+RECIP = _f("ts_recip_mant", recip.MANT_FRAC + 2, recip.MANT_FRAC, "",
+           "mantissa of 1/pivot, in [1, 2), times 2^exponent (reciprocal unit, floating form)")
 LINV = _f("ts_linv", 35, 23, "", "L_A^-1 (Panda 207, UR10 1.3e3 near singularities)")
 W_TS = _f("ts_dlinv", 48, 24, "kg", "D_A^-1 L_A^-1 (<= 1/damping^2 * max L_A^-1)")
 LAMBDA = _f("ts_lambda", 48, 32, "kg or kg m", "Lambda = A^-1 (<= 1/damping^2)")
@@ -78,8 +79,8 @@ FORCE_TS = _f("ts_force", 48, 24, "N or N m",
               "hx and F = Lambda u + hx (<= 1/damping^2 * |u|)")
 DAMPING = _f("ts_damping", 32, 30, "", "damping (register); damping^2 is added in A_TS")
 
-TS_FORMATS = {f.name: f for f in (LEVER, MLEVER, IWORLD, IWZ, MASS_TS, L_M, RECIP_M, Y_J, Y_H,
-                                  Z_J, A_TS, L_A, RECIP_A, LINV, W_TS, LAMBDA, G_TS, ORI_ERR,
+TS_FORMATS = {f.name: f for f in (LEVER, MLEVER, IWORLD, IWZ, MASS_TS, L_M, RECIP, Y_J, Y_H,
+                                  Z_J, A_TS, L_A, LINV, W_TS, LAMBDA, G_TS, ORI_ERR,
                                   GAIN, U_TS, FORCE_TS, DAMPING)}
 # Inputs of the control law taken in the dataflow's formats: p_d POS, R_d ROT, dx_d
 # LIN_VEL;ANG_VEL, ddx_d LIN_ACC;ANG_ACC (what the trajectory unit produces). tau: TORQUE.
@@ -90,7 +91,7 @@ DEFAULT_DAMPING = 0.01
 LAMBDA_SINGULAR = 100.0        # max_k Lambda_kk above this: FLAG_NEAR_SINGULAR (Panda: regular
                                # poses, sigma_min(J) >= 0.05, stay below 80; docs/NUMERICS.md)
 
-FLAG_PIVOT = 1 << 4            # a reciprocal of an LDL^T pivot saturated (pivot <= 0 or tiny)
+FLAG_PIVOT = 1 << 4            # an LDL^T pivot <= 0 (indefinite / singular matrix)
 FLAG_NEAR_SINGULAR = 1 << 5    # max_k Lambda_kk > LAMBDA_SINGULAR
 FLAG_TAU_CLAMPED = 1 << 6      # some |tau_i| > tau_max_i: clamped
 
@@ -268,20 +269,36 @@ def mass_matrix(ops: Ops, robot, link_R, link_p, z):
     return M
 
 
-def ldlt(ops: Ops, A, fmt_a: QFormat, fmt_l: QFormat, fmt_r: QFormat, unit="ldlt"):
+def times_reciprocal(ops: Ops, a, f_a: int, mant, exp, fmt: QFormat):
+    """fmt <- a * (1/x) with 1/x = mant * 2^(exp - MANT_FRAC) (the reciprocal unit's floating
+    form): one multiply a * mant, then a rounding shift by the pivot's own amount
+    s = MANT_FRAC + f_a - fmt.frac - exp (a barrel shifter after the multiplier), saturate."""
+    acc = _obj(a) * _obj(mant)
+    s = recip.MANT_FRAC + f_a - fmt.frac - _obj(exp)
+    s = np.broadcast_to(s, acc.shape).astype(object)
+    right = np.maximum(s, 1).astype(object)
+    left = np.maximum(-s, 0).astype(object)
+    shifted = np.where(s > 0, (acc + (np.ones_like(right) << (right - 1))) >> right,
+                       acc * (np.ones_like(left) << left)).astype(object)
+    return ops.finish(shifted, fmt.frac, fmt)
+
+
+def ldlt(ops: Ops, A, fmt_a: QFormat, fmt_l: QFormat, unit="ldlt"):
     """LDL^T unit (left-looking, no square roots), A (B,n,n) symmetric in fmt_a.
 
     for j: E_ij = A_ij - sum_{k<j} E_ik L_jk  (i >= j, fmt_a)    unscaled column
-           r_j  = reciprocal(E_jj)            (fmt_r)            the reciprocal unit
-           L_ij = E_ij r_j                    (i > j, fmt_l)
-    Returns L (B,n,n) (unit diagonal implicit, zeros elsewhere), r (B,n), pivot flags (B,).
+           1/E_jj = mant_j 2^(exp_j - 33)     the reciprocal unit (floating form)
+           L_ij = E_ij * (1/E_jj)             (i > j, fmt_l; times_reciprocal)
+    Returns L (B,n,n) (unit diagonal implicit, zeros elsewhere), mant (B,n), exp (B,n) of the
+    reciprocal pivots, pivot flags (B,) (some pivot <= 0: taken as one LSB, flagged).
     """
     ops.unit = unit
     A = _obj(A)
     B, n = A.shape[:2]
     E = np.zeros((B, n, n), dtype=object)
     L = np.zeros((B, n, n), dtype=object)
-    r = np.zeros((B, n), dtype=object)
+    mant = np.zeros((B, n), dtype=object)
+    expo = np.zeros((B, n), dtype=object)
     pivot = np.zeros(B, dtype=bool)
     fp = fmt_a.frac + fmt_l.frac
     for j in range(n):
@@ -291,28 +308,29 @@ def ldlt(ops: Ops, A, fmt_a: QFormat, fmt_l: QFormat, fmt_r: QFormat, unit="ldlt
                 acc = acc - E[:, i, k] * L[:, j, k]
             E[:, i, j] = ops.finish(acc, fp, fmt_a)
         ops.count(fmt_a.width, fmt_l.width, j * (n - j))
-        rj, fl = recip.reciprocal(E[:, j, j], fmt_a.width, fmt_a.frac, fmt_r.width, fmt_r.frac)
-        r[:, j] = rj
-        ops.note(fmt_r, rj[fl == 0])
+        mj, ej, fl = recip.reciprocal_float(E[:, j, j], fmt_a.width, fmt_a.frac)
+        mant[:, j], expo[:, j] = mj, ej
+        ops.note(RECIP, mj)
         pivot |= fl != 0
-        for i in range(j + 1, n):
-            L[:, i, j] = ops.finish(E[:, i, j] * rj, fmt_a.frac + fmt_r.frac, fmt_l)
-        ops.count(fmt_a.width, fmt_r.width, n - 1 - j)
-    return L, r, pivot
+        if j + 1 < n:
+            L[:, j + 1:, j] = times_reciprocal(ops, E[:, j + 1:, j], fmt_a.frac, mj[:, None],
+                                               ej[:, None], fmt_l)
+        ops.count(fmt_a.width, RECIP.width, n - 1 - j)
+    return L, mant, expo, pivot
 
 
-def project(ops: Ops, L, r, J, h, damping_sq):
+def project(ops: Ops, L, mant, expo, J, h, damping_sq):
     """J M^-1 J^T unit, from M = L D L^T (r = 1/D):
 
     Y = L^-1 [J^T | h]      forward substitution (n x 6 in Y_J, n x 1 in Y_H)
-    Z = D^-1 Y_J            (Z_J)
+    Z = D^-1 Y_J            (Z_J; row k times the reciprocal pivot mant_k 2^(exp_k - 33))
     A = Z^T Y_J + damping^2 I   (A_TS, one rounding per entry; symmetric, upper computed)
     g = Z^T w               (G_TS)  = J M^-1 h
     damping_sq: int, damping^2 in A_TS (from the DAMPING register, see damping_register).
     """
     ops.unit = "project"
-    L, r, J, h = _obj(L), _obj(r), _obj(J), _obj(h)
-    B, n = r.shape
+    L, J, h = _obj(L), _obj(J), _obj(h)
+    B, n = mant.shape
     m = J.shape[1]
     Y = np.zeros((B, n, m), dtype=object)
     w = np.zeros((B, n), dtype=object)
@@ -326,8 +344,8 @@ def project(ops: Ops, L, r, J, h, damping_sq):
         w[:, i] = ops.finish(accw, L_M.frac + Y_H.frac, Y_H)
         ops.count(L_M.width, Y_J.width, m * i)
         ops.count(L_M.width, Y_H.width, i)
-    Z = ops.finish(Y * r[:, :, None], Y_J.frac + RECIP_M.frac, Z_J)
-    ops.count(Y_J.width, RECIP_M.width, n * m)
+    Z = times_reciprocal(ops, Y, Y_J.frac, _obj(mant)[:, :, None], _obj(expo)[:, :, None], Z_J)
+    ops.count(Y_J.width, RECIP.width, n * m)
     fa = Z_J.frac + Y_J.frac
     A = np.zeros((B, m, m), dtype=object)
     for a in range(m):
@@ -351,15 +369,15 @@ def damping_register(damping: float) -> tuple[int, int]:
     return d, (d * d + (1 << (s - 1))) >> s
 
 
-def lambda_matrix(ops: Ops, LA, rA):
+def lambda_matrix(ops: Ops, LA, mant, expo):
     """Lambda unit: Lambda = L^-T D^-1 L^-1 from A = L D L^T.
 
     Linv = L^-1 by substitution, column by column: Linv_ij = -sum_{j<=k<i} L_ik Linv_kj (LINV);
     W = D^-1 Linv (W_TS); Lambda_ab = sum_k W_ka Linv_kb (LAMBDA, upper computed, mirrored).
     Returns Lambda and the near-singular flag (max_k Lambda_kk > LAMBDA_SINGULAR)."""
     ops.unit = "lambda"
-    LA, rA = _obj(LA), _obj(rA)
-    B, m = rA.shape
+    LA = _obj(LA)
+    B, m = mant.shape
     one = 1 << LINV.frac
     Linv = np.zeros((B, m, m), dtype=object)
     for j in range(m):
@@ -368,8 +386,9 @@ def lambda_matrix(ops: Ops, LA, rA):
             acc = -sum(LA[:, i, k] * Linv[:, k, j] for k in range(j, i))
             Linv[:, i, j] = ops.finish(acc, L_A.frac + LINV.frac, LINV)
             ops.count(L_A.width, LINV.width, i - j)
-    W = ops.finish(Linv * rA[:, :, None], LINV.frac + RECIP_A.frac, W_TS)
-    ops.count(LINV.width, RECIP_A.width, m * (m + 1) // 2)
+    W = times_reciprocal(ops, Linv, LINV.frac, _obj(mant)[:, :, None], _obj(expo)[:, :, None],
+                         W_TS)
+    ops.count(LINV.width, RECIP.width, m * (m + 1) // 2)
     Lam = np.zeros((B, m, m), dtype=object)
     for a in range(m):
         for b in range(a, m):
@@ -526,10 +545,10 @@ def run_taskspace(robot, df: dict, p_d, R_d, dx_d, ddx_d, kp, kv,
     _, d2 = damping_register(damping)
     z, J = jacobian(ops, robot, df["link_R"], df["link_p"], df["p"])
     M = mass_matrix(ops, robot, df["link_R"], df["link_p"], z)
-    L, r, piv_m = ldlt(ops, M, MASS_TS, L_M, RECIP_M, unit="ldlt_m")
-    A, g = project(ops, L, r, J, df["h"], d2)
-    LA, rA, piv_a = ldlt(ops, A, A_TS, L_A, RECIP_A, unit="ldlt_a")
-    Lam, near = lambda_matrix(ops, LA, rA)
+    L, mm, em, piv_m = ldlt(ops, M, MASS_TS, L_M, unit="ldlt_m")
+    A, g = project(ops, L, mm, em, J, df["h"], d2)
+    LA, ma, ea, piv_a = ldlt(ops, A, A_TS, L_A, unit="ldlt_a")
+    Lam, near = lambda_matrix(ops, LA, ma, ea)
     hx = bias_force(ops, Lam, g, df["dJdq"])
     e, de, u, F = control_law(ops, df["p"], df["R"], df["dx"], pd, Rd, dxd, ddxd, kpf, kvf,
                               Lam, hx)
