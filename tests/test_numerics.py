@@ -1,5 +1,7 @@
 """The numerics study's machinery: the fixed chain meets SPEC §4 on regular states, flags fire
 at singular poses and on bad pivots, saturations are flagged, DSP counting, doc writing."""
+from fractions import Fraction
+
 import numpy as np
 import pytest
 
@@ -99,10 +101,14 @@ def test_times_reciprocal_rounds_and_shifts_like_a_division():
     mant, expo, _ = recip.reciprocal_float(x, fa.width, fa.frac)
     ops = ts.Ops(200)
     y = ts.times_reciprocal(ops, a, fa.frac, mant, expo, fy)
-    exact = np.array([float(ai) / float(xi) for ai, xi in zip(a, x)]) * 2.0 ** fy.frac
-    ok = ~ops.sat
-    err = np.abs(y[ok].astype(float) - exact[ok])
-    assert np.all(err <= 0.5 + np.abs(exact[ok]) * 2.0 ** -33 + 1e-6)
+    checked = 0
+    for ai, xi, yi in zip(a, x, y):
+        exact = Fraction(int(ai) << fy.frac, int(xi))
+        if abs(exact) >= fy.max_int:
+            continue                                            # saturated (flagged) instead
+        assert abs(int(yi) - exact) <= Fraction(1, 2) + abs(exact) / (1 << 33)
+        checked += 1
+    assert checked > 50
 
 
 def test_dsp_cost_matches_device_facts():
