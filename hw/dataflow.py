@@ -37,7 +37,7 @@ from hw.stream_fork import StreamFork
 from hw.torque import TorqueUnit
 from hw.velocity import VelocityUnit
 
-DEFAULT_LANES = {"pose": 2, "velocity": 2, "acceleration": 2, "force": 4, "torque": 3,
+DEFAULT_LANES = {"pose": 2, "velocity": 2, "acceleration": 2, "force": 5, "torque": 3,
                  "end_effector": 1}
 POSE_WORDS = fields.R + fields.P
 
