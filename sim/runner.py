@@ -70,7 +70,9 @@ def run_cocotb(sim, verilog_path, toplevel, test_module, env=None, testcase=None
     try:
         runner = get_runner(sim)
         verilog_path = Path(verilog_path)
-        build_dir = BUILD / "sim" / sim / verilog_path.parent.name
+        waves = os.environ.get("WAVES", "0").lower() in ("1", "true", "yes")
+        # A traced build is a different build: keep it apart from the fast one.
+        build_dir = BUILD / "sim" / sim / (verilog_path.parent.name + ("-waves" if waves else ""))
         args = ["-g2005"] if sim == "icarus" else ["-Wno-fatal", "-O2"]
         with _locked(build_dir.with_suffix(".lock")):
             runner.build(sources=[verilog_path], hdl_toplevel=toplevel, build_dir=build_dir,
@@ -83,6 +85,8 @@ def run_cocotb(sim, verilog_path, toplevel, test_module, env=None, testcase=None
                               testcase=testcase, timescale=("1ns", "1ps"),
                               results_xml=str(test_dir / "results.xml"))
         tests, fails = get_results(Path(results))
+        if waves:
+            print(f"waveforms of {toplevel} on {sim}: {test_dir}")
         return tests, fails, Path(results)
     finally:
         for k, v in old.items():

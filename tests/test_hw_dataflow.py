@@ -1,0 +1,74 @@
+"""amaranth.sim: the whole dataflow top == the fixed model in every build configuration
+(pipelined / not, with / without data reuse), and the pipelined build is the fastest."""
+import numpy as np
+import pytest
+from amaranth.sim import Simulator
+
+from golden.fixed.dataflow import fixed_constants, quantize_states, run_dataflow
+from golden.robot import load_robot
+from hw.dataflow import Dataflow
+
+SEED = 4406
+
+
+def run_top(K, qf, dqf, **options):
+    dut = Dataflow(K, **options)
+    got = []
+
+    async def src(ctx):
+        for b in range(len(qf)):
+            for i in range(K.n):
+                ctx.set(dut.states.payload.q[i], int(qf[b, i]))
+                ctx.set(dut.states.payload.dq[i], int(dqf[b, i]))
+            ctx.set(dut.states.valid, 1)
+            await ctx.tick().until(dut.states.ready)
+            ctx.set(dut.states.valid, 0)
+            while len(got) <= b:                 # one state at a time: cycles = latency
+                await ctx.tick()
+
+    async def sink(ctx):
+        ctx.set(dut.result.ready, 1)
+        while len(got) < len(qf):
+            p, _ = await ctx.tick().sample(dut.result.payload, dut.result.valid).until(
+                dut.result.valid)
+            got.append({"p": list(p.p), "R": list(p.R), "dx": list(p.dx), "dJdq": list(p.dJdq),
+                        "h": list(p.h), "flags": p.flags, "cycles": p.cycles})
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    sim.add_testbench(src)
+    sim.add_testbench(sink)
+    sim.run_until(1e-8 * 3500 * len(qf))
+    return got
+
+
+@pytest.fixture(scope="module")
+def panda():
+    robot = load_robot("panda")
+    rng = np.random.default_rng(SEED)
+    print(f"seed {SEED}")
+    q, dq = robot.random_states(1, rng)
+    qf, dqf, _ = quantize_states(q, dq)
+    K = fixed_constants(robot)
+    return K, qf, dqf, run_dataflow(K, qf, dqf)
+
+
+CONFIGS = {"pipelined+reuse": dict(), "no-pipelining": dict(pipelined=False),
+           "no-reuse,no-pipelining": dict(pipelined=False, reuse=False)}
+latency = {}
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_every_build_configuration_is_bit_exact(panda, name):
+    K, qf, dqf, model = panda
+    got = run_top(K, qf, dqf, **CONFIGS[name])
+    assert len(got) == len(qf)
+    for b, r in enumerate(got):
+        assert r["p"] == list(model["p"][b]) and r["R"] == list(model["R"][b].ravel())
+        assert r["dx"] == list(model["dx"][b]) and r["dJdq"] == list(model["dJdq"][b])
+        assert r["h"] == list(model["h"][b]) and r["flags"] == model["flags"][b]
+    latency[name] = got[0]["cycles"]
+    print(f"{name}: latency {latency[name]} cycles")
+    if len(latency) == len(CONFIGS):
+        assert (latency["pipelined+reuse"] < latency["no-pipelining"]
+                < latency["no-reuse,no-pipelining"])
