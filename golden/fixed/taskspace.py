@@ -53,10 +53,14 @@ def _f(name, width, frac, unit, why):
 
 # The "why" strings quote maxima measured over random states of the Panda and the UR10 (the
 # widest ranges of the supported arms); docs/NUMERICS.md shows the peaks of its own study.
-LEVER = _f("ts_lever", 32, 29, "m", "z_j x (c_i - p_j): COM lever arms of the mass matrix")
-MLEVER = _f("ts_mlever", 32, 26, "kg m", "m_i (z_j x (c_i - p_j)) (UR10 link mass 13 kg)")
+COM_OFF = _f("ts_com_offset", 32, 30, "m", "R_i com_i: link COM offset from its joint, world")
+MOMENT1 = _f("ts_first_moment", 48, 41, "kg m",
+             "composite first moment about p_k, m r and mc d (Panda 6, UR10 13)")
 IWORLD = _f("ts_inertia", 32, 31, "kg m^2", "R_i I_i R_i^T: link inertia about its COM, world")
-IWZ = _f("ts_inertia_axis", 32, 31, "kg m^2", "(R_i I_i R_i^T) z_k")
+COMP_INERTIA = _f("ts_comp_inertia", 48, 41, "kg m^2",
+                  "composite inertia about p_k, world (Panda 4.4, UR10 11.4)")
+MOMENTUM = _f("ts_momentum", 48, 41, "kg m or kg m^2",
+              "L_k = z_k x sigma_k, H_k = C_k z_k, H_k + (p_k - p_j) x L_k")
 MASS_TS = _f("ts_mass", 35, 30, "kg m^2",
              "M and its LDL^T unscaled columns E (Panda 3.7, UR10 11.4)")
 L_M = _f("ts_ldl_m", 35, 31, "", "unit lower factor of M (<= 2.9)")
@@ -79,7 +83,8 @@ FORCE_TS = _f("ts_force", 48, 24, "N or N m",
               "hx and F = Lambda u + hx (<= 1/damping^2 * |u|)")
 DAMPING = _f("ts_damping", 32, 30, "", "damping (register); damping^2 is added in A_TS")
 
-TS_FORMATS = {f.name: f for f in (LEVER, MLEVER, IWORLD, IWZ, MASS_TS, L_M, RECIP, Y_J, Y_H,
+TS_FORMATS = {f.name: f for f in (COM_OFF, MOMENT1, IWORLD, COMP_INERTIA, MOMENTUM, MASS_TS,
+                                  L_M, RECIP, Y_J, Y_H,
                                   Z_J, A_TS, L_A, LINV, W_TS, LAMBDA, G_TS, ORI_ERR,
                                   GAIN, U_TS, FORCE_TS, DAMPING)}
 # Inputs of the control law taken in the dataflow's formats: p_d POS, R_d ROT, dx_d
@@ -217,55 +222,80 @@ def jacobian(ops: Ops, robot, link_R, link_p, p_ee):
 
 
 def mass_matrix(ops: Ops, robot, link_R, link_p, z):
-    """Mass-matrix unit: M = sum_i m_i a_ij . a_ik + z_j . (I_i^w z_k), i >= max(j, k).
+    """Mass-matrix unit, composite rigid bodies about the joint origins (world axes).
 
-    c_i = p_i + R_i com_i (POS); a_ij = z_j x (c_i - p_j) (LEVER); ma_ij = m_i a_ij (MLEVER);
-    I_i^w = (R_i I_i) R_i^T (IWORLD, two roundings); u_ik = I_i^w z_k (IWZ);
-    M_jk = one exact sum over i and the 3 components of ma_ij a_ik and z_j u_ik (MASS_TS).
-    Only j <= k is computed; M is mirrored (symmetric by construction).
+    Composite body k = links k..n-1, taken about joint k's origin p_k (no world-origin
+    moments: every lever is a short difference, so nothing large cancels). Tip to base:
+
+        r_k     = R_k com_k                                   (COM_OFF)  COM offset
+        mr_k    = m_k r_k                                     (MOMENT1)
+        Iw_k    = (R_k I_k) R_k^T                             (IWORLD, two roundings)
+        md_k    = mc_{k+1} d_k,  d_k = p_{k+1} - p_k         (MOMENT1)  mc: composite mass
+        sigma_k = mr_k + sigma_{k+1} + md_k                   (MOMENT1)  first moment
+        C_k     = Iw_k + (mr_k . r_k) I - mr_k r_k^T + C_{k+1}
+                  + (md_k . d_k + 2 sigma_{k+1} . d_k) I
+                  - (md_k + sigma_{k+1}) d_k^T - d_k sigma_{k+1}^T   (COMP_INERTIA, about p_k)
+        L_k     = z_k x sigma_k,  H_k = C_k z_k               (MOMENTUM) momenta of a unit
+                                                                          rate of joint k
+        M_jk    = z_j . (H_k + (p_k - p_j) x L_k),  j <= k    (MASS_TS; H_k + (.) x L_k
+                                                               rounded to MOMENTUM first)
+    M is mirrored (symmetric by construction). C_k's sum is one exact accumulation.
     """
     ops.unit = "mass_matrix"
     R, p, zz = _obj(link_R), _obj(link_p), _obj(z)
     B, n = p.shape[:2]
-    c = np.empty(p.shape, dtype=object)
-    Iw = np.empty(R.shape, dtype=object)
-    for i in range(n):
-        com, fc = _const_array(robot.com[i], CONST_FRAC_LIMIT)
-        prod = sum(R[:, i, :, k] * com[k] for k in range(3))
-        c[:, i] = ops.sum(POS, [(p[:, i], POS.frac), (prod, ROT.frac + fc)])
-        ops.count(ROT.width, CONST_BITS, 9)
-        inertia, fi = _const_array(robot.inertia[i], CONST_FRAC_LIMIT)
-        RI = ops.finish(np.einsum("bjk,kl->bjl", R[:, i], inertia), ROT.frac + fi, IWORLD)
-        Iw[:, i] = ops.finish(np.einsum("bjl,bkl->bjk", RI, R[:, i]), IWORLD.frac + ROT.frac,
-                              IWORLD)
-        ops.count(ROT.width, CONST_BITS, 27)
-        ops.count(IWORLD.width, ROT.width, 27)
-    # levers a[:, i, j] for j <= i (zero above: those joints do not move link i)
-    a = np.zeros((B, n, n, 3), dtype=object)
-    ma = np.zeros((B, n, n, 3), dtype=object)
-    u = np.zeros((B, n, n, 3), dtype=object)
-    for i in range(n):
-        mass, fm = _const(robot.mass[i], CONST_FRAC_LIMIT)
-        for j in range(i + 1):
-            r = ops.finish(c[:, i] - p[:, j], POS.frac, POS)
-            a[:, i, j] = ops.finish(_cross(zz[:, j], r), ROT.frac + POS.frac, LEVER)
-            ma[:, i, j] = ops.finish(a[:, i, j] * mass, LEVER.frac + fm, MLEVER)
-            u[:, i, j] = ops.finish(np.einsum("bkl,bl->bk", Iw[:, i], zz[:, j]),
-                                    IWORLD.frac + ROT.frac, IWZ)
-        ops.count(ROT.width, POS.width, 6 * (i + 1))
-        ops.count(LEVER.width, CONST_BITS, 3 * (i + 1))
-        ops.count(IWORLD.width, ROT.width, 9 * (i + 1))
+    eye = np.eye(3, dtype=int).astype(object)
+    sigma = C = None
+    mc_next = 0.0                                       # mass of links k+1..n-1
+    H, L = [None] * n, [None] * n
+    for k in reversed(range(n)):
+        com, fc = _const_array(robot.com[k], CONST_FRAC_LIMIT)
+        r = ops.finish(sum(R[:, k, :, a] * com[a] for a in range(3)), ROT.frac + fc, COM_OFF)
+        mass, fm = _const(robot.mass[k], CONST_FRAC_LIMIT)
+        mr = ops.finish(r * mass, COM_OFF.frac + fm, MOMENT1)
+        inertia, fi = _const_array(robot.inertia[k], CONST_FRAC_LIMIT)
+        RI = ops.finish(np.einsum("bjk,kl->bjl", R[:, k], inertia), ROT.frac + fi, IWORLD)
+        Iw = ops.finish(np.einsum("bjl,bkl->bjk", RI, R[:, k]), IWORLD.frac + ROT.frac, IWORLD)
+        ops.count(ROT.width, CONST_BITS, 9 + 27)
+        ops.count(COM_OFF.width, CONST_BITS, 3)
+        ops.count(IWORLD.width, ROT.width, 18)          # symmetric: 6 entries x 3
+        own = mr[:, :, None] * r[:, None, :]            # mr_a r_b
+        own_t = np.einsum("bii->b", own)[:, None, None] * eye - own
+        ops.count(MOMENT1.width, COM_OFF.width, 9)
+        c_terms = [(Iw, IWORLD.frac), (own_t, MOMENT1.frac + COM_OFF.frac)]
+        s_terms = [(mr, MOMENT1.frac)]
+        if k < n - 1:
+            d = ops.finish(p[:, k + 1] - p[:, k], POS.frac, POS)
+            mcn, fmc = _const(mc_next, CONST_FRAC_LIMIT)
+            md = ops.finish(d * mcn, POS.frac + fmc, MOMENT1)
+            ops.count(POS.width, CONST_BITS, 3)
+            a_d = md + 2 * sigma                        # exact (same format)
+            dot = (a_d * d).sum(-1)                     # (md + 2 sigma) . d
+            outer = (md + sigma)[:, :, None] * d[:, None, :] + d[:, :, None] * sigma[:, None, :]
+            ops.count(MOMENT1.width, POS.width, 18)
+            c_terms += [(C, COMP_INERTIA.frac),
+                        (dot[:, None, None] * eye - outer, MOMENT1.frac + POS.frac)]
+            s_terms += [(sigma, MOMENT1.frac), (md, MOMENT1.frac)]
+        C = ops.sum(COMP_INERTIA, c_terms)
+        sigma = ops.sum(MOMENT1, s_terms)
+        mc_next += float(robot.mass[k])
+        L[k] = ops.finish(_cross(zz[:, k], sigma), ROT.frac + MOMENT1.frac, MOMENTUM)
+        H[k] = ops.finish(np.einsum("bij,bj->bi", C, zz[:, k]), COMP_INERTIA.frac + ROT.frac,
+                          MOMENTUM)
+        ops.count(ROT.width, MOMENT1.width, 6)
+        ops.count(COMP_INERTIA.width, ROT.width, 9)
     M = np.zeros((B, n, n), dtype=object)
-    for j in range(n):
-        for k in range(j, n):
-            links = range(k, n)
-            t1 = sum((ma[:, i, j] * a[:, i, k]).sum(axis=-1) for i in links)
-            t2 = sum((zz[:, j] * u[:, i, k]).sum(axis=-1) for i in links)
-            M[:, j, k] = ops.sum(MASS_TS, [(t1, MLEVER.frac + LEVER.frac),
-                                           (t2, ROT.frac + IWZ.frac)])
+    for k in range(n):
+        for j in range(k + 1):
+            v = H[k]
+            if j < k:
+                lever = ops.finish(p[:, k] - p[:, j], POS.frac, POS)
+                v = ops.sum(MOMENTUM, [(H[k], MOMENTUM.frac),
+                                       (_cross(lever, L[k]), POS.frac + MOMENTUM.frac)])
+                ops.count(MOMENTUM.width, POS.width, 6)
+            M[:, j, k] = ops.finish((zz[:, j] * v).sum(-1), ROT.frac + MOMENTUM.frac, MASS_TS)
             M[:, k, j] = M[:, j, k]
-            ops.count(MLEVER.width, LEVER.width, 3 * len(links))
-            ops.count(IWZ.width, ROT.width, 3 * len(links))
+            ops.count(MOMENTUM.width, ROT.width, 3)
     return M
 
 
