@@ -350,7 +350,7 @@ def ldlt(ops: Ops, A, fmt_a: QFormat, fmt_l: QFormat, unit="ldlt"):
 
 
 def project(ops: Ops, L, mant, expo, J, h, damping_sq):
-    """J M^-1 J^T unit, from M = L D L^T (r = 1/D):
+    """J M^-1 J^T unit, from M = L D L^T (1/D from the reciprocal unit, floating form):
 
     Y = L^-1 [J^T | h]      forward substitution (n x 6 in Y_J, n x 1 in Y_H)
     Z = D^-1 Y_J            (Z_J; row k times the reciprocal pivot mant_k 2^(exp_k - 33))
