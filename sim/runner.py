@@ -61,8 +61,12 @@ def _locked(path: Path):
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
-def run_cocotb(sim, verilog_path, toplevel, test_module, env=None, testcase=None):
-    """Build (once per design) and run; returns (tests, failures, results.xml path)."""
+def run_cocotb(sim, verilog_path, toplevel, test_module, env=None, testcase=None, quiet=True):
+    """Build (once per design) and run; returns (tests, failures, results.xml path).
+
+    quiet: the compiler's and the simulator's output go to build.log / sim.log next to the
+    results instead of the terminal (set CORKI_VERBOSE=1 to see them)."""
+    quiet = quiet and os.environ.get("CORKI_VERBOSE", "0") != "1"
     from cocotb_tools.check_results import get_results
     from cocotb_tools.runner import get_runner
     old = {k: os.environ.get(k) for k in ("PATH", "VERILATOR_ROOT", "MAKEFLAGS")}
@@ -76,14 +80,17 @@ def run_cocotb(sim, verilog_path, toplevel, test_module, env=None, testcase=None
         args = ["-g2005"] if sim == "icarus" else ["-Wno-fatal", "-O2"]
         with _locked(build_dir.with_suffix(".lock")):
             runner.build(sources=[verilog_path], hdl_toplevel=toplevel, build_dir=build_dir,
-                         build_args=args, timescale=("1ns", "1ps"), always=False)
+                         build_args=args, timescale=("1ns", "1ps"), always=False,
+                         log_file=(build_dir.parent / f"{build_dir.name}.build.log")
+                         if quiet else None)
         test_dir = Path(tempfile.mkdtemp(prefix=f"{sim}-", dir=BUILD / "sim"))
         extra = {"PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""),
                  **(env or {})}
         results = runner.test(hdl_toplevel=toplevel, test_module=test_module,
                               build_dir=build_dir, test_dir=test_dir, extra_env=extra,
                               testcase=testcase, timescale=("1ns", "1ps"),
-                              results_xml=str(test_dir / "results.xml"))
+                              results_xml=str(test_dir / "results.xml"),
+                              log_file=(test_dir / "sim.log") if quiet else None)
         tests, fails = get_results(Path(results))
         if waves:
             print(f"waveforms of {toplevel} on {sim}: {test_dir}")
