@@ -31,10 +31,11 @@ BUILD = ROOT / "build"
 
 def _source_digest():
     h = hashlib.sha256()
-    for folder in ("golden/fixed", "hw", "sim"):
-        for p in sorted((ROOT / folder).glob("*.py")):
-            h.update(p.name.encode())
-            h.update(p.read_bytes())
+    files = [p for folder in ("golden/fixed", "hw") for p in sorted((ROOT / folder).glob("*.py"))]
+    files += [ROOT / "sim/unit_wrapper.py", ROOT / "sim/build.py"]   # the RTL-making part of sim/
+    for p in files:
+        h.update(p.name.encode())
+        h.update(p.read_bytes())
     h.update((ROOT / "golden/robot.py").read_bytes())
     return h.hexdigest()[:12]
 
