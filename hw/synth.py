@@ -3,9 +3,12 @@
     python -m hw.synth [--robot panda] [--bitstream]      (make synth / make bitstream)
 
 Generates the Verilog (sim/build.py cache), synthesises it for 7-series, and prints LUT / FF /
-DSP48E1 / BRAM against the XC7Z045 and the paper's whole-accelerator use, plus yosys' longest
-topological path (`ltp -noff`, logic cells between flip-flops) as a timing proxy. Results are
-written to build/synth/<design>/ (stat.txt, ltp.txt, summary.json).
+DSP48E1 / BRAM against the XC7Z045 and the paper's whole-accelerator use, plus a timing proxy:
+the deepest chain of logic cells (LUT, MUXF, CARRY4, DSP48E1, distributed-RAM read) between
+sequential elements (flip-flops, ports) in the mapped netlist. (yosys' `ltp -noff` does not know
+the mapped FDRE cells as flip-flops, so this walks the netlist itself.) A DSP48E1 counts as one
+level even when yosys absorbed its pipeline registers, so the figure is pessimistic. Results are
+written to build/synth/<design>/ (stat.txt, netlist.json, summary.json).
 
 --bitstream: a real ZC706 bitstream needs Vivado. Without `vivado` on PATH this says so and
 gives the estimate instead.
@@ -26,6 +29,9 @@ PAPER = {"LUT": 36929, "FF": 34300, "DSP48E1": 122, "BRAM36": 36}
 
 
 def parse_stat(text):
+    """Totals of the `stat` report (its design-hierarchy section when there is one)."""
+    if "design hierarchy" in text:
+        text = text.split("design hierarchy", 1)[1]
     cells = {}
     for m in re.finditer(r"^\s+(\d+)\s+(?:[\d.]+\s+)?\$?(\w+)\s*$|^\s+(\w+)\s+(\d+)\s*$", text,
                          re.M):
@@ -33,7 +39,8 @@ def parse_stat(text):
             cells[m.group(2)] = cells.get(m.group(2), 0) + int(m.group(1))
         else:
             cells[m.group(3)] = cells.get(m.group(3), 0) + int(m.group(4))
-    luts = sum(v for k, v in cells.items() if re.fullmatch(r"LUT[1-6]", k))
+    luts = (sum(v for k, v in cells.items() if re.fullmatch(r"LUT[1-6]", k))
+            + cells.get("INV", 0))                # an INV is a LUT1 on the device
     lutram = (4 * cells.get("RAM32M", 0) + 4 * cells.get("RAM64M", 0)
               + 2 * cells.get("RAM32X1D", 0) + 2 * cells.get("RAM64X1D", 0)
               + cells.get("RAM32X1S", 0) + cells.get("RAM64X1S", 0) + cells.get("SRL16E", 0)
@@ -43,6 +50,60 @@ def parse_stat(text):
     return {"LUT": luts + lutram, "LUT_logic": luts, "LUT_ram": lutram, "FF": ffs,
             "DSP48E1": cells.get("DSP48E1", 0), "BRAM36": bram, "CARRY4": cells.get("CARRY4", 0),
             "cells": cells}
+
+
+SEQUENTIAL = ("FD", "BUFG", "IBUF", "OBUF")     # cell type prefixes that end a path
+
+
+def logic_depth(netlist_json):
+    """(levels, cell types on the path) of the deepest combinational path in the netlist."""
+    import sys as _sys
+    design = json.loads(Path(netlist_json).read_text())
+    (top,) = [m for m in design["modules"].values() if m.get("attributes", {}).get("top")] or \
+        list(design["modules"].values())[:1]
+    drivers, cells = {}, top["cells"]
+    for name, c in cells.items():
+        for port, bits in c["connections"].items():
+            if c.get("port_directions", {}).get(port) == "output":
+                for b in bits:
+                    drivers[b] = name
+    depth, via = {}, {}
+    _sys.setrecursionlimit(1_000_000)
+
+    def level(name):
+        if name in depth:
+            return depth[name]
+        c = cells[name]
+        depth[name] = 0                           # breaks combinational loops, if any
+        best, arg = 0, None
+        for port, bits in c["connections"].items():
+            if c.get("port_directions", {}).get(port) != "input":
+                continue
+            if c["type"].startswith("RAM32M") and not port.startswith("ADDR"):
+                continue                          # write data/enable: registered inside
+            for b in bits:
+                d = drivers.get(b)
+                if d is None or cells[d]["type"].startswith(SEQUENTIAL):
+                    continue
+                lv = level(d)
+                if lv > best:
+                    best, arg = lv, d
+        depth[name] = best + 1
+        via[name] = arg
+        return depth[name]
+
+    worst, end = 0, None
+    for name, c in cells.items():
+        if c["type"].startswith(SEQUENTIAL):
+            continue
+        lv = level(name)
+        if lv > worst:
+            worst, end = lv, name
+    path = []
+    while end is not None:
+        path.append(cells[end]["type"])
+        end = via.get(end)
+    return worst, path[::-1]
 
 
 def synthesize(robot="panda", **options):
@@ -55,16 +116,14 @@ def synthesize(robot="panda", **options):
     import os
     yosys = os.environ["YOSYS"]
     script = ("read_verilog dataflow.v; synth_xilinx -family xc7 -top dataflow; "
-              "tee -q -o stat.txt stat; tee -q -o ltp.txt ltp -noff")
+              "tee -q -o stat.txt stat; flatten; write_json netlist.json")
     t0 = time.time()
     log = subprocess.run([yosys, "-q", "-l", "yosys.log", "-p", script], cwd=out,
                          capture_output=True, text=True)
     if log.returncode != 0:
         raise RuntimeError(f"yosys failed ({out / 'yosys.log'}):\n{log.stderr[-2000:]}")
     res = parse_stat((out / "stat.txt").read_text())
-    m = re.search(r"Longest topological path in \S+ \(length=(\d+)\)",
-                  (out / "ltp.txt").read_text())
-    res["longest_path"] = int(m.group(1)) if m else None
+    res["longest_path"], res["longest_path_cells"] = logic_depth(out / "netlist.json")
     res["seconds"] = round(time.time() - t0)
     res["design"] = str(src.parent.name)
     (out / "summary.json").write_text(json.dumps(res, indent=1))
@@ -79,8 +138,9 @@ def report(res):
               f"{PAPER[k]:>12d} ({100 * PAPER[k] / XC7Z045[k]:.1f} %)")
     print(f"LUT = {res['LUT_logic']} logic + {res['LUT_ram']} as distributed RAM; "
           f"CARRY4 {res['CARRY4']}")
-    print(f"longest topological path (ltp -noff, cells between flip-flops): "
-          f"{res['longest_path']}")
+    from collections import Counter
+    kinds = ", ".join(f"{v} {k}" for k, v in Counter(res["longest_path_cells"]).most_common())
+    print(f"deepest logic path between flip-flops: {res['longest_path']} cells ({kinds})")
 
 
 def main(argv=None):
