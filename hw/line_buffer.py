@@ -1,8 +1,9 @@
 """Line buffer between the force and the torque unit: reverses link order per step.
 
 The forward pass produces links 0 .. n-1, the backward pass consumes n-1 .. 0. Two banks of n
-entries (lib.memory, block RAM): the force unit fills one bank while the torque unit drains the
-other, so the next step's forward pass never waits for this step's backward pass.
+entries (lib.memory; 2n deep, so synthesis maps it to distributed RAM): the force unit fills
+one bank while the torque unit drains the other, so the next step's forward pass never waits
+for this step's backward pass.
 Ports:
     i    In  stream {meta, fields}   links 0 .. n-1 of a step, in order
     o    Out stream {meta, fields}   the same items, links n-1 .. 0
