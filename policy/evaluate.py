@@ -31,7 +31,7 @@ import numpy as np
 import torch
 
 from policy import data as demos
-from policy.actions import CLOSED, OPEN, points_to_actions
+from policy.actions import CLOSED, OPEN, POS_SCALE, points_to_actions
 from policy.model import TrajectoryPolicy, load_checkpoint
 from policy.sim import FAMILIES, Tasks, World
 from policy.waypoints import adaptive_length
@@ -234,6 +234,31 @@ def evaluate_model(model, sets: dict, sequences=50, seed=0, feedback=True, keep_
     return out
 
 
+def open_loop_step_error(model, ds: demos.DemoSet):
+    """Teacher-forced first-step error: on the demonstrations' own (noise-free) frames, the RMS
+    difference (mm) between the first predicted step and the expert's step, per family. Windows
+    are the last 12 frames at every frame t >= 11; the real / skipped pattern is the variant's
+    (every frame for the baseline and Corki-1, every T-th ending at t for Corki-T; Corki-ADAP
+    uses T = 5). Separates how well a model imitates single steps from how it fares in closed
+    loop."""
+    cfg = model.cfg
+    obs = ds.observations().astype(np.float32)
+    T = 1 if cfg.variant == "baseline" else (5 if cfg.adaptive else cfg.take)
+    real = ((cfg.window - 1 - np.arange(cfg.window)) % T == 0)
+    err = {f: [] for f in range(len(FAMILIES))}
+    for e in range(ds.n_episodes):
+        s, L = ds.start[e], ds.length[e]
+        if L < cfg.window:
+            continue
+        win = np.stack([obs[s + k - cfg.window + 1:s + k + 1] for k in range(cfg.window - 1, L)])
+        with torch.no_grad():
+            pts, _, _ = model(win, np.broadcast_to(real, win.shape[:2]).copy())
+        step = pts[:, -1, 0, :3].numpy() / POS_SCALE
+        gt = ds.actions[s + cfg.window - 1:s + L, :3] / POS_SCALE
+        err[int(ds.ep_family[e])].append(np.sum((step - gt) ** 2, axis=1))
+    return {FAMILIES[f]: float(np.sqrt(np.mean(np.concatenate(v))) * 1e3) for f, v in err.items()}
+
+
 def find_checkpoints(runs):
     return sorted(Path(runs).glob("*/model.pt"))
 
@@ -263,6 +288,8 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", default=None, help="write results JSON here")
+    ap.add_argument("--open-loop", action="store_true",
+                    help="only the teacher-forced first-step error per family (test split)")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     from policy.train import load_sets
@@ -271,6 +298,13 @@ def main(argv=None):
     if not ckpts:
         raise SystemExit(f"no checkpoints under {args.runs}/*/model.pt")
     print(f"evaluation seed {args.seed} (synthetic tasks, not CALVIN)")
+    if args.open_loop:
+        print("| policy | " + " | ".join(FAMILIES) + " |\n|" + "---|" * (len(FAMILIES) + 1))
+        for path in ckpts:
+            model, _ = load_checkpoint(path)
+            e = open_loop_step_error(model, sets["test"])
+            print(f"| {model.cfg.name} | " + " | ".join(f"{e[f]:.2f}" for f in FAMILIES) + " |")
+        return
     results = []
     for path in ckpts:
         model, _ = load_checkpoint(path)
