@@ -281,8 +281,9 @@ def table(results) -> str:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--runs", default="runs/policy", help="directory of RUN/model.pt checkpoints")
-    ap.add_argument("--data", default="runs/policy/demos.npz")
+    ap.add_argument("--runs", default="runs/policy/sweep", help="directory of RUN/model.pt checkpoints")
+    ap.add_argument("--data", default="runs/policy/sweep/demos.npz",
+                    help="demos .npz (generated from --data-seed and saved there if missing)")
     ap.add_argument("--data-seed", type=int, default=0)
     ap.add_argument("--sequences", type=int, default=50)
     ap.add_argument("--seed", type=int, default=0)

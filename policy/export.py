@@ -54,7 +54,8 @@ def export(model, ds, episode: int, seed: int = 0):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--checkpoint", required=True)
-    ap.add_argument("--data", default="runs/policy/demos.npz")
+    ap.add_argument("--data", default="runs/policy/sweep/demos.npz",
+                    help="demos .npz (generated from --data-seed and saved there if missing)")
     ap.add_argument("--data-seed", type=int, default=0)
     ap.add_argument("--split", default="test", choices=("train", "val", "test", "unseen"))
     ap.add_argument("--episode", type=int, default=0)
