@@ -12,11 +12,20 @@ import numpy as np
 from golden.fixed.dataflow import fixed_constants, quantize_states, run_dataflow
 from golden.robot import load_robot
 from hw import fields
-from sim.build import BUILD, make_design, verilog
+from sim.build import BUILD, verilog
 from sim.runner import run_cocotb
 from sim.vectors import unit_items
 
 UNIT_NAMES = ("sincos", "pose", "velocity", "acceleration", "force", "torque", "end_effector")
+UNIT_FIELDS = {   # (input stream words, output stream words) of each unit
+    "sincos": (fields.SINCOS_IN, fields.POSE_IN),
+    "pose": (fields.POSE_IN, fields.POSE_OUT),
+    "velocity": (fields.POSE_OUT, fields.VELOCITY_OUT),
+    "acceleration": (fields.VELOCITY_OUT, fields.ACCELERATION_OUT),
+    "force": (fields.ACCELERATION_OUT, fields.FORCE_OUT),
+    "torque": (fields.FORCE_OUT, fields.TORQUE_OUT),
+    "end_effector": (fields.ACCELERATION_OUT, fields.END_EFFECTOR_OUT),
+}
 
 
 def unit_vectors(robot, name, states, seed):
@@ -32,8 +41,7 @@ def unit_vectors(robot, name, states, seed):
                     "dq": int(out["dq_clamped"][b, i])})
                for b in range(states) for i in range(robot.n)]
     else:
-        dut = make_design(robot, name)
-        in_f, out_f = dut.in_fields, dut.out_fields
+        in_f, out_f = UNIT_FIELDS[name]
         items, exp = unit_items(out, name, in_f, out_f)
     return in_f, out_f, items, exp
 

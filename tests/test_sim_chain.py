@@ -34,60 +34,37 @@ def panda_states(count):
     return robot, np.concatenate([q, eq, bq]), np.concatenate([dq, edq, bdq]), len(bq)
 
 
-@pytest.fixture(scope="module", params=RUNS)
-def chain_run(request):
-    run = request.param
+@pytest.mark.parametrize("run", RUNS)
+def test_chain_bit_exact_and_within_tolerance_under_backpressure(run):
+    """One simulator run, every check (a run is costly: one test, so pytest-xdist workers never
+    repeat it): cocotb tests pass; RTL == model word for word; SI vs Pinocchio; flags; cycles."""
     sim = run.split("-")[0]
     robot, q, dq, n_beyond = panda_states(STATES[run])
-    qf, dqf, host_flags = quantize_states(q, dq)
+    qf, dqf, _ = quantize_states(q, dq)
     print(f"sim={sim} seed={SEED} states={len(q)} (random {STATES[run]}, "
           f"beyond limits {n_beyond})")
     res = run_chain("panda", qf, dqf, sim=sim, seed=SEED, robot=robot,
                     tests="timing,chain,reset_mid_step")
-    return robot, q, dq, qf, dqf, n_beyond, res
-
-
-def test_all_cocotb_chain_tests_pass(chain_run):
-    *_, res = chain_run
-    assert res["tests"] == 3 and res["fails"] == 0, f"see {res['results']}"
-
-
-@pytest.mark.parametrize("name", ["p", "R", "dx", "dJdq", "h", "flags"])
-def test_rtl_outputs_equal_fixed_model(chain_run, name):
-    *_, res = chain_run
+    assert res["tests"] == 3 and res["fails"] == 0, f"cocotb failures, see {res['results']}"
     rtl, model = res["rtl"], res["model"]
-    got = rtl[name].reshape(model[name].shape)
-    assert np.array_equal(got, model[name]), f"{np.sum(got != model[name])} words differ"
-
-
-@pytest.mark.parametrize("name", ["p", "R", "dx", "dJdq", "h"])
-def test_rtl_outputs_in_si_match_pinocchio(chain_run, name):
-    robot, q, dq, qf, dqf, n_beyond, res = chain_run
-    K = fixed_constants(robot)
-    qc, dqc, _ = input_stage(K, qf, dqf)          # beyond-limit states: referee the clamped
+    for name in ("p", "R", "dx", "dJdq", "h", "flags"):
+        got = rtl[name].reshape(model[name].shape)
+        assert np.array_equal(got, model[name]), f"{name}: {np.sum(got != model[name])} differ"
+    # SI against Pinocchio; beyond-limit states are refereed at their clamped values.
+    qc, dqc, _ = input_stage(fixed_constants(robot), qf, dqf)
     ref = pinocchio_outputs(robot, ANGLE.to_float(qc), JOINT_VEL.to_float(dqc))
-    shape = res["model"][name].shape
-    si = to_si({k: res["rtl"][k].reshape(res["model"][k].shape) for k in ("p", "R", "dx",
-                                                                             "dJdq", "h")})
-    err = np.abs(si[name] - ref[name]).reshape(shape[0], -1).max()
-    print(f"{name}: max abs err vs Pinocchio {err:.3g}")
-    assert err <= SI_TOLERANCE[name]
-
-
-def test_beyond_limit_states_are_flagged_not_wrapped(chain_run):
-    robot, q, dq, qf, dqf, n_beyond, res = chain_run
-    flags = res["rtl"]["flags"]
+    si = to_si({k: rtl[k].reshape(model[k].shape) for k in ("p", "R", "dx", "dJdq", "h")})
+    for name in ("p", "R", "dx", "dJdq", "h"):
+        err = np.abs(si[name] - ref[name]).max()
+        print(f"{name}: max abs err vs Pinocchio {err:.3g}")
+        assert err <= SI_TOLERANCE[name], f"{name}: {err:.3g} > {SI_TOLERANCE[name]:g}"
+    flags = rtl["flags"]
     assert not flags[:-n_beyond].any(), "a state within limits was flagged"
-    beyond = flags[-n_beyond:]
-    assert ((beyond & (FLAG_Q_CLAMPED | FLAG_DQ_CLAMPED)) != 0).all()
-
-
-def test_cycle_counts_are_reported(chain_run):
-    *_, res = chain_run
+    assert ((flags[-n_beyond:] & (FLAG_Q_CLAMPED | FLAG_DQ_CLAMPED)) != 0).all()
     t = res["timing"]
     print(f"latency {t['latency']:.0f} cycles, II {t['ii']:.1f} cycles")
     assert t["latency"] == t["hw_cycles"] > 0
-    assert (res["rtl"]["cycles"] >= t["latency"]).all()
+    assert (rtl["cycles"] >= t["latency"]).all()
 
 
 @pytest.mark.parametrize("sim", [pytest.param(s, marks=pytest.mark.slow) if s == "verilator"
