@@ -2,7 +2,10 @@
 
     python -m policy.train --variant {baseline,corki} --take T [--adaptive] [--close-loop] --out DIR
 
-Seeded (numpy and torch), CPU, torch.set_num_threads(--threads, default 2), tqdm progress.
+Seeded (numpy and torch), CPU, torch.set_num_threads(--threads, default 1), tqdm progress.
+One thread by default: this small model gains little from a second thread on an idle 2-core
+machine, and on a shared one torch's two-thread kernels ran 7x slower (100 steps: 5 s with one
+thread, 37 s with two, load average 3); the default training (2500 steps) takes about 2 minutes.
 Writes DIR/model.pt (config, weights, observation statistics, arguments, loss history).
 
 Batches are windows of W = 12 consecutive frames of training demonstrations. Which frames are
@@ -111,7 +114,7 @@ def evaluate_loss(model, batches):
 
 
 def train(cfg: PolicyConfig, sets: dict, steps=DEFAULT_STEPS, batch=64, lr=2e-3, seed=0,
-          threads=2, progress=True, eval_every=250):
+          threads=1, progress=True, eval_every=250):
     """Train and return (model, history). sets: {"train": DemoSet, "val": DemoSet (optional)}."""
     torch.set_num_threads(threads)
     torch.manual_seed(seed)
@@ -183,7 +186,7 @@ def main(argv=None):
     ap.add_argument("--batch", type=int, default=64)
     ap.add_argument("--lr", type=float, default=2e-3)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--threads", type=int, default=1, help="torch threads (see module docstring)")
     ap.add_argument("--hidden", type=int, default=128)
     ap.add_argument("--layers", type=int, default=2)
     ap.add_argument("--token-dim", type=int, default=64)
