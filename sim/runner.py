@@ -69,7 +69,7 @@ def run_cocotb(sim, verilog_path, toplevel, test_module, env=None, testcase=None
     quiet = quiet and os.environ.get("CORKI_VERBOSE", "0") != "1"
     from cocotb_tools.check_results import get_results
     from cocotb_tools.runner import get_runner
-    old = {k: os.environ.get(k) for k in ("PATH", "VERILATOR_ROOT", "MAKEFLAGS")}
+    old = {k: os.environ.get(k) for k in ("PATH", "VERILATOR_ROOT", "MAKEFLAGS", "WAVES")}
     os.environ.update(tool_env(sim))
     try:
         runner = get_runner(sim)
@@ -78,11 +78,25 @@ def run_cocotb(sim, verilog_path, toplevel, test_module, env=None, testcase=None
         # A traced build is a different build: keep it apart from the fast one.
         build_dir = BUILD / "sim" / sim / (verilog_path.parent.name + ("-waves" if waves else ""))
         args = ["-g2005"] if sim == "icarus" else ["-Wno-fatal", "-O2"]
+        sources = [verilog_path]
+        if waves and sim == "icarus":
+            # cocotb's own Icarus dump module needs SystemVerilog (`string`), which -g2005
+            # refuses: add a plain Verilog one as a second root and keep the runner's off.
+            build_dir.mkdir(parents=True, exist_ok=True)
+            dump = build_dir / "corki_dump.v"
+            dump.write_text("module corki_dump();\ninitial begin\n"
+                            f'    $dumpfile("{toplevel}.fst");\n'
+                            f"    $dumpvars(0, {toplevel});\nend\nendmodule\n")
+            sources.append(dump)
+            args += ["-s", "corki_dump"]
+            os.environ["WAVES"] = "0"             # build only: vvp still gets -fst below
         with _locked(build_dir.with_suffix(".lock")):
-            runner.build(sources=[verilog_path], hdl_toplevel=toplevel, build_dir=build_dir,
+            runner.build(sources=sources, hdl_toplevel=toplevel, build_dir=build_dir,
                          build_args=args, timescale=("1ns", "1ps"), always=False,
                          log_file=(build_dir.parent / f"{build_dir.name}.build.log")
                          if quiet else None)
+        if waves:
+            os.environ["WAVES"] = "1"
         test_dir = Path(tempfile.mkdtemp(prefix=f"{sim}-", dir=BUILD / "sim"))
         extra = {"PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""),
                  **(env or {})}
