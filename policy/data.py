@@ -50,7 +50,6 @@ SPLITS = ("train", "val", "test", "unseen")
 DEFAULT_COUNTS = {"train": 200, "val": 20, "test": 40, "unseen": 40}   # per family
 DISTURBANCE = 0.2          # max per-demo std of the injected disturbance, scaled units (train/val)
 ROT_AXES_NOISE = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 1.0])   # the tool stays pointing down
-STATE_KEYS = ("ee_p", "ee_R", "gripper", "obj_p", "obj_yaw", "goal_p", "goal_yaw", "family")
 
 
 @dataclass

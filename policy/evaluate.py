@@ -31,7 +31,7 @@ import numpy as np
 import torch
 
 from policy import data as demos
-from policy.actions import CLOSED, OPEN, POS_SCALE, points_to_actions
+from policy.actions import CLOSED, OPEN, POS_SCALE, points_to_actions, yaw_down
 from policy.model import TrajectoryPolicy, load_checkpoint
 from policy.sim import FAMILIES, Tasks, World
 from policy.waypoints import adaptive_length
@@ -199,7 +199,6 @@ def sequence_tasks(split_unseen: bool, count: int, seed: int):
         parts = [demos.sample_tasks(rng, int(f), 1, split_unseen) for f in order[:, k]]
         seq.append(Tasks.concat(parts))
     p0, y0 = demos.sample_starts(rng, count)
-    from policy.actions import yaw_down
     return seq, p0, yaw_down(y0)
 
 
