@@ -81,3 +81,44 @@ def test_unit_rtl_matches_fixed_model_bit_exact(panda_model, name, cls, lanes):
         assert gl == el, f"item {k}: link {gl} != {el}"
         bad = {f: (gf[f], ef[f]) for f in ef if gf[f] != ef[f]}
         assert not bad, f"{name} item {k} (link {el}) mismatches (rtl, model): {bad}"
+
+
+def test_saturation_inside_a_unit_sets_the_overflow_flag_like_the_model(panda_model):
+    """Extreme words (every input at the format's maximum) saturate intermediates of the force
+    unit: the RTL's outputs still equal the model's, and exactly the links whose statements
+    saturate in the model carry FLAG_OVERFLOW."""
+    from golden.fixed.formats import FLAG_OVERFLOW, WORD_MAX
+    from golden.fixed.program import execute
+    robot, _ = panda_model
+    dut = ForceUnit(robot, lanes=2)
+    spec = dut.spec
+    ins = [{f: np.array([WORD_MAX]) for f in spec.inputs}] * robot.n
+    outs, _ = spec.run(ins, 1)
+    want_flag = [bool(execute(p, dict(x), 1)[1][0]) for p, x in zip(spec.programs, ins)]
+    assert any(want_flag)
+    items = [(i, {f: WORD_MAX for f in dut.in_fields}) for i in range(robot.n)]
+    got, flags = [], []
+
+    async def src(ctx):
+        for link, words in items:
+            ctx.set(dut.i.payload.meta.link, link)
+            for f, v in words.items():
+                ctx.set(getattr(dut.i.payload, f), v)
+            ctx.set(dut.i.valid, 1)
+            await ctx.tick().until(dut.i.ready)
+        ctx.set(dut.i.valid, 0)
+
+    async def sink(ctx):
+        ctx.set(dut.o.ready, 1)
+        while len(got) < len(items):
+            p, _ = await ctx.tick().sample(dut.o.payload, dut.o.valid).until(dut.o.valid)
+            got.append({f: getattr(p, f) for f in spec.outputs})
+            flags.append(p.meta.flags)
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    sim.add_testbench(src)
+    sim.add_testbench(sink)
+    sim.run_until(1e-8 * 100 * (len(items) + 5))
+    assert got == [{f: int(o[f][0]) for f in spec.outputs} for o in outs]
+    assert [bool(f & FLAG_OVERFLOW) for f in flags] == want_flag
