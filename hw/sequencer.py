@@ -7,7 +7,8 @@ Ports:
     can_accept In the time-stamp queue has room
     idle     In  the whole datapath is empty (used only when pipelined=False)
 Bad input is clamped, never wrapped: q to [q_min, q_max], dq to +-dq_max (limits generated from
-golden.robot, rounded inwards), setting FLAG_Q_CLAMPED / FLAG_DQ_CLAMPED in the link's flags.
+golden.robot, rounded to nearest like the states), setting FLAG_Q_CLAMPED / FLAG_DQ_CLAMPED in
+the link's flags.
 `passes` lists the meta.mask of each pass over the links (one pass with data reuse; one per
 consumer without). With pipelined=False a link is issued only when the datapath is idle: one
 link in one unit at a time (the paper's baseline without pipelining).
