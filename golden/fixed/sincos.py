@@ -11,9 +11,9 @@ first, and every supported limit is within +-2*pi). Output: s = sin q, c = cos q
             z -= d ? atan(2^-i) : -atan(2^-i)           (i = 0 .. ITERATIONS-1; >> = floor)
   last      (c, s) = flip ? (-x, -y) : (x, y)
 
-Error (measured by tests/test_fixed_sincos.py over the whole +-2*pi range): max |sin - s|,
-|cos - c| < 2e-8 (about 20 lsb of Q1.30): ~2^-30 per iteration from the floor shifts plus the
-rounding of pi, the atan table and the angle's own lsb (3.7e-9 rad).
+Error over the whole +-2*pi range (tests/test_fixed_dataflow.py, 200,001 angles): max
+|sin - s|, |cos - c| = 1.34e-8 (about 14 lsb of Q1.30; the test holds it below 2e-8): the floor
+shifts of 30 iterations, the rounding of pi, the atan table and the angle's lsb (3.7e-9 rad).
 """
 import math
 
