@@ -5,7 +5,8 @@
 Seeded (numpy and torch), CPU, torch.set_num_threads(--threads, default 1), tqdm progress.
 One thread by default: this small model gains little from a second thread on an idle 2-core
 machine, and on a shared one torch's two-thread kernels ran 7x slower (100 steps: 5 s with one
-thread, 37 s with two, load average 3); the default training (2500 steps) takes about 2 minutes.
+thread, 37 s with two, load average 3); the default Corki-5 training (2500 steps) took 193 s
+at load average 3.5, and reproduced the sweep's validation loss (0.1038) exactly.
 Writes DIR/model.pt (config, weights, observation statistics, arguments, loss history).
 
 Batches are windows of W = 12 consecutive frames of training demonstrations. Which frames are
