@@ -3,8 +3,8 @@
     python -m policy.train --variant {baseline,corki} --take T [--adaptive] [--close-loop] --out DIR
 
 Seeded (numpy and torch), CPU, torch.set_num_threads(--threads, default 1), tqdm progress.
-One thread by default: this small model gains little from a second thread on an idle 2-core
-machine, and on a shared one torch's two-thread kernels ran 7x slower (100 steps: 5 s with one
+One thread by default: on the shared 2-core development machine torch's two-thread kernels ran
+7x slower (100 steps: 5 s with one
 thread, 37 s with two, load average 3); the default Corki-5 training (2500 steps) took 193 s
 at load average 3.5, and reproduced the sweep's validation loss (0.1038) exactly.
 Writes DIR/model.pt (config, weights, observation statistics, arguments, loss history).
