@@ -53,7 +53,7 @@ def cmd_dataflow(args):
     try:
         z = np.load(args.states)
         q, dq = np.asarray(z["q"], float), np.asarray(z["dq"], float)
-    except (OSError, KeyError, ValueError) as exc:
+    except Exception as exc:          # missing file, not an npz, no q or dq: all a user error
         sys.exit(f"error: {args.states} must be an .npz with float arrays q and dq: {exc}")
     if q.ndim == 1:
         q, dq = q[None], dq[None]

@@ -67,6 +67,10 @@ def run_cocotb(sim, verilog_path, toplevel, test_module, env=None, testcase=None
     quiet: the compiler's and the simulator's output go to build.log / sim.log next to the
     results instead of the terminal (set CORKI_VERBOSE=1 to see them)."""
     quiet = quiet and os.environ.get("CORKI_VERBOSE", "0") != "1"
+    if quiet:                 # the runner logs "Skipping compilation ..." per cached build
+        import logging
+        for name in ("Icarus", "Verilator"):
+            logging.getLogger(name).setLevel(logging.ERROR)
     from cocotb_tools.check_results import get_results
     from cocotb_tools.runner import get_runner
     old = {k: os.environ.get(k) for k in ("PATH", "VERILATOR_ROOT", "MAKEFLAGS", "WAVES")}
