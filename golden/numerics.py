@@ -370,7 +370,9 @@ def render(st: Study, robot, consts, damping, ablation=None, others=(), sens=(),
          "### Formats: dataflow part (golden/fixed/formats.py)", "",
          format_table_markdown(), "",
          "Dataflow outputs: " + ", ".join(f"{k} {v.name}" for k, v in OUTPUT_FORMATS.items())
-         + ".", "",
+         + ". Converted to SI, the tests hold them (model and RTL alike) to "
+         "`golden.fixed.dataflow.SI_TOLERANCE` against Pinocchio: "
+         + ", ".join(f"{k} {v:g}" for k, v in dfm.SI_TOLERANCE.items()) + " (max abs).", "",
          "### Formats: task-space part (golden/fixed/taskspace.py)", "",
          ts_format_table(st.peak), "",
          "'peak in study' is the largest magnitude of the quantity over all states of the "

@@ -117,15 +117,14 @@ MOMENT = _q("moment", 17, "N m",
 TORQUE = _q("torque", 17, "N m",
             "joint torques h = RNEA(q, dq, 0) (and tau later): +-16384 N m, lsb 7.6e-6 N m")
 
-# Task-space quantities (provisional, for the task-space units; docs/NUMERICS.md decides).
+# The Jacobian is a 32-bit word like the dataflow's; the wider task-space words (M, its LDL^T
+# factors, Lambda, hx, F) are in golden/fixed/taskspace.py (TS_FORMATS), chosen by the study.
 JACOBIAN = _q("jacobian", 28, "m or 1",
               "geometric Jacobian entries: linear rows <= reach 1.5 m, angular rows <= 1")
-MASS = _q("mass", 24, "kg m^2",
-          "joint-space mass matrix entries: +-128 (Panda <= 3, UR10 <= 30)")
 
 FORMATS = {f.name: f for f in (ANGLE, JOINT_VEL, TRIG, ROT, POS, LIN_VEL, ANG_VEL, LIN_ACC,
                                ANG_ACC, MOMENTUM, ANG_MOMENTUM, FORCE, MOMENT, TORQUE,
-                               JACOBIAN, MASS)}
+                               JACOBIAN)}
 
 # Constant (ROM / immediate) words are also 32-bit signed; each constant gets the finest binary
 # point that fits it and the accumulation it feeds (golden.fixed.program chooses it, at most
