@@ -16,8 +16,10 @@ the robot's constants as immediates: the robot-specific part of the RTL is gener
 Per item: 1 cycle to accept, `slots[link]` issue cycles, then LAT_SLOTS cycles until every
 result is written back, then the result is captured into the output register (the next item
 may be accepted in that same cycle). The carried state (the previous link's pose, velocity,
-...) is copied from the results at capture. No stall can happen inside a run: the output
-register is the only place an item waits.
+...) is copied from the results at capture. A unit without carried state (the force unit)
+accepts the next item as soon as the current one has issued its last slot: its write-back
+overlaps the next item's issue. No stall can happen inside a run: the output register is the
+only place an item waits.
 """
 from __future__ import annotations
 
@@ -147,6 +149,11 @@ class DataflowUnit(wiring.Component):
         if missing:
             raise ValueError(f"{spec.name}: inputs {missing} not in the input stream")
         self.sched = schedule(spec, lanes)
+        # No carried state, no input overwritten, every program at least LAT_SLOTS long: the
+        # next item may be accepted while this one drains (see elaborate).
+        self.overlap = (not spec.carry and min(self.sched.lengths) >= LAT_SLOTS
+                        and not set(spec.inputs) & {s.dst for p in spec.programs
+                                                    for s in p.stmts})
         super().__init__({
             "i": In(stream.Signature(payload_layout(self.in_fields))),
             "o": Out(stream.Signature(payload_layout(self.out_fields))),
@@ -155,8 +162,9 @@ class DataflowUnit(wiring.Component):
 
     @property
     def cycles_per_link(self):
-        """Cycles an item occupies the unit, per program (accept + issue + write-back)."""
-        return [1 + n + LAT_SLOTS for n in self.sched.lengths]
+        """Cycles between accepting two items back to back, per program: accept + issue, plus
+        the write-back unless the unit overlaps it with the next item."""
+        return [1 + n + (0 if self.overlap else LAT_SLOTS) for n in self.sched.lengths]
 
     def elaborate(self, platform):
         m = Module()
@@ -190,48 +198,73 @@ class DataflowUnit(wiring.Component):
             m.submodules[f"mac{lane}"] = mac
             lanes.append(mac)
 
-        # Control.
-        st_idle, st_run, st_capture = 0, 1, 2
-        state = Signal(2)
+        # Control. An item is first issuing (`count` slots left), then draining (`drain`
+        # cycles until its last write-back has landed), then pending capture. A unit without
+        # carried state (`overlap`) accepts the next item while the current one drains: the
+        # next item's first write-back lands after the current item's capture, and the
+        # current item's meta and pass-through words move to their own drain registers.
+        overlap = self.overlap
         pc = Signal(range(max(2, total + 1)))
-        count = Signal(range(max(sch.lengths) + LAT_SLOTS + 2))
+        run = Signal()                          # an item is issuing
+        count = Signal(range(max(sch.lengths) + 1))
+        drain = Signal(range(LAT_SLOTS + 1))
+        pending = Signal()                      # results complete, waiting for the output
         meta = Signal(META)
         saturated = Signal()
         held = Signal(payload_layout(self.in_fields))        # pass-through copy of the item
+        through = [f for f in self.out_fields if f not in spec.outputs]
+        if overlap:
+            d_meta = Signal(META)
+            d_held = Signal(payload_layout(through))
+        else:
+            d_meta, d_held = meta, held
         start_of = Array(Const(starts[prog_of_link[l]], pc.shape()) for l in range(1 << LINK_BITS))
-        wait_of = Array(Const(sch.lengths[prog_of_link[l]] + LAT_SLOTS, count.shape())
-                        for l in range(1 << LINK_BITS))
+        length_of = Array(Const(sch.lengths[prog_of_link[l]], count.shape())
+                          for l in range(1 << LINK_BITS))
         issuing = Signal()
         out_valid = Signal()
         out_payload = Signal(payload_layout(self.out_fields))
         m.d.comb += [self.o.valid.eq(out_valid), self.o.payload.eq(out_payload)]
         with m.If(self.o.ready):
             m.d.sync += out_valid.eq(0)
-        can_capture = (state == st_capture) & (~out_valid | self.o.ready)
-        m.d.comb += [self.i.ready.eq((state == st_idle) | can_capture),
-                     self.busy.eq((state != st_idle) | out_valid)]
+        out_free = ~out_valid | self.o.ready
+        can_capture = pending & out_free
+        idle = ~run & (drain == 0) & ~pending
+        accept_ok = idle | (~run & can_capture)
+        if overlap:
+            # Every program issues for >= LAT_SLOTS slots (checked below), so the next item
+            # ends its issue no earlier than this item's capture; the output register is free
+            # now and nothing else fills it, so that capture cannot stall.
+            accept_ok = accept_ok | (~run & (drain != 0) & out_free)
+        m.d.comb += [self.i.ready.eq(accept_ok),
+                     self.busy.eq(run | (drain != 0) | pending | out_valid)]
 
         for rp in roms:
             m.d.comb += [rp.addr.eq(pc), rp.en.eq(1)]
         issued = Signal()               # the ROM data this cycle belongs to an issued slot
         m.d.sync += issued.eq(issuing)
 
-        with m.If(state == st_run):
-            m.d.sync += count.eq(count - 1)
-            with m.If(count == 1):              # last write-back lands this cycle
-                m.d.sync += state.eq(st_capture)
-            # Issue while slots remain (count > LAT_SLOTS means issue slots left).
-            m.d.comb += issuing.eq(count > LAT_SLOTS)
-            with m.If(issuing):
-                m.d.sync += pc.eq(pc + 1)
+        m.d.comb += issuing.eq(run)
+        with m.If(run):
+            m.d.sync += [pc.eq(pc + 1), count.eq(count - 1)]
+            with m.If(count == 1):              # last slot: drain starts
+                m.d.sync += [run.eq(0), drain.eq(LAT_SLOTS)]
+                if overlap:
+                    m.d.sync += d_meta.eq(meta)
+                    for f in through:
+                        m.d.sync += getattr(d_held, f).eq(getattr(held, f))
+        with m.If(drain != 0):
+            m.d.sync += drain.eq(drain - 1)
+            with m.If(drain == 1):              # last write-back lands this cycle
+                m.d.sync += pending.eq(1)
 
         # Capture: results -> output register, carried state <- results.
         with m.If(can_capture):
-            m.d.sync += [out_valid.eq(1), state.eq(st_idle),
-                         out_payload.meta.eq(meta),
-                         out_payload.meta.flags.eq(meta.flags | Mux(saturated, FLAG_OVERFLOW, 0))]
+            m.d.sync += [out_valid.eq(1), pending.eq(0), saturated.eq(0),
+                         out_payload.meta.eq(d_meta),
+                         out_payload.meta.flags.eq(d_meta.flags | Mux(saturated, FLAG_OVERFLOW, 0))]
             for f in self.out_fields:
-                src = regs[index[f]] if f in spec.outputs else getattr(held, f)
+                src = regs[index[f]] if f in spec.outputs else getattr(d_held, f)
                 m.d.sync += getattr(out_payload, f).eq(src)
             for dst, src in spec.carry.items():
                 m.d.sync += regs[index[dst]].eq(regs[index[src]])
@@ -239,11 +272,14 @@ class DataflowUnit(wiring.Component):
         # Accept.
         with m.If(self.i.valid & self.i.ready):
             link = self.i.payload.meta.link
-            m.d.sync += [state.eq(st_run), meta.eq(self.i.payload.meta), saturated.eq(0),
+            m.d.sync += [run.eq(1), meta.eq(self.i.payload.meta),
                          held.eq(self.i.payload), pc.eq(start_of[link]),
-                         count.eq(wait_of[link])]
+                         count.eq(length_of[link])]
             for f in spec.inputs:
                 m.d.sync += regs[index[f]].eq(getattr(self.i.payload, f))
+            if 0 in sch.lengths:                # nothing to issue: straight to the drain
+                with m.If(length_of[link] == 0):
+                    m.d.sync += [run.eq(0), drain.eq(LAT_SLOTS)]
 
         # Operand fetch -> lanes; write-back from lanes.
         writers = {k: [] for k in range(regs_n)}
