@@ -10,5 +10,6 @@ from hw.engine import DataflowUnit
 
 
 class AccelerationUnit(DataflowUnit):
-    def __init__(self, robot, lanes=1):
-        super().__init__(model.unit(robot), robot.n, fields.VELOCITY_OUT, fields.ACCELERATION_OUT, lanes=lanes)
+    def __init__(self, robot, lanes=1, overlap=True):
+        super().__init__(model.unit(robot), robot.n, fields.VELOCITY_OUT, fields.ACCELERATION_OUT, lanes=lanes,
+                         overlap=overlap)

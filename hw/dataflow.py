@@ -71,12 +71,12 @@ class Dataflow(wiring.Component):
         passes = fields.PASSES_REUSE if self.reuse else fields.PASSES_NO_REUSE
         m.submodules.seq = seq = Sequencer(self.consts, passes, self.pipelined)
         m.submodules.sincos = sincos = SinCosUnit()
-        m.submodules.pose = pose = PoseUnit(robot, L["pose"])
-        m.submodules.velocity = vel = VelocityUnit(robot, L["velocity"])
-        m.submodules.acceleration = acc = AccelerationUnit(robot, L["acceleration"])
-        m.submodules.force = frc = ForceUnit(robot, L["force"])
-        m.submodules.torque = trq = TorqueUnit(robot, L["torque"])
-        m.submodules.end_effector = ee = EndEffectorUnit(robot, L["end_effector"])
+        m.submodules.pose = pose = PoseUnit(robot, L["pose"], self.pipelined)
+        m.submodules.velocity = vel = VelocityUnit(robot, L["velocity"], self.pipelined)
+        m.submodules.acceleration = acc = AccelerationUnit(robot, L["acceleration"], self.pipelined)
+        m.submodules.force = frc = ForceUnit(robot, L["force"], self.pipelined)
+        m.submodules.torque = trq = TorqueUnit(robot, L["torque"], self.pipelined)
+        m.submodules.end_effector = ee = EndEffectorUnit(robot, L["end_effector"], self.pipelined)
         m.submodules.line_buffer = lb = LineBuffer(n, fields.FORCE_OUT)
         m.submodules.fork = fork = StreamFork(payload_layout(fields.ACCELERATION_OUT))
         d = self.fifo_depth

@@ -13,17 +13,25 @@ the robot's constants as immediates: the robot-specific part of the RTL is gener
     meta = {link (robot link index), mask (consumer bits), flags (status bits)}; a saturation
     inside the unit ORs FLAG_OVERFLOW into flags.
 
-Per item: 1 cycle to accept, `slots[link]` issue cycles, then LAT_SLOTS cycles until every
-result is written back, then the result is captured into the output register (the next item
-may be accepted in that same cycle). The carried state (the previous link's pose, velocity,
-...) is copied from the results at capture. A unit without carried state (the force unit)
-accepts the next item as soon as the current one has issued its last slot: its write-back
-overlaps the next item's issue. No stall can happen inside a run: the output register is the
-only place an item waits.
+Per item: `slots[link]` issue cycles, the first in the cycle the item is accepted (its ROM
+word is read then, its operands the next cycle), then LAT_SLOTS cycles until every result is
+written back, then the result is captured into the output register (the next item may be
+accepted in that same cycle). The carried state (the previous link's pose, velocity, ...) is
+copied from the results at capture.
+
+Overlap (`overlap=True`, the pipelined build; used where it shortens the unit's pass): the
+unit accepts the next item as soon as the current one has issued its last slot, so its
+write-back overlaps the next item's issue and back-to-back items are `slots[link]` cycles
+apart. This is safe because no term reads carried state before slot LAT_SLOTS (the scheduler's
+carry floor; the capture that copies it comes at most LAT_SLOTS cycles after the accept), the
+next item's first write-back lands no earlier than the current item's capture, that capture
+cannot stall (the next item is accepted only while the output register is free), and the
+current item's meta and pass-through words move to drain registers. No stall can happen inside
+a run: the output register is the only place an item waits.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from amaranth.hdl import Array, Const, Module, Mux, Signal, signed, unsigned
 from amaranth.lib import data, memory, stream, wiring
@@ -62,12 +70,15 @@ def _acc_width(programs):
     return width
 
 
-def schedule(spec, lanes: int) -> Schedule:
+def schedule(spec, lanes: int, carry_floor: int = 0) -> Schedule:
     """List-schedule each link's statements onto `lanes` lanes (one term per lane per slot).
 
     A statement's terms occupy consecutive slots of one lane; it may start once every register
     it reads is written back (LAT_SLOTS after its producer's last term). Among ready statements
-    the one that can start earliest goes first, ties broken by the longest chain behind it."""
+    the one that can start earliest goes first, ties broken by the longest chain behind it.
+    carry_floor: no term reading carried state issues before this slot (the previous item may
+    still be writing it back); a statement's other terms go first (the sum is exact, so the
+    order of its terms does not change the result)."""
     regs = list(spec.inputs) + list(spec.carry_fmt)
     for prog in spec.programs:
         for s in prog.stmts:
@@ -76,7 +87,11 @@ def schedule(spec, lanes: int) -> Schedule:
     index = {r: k for k, r in enumerate(regs)}
     all_slots, lengths = [], []
     for prog in spec.programs:
-        stmts = prog.stmts
+        def reads_carry(t):
+            return t.a in spec.carry or t.b in spec.carry
+        stmts = [replace(s, terms=tuple(sorted(s.terms, key=reads_carry))) for s in prog.stmts]
+        floor = [max(0, carry_floor - next((n for n, t in enumerate(s.terms) if reads_carry(t)),
+                                           carry_floor)) for s in stmts]
         prod = {s.dst: k for k, s in enumerate(stmts)}
         deps = [{prod[x] for t in s.terms for x in (t.a, t.b) if x in prod} for s in stmts]
         users = [[] for _ in stmts]
@@ -96,7 +111,7 @@ def schedule(spec, lanes: int) -> Schedule:
             for k in todo:
                 if not deps[k] <= finish.keys():
                     continue
-                ready = max((finish[j] + LAT_SLOTS for j in deps[k]), default=0)
+                ready = max([floor[k]] + [finish[j] + LAT_SLOTS for j in deps[k]])
                 lane = min(range(lanes), key=lambda l: max(lane_free[l], ready))
                 start = max(lane_free[lane], ready)
                 key = (start, -chain[k], k)
@@ -120,7 +135,8 @@ def schedule(spec, lanes: int) -> Schedule:
                 })
             lane_free[lane] = start + len(s.terms)
             finish[k] = start + len(s.terms) - 1
-        length = max(lane_free)
+        # With a carry floor, a program lasts past it (overlap needs > LAT_SLOTS slots).
+        length = max(lane_free + [carry_floor + 1 if carry_floor else 0])
         for sl in lane_slots:
             sl.extend([None] * (length - len(sl)))
         all_slots.append(lane_slots)
@@ -139,7 +155,7 @@ def instr_layout(reg_bits):
 class DataflowUnit(wiring.Component):
     """See module docstring. spec: golden.fixed.program.UnitSpec; n_links: links of the robot."""
 
-    def __init__(self, spec, n_links, in_fields, out_fields, lanes=1):
+    def __init__(self, spec, n_links, in_fields, out_fields, lanes=1, overlap=True):
         self.spec = spec
         self.n_links = n_links
         self.in_fields = list(in_fields)
@@ -148,12 +164,18 @@ class DataflowUnit(wiring.Component):
         missing = [x for x in spec.inputs if x not in self.in_fields]
         if missing:
             raise ValueError(f"{spec.name}: inputs {missing} not in the input stream")
+        # Overlap (see elaborate): the next item may be accepted while this one drains, if no
+        # statement writes an input or carried register, carried state is read no earlier than
+        # LAT_SLOTS slots into a program, and every program is longer than that (padded).
+        # Used where it shortens the unit's pass over the links.
+        dsts = {s.dst for p in spec.programs for s in p.stmts}
+        self.overlap = False
         self.sched = schedule(spec, lanes)
-        # No carried state, no input overwritten, every program at least LAT_SLOTS long: the
-        # next item may be accepted while this one drains (see elaborate).
-        self.overlap = (not spec.carry and min(self.sched.lengths) >= LAT_SLOTS
-                        and not set(spec.inputs) & {s.dst for p in spec.programs
-                                                    for s in p.stmts})
+        if overlap and not (set(spec.inputs) | set(spec.carry)) & dsts:
+            plain = sum(self.cycles_per_link)
+            self.overlap, self.sched = True, schedule(spec, lanes, LAT_SLOTS)
+            if sum(self.cycles_per_link) >= plain:
+                self.overlap, self.sched = False, schedule(spec, lanes)
         super().__init__({
             "i": In(stream.Signature(payload_layout(self.in_fields))),
             "o": Out(stream.Signature(payload_layout(self.out_fields))),
@@ -162,9 +184,9 @@ class DataflowUnit(wiring.Component):
 
     @property
     def cycles_per_link(self):
-        """Cycles between accepting two items back to back, per program: accept + issue, plus
-        the write-back unless the unit overlaps it with the next item."""
-        return [1 + n + (0 if self.overlap else LAT_SLOTS) for n in self.sched.lengths]
+        """Cycles between accepting two items back to back, per program: the issue slots,
+        plus the write-back unless the unit overlaps it with the next item."""
+        return [max(1, n) + (0 if self.overlap else LAT_SLOTS) for n in self.sched.lengths]
 
     def elaborate(self, platform):
         m = Module()
@@ -199,10 +221,8 @@ class DataflowUnit(wiring.Component):
             lanes.append(mac)
 
         # Control. An item is first issuing (`count` slots left), then draining (`drain`
-        # cycles until its last write-back has landed), then pending capture. A unit without
-        # carried state (`overlap`) accepts the next item while the current one drains: the
-        # next item's first write-back lands after the current item's capture, and the
-        # current item's meta and pass-through words move to their own drain registers.
+        # cycles until its last write-back has landed), then pending capture. With `overlap`
+        # the next item is accepted while the current one drains (module docstring).
         overlap = self.overlap
         pc = Signal(range(max(2, total + 1)))
         run = Signal()                          # an item is issuing
@@ -232,19 +252,24 @@ class DataflowUnit(wiring.Component):
         idle = ~run & (drain == 0) & ~pending
         accept_ok = idle | (~run & can_capture)
         if overlap:
-            # Every program issues for >= LAT_SLOTS slots (checked below), so the next item
-            # ends its issue no earlier than this item's capture; the output register is free
-            # now and nothing else fills it, so that capture cannot stall.
+            # Every program issues for > LAT_SLOTS slots, so the next item ends its issue no
+            # earlier than this item's capture; the output register is free now and nothing
+            # else fills it, so that capture cannot stall.
             accept_ok = accept_ok | (~run & (drain != 0) & out_free)
         m.d.comb += [self.i.ready.eq(accept_ok),
                      self.busy.eq(run | (drain != 0) | pending | out_valid)]
 
+        # The first slot of an item is read from the ROM in the cycle it is accepted (address
+        # straight from the incoming link), so its operands are fetched the next cycle, when
+        # the item's inputs and the carried state are in the registers.
+        accepting = self.i.valid & self.i.ready
+        link_in = self.i.payload.meta.link
         for rp in roms:
-            m.d.comb += [rp.addr.eq(pc), rp.en.eq(1)]
+            m.d.comb += [rp.addr.eq(Mux(accepting, start_of[link_in], pc)), rp.en.eq(1)]
         issued = Signal()               # the ROM data this cycle belongs to an issued slot
         m.d.sync += issued.eq(issuing)
 
-        m.d.comb += issuing.eq(run)
+        m.d.comb += issuing.eq(run | (accepting & (length_of[link_in] != 0)))
         with m.If(run):
             m.d.sync += [pc.eq(pc + 1), count.eq(count - 1)]
             with m.If(count == 1):              # last slot: drain starts
@@ -270,16 +295,15 @@ class DataflowUnit(wiring.Component):
                 m.d.sync += regs[index[dst]].eq(regs[index[src]])
 
         # Accept.
-        with m.If(self.i.valid & self.i.ready):
-            link = self.i.payload.meta.link
-            m.d.sync += [run.eq(1), meta.eq(self.i.payload.meta),
-                         held.eq(self.i.payload), pc.eq(start_of[link]),
-                         count.eq(length_of[link])]
+        with m.If(accepting):
+            m.d.sync += [meta.eq(self.i.payload.meta), held.eq(self.i.payload),
+                         pc.eq(start_of[link_in] + 1), count.eq(length_of[link_in] - 1)]
             for f in spec.inputs:
                 m.d.sync += regs[index[f]].eq(getattr(self.i.payload, f))
-            if 0 in sch.lengths:                # nothing to issue: straight to the drain
-                with m.If(length_of[link] == 0):
-                    m.d.sync += [run.eq(0), drain.eq(LAT_SLOTS)]
+            with m.If(length_of[link_in] > 1):
+                m.d.sync += run.eq(1)
+            with m.Else():                      # at most one slot, issued now: drain
+                m.d.sync += [run.eq(0), drain.eq(LAT_SLOTS)]
 
         # Operand fetch -> lanes; write-back from lanes.
         writers = {k: [] for k in range(regs_n)}

@@ -10,5 +10,6 @@ from hw.engine import DataflowUnit
 
 
 class ForceUnit(DataflowUnit):
-    def __init__(self, robot, lanes=3):
-        super().__init__(model.unit(robot), robot.n, fields.ACCELERATION_OUT, fields.FORCE_OUT, lanes=lanes)
+    def __init__(self, robot, lanes=3, overlap=True):
+        super().__init__(model.unit(robot), robot.n, fields.ACCELERATION_OUT, fields.FORCE_OUT, lanes=lanes,
+                         overlap=overlap)

@@ -10,5 +10,6 @@ from hw.engine import DataflowUnit
 
 
 class PoseUnit(DataflowUnit):
-    def __init__(self, robot, lanes=2):
-        super().__init__(model.unit(robot), robot.n, fields.POSE_IN, fields.POSE_OUT, lanes=lanes)
+    def __init__(self, robot, lanes=2, overlap=True):
+        super().__init__(model.unit(robot), robot.n, fields.POSE_IN, fields.POSE_OUT, lanes=lanes,
+                         overlap=overlap)

@@ -10,5 +10,6 @@ from hw.engine import DataflowUnit
 
 
 class TorqueUnit(DataflowUnit):
-    def __init__(self, robot, lanes=1):
-        super().__init__(model.unit(robot), robot.n, fields.FORCE_OUT, fields.TORQUE_OUT, lanes=lanes)
+    def __init__(self, robot, lanes=1, overlap=True):
+        super().__init__(model.unit(robot), robot.n, fields.FORCE_OUT, fields.TORQUE_OUT, lanes=lanes,
+                         overlap=overlap)

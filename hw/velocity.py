@@ -10,5 +10,6 @@ from hw.engine import DataflowUnit
 
 
 class VelocityUnit(DataflowUnit):
-    def __init__(self, robot, lanes=1):
-        super().__init__(model.unit(robot), robot.n, fields.POSE_OUT, fields.VELOCITY_OUT, lanes=lanes)
+    def __init__(self, robot, lanes=1, overlap=True):
+        super().__init__(model.unit(robot), robot.n, fields.POSE_OUT, fields.VELOCITY_OUT, lanes=lanes,
+                         overlap=overlap)
