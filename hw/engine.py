@@ -4,6 +4,10 @@ A unit (pose, velocity, ...) is described once in golden/fixed/<unit>.py as one 
 rounded sums of products per link (golden.fixed.program). Here those very programs are
 list-scheduled onto `lanes` MacLane multipliers and stored as microcode in a ROM per lane, with
 the robot's constants as immediates: the robot-specific part of the RTL is generated data.
+The scheduler issues a statement's terms in the order their operands become ready (the sum is
+exact, so the order does not change the result), each term no earlier than READ_SLOTS after
+the statement that produces its operand; the operand fetch takes a result that is being
+written back straight from the lane (bypass).
 
 `DataflowUnit` contract (one per unit, instantiated by hw/<unit>.py):
     i      In  stream: payload {meta, <in_fields> (signed 32 each)}
@@ -41,6 +45,8 @@ from golden.fixed.formats import FLAG_OVERFLOW, WORD
 from hw.mac import LATENCY as MAC_LATENCY, SHIFT_BITS, SHL_BITS, MacLane
 
 LAT_SLOTS = MAC_LATENCY + 1       # ROM read (1) + lane latency: slots from last term to readable
+READ_SLOTS = LAT_SLOTS - 1        # ... by a later statement's operand fetch, which takes the lane
+                                  # result straight off the write-back (bypass)
 LINK_BITS = 4
 MASK_BITS = 5
 FLAG_BITS = 4
@@ -70,11 +76,16 @@ def _acc_width(programs):
     return width
 
 
+_PRIORITIES = (lambda start, chain, terms, k: (start, -chain, k),
+               lambda start, chain, terms, k: (start, -terms, -chain, k),
+               lambda start, chain, terms, k: (start - chain, start, k))
+
+
 def schedule(spec, lanes: int, carry_floor: int = 0) -> Schedule:
     """List-schedule each link's statements onto `lanes` lanes (one term per lane per slot).
 
     A statement's terms occupy consecutive slots of one lane; it may start once every register
-    it reads is written back (LAT_SLOTS after its producer's last term). Among ready statements
+    it reads is on the write-back (READ_SLOTS after its producer's last term). Among ready statements
     the one that can start earliest goes first, ties broken by the longest chain behind it.
     carry_floor: no term reading carried state issues before this slot (the previous item may
     still be writing it back); a statement's other terms go first (the sum is exact, so the
@@ -87,11 +98,7 @@ def schedule(spec, lanes: int, carry_floor: int = 0) -> Schedule:
     index = {r: k for k, r in enumerate(regs)}
     all_slots, lengths = [], []
     for prog in spec.programs:
-        def reads_carry(t):
-            return t.a in spec.carry or t.b in spec.carry
-        stmts = [replace(s, terms=tuple(sorted(s.terms, key=reads_carry))) for s in prog.stmts]
-        floor = [max(0, carry_floor - next((n for n, t in enumerate(s.terms) if reads_carry(t)),
-                                           carry_floor)) for s in stmts]
+        stmts = prog.stmts
         prod = {s.dst: k for k, s in enumerate(stmts)}
         deps = [{prod[x] for t in s.terms for x in (t.a, t.b) if x in prod} for s in stmts]
         users = [[] for _ in stmts]
@@ -100,45 +107,60 @@ def schedule(spec, lanes: int, carry_floor: int = 0) -> Schedule:
                 users[j].append(k)
         chain = [0] * len(stmts)
         for k in reversed(range(len(stmts))):
-            chain[k] = len(stmts[k].terms) + max((chain[u] + LAT_SLOTS for u in users[k]),
+            chain[k] = len(stmts[k].terms) + max((chain[u] + READ_SLOTS for u in users[k]),
                                                  default=0)
-        lane_free = [0] * lanes
-        finish = {}
-        lane_slots = [[] for _ in range(lanes)]
-        todo = set(range(len(stmts)))
-        while todo:
-            best = None
-            for k in todo:
-                if not deps[k] <= finish.keys():
-                    continue
-                ready = max([floor[k]] + [finish[j] + LAT_SLOTS for j in deps[k]])
-                lane = min(range(lanes), key=lambda l: max(lane_free[l], ready))
-                start = max(lane_free[lane], ready)
-                key = (start, -chain[k], k)
-                if best is None or key < best[0]:
-                    best = (key, k, lane, start)
-            _, k, lane, start = best
-            todo.discard(k)
-            s = stmts[k]
-            sl = lane_slots[lane]
-            sl.extend([None] * (start - len(sl)))
-            for n, t in enumerate(s.terms):
-                sl.append({
-                    "valid": 1,
-                    "a": index[t.a] if t.kind in ("vv", "vc") else 0,
-                    "a_imm": int(t.kind == "c"),
-                    "b": index[t.b] if t.kind == "vv" else 0,
-                    "b_mode": {"vv": B_REG, "vc": B_IMM, "c": B_ONE}[t.kind],
-                    "imm": t.imm, "neg": int(t.neg), "shl": t.shl,
-                    "first": int(n == 0), "last": int(n == len(s.terms) - 1),
-                    "shift": s.shift, "dst": index[s.dst],
-                })
-            lane_free[lane] = start + len(s.terms)
-            finish[k] = start + len(s.terms) - 1
-        # With a carry floor, a program lasts past it (overlap needs > LAT_SLOTS slots).
-        length = max(lane_free + [carry_floor + 1 if carry_floor else 0])
-        for sl in lane_slots:
-            sl.extend([None] * (length - len(sl)))
+        def order_terms(stmt, finish):
+            """Terms sorted by when their operands are ready (carried state at carry_floor, a
+            result READ_SLOTS after its producer's last term), and the statement's earliest
+            start such that every term issues no earlier than its operands are readable."""
+            def ready(t):
+                r = carry_floor if t.a in spec.carry or t.b in spec.carry else 0
+                return max([r] + [finish[prod[x]] + READ_SLOTS for x in (t.a, t.b) if x in prod])
+            terms = sorted(stmt.terms, key=ready)
+            return tuple(terms), max(0, max(ready(t) - n for n, t in enumerate(terms)))
+
+        # Priority variants (the list scheduler is a heuristic): keep the shortest schedule.
+        def place(key_of):
+            lane_free = [0] * lanes
+            finish = {}
+            lane_slots = [[] for _ in range(lanes)]
+            todo = set(range(len(stmts)))
+            while todo:
+                best = None
+                for k in todo:
+                    if not deps[k] <= finish.keys():
+                        continue
+                    terms, ready = order_terms(stmts[k], finish)
+                    lane = min(range(lanes), key=lambda l: max(lane_free[l], ready))
+                    start = max(lane_free[lane], ready)
+                    key = key_of(start, chain[k], len(stmts[k].terms), k)
+                    if best is None or key < best[0]:
+                        best = (key, k, lane, start)
+                _, k, lane, start = best
+                todo.discard(k)
+                s = replace(stmts[k], terms=order_terms(stmts[k], finish)[0])
+                sl = lane_slots[lane]
+                sl.extend([None] * (start - len(sl)))
+                for n, t in enumerate(s.terms):
+                    sl.append({
+                        "valid": 1,
+                        "a": index[t.a] if t.kind in ("vv", "vc") else 0,
+                        "a_imm": int(t.kind == "c"),
+                        "b": index[t.b] if t.kind == "vv" else 0,
+                        "b_mode": {"vv": B_REG, "vc": B_IMM, "c": B_ONE}[t.kind],
+                        "imm": t.imm, "neg": int(t.neg), "shl": t.shl,
+                        "first": int(n == 0), "last": int(n == len(s.terms) - 1),
+                        "shift": s.shift, "dst": index[s.dst],
+                    })
+                lane_free[lane] = start + len(s.terms)
+                finish[k] = start + len(s.terms) - 1
+            # With a carry floor, a program lasts past it (overlap needs > LAT_SLOTS slots).
+            length = max(lane_free + [carry_floor + 1 if carry_floor else 0])
+            for sl in lane_slots:
+                sl.extend([None] * (length - len(sl)))
+            return length, lane_slots
+        length, lane_slots = min(
+            (place(key_of) for key_of in _PRIORITIES), key=lambda r: r[0])
         all_slots.append(lane_slots)
         lengths.append(length)
     return Schedule(registers=regs, slots=all_slots, lengths=lengths,
@@ -305,15 +327,25 @@ class DataflowUnit(wiring.Component):
             with m.Else():                      # at most one slot, issued now: drain
                 m.d.sync += [run.eq(0), drain.eq(LAT_SLOTS)]
 
-        # Operand fetch -> lanes; write-back from lanes.
+        # Operand fetch -> lanes; write-back from lanes. A register being written back this
+        # cycle is read from the lane's result (bypass), so a dependent statement issues
+        # READ_SLOTS after its producer. The path is saturation -> mux -> operand register:
+        # no multiplier on it.
+        def operand(addr):
+            value = regs_arr[addr]
+            for mac in lanes:
+                res = mac.result
+                value = Mux(res.valid & (res.payload.dst == addr), res.payload.value, value)
+            return value
+
         writers = {k: [] for k in range(regs_n)}
         for lane, (rp, mac) in enumerate(zip(roms, lanes)):
             ins = rp.data
             op = mac.op.payload
             m.d.comb += [
                 mac.op.valid.eq(issued & ins.valid),
-                op.a.eq(Mux(ins.a_imm, ins.imm, regs_arr[ins.a])),
-                op.b.eq(Mux(ins.b_mode == B_REG, regs_arr[ins.b],
+                op.a.eq(Mux(ins.a_imm, ins.imm, operand(ins.a))),
+                op.b.eq(Mux(ins.b_mode == B_REG, operand(ins.b),
                             Mux(ins.b_mode == B_IMM, ins.imm, 1))),
                 op.neg.eq(ins.neg), op.shl.eq(ins.shl), op.first.eq(ins.first),
                 op.last.eq(ins.last), op.shift.eq(ins.shift), op.dst.eq(ins.dst),
