@@ -1,6 +1,7 @@
 """amaranth.sim: each dataflow unit's RTL == the bit-accurate model, with stalls on both sides."""
 import numpy as np
 import pytest
+from amaranth.hdl import Module, Signal
 from amaranth.sim import Simulator
 
 from golden.fixed.dataflow import fixed_constants, quantize_states, run_dataflow
@@ -122,3 +123,50 @@ def test_saturation_inside_a_unit_sets_the_overflow_flag_like_the_model(panda_mo
     sim.run_until(1e-8 * 100 * (len(items) + 5))
     assert got == [{f: int(o[f][0]) for f in spec.outputs} for o in outs]
     assert [bool(f & FLAG_OVERFLOW) for f in flags] == want_flag
+
+
+@pytest.mark.parametrize("name,cls", UNITS)
+def test_back_to_back_items_are_accepted_cycles_per_link_apart_and_stay_bit_exact(
+        panda_model, name, cls):
+    """Default lanes, no stalls: the unit takes a new item every cycles_per_link cycles (the
+    overlapped write-back where the unit uses it), and the outputs still equal the model's."""
+    from hw.dataflow import DEFAULT_LANES
+    robot, out = panda_model
+    dut = cls(robot, lanes=DEFAULT_LANES[name])
+    ins, exp = unit_items(out, name, dut.in_fields, dut.out_fields)
+    accepted, got = [], []
+
+    async def source(ctx):
+        for link, fields in ins:
+            ctx.set(dut.i.payload.meta.link, link)
+            for f, v in fields.items():
+                ctx.set(getattr(dut.i.payload, f), v)
+            ctx.set(dut.i.valid, 1)
+            await ctx.tick().until(dut.i.ready)
+            accepted.append(ctx.get(cycle))
+        ctx.set(dut.i.valid, 0)
+
+    async def sink(ctx):
+        ctx.set(dut.o.ready, 1)
+        while len(got) < len(ins):
+            p, _ = await ctx.tick().sample(dut.o.payload, dut.o.valid).until(dut.o.valid)
+            got.append((p.meta.link, {f: getattr(p, f) for f in dut.out_fields}))
+
+    cycle = Signal(32)
+    m = Module()
+    m.submodules.dut = dut
+    m.d.sync += cycle.eq(cycle + 1)
+    sim = Simulator(m)
+    sim.add_clock(1e-8)
+    sim.add_testbench(source)
+    sim.add_testbench(sink)
+    sim.run_until(1e-8 * 100 * (len(ins) + 5))
+    assert len(got) == len(exp)
+    assert [(l, {f: g[f] for f in e}) for (l, g), (_, e) in zip(got, exp)] == exp
+    prog = {link: k for k, link in enumerate(dut.spec.link_order)}
+    want = [dut.cycles_per_link[prog[link]] for link, _ in ins[:-1]]
+    apart = [int(d) for d in np.diff(accepted)]
+    print(f"{name}: items accepted {apart} cycles apart")
+    assert apart == want
+    if name in ("pose", "force", "torque"):
+        assert dut.overlap
