@@ -4,6 +4,10 @@ A unit (pose, velocity, ...) is described once in golden/fixed/<unit>.py as one 
 rounded sums of products per link (golden.fixed.program). Here those very programs are
 list-scheduled onto `lanes` MacLane multipliers and stored as microcode in a ROM per lane, with
 the robot's constants as immediates: the robot-specific part of the RTL is generated data.
+The scheduler issues a statement's terms in the order their operands become ready (the sum is
+exact, so the order does not change the result), each term no earlier than READ_SLOTS after
+the statement that produces its operand; the operand fetch takes a result that is being
+written back straight from the lane (bypass).
 
 `DataflowUnit` contract (one per unit, instantiated by hw/<unit>.py):
     i      In  stream: payload {meta, <in_fields> (signed 32 each)}
@@ -13,15 +17,25 @@ the robot's constants as immediates: the robot-specific part of the RTL is gener
     meta = {link (robot link index), mask (consumer bits), flags (status bits)}; a saturation
     inside the unit ORs FLAG_OVERFLOW into flags.
 
-Per item: 1 cycle to accept, `slots[link]` issue cycles, then LAT_SLOTS cycles until every
-result is written back, then the result is captured into the output register (the next item
-may be accepted in that same cycle). The carried state (the previous link's pose, velocity,
-...) is copied from the results at capture. No stall can happen inside a run: the output
-register is the only place an item waits.
+Per item: `slots[link]` issue cycles, the first in the cycle the item is accepted (its ROM
+word is read then, its operands the next cycle), then LAT_SLOTS cycles until every result is
+written back, then the result is captured into the output register (the next item may be
+accepted in that same cycle). The carried state (the previous link's pose, velocity, ...) is
+copied from the results at capture.
+
+Overlap (`overlap=True`, the pipelined build; used where it shortens the unit's pass): the
+unit accepts the next item as soon as the current one has issued its last slot, so its
+write-back overlaps the next item's issue and back-to-back items are `slots[link]` cycles
+apart. This is safe because no term reads carried state before slot LAT_SLOTS (the scheduler's
+carry floor; the capture that copies it comes at most LAT_SLOTS cycles after the accept), the
+next item's first write-back lands no earlier than the current item's capture, that capture
+cannot stall (the next item is accepted only while the output register is free), and the
+current item's meta and pass-through words move to drain registers. No stall can happen inside
+a run: the output register is the only place an item waits.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from amaranth.hdl import Array, Const, Module, Mux, Signal, signed, unsigned
 from amaranth.lib import data, memory, stream, wiring
@@ -31,6 +45,8 @@ from golden.fixed.formats import FLAG_OVERFLOW, WORD
 from hw.mac import LATENCY as MAC_LATENCY, SHIFT_BITS, SHL_BITS, MacLane
 
 LAT_SLOTS = MAC_LATENCY + 1       # ROM read (1) + lane latency: slots from last term to readable
+READ_SLOTS = LAT_SLOTS - 1        # ... by a later statement's operand fetch, which takes the lane
+                                  # result straight off the write-back (bypass)
 LINK_BITS = 4
 MASK_BITS = 5
 FLAG_BITS = 4
@@ -60,12 +76,20 @@ def _acc_width(programs):
     return width
 
 
-def schedule(spec, lanes: int) -> Schedule:
+_PRIORITIES = (lambda start, chain, terms, k: (start, -chain, k),
+               lambda start, chain, terms, k: (start, -terms, -chain, k),
+               lambda start, chain, terms, k: (start - chain, start, k))
+
+
+def schedule(spec, lanes: int, carry_floor: int = 0) -> Schedule:
     """List-schedule each link's statements onto `lanes` lanes (one term per lane per slot).
 
     A statement's terms occupy consecutive slots of one lane; it may start once every register
-    it reads is written back (LAT_SLOTS after its producer's last term). Among ready statements
-    the one that can start earliest goes first, ties broken by the longest chain behind it."""
+    it reads is on the write-back (READ_SLOTS after its producer's last term). Among ready statements
+    the one that can start earliest goes first, ties broken by the longest chain behind it.
+    carry_floor: no term reading carried state issues before this slot (the previous item may
+    still be writing it back); a statement's other terms go first (the sum is exact, so the
+    order of its terms does not change the result)."""
     regs = list(spec.inputs) + list(spec.carry_fmt)
     for prog in spec.programs:
         for s in prog.stmts:
@@ -83,44 +107,60 @@ def schedule(spec, lanes: int) -> Schedule:
                 users[j].append(k)
         chain = [0] * len(stmts)
         for k in reversed(range(len(stmts))):
-            chain[k] = len(stmts[k].terms) + max((chain[u] + LAT_SLOTS for u in users[k]),
+            chain[k] = len(stmts[k].terms) + max((chain[u] + READ_SLOTS for u in users[k]),
                                                  default=0)
-        lane_free = [0] * lanes
-        finish = {}
-        lane_slots = [[] for _ in range(lanes)]
-        todo = set(range(len(stmts)))
-        while todo:
-            best = None
-            for k in todo:
-                if not deps[k] <= finish.keys():
-                    continue
-                ready = max((finish[j] + LAT_SLOTS for j in deps[k]), default=0)
-                lane = min(range(lanes), key=lambda l: max(lane_free[l], ready))
-                start = max(lane_free[lane], ready)
-                key = (start, -chain[k], k)
-                if best is None or key < best[0]:
-                    best = (key, k, lane, start)
-            _, k, lane, start = best
-            todo.discard(k)
-            s = stmts[k]
-            sl = lane_slots[lane]
-            sl.extend([None] * (start - len(sl)))
-            for n, t in enumerate(s.terms):
-                sl.append({
-                    "valid": 1,
-                    "a": index[t.a] if t.kind in ("vv", "vc") else 0,
-                    "a_imm": int(t.kind == "c"),
-                    "b": index[t.b] if t.kind == "vv" else 0,
-                    "b_mode": {"vv": B_REG, "vc": B_IMM, "c": B_ONE}[t.kind],
-                    "imm": t.imm, "neg": int(t.neg), "shl": t.shl,
-                    "first": int(n == 0), "last": int(n == len(s.terms) - 1),
-                    "shift": s.shift, "dst": index[s.dst],
-                })
-            lane_free[lane] = start + len(s.terms)
-            finish[k] = start + len(s.terms) - 1
-        length = max(lane_free)
-        for sl in lane_slots:
-            sl.extend([None] * (length - len(sl)))
+        def order_terms(stmt, finish):
+            """Terms sorted by when their operands are ready (carried state at carry_floor, a
+            result READ_SLOTS after its producer's last term), and the statement's earliest
+            start such that every term issues no earlier than its operands are readable."""
+            def ready(t):
+                r = carry_floor if t.a in spec.carry or t.b in spec.carry else 0
+                return max([r] + [finish[prod[x]] + READ_SLOTS for x in (t.a, t.b) if x in prod])
+            terms = sorted(stmt.terms, key=ready)
+            return tuple(terms), max(0, max(ready(t) - n for n, t in enumerate(terms)))
+
+        # Priority variants (the list scheduler is a heuristic): keep the shortest schedule.
+        def place(key_of):
+            lane_free = [0] * lanes
+            finish = {}
+            lane_slots = [[] for _ in range(lanes)]
+            todo = set(range(len(stmts)))
+            while todo:
+                best = None
+                for k in todo:
+                    if not deps[k] <= finish.keys():
+                        continue
+                    terms, ready = order_terms(stmts[k], finish)
+                    lane = min(range(lanes), key=lambda l: max(lane_free[l], ready))
+                    start = max(lane_free[lane], ready)
+                    key = key_of(start, chain[k], len(stmts[k].terms), k)
+                    if best is None or key < best[0]:
+                        best = (key, k, lane, start)
+                _, k, lane, start = best
+                todo.discard(k)
+                s = replace(stmts[k], terms=order_terms(stmts[k], finish)[0])
+                sl = lane_slots[lane]
+                sl.extend([None] * (start - len(sl)))
+                for n, t in enumerate(s.terms):
+                    sl.append({
+                        "valid": 1,
+                        "a": index[t.a] if t.kind in ("vv", "vc") else 0,
+                        "a_imm": int(t.kind == "c"),
+                        "b": index[t.b] if t.kind == "vv" else 0,
+                        "b_mode": {"vv": B_REG, "vc": B_IMM, "c": B_ONE}[t.kind],
+                        "imm": t.imm, "neg": int(t.neg), "shl": t.shl,
+                        "first": int(n == 0), "last": int(n == len(s.terms) - 1),
+                        "shift": s.shift, "dst": index[s.dst],
+                    })
+                lane_free[lane] = start + len(s.terms)
+                finish[k] = start + len(s.terms) - 1
+            # With a carry floor, a program lasts past it (overlap needs > LAT_SLOTS slots).
+            length = max(lane_free + [carry_floor + 1 if carry_floor else 0])
+            for sl in lane_slots:
+                sl.extend([None] * (length - len(sl)))
+            return length, lane_slots
+        length, lane_slots = min(
+            (place(key_of) for key_of in _PRIORITIES), key=lambda r: r[0])
         all_slots.append(lane_slots)
         lengths.append(length)
     return Schedule(registers=regs, slots=all_slots, lengths=lengths,
@@ -137,7 +177,7 @@ def instr_layout(reg_bits):
 class DataflowUnit(wiring.Component):
     """See module docstring. spec: golden.fixed.program.UnitSpec; n_links: links of the robot."""
 
-    def __init__(self, spec, n_links, in_fields, out_fields, lanes=1):
+    def __init__(self, spec, n_links, in_fields, out_fields, lanes=1, overlap=True):
         self.spec = spec
         self.n_links = n_links
         self.in_fields = list(in_fields)
@@ -146,7 +186,18 @@ class DataflowUnit(wiring.Component):
         missing = [x for x in spec.inputs if x not in self.in_fields]
         if missing:
             raise ValueError(f"{spec.name}: inputs {missing} not in the input stream")
+        # Overlap (see elaborate): the next item may be accepted while this one drains, if no
+        # statement writes an input or carried register, carried state is read no earlier than
+        # LAT_SLOTS slots into a program, and every program is longer than that (padded).
+        # Used where it shortens the unit's pass over the links.
+        dsts = {s.dst for p in spec.programs for s in p.stmts}
+        self.overlap = False
         self.sched = schedule(spec, lanes)
+        if overlap and not (set(spec.inputs) | set(spec.carry)) & dsts:
+            plain = sum(self.cycles_per_link)
+            self.overlap, self.sched = True, schedule(spec, lanes, LAT_SLOTS)
+            if sum(self.cycles_per_link) >= plain:
+                self.overlap, self.sched = False, schedule(spec, lanes)
         super().__init__({
             "i": In(stream.Signature(payload_layout(self.in_fields))),
             "o": Out(stream.Signature(payload_layout(self.out_fields))),
@@ -155,8 +206,9 @@ class DataflowUnit(wiring.Component):
 
     @property
     def cycles_per_link(self):
-        """Cycles an item occupies the unit, per program (accept + issue + write-back)."""
-        return [1 + n + LAT_SLOTS for n in self.sched.lengths]
+        """Cycles between accepting two items back to back, per program: the issue slots,
+        plus the write-back unless the unit overlaps it with the next item."""
+        return [max(1, n) + (0 if self.overlap else LAT_SLOTS) for n in self.sched.lengths]
 
     def elaborate(self, platform):
         m = Module()
@@ -190,70 +242,110 @@ class DataflowUnit(wiring.Component):
             m.submodules[f"mac{lane}"] = mac
             lanes.append(mac)
 
-        # Control.
-        st_idle, st_run, st_capture = 0, 1, 2
-        state = Signal(2)
+        # Control. An item is first issuing (`count` slots left), then draining (`drain`
+        # cycles until its last write-back has landed), then pending capture. With `overlap`
+        # the next item is accepted while the current one drains (module docstring).
+        overlap = self.overlap
         pc = Signal(range(max(2, total + 1)))
-        count = Signal(range(max(sch.lengths) + LAT_SLOTS + 2))
+        run = Signal()                          # an item is issuing
+        count = Signal(range(max(sch.lengths) + 1))
+        drain = Signal(range(LAT_SLOTS + 1))
+        pending = Signal()                      # results complete, waiting for the output
         meta = Signal(META)
         saturated = Signal()
         held = Signal(payload_layout(self.in_fields))        # pass-through copy of the item
+        through = [f for f in self.out_fields if f not in spec.outputs]
+        if overlap:
+            d_meta = Signal(META)
+            d_held = Signal(payload_layout(through))
+        else:
+            d_meta, d_held = meta, held
         start_of = Array(Const(starts[prog_of_link[l]], pc.shape()) for l in range(1 << LINK_BITS))
-        wait_of = Array(Const(sch.lengths[prog_of_link[l]] + LAT_SLOTS, count.shape())
-                        for l in range(1 << LINK_BITS))
+        length_of = Array(Const(sch.lengths[prog_of_link[l]], count.shape())
+                          for l in range(1 << LINK_BITS))
         issuing = Signal()
         out_valid = Signal()
         out_payload = Signal(payload_layout(self.out_fields))
         m.d.comb += [self.o.valid.eq(out_valid), self.o.payload.eq(out_payload)]
         with m.If(self.o.ready):
             m.d.sync += out_valid.eq(0)
-        can_capture = (state == st_capture) & (~out_valid | self.o.ready)
-        m.d.comb += [self.i.ready.eq((state == st_idle) | can_capture),
-                     self.busy.eq((state != st_idle) | out_valid)]
+        out_free = ~out_valid | self.o.ready
+        can_capture = pending & out_free
+        idle = ~run & (drain == 0) & ~pending
+        accept_ok = idle | (~run & can_capture)
+        if overlap:
+            # Every program issues for > LAT_SLOTS slots, so the next item ends its issue no
+            # earlier than this item's capture; the output register is free now and nothing
+            # else fills it, so that capture cannot stall.
+            accept_ok = accept_ok | (~run & (drain != 0) & out_free)
+        m.d.comb += [self.i.ready.eq(accept_ok),
+                     self.busy.eq(run | (drain != 0) | pending | out_valid)]
 
+        # The first slot of an item is read from the ROM in the cycle it is accepted (address
+        # straight from the incoming link), so its operands are fetched the next cycle, when
+        # the item's inputs and the carried state are in the registers.
+        accepting = self.i.valid & self.i.ready
+        link_in = self.i.payload.meta.link
         for rp in roms:
-            m.d.comb += [rp.addr.eq(pc), rp.en.eq(1)]
+            m.d.comb += [rp.addr.eq(Mux(accepting, start_of[link_in], pc)), rp.en.eq(1)]
         issued = Signal()               # the ROM data this cycle belongs to an issued slot
         m.d.sync += issued.eq(issuing)
 
-        with m.If(state == st_run):
-            m.d.sync += count.eq(count - 1)
-            with m.If(count == 1):              # last write-back lands this cycle
-                m.d.sync += state.eq(st_capture)
-            # Issue while slots remain (count > LAT_SLOTS means issue slots left).
-            m.d.comb += issuing.eq(count > LAT_SLOTS)
-            with m.If(issuing):
-                m.d.sync += pc.eq(pc + 1)
+        m.d.comb += issuing.eq(run | (accepting & (length_of[link_in] != 0)))
+        with m.If(run):
+            m.d.sync += [pc.eq(pc + 1), count.eq(count - 1)]
+            with m.If(count == 1):              # last slot: drain starts
+                m.d.sync += [run.eq(0), drain.eq(LAT_SLOTS)]
+                if overlap:
+                    m.d.sync += d_meta.eq(meta)
+                    for f in through:
+                        m.d.sync += getattr(d_held, f).eq(getattr(held, f))
+        with m.If(drain != 0):
+            m.d.sync += drain.eq(drain - 1)
+            with m.If(drain == 1):              # last write-back lands this cycle
+                m.d.sync += pending.eq(1)
 
         # Capture: results -> output register, carried state <- results.
         with m.If(can_capture):
-            m.d.sync += [out_valid.eq(1), state.eq(st_idle),
-                         out_payload.meta.eq(meta),
-                         out_payload.meta.flags.eq(meta.flags | Mux(saturated, FLAG_OVERFLOW, 0))]
+            m.d.sync += [out_valid.eq(1), pending.eq(0), saturated.eq(0),
+                         out_payload.meta.eq(d_meta),
+                         out_payload.meta.flags.eq(d_meta.flags | Mux(saturated, FLAG_OVERFLOW, 0))]
             for f in self.out_fields:
-                src = regs[index[f]] if f in spec.outputs else getattr(held, f)
+                src = regs[index[f]] if f in spec.outputs else getattr(d_held, f)
                 m.d.sync += getattr(out_payload, f).eq(src)
             for dst, src in spec.carry.items():
                 m.d.sync += regs[index[dst]].eq(regs[index[src]])
 
         # Accept.
-        with m.If(self.i.valid & self.i.ready):
-            link = self.i.payload.meta.link
-            m.d.sync += [state.eq(st_run), meta.eq(self.i.payload.meta), saturated.eq(0),
-                         held.eq(self.i.payload), pc.eq(start_of[link]),
-                         count.eq(wait_of[link])]
+        with m.If(accepting):
+            m.d.sync += [meta.eq(self.i.payload.meta), held.eq(self.i.payload),
+                         pc.eq(start_of[link_in] + 1), count.eq(length_of[link_in] - 1)]
             for f in spec.inputs:
                 m.d.sync += regs[index[f]].eq(getattr(self.i.payload, f))
+            with m.If(length_of[link_in] > 1):
+                m.d.sync += run.eq(1)
+            with m.Else():                      # at most one slot, issued now: drain
+                m.d.sync += [run.eq(0), drain.eq(LAT_SLOTS)]
 
-        # Operand fetch -> lanes; write-back from lanes.
+        # Operand fetch -> lanes; write-back from lanes. A register being written back this
+        # cycle is read from the lane's result (bypass), so a dependent statement issues
+        # READ_SLOTS after its producer. The path is saturation -> mux -> operand register:
+        # no multiplier on it.
+        def operand(addr):
+            value = regs_arr[addr]
+            for mac in lanes:
+                res = mac.result
+                value = Mux(res.valid & (res.payload.dst == addr), res.payload.value, value)
+            return value
+
         writers = {k: [] for k in range(regs_n)}
         for lane, (rp, mac) in enumerate(zip(roms, lanes)):
             ins = rp.data
             op = mac.op.payload
             m.d.comb += [
                 mac.op.valid.eq(issued & ins.valid),
-                op.a.eq(Mux(ins.a_imm, ins.imm, regs_arr[ins.a])),
-                op.b.eq(Mux(ins.b_mode == B_REG, regs_arr[ins.b],
+                op.a.eq(Mux(ins.a_imm, ins.imm, operand(ins.a))),
+                op.b.eq(Mux(ins.b_mode == B_REG, operand(ins.b),
                             Mux(ins.b_mode == B_IMM, ins.imm, 1))),
                 op.neg.eq(ins.neg), op.shl.eq(ins.shl), op.first.eq(ins.first),
                 op.last.eq(ins.last), op.shift.eq(ins.shift), op.dst.eq(ins.dst),
