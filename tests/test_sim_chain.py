@@ -1,7 +1,6 @@
 """cocotb, whole dataflow chain on the generated Verilog, Icarus and Verilator.
 
-Seeded random Panda states within limits (1,000 on Verilator; 200 on Icarus, which simulates
-this design ~10x slower: the 1,000-state Icarus run is marked slow, `make test-all`) + edge
+Seeded random Panda states within limits (1,000 on each simulator) + edge
 cases (joint limits, zero / maximum velocity) + states beyond the limits: every output bit-exact against the fixed model (checked
 in the testbench and again here), SI outputs against Pinocchio within SI_TOLERANCE, random gaps
 and back-pressure (nothing lost, duplicated, reordered), reset mid-step then a clean restart,
@@ -19,11 +18,9 @@ from sim.runner import available_simulators
 from sim.vectors import edge_states, pinocchio_outputs
 
 SEED = 4403
-STATES = {"verilator": 1000, "icarus": 200, "icarus-1000": 1000}
+STATES = {"verilator": 1000, "icarus": 1000}
 SIMS = available_simulators()
-RUNS = [pytest.param(s, id=s) for s in SIMS] + (
-    [pytest.param("icarus-1000", id="icarus-1000", marks=pytest.mark.slow)]
-    if "icarus" in SIMS else [])
+RUNS = [pytest.param(s, id=s) for s in SIMS]
 
 
 def panda_states(count):
