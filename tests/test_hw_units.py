@@ -29,6 +29,16 @@ def panda_model():
     return robot, run_dataflow(fixed_constants(robot), qf, dqf)
 
 
+def drive_item(ctx, dut, link, fields, mask=None):
+    """Present one link's item on the unit's input stream (valid high until the caller's ready)."""
+    ctx.set(dut.i.payload.meta.link, link)
+    if mask is not None:
+        ctx.set(dut.i.payload.meta.mask, mask)
+    for f, v in fields.items():
+        ctx.set(getattr(dut.i.payload, f), v)
+    ctx.set(dut.i.valid, 1)
+
+
 def run_unit(dut, items, rng, stall_in=0.3, stall_out=0.3):
     got = []
 
@@ -36,11 +46,7 @@ def run_unit(dut, items, rng, stall_in=0.3, stall_out=0.3):
         for link, fields in items:
             while rng.random() < stall_in:
                 await ctx.tick()
-            ctx.set(dut.i.payload.meta.link, link)
-            ctx.set(dut.i.payload.meta.mask, 0b11111)
-            for f, v in fields.items():
-                ctx.set(getattr(dut.i.payload, f), v)
-            ctx.set(dut.i.valid, 1)
+            drive_item(ctx, dut, link, fields, mask=0b11111)
             await ctx.tick().until(dut.i.ready)
             ctx.set(dut.i.valid, 0)
 
@@ -102,10 +108,7 @@ def test_saturation_inside_a_unit_sets_the_overflow_flag_like_the_model(panda_mo
 
     async def src(ctx):
         for link, words in items:
-            ctx.set(dut.i.payload.meta.link, link)
-            for f, v in words.items():
-                ctx.set(getattr(dut.i.payload, f), v)
-            ctx.set(dut.i.valid, 1)
+            drive_item(ctx, dut, link, words)
             await ctx.tick().until(dut.i.ready)
         ctx.set(dut.i.valid, 0)
 
@@ -138,10 +141,7 @@ def test_back_to_back_items_are_accepted_cycles_per_link_apart_and_stay_bit_exac
 
     async def source(ctx):
         for link, fields in ins:
-            ctx.set(dut.i.payload.meta.link, link)
-            for f, v in fields.items():
-                ctx.set(getattr(dut.i.payload, f), v)
-            ctx.set(dut.i.valid, 1)
+            drive_item(ctx, dut, link, fields)
             await ctx.tick().until(dut.i.ready)
             accepted.append(ctx.get(cycle))
         ctx.set(dut.i.valid, 0)
