@@ -17,9 +17,12 @@ DSP48E1 with their input/output registers): no path holds more than one multipli
 
   cycle c     op presented                  -> registered (a, b)
   c+1         product a*b                   -> registered
-  c+2         acc = (first ? 0 : acc) +- (product << shl)   -> registered
-  c+3         (acc >> (shift-1)) + 1) >> 1  -> registered      (round half up)
-  c+4         result = sat(rounded)            combinational from the last register
+  c+2         acc = (first ? 2^(s-1) : acc) +- (product << shl)   -> registered
+  c+3         result = sat(acc >> s)           combinational from the accumulator
+
+Round half up is floor((sum + 2^(s-1)) / 2^s): the half is the accumulator's start value, so the
+rounding costs no add and no pipeline stage of its own (the arithmetic shift is wiring plus a
+mux by s).
 """
 from amaranth.hdl import Const, Module, Mux, Signal, signed, unsigned
 from amaranth.lib import data, stream, wiring
@@ -27,7 +30,7 @@ from amaranth.lib.wiring import In, Out
 
 from golden.fixed.formats import WORD, WORD_MAX, WORD_MIN
 
-LATENCY = 4
+LATENCY = 3
 SHL_BITS = 7
 SHIFT_BITS = 7
 
@@ -66,29 +69,26 @@ class MacLane(wiring.Component):
         prod = Signal(signed(2 * WORD))
         v1, c1 = Signal(), Signal.like(op)
         m.d.sync += [prod.eq(a0 * b0), v1.eq(v0), c1.eq(c0)]
-        # Stage 2: align the product to the statement's binary point and accumulate.
+        # Stage 2: align the product to the statement's binary point and accumulate; a run
+        # starts from the rounding half 2^(shift-1).
         acc = Signal(signed(W))
-        v3, c3 = Signal(), Signal.like(op)
+        v2, c2 = Signal(), Signal.like(op)
         aligned = (prod << c1.shl)[:W].as_signed()
-        base = Mux(c1.first, 0, acc)
+        half = Mux(c1.shift == 0, 0, Const(1, signed(W)) << (c1.shift - 1)[:SHIFT_BITS])
+        base = Mux(c1.first, half, acc)
         with m.If(v1):
             m.d.sync += acc.eq(Mux(c1.neg, base - aligned, base + aligned))
-        m.d.sync += [v3.eq(v1), c3.eq(c1)]
-        # Stage 3: round half up: floor((acc + 2^(s-1)) / 2^s) = ((acc >> (s-1)) + 1) >> 1.
-        rounded = Signal(signed(W + 1))
-        v4, c4 = Signal(), Signal.like(op)
-        part = Signal(signed(W))
-        m.d.comb += part.eq(acc >> (c3.shift - 1)[:SHIFT_BITS])
-        m.d.sync += [rounded.eq(Mux(c3.shift == 0, acc, (part + 1) >> 1)),
-                     v4.eq(v3 & c3.last), c4.eq(c3)]
-        # Output: saturate to the word.
+        m.d.sync += [v2.eq(v1 & c1.last), c2.eq(c1)]
+        # Output: drop the fraction (floor) and saturate to the word.
+        rounded = Signal(signed(W))
+        m.d.comb += rounded.eq(acc >> c2.shift)
         hi, lo = rounded > WORD_MAX, rounded < WORD_MIN
         m.d.comb += [
-            self.result.valid.eq(v4),
+            self.result.valid.eq(v2),
             self.result.payload.value.eq(Mux(hi, Const(WORD_MAX, signed(WORD)),
                                              Mux(lo, Const(WORD_MIN, signed(WORD)),
                                                  rounded[:WORD].as_signed()))),
             self.result.payload.saturated.eq(hi | lo),
-            self.result.payload.dst.eq(c4.dst),
+            self.result.payload.dst.eq(c2.dst),
         ]
         return m

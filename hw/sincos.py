@@ -5,8 +5,11 @@ Ports:
     i   In  stream {meta, q (ANGLE), dq (JOINT_VEL)}   q already clamped to the joint limits
     o   Out stream {meta, s, c (TRIG), dq}              meta and dq passed through
     busy Out  an angle is inside the pipeline
-Latency ITERATIONS + 2 cycles; the whole pipeline advances when its last stage is empty or
-taken (a stalled output holds every stage, nothing is dropped). No multipliers: shifts and adds.
+Latency STAGES = ceil(ITERATIONS / PER_STAGE) + 2 cycles: PER_STAGE CORDIC iterations share
+one register stage (two chained add/subtracts of 32 bits per stage, no multipliers), because
+the first link's angle waits for this unit once per step, on the critical path. The whole
+pipeline advances when its last stage is empty or taken (a stalled output holds every stage,
+nothing is dropped).
 """
 from amaranth.hdl import Module, Mux, Signal, signed
 from amaranth.lib import stream, wiring
@@ -17,7 +20,9 @@ from golden.fixed.formats import WORD
 from hw import fields
 from hw.engine import META, payload_layout
 
-STAGES = model.ITERATIONS + 2
+PER_STAGE = 2
+CORDIC_STAGES = -(-model.ITERATIONS // PER_STAGE)
+STAGES = CORDIC_STAGES + 2
 
 
 class SinCosUnit(wiring.Component):
@@ -30,7 +35,7 @@ class SinCosUnit(wiring.Component):
 
     def elaborate(self, platform):
         m = Module()
-        n = model.ITERATIONS
+        n = CORDIC_STAGES
         valid = [Signal(name=f"valid{k}") for k in range(n + 2)]
         meta = [Signal(META, name=f"meta{k}") for k in range(n + 2)]
         dq = [Signal(signed(WORD), name=f"dq{k}") for k in range(n + 2)]
@@ -60,15 +65,18 @@ class SinCosUnit(wiring.Component):
                          dq[0].eq(self.i.payload.dq),
                          flip[0].eq((q1 > model.HALF_PI) | (q1 < -model.HALF_PI)),
                          z[0].eq(q2 << model.ZSHIFT), x[0].eq(model.X0), y[0].eq(0)]
-            # Stages 1..n: CORDIC iterations.
-            for i in range(n):
-                d = z[i] >= 0
+            # Stages 1..n: PER_STAGE CORDIC iterations each.
+            for k in range(n):
+                xs, ys, zs = x[k], y[k], z[k]
+                for i in range(k * PER_STAGE, min((k + 1) * PER_STAGE, model.ITERATIONS)):
+                    d = zs >= 0
+                    xs, ys, zs = (Mux(d, xs - (ys >> i), xs + (ys >> i)),
+                                  Mux(d, ys + (xs >> i), ys - (xs >> i)),
+                                  Mux(d, zs - model.ATAN[i], zs + model.ATAN[i]))
                 m.d.sync += [
-                    valid[i + 1].eq(valid[i]), meta[i + 1].eq(meta[i]), dq[i + 1].eq(dq[i]),
-                    flip[i + 1].eq(flip[i]),
-                    x[i + 1].eq(Mux(d, x[i] - (y[i] >> i), x[i] + (y[i] >> i))),
-                    y[i + 1].eq(Mux(d, y[i] + (x[i] >> i), y[i] - (x[i] >> i))),
-                    z[i + 1].eq(Mux(d, z[i] - model.ATAN[i], z[i] + model.ATAN[i])),
+                    valid[k + 1].eq(valid[k]), meta[k + 1].eq(meta[k]), dq[k + 1].eq(dq[k]),
+                    flip[k + 1].eq(flip[k]),
+                    x[k + 1].eq(xs), y[k + 1].eq(ys), z[k + 1].eq(zs),
                 ]
             # Last stage: undo the half-turn.
             m.d.sync += [valid[n + 1].eq(valid[n]), meta[n + 1].eq(meta[n]),

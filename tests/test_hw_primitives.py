@@ -52,7 +52,13 @@ def test_mac_lane_matches_model_rounding_and_saturation():
         regs, sat = execute(Program([Stmt("z", ROT, tuple(ts), shift)], {}), regs, 1)
         expected.append((int(regs["z"][0]), bool(sat[0])))
     dut = MacLane(acc_width=80, tag_bits=8)
-    got = []
+    got, last_at, result_at = [], [], []
+    clock = [0]
+
+    async def count(ctx):
+        while True:
+            await ctx.tick()
+            clock[0] += 1
 
     async def drive(ctx):
         for r, (terms, shift) in enumerate(runs):
@@ -63,6 +69,8 @@ def test_mac_lane_matches_model_rounding_and_saturation():
                                 ("shift", shift), ("dst", r % 256)):
                     ctx.set(getattr(op, name), v)
                 ctx.set(dut.op.valid, 1)
+                if j == len(terms) - 1:
+                    last_at.append(clock[0])
                 await ctx.tick()
             if rng.random() < 0.3:
                 ctx.set(dut.op.valid, 0)
@@ -73,12 +81,14 @@ def test_mac_lane_matches_model_rounding_and_saturation():
         while len(got) < len(runs):
             await ctx.tick()
             if ctx.get(dut.result.valid):
+                result_at.append(clock[0])
                 got.append((ctx.get(dut.result.payload.value),
                             bool(ctx.get(dut.result.payload.saturated))))
 
-    _sim(dut, drive, collect, cycles=4000)
+    _sim(dut, count, drive, collect, cycles=4000)
     assert got == expected
-    assert LATENCY == 4
+    # result.valid rises LATENCY cycles after the cycle the last op was presented
+    assert [r - t for r, t in zip(result_at, last_at)] == [LATENCY] * len(runs)
 
 
 def test_sincos_unit_matches_model_under_output_stalls():

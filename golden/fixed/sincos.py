@@ -1,6 +1,7 @@
 """Sin/cos unit model: range reduction + 30-iteration rotation-mode CORDIC, bit-accurate.
 
-RTL: hw/sincos.py (one pipeline stage per row below, one angle per cycle).
+RTL: hw/sincos.py (one angle per cycle; its register stages hold hw.sincos.PER_STAGE of the
+iterations below each).
 Input: angle q in ANGLE (Q3.28), |q| <= 3*pi (the sequencer clamps q to the joint limits
 first, and every supported limit is within +-2*pi). Output: s = sin q, c = cos q in TRIG (Q1.30).
 
