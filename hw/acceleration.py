@@ -2,7 +2,7 @@
 
 Model and equations: golden/fixed/acceleration.py (the same per-link programs, scheduled here as
 microcode onto `lanes` multiply-accumulate lanes; see hw/engine.py for the stream contract and
-timing). Input stream fields: hw.fields.VELOCITY_OUT; output: hw.fields.ACCELERATION_OUT.
+timing). Stream fields: hw.fields.unit_fields(robot, "acceleration").
 """
 from golden.fixed import acceleration as model
 from hw import fields
@@ -11,5 +11,5 @@ from hw.engine import DataflowUnit
 
 class AccelerationUnit(DataflowUnit):
     def __init__(self, robot, lanes=1, overlap=True):
-        super().__init__(model.unit(robot), robot.n, fields.VELOCITY_OUT, fields.ACCELERATION_OUT, lanes=lanes,
-                         overlap=overlap)
+        super().__init__(model.unit(robot), robot.n, *fields.unit_fields(robot, "acceleration"),
+                         lanes=lanes, overlap=overlap)

@@ -77,8 +77,9 @@ class Dataflow(wiring.Component):
         m.submodules.force = frc = ForceUnit(robot, L["force"], self.pipelined)
         m.submodules.torque = trq = TorqueUnit(robot, L["torque"], self.pipelined)
         m.submodules.end_effector = ee = EndEffectorUnit(robot, L["end_effector"], self.pipelined)
-        m.submodules.line_buffer = lb = LineBuffer(n, fields.FORCE_OUT)
-        m.submodules.fork = fork = StreamFork(payload_layout(fields.ACCELERATION_OUT))
+        st = fields.streams(robot)
+        m.submodules.line_buffer = lb = LineBuffer(n, st["force_out"])
+        m.submodules.fork = fork = StreamFork(payload_layout(st["acceleration_out"]))
         d = self.fifo_depth
         m.submodules.fifo1 = f1 = fifo.SyncFIFO(width=len(pose.o.payload.as_value()), depth=d)
         m.submodules.fifo2 = f2 = fifo.SyncFIFO(width=len(vel.o.payload.as_value()), depth=d)

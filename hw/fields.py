@@ -2,19 +2,48 @@
 
 Each unit's payload is {meta, these words}; see hw/engine.py for meta. Names match the
 registers of golden/fixed/<unit>.py, so a field means the same thing in model and RTL.
+A link's relative rotation travels as golden.fixed.pose.rotation_words(robot): s, c for an
+axis-aligned robot (Panda, UR), the nine entries Rr otherwise; hence `streams(robot)`.
 """
+from golden.fixed import pose
 from golden.fixed.symbols import flat, mat, vec
 
-RR, R, P = flat(mat("Rr")), flat(mat("R")), vec("p")
+R, P = flat(mat("R")), vec("p")
 SINCOS_IN = ["q", "dq"]                                   # from the sequencer (clamped)
 POSE_IN = ["s", "c", "dq"]                                # from the sin/cos unit
-POSE_OUT = RR + R + P + ["dq"]                            # -> FIFO 1 -> velocity
-VELOCITY_OUT = POSE_OUT + vec("v") + vec("w")             # -> FIFO 2 -> acceleration
-ACCELERATION_OUT = RR + R + P + vec("v") + vec("w") + vec("a") + vec("dw")  # -> FIFO 3, EE
-FORCE_OUT = RR + vec("f") + vec("m")                      # -> line buffer -> torque
 TORQUE_OUT = ["h"]
 END_EFFECTOR_OUT = (vec("P") + flat(mat("Ree")) + vec("dxl") + vec("dxa") + vec("dJl")
                     + vec("dJa"))
+
+
+
+def streams(robot) -> dict:
+    """{stream name: fields} of every stream between units, for this robot."""
+    rot = list(pose.rotation_words(robot))
+    pose_out = rot + R + P + ["dq"]                                        # -> FIFO 1 -> velocity
+    return {
+        "sincos_in": SINCOS_IN, "pose_in": POSE_IN, "pose_out": pose_out,
+        "velocity_out": pose_out + vec("v") + vec("w"),                    # -> FIFO 2 -> acc.
+        "acceleration_out": rot + R + P + vec("v") + vec("w") + vec("a") + vec("dw"),  # FIFO 3
+        "force_out": rot + vec("f") + vec("m"),                            # -> line buffer
+        "torque_out": TORQUE_OUT, "end_effector_out": END_EFFECTOR_OUT,
+    }
+
+
+# (input stream, output stream) of each unit
+UNIT_STREAMS = {"sincos": ("sincos_in", "pose_in"), "pose": ("pose_in", "pose_out"),
+                "velocity": ("pose_out", "velocity_out"),
+                "acceleration": ("velocity_out", "acceleration_out"),
+                "force": ("acceleration_out", "force_out"), "torque": ("force_out", "torque_out"),
+                "end_effector": ("acceleration_out", "end_effector_out")}
+
+
+def unit_fields(robot, unit) -> tuple:
+    """(input fields, output fields) of a unit for this robot."""
+    st = streams(robot)
+    a, b = UNIT_STREAMS[unit]
+    return st[a], st[b]
+
 
 # meta.mask bits: which consumers an item of the forward pass serves (the no-reuse ablation
 # sends one pass per consumer; the normal build one pass with every bit set).

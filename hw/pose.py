@@ -2,7 +2,7 @@
 
 Model and equations: golden/fixed/pose.py (the same per-link programs, scheduled here as
 microcode onto `lanes` multiply-accumulate lanes; see hw/engine.py for the stream contract and
-timing). Input stream fields: hw.fields.POSE_IN; output: hw.fields.POSE_OUT.
+timing). Stream fields: hw.fields.unit_fields(robot, "pose").
 """
 from golden.fixed import pose as model
 from hw import fields
@@ -11,5 +11,5 @@ from hw.engine import DataflowUnit
 
 class PoseUnit(DataflowUnit):
     def __init__(self, robot, lanes=2, overlap=True):
-        super().__init__(model.unit(robot), robot.n, fields.POSE_IN, fields.POSE_OUT, lanes=lanes,
-                         overlap=overlap)
+        super().__init__(model.unit(robot), robot.n, *fields.unit_fields(robot, "pose"),
+                         lanes=lanes, overlap=overlap)

@@ -2,7 +2,7 @@
 
 Model and equations: golden/fixed/velocity.py (the same per-link programs, scheduled here as
 microcode onto `lanes` multiply-accumulate lanes; see hw/engine.py for the stream contract and
-timing). Input stream fields: hw.fields.POSE_OUT; output: hw.fields.VELOCITY_OUT.
+timing). Stream fields: hw.fields.unit_fields(robot, "velocity").
 """
 from golden.fixed import velocity as model
 from hw import fields
@@ -11,5 +11,5 @@ from hw.engine import DataflowUnit
 
 class VelocityUnit(DataflowUnit):
     def __init__(self, robot, lanes=1, overlap=True):
-        super().__init__(model.unit(robot), robot.n, fields.POSE_OUT, fields.VELOCITY_OUT, lanes=lanes,
-                         overlap=overlap)
+        super().__init__(model.unit(robot), robot.n, *fields.unit_fields(robot, "velocity"),
+                         lanes=lanes, overlap=overlap)

@@ -17,15 +17,6 @@ from sim.runner import run_cocotb
 from sim.vectors import unit_items
 
 UNIT_NAMES = ("sincos", "pose", "velocity", "acceleration", "force", "torque", "end_effector")
-UNIT_FIELDS = {   # (input stream words, output stream words) of each unit
-    "sincos": (fields.SINCOS_IN, fields.POSE_IN),
-    "pose": (fields.POSE_IN, fields.POSE_OUT),
-    "velocity": (fields.POSE_OUT, fields.VELOCITY_OUT),
-    "acceleration": (fields.VELOCITY_OUT, fields.ACCELERATION_OUT),
-    "force": (fields.ACCELERATION_OUT, fields.FORCE_OUT),
-    "torque": (fields.FORCE_OUT, fields.TORQUE_OUT),
-    "end_effector": (fields.ACCELERATION_OUT, fields.END_EFFECTOR_OUT),
-}
 
 
 def unit_vectors(robot, name, states, seed):
@@ -41,7 +32,7 @@ def unit_vectors(robot, name, states, seed):
                     "dq": int(out["dq_clamped"][b, i])})
                for b in range(states) for i in range(robot.n)]
     else:
-        in_f, out_f = UNIT_FIELDS[name]
+        in_f, out_f = fields.unit_fields(robot, name)
         items, exp = unit_items(out, name, in_f, out_f)
     return in_f, out_f, items, exp
 

@@ -1,32 +1,46 @@
 """Acceleration unit model: link i's spatial acceleration at ddq = 0, without gravity.
 
-RTL: hw/acceleration.py. Inputs: Rr (ROT), the link's v (LIN_VEL), w (ANG_VEL), dq_i. Carried:
-the parent's a_prev (LIN_ACC), dw_prev (ANG_ACC), zero for the base link (folded). Gravity is
+RTL: hw/acceleration.py. Inputs: R_rel (pose.rotation_words), the link's v (LIN_VEL), w (ANG_VEL),
+dq_i. Carried: the parent's a_prev (LIN_ACC), dw_prev (ANG_ACC), zero for the base link (folded). Gravity is
 added by the force unit (R^T g), as in golden.tsctc.link_pass:
 
-    sd = s dq                                (ANG_VEL; zero components folded away)
+    sd = axis dq                             (ANG_VEL; an axis-aligned joint's sd is +-dq or 0,
+                                              aliased: no statement)
     dw = Rr^T dw_prev + w x sd               (ANG_ACC)
     t  = a_prev + dw_prev x r                (LIN_ACC)
     a  = Rr^T t + v x sd                     (LIN_ACC)
 """
-from golden.fixed.formats import ANG_ACC, ANG_VEL, JOINT_VEL, LIN_ACC, LIN_VEL, ROT
-from golden.fixed.program import UnitBuilder, UnitSpec, cross
-from golden.fixed.symbols import flat, mat, vec
+import numpy as np
 
-INPUTS = {**{x: ROT for x in flat(mat("Rr"))}, **{x: LIN_VEL for x in vec("v")},
-          **{x: ANG_VEL for x in vec("w")}, "dq": JOINT_VEL}
+from golden.fixed import pose
+from golden.fixed.formats import ANG_ACC, ANG_VEL, JOINT_VEL, LIN_ACC, LIN_VEL
+from golden.fixed.program import UnitBuilder, UnitSpec, cross
+from golden.fixed.symbols import mat, vec
+
+
+def inputs(robot):
+    return {**pose.rotation_words(robot), **{x: LIN_VEL for x in vec("v")},
+            **{x: ANG_VEL for x in vec("w")}, "dq": JOINT_VEL}
+
+
 OUTPUTS = {**{x: LIN_ACC for x in vec("a")}, **{x: ANG_ACC for x in vec("dw")}}
 CARRY = {**dict(zip(vec("aprev"), vec("a"))), **dict(zip(vec("dwprev"), vec("dw")))}
 CARRY_FMT = {**{x: LIN_ACC for x in vec("aprev")}, **{x: ANG_ACC for x in vec("dwprev")}}
 
 
 def link_program(robot, i):
-    s, r = robot.axis[i], robot.p_parent[i]
+    axis, r = robot.axis[i], robot.p_parent[i]
     known = {x: 0.0 for x in CARRY_FMT} if i == 0 else {}
-    b = UnitBuilder({**INPUTS, **CARRY_FMT}, known)
     Rr, sd, t = mat("Rr"), vec("sd"), vec("t")
-    for k in range(3):
-        b.stmt(sd[k], ANG_VEL, [("dq", s[k])])
+    aliases = pose.rotation_of_link(robot, i)
+    aligned = all(abs(x) <= pose.EXACT or abs(abs(x) - 1.0) <= pose.EXACT for x in axis)
+    if aligned:
+        aliases = {**aliases, **{sd[k]: ((float(np.sign(axis[k])), "dq"),) if abs(axis[k]) > 0.5
+                                 else () for k in range(3)}}
+    b = UnitBuilder({**inputs(robot), **CARRY_FMT}, known, aliases)
+    if not aligned:
+        for k in range(3):
+            b.stmt(sd[k], ANG_VEL, [("dq", axis[k])])
     wxsd, vxsd = cross(vec("w"), sd), cross(vec("v"), sd)
     dwxr = cross(vec("dwprev"), list(r))
     for k in range(3):
@@ -39,5 +53,5 @@ def link_program(robot, i):
 
 
 def unit(robot) -> UnitSpec:
-    return UnitSpec("acceleration", INPUTS, OUTPUTS, CARRY, CARRY_FMT,
+    return UnitSpec("acceleration", inputs(robot), OUTPUTS, CARRY, CARRY_FMT,
                     [link_program(robot, i) for i in range(robot.n)], list(range(robot.n)))

@@ -106,13 +106,18 @@ def run_dataflow(consts: FixedConstants, q_fixed, dq_fixed) -> dict:
         return outs
 
     P = run("pose", [{"s": s[:, i], "c": c[:, i]} for i in range(n)])
-    V = run("velocity", [{**_pick(P[i], flat(mat("Rr"))), "dq": dq[:, i]} for i in range(n)])
-    A = run("acceleration", [{**_pick(P[i], flat(mat("Rr"))), **V[i], "dq": dq[:, i]}
-                             for i in range(n)])
+    rot_words = list(pose.rotation_words(consts.robot))
+
+    def rot(i):
+        """The words that carry link i's relative rotation (Rr, or s and c)."""
+        return _pick({"s": s[:, i], "c": c[:, i], **P[i]}, rot_words)
+
+    V = run("velocity", [{**rot(i), "dq": dq[:, i]} for i in range(n)])
+    A = run("acceleration", [{**rot(i), **V[i], "dq": dq[:, i]} for i in range(n)])
     F = run("force", [{**_pick(P[i], flat(mat("R"))), **V[i], **A[i]} for i in range(n)])
     last = n - 1
     E = run("end_effector", [{**_pick(P[last], flat(mat("R")) + vec("p")), **V[last], **A[last]}])[0]
-    T = run("torque", [{**_pick(P[i], flat(mat("Rr"))), **F[i]} for i in reversed(range(n))])
+    T = run("torque", [{**rot(i), **F[i]} for i in reversed(range(n))])
     h = np.stack([T[n - 1 - i]["h"] for i in range(n)], axis=1)
     flags = flags | np.where(sat, FLAG_OVERFLOW, 0)
 

@@ -71,13 +71,38 @@ class UnitBuilder:
 
     inputs: {symbol: QFormat} of the unit's registers available at the start (stream inputs and
     carried state); known: {symbol: float} symbols whose value is a known constant for this link
-    (folded away, e.g. the previous link's velocity for the base link).
+    (folded away, e.g. the previous link's velocity for the base link); aliases: {symbol:
+    ((coef, register or None), ...)} symbols that are exactly a signed sum of registers (coef
+    +-1) and constants (register None), expanded in every product (e.g. an entry of an
+    axis-aligned joint's relative rotation is 0, +-1, +-sin q or +-cos q: no register, no
+    multiply to compute it, and no multiply by a zero entry).
     """
 
-    def __init__(self, inputs: dict, known: dict | None = None):
+    def __init__(self, inputs: dict, known: dict | None = None, aliases: dict | None = None):
         self.fmt = dict(inputs)
         self.known = dict(known or {})
+        self.aliases = dict(aliases or {})
+        for x, parts in self.aliases.items():
+            bad = [c for c, r in parts if r is not None and abs(c) != 1.0]
+            if bad:
+                raise ValueError(f"alias {x!r}: register coefficients must be +-1, got {bad}")
         self.stmts: list[Stmt] = []
+
+    def _expand(self, products):
+        """Products with aliased factors -> products of registers and constants."""
+        out = []
+        for pr in products:
+            x, y = pr[0], pr[1]
+            sign = pr[2] if len(pr) > 2 else 1
+            if isinstance(x, str) and x in self.aliases:
+                out += self._expand([(r if r is not None else c, y, sign * (c if r else 1))
+                                     for c, r in self.aliases[x]])
+            elif isinstance(y, str) and y in self.aliases:
+                out += self._expand([(x, r if r is not None else c, sign * (c if r else 1))
+                                     for c, r in self.aliases[y]])
+            else:
+                out.append((x, y, sign))
+        return out
 
     def _value(self, x):
         """-> ('v', symbol) or ('c', float)."""
@@ -93,7 +118,7 @@ class UnitBuilder:
         """dst = sum of sign * x * y over `products` [(x, y) or (x, y, sign), ...]; x, y are
         symbols or float constants, sign +1 or -1."""
         raw = []
-        for pr in products:
+        for pr in self._expand(products):
             x, y = pr[0], pr[1]
             sign = pr[2] if len(pr) > 2 else 1
             (kx, vx), (ky, vy) = self._value(x), self._value(y)
