@@ -4,6 +4,9 @@
 ["units"]) into {link: {field: (B,) int64}}, i.e. the value every stream word carries for each
 link; unit testbenches drive a unit's input fields from it and compare its output fields.
 """
+import re
+from pathlib import Path
+
 import numpy as np
 
 
@@ -70,3 +73,20 @@ def pinocchio_outputs(robot, q, dq):
     ref = PinocchioReferee(robot)
     rows = [ref.state(a, b) for a, b in zip(np.atleast_2d(q), np.atleast_2d(dq))]
     return {k: np.stack([r[k] for r in rows]) for k in ("p", "R", "dx", "dJdq", "h")}
+
+
+def general_arm_urdf(directory) -> Path:
+    """Write a Panda variant that is not axis-aligned (joint 3's axis tilted, joint 5's fixed
+    rotation not a right angle) to directory/general_arm.urdf; ee frame panda_hand_tcp. It
+    exercises the general path where R_rel is computed and sent as nine words."""
+    from golden.robot import load_robot
+    text = load_robot("panda").urdf.read_text()
+    text, n_axis = re.subn(r'(<joint name="panda_joint3".*?<axis xyz=")0 0 1(")',
+                           r"\g<1>0 0.6 0.8\g<2>", text, flags=re.S)
+    text, n_rpy = re.subn(r'(<joint name="panda_joint5".*?<origin rpy=")[^"]*(")',
+                          r"\g<1>1.3 0.2 0\g<2>", text, flags=re.S)
+    if (n_axis, n_rpy) != (1, 1):
+        raise RuntimeError("panda URDF layout changed: cannot derive the general arm")
+    path = Path(directory) / "general_arm.urdf"
+    path.write_text(text)
+    return path

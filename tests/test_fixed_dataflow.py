@@ -12,15 +12,23 @@ from golden.fixed.formats import (ANGLE, FLAG_DQ_CLAMPED, FLAG_INPUT_SAT, FLAG_O
 from golden.fixed.program import UnitBuilder, execute
 from golden.robot import load_robot
 from golden.tsctc import link_pass
-from sim.vectors import edge_states, pinocchio_outputs
+from golden.fixed import pose
+from sim.vectors import edge_states, general_arm_urdf, pinocchio_outputs
 
 SEED = 4402
-ROBOTS = ["panda", "ur5"]
+ROBOTS = ["panda", "ur5", "general"]     # general: not axis-aligned (R_rel sent as nine words)
+
+
+def _robot(name, tmp_path_factory):
+    if name == "general":
+        return load_robot(general_arm_urdf(tmp_path_factory.mktemp("urdf")),
+                          ee_frame="panda_hand_tcp")
+    return load_robot(name)
 
 
 @pytest.fixture(scope="module", params=ROBOTS)
-def batch(request):
-    robot = load_robot(request.param)
+def batch(request, tmp_path_factory):
+    robot = _robot(request.param, tmp_path_factory)
     rng = np.random.default_rng(SEED)
     print(f"seed={SEED} robot={robot.name}")
     q, dq = robot.random_states(1000, rng)
@@ -45,6 +53,20 @@ def test_fixed_link_poses_match_the_float_link_pass(batch):
     si = to_si(out)
     assert np.abs(si["link_R"] - lp.R).max() <= SI_TOLERANCE["R"]
     assert np.abs(si["link_p"] - lp.p).max() <= SI_TOLERANCE["p"]
+
+
+def test_only_axis_aligned_robots_send_sin_cos_instead_of_the_relative_rotation(batch):
+    robot = batch[0]
+    words = list(pose.rotation_words(robot))
+    if robot.name == "general_arm":
+        assert pose.rotation_aliases(robot) is None and len(words) == 9
+        assert any(s.dst.startswith("Rr") for s in fixed_constants(robot).units["pose"]
+                   .programs[2].stmts)
+    else:
+        assert words == ["s", "c"]
+        # every entry of every link is 0, +-1, +-sin or +-cos: no statement computes one
+        assert not any(s.dst.startswith("Rr") for p in fixed_constants(robot).units["pose"]
+                       .programs for s in p.stmts)
 
 
 def test_states_within_limits_raise_no_flag(batch):

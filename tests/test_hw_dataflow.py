@@ -72,3 +72,23 @@ def test_every_build_configuration_is_bit_exact(panda, name):
     if len(latency) == len(CONFIGS):
         assert (latency["pipelined+reuse"] < latency["no-pipelining"]
                 < latency["no-reuse,no-pipelining"])
+
+
+def test_general_arm_computes_and_sends_the_relative_rotation_bit_exact(tmp_path):
+    """A robot that is not axis-aligned (sim.vectors.general_arm_urdf) takes the general path:
+    R_rel computed by the pose unit and sent as nine words; the top still equals the model."""
+    from golden.fixed import pose
+    from sim.vectors import general_arm_urdf
+    robot = load_robot(general_arm_urdf(tmp_path), ee_frame="panda_hand_tcp")
+    assert pose.rotation_aliases(robot) is None
+    rng = np.random.default_rng(SEED + 1)
+    print(f"seed {SEED + 1}")
+    q, dq = robot.random_states(2, rng)
+    qf, dqf, _ = quantize_states(q, dq)
+    K = fixed_constants(robot)
+    model = run_dataflow(K, qf, dqf)
+    got = run_top(K, qf, dqf)
+    for b, r in enumerate(got):
+        assert r["p"] == list(model["p"][b]) and r["R"] == list(model["R"][b].ravel())
+        assert r["dx"] == list(model["dx"][b]) and r["dJdq"] == list(model["dJdq"][b])
+        assert r["h"] == list(model["h"][b]) and r["flags"] == model["flags"][b]

@@ -25,7 +25,9 @@ from golden.fixed.symbols import flat, mat, vec
 INPUTS = {"s": TRIG, "c": TRIG}
 CARRY = {**dict(zip(flat(mat("Rprev")), flat(mat("R")))), **dict(zip(vec("pprev"), vec("p")))}
 CARRY_FMT = {**{x: ROT for x in flat(mat("Rprev"))}, **{x: POS for x in vec("pprev")}}
-EXACT = 1e-12     # a URDF constant this close to 0 or +-1 is that value (rpy of pi/2 in floats)
+# A URDF rotation constant within 1/64 lsb of ROT of 0 or +-1 is taken as that value: the UR
+# files write pi/2 with 11 digits (entries 4.9e-12 off), far below what the formats resolve.
+EXACT = ROT.lsb / 64
 
 
 def _skew(a):
