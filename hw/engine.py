@@ -21,17 +21,20 @@ Per item: `slots[link]` issue cycles, the first in the cycle the item is accepte
 word is read then, its operands the next cycle), then LAT_SLOTS cycles until every result is
 written back, then the result is captured into the output register (the next item may be
 accepted in that same cycle). The carried state (the previous link's pose, velocity, ...) is
-copied from the results at capture.
+never copied: its source registers have two banks, alternate links write alternate banks and
+read the other one (see `schedule`).
 
 Overlap (`overlap=True`, the pipelined build; used where it shortens the unit's pass): the
 unit accepts the next item as soon as the current one has issued its last slot, so its
 write-back overlaps the next item's issue and back-to-back items are `slots[link]` cycles
-apart. This is safe because no term reads carried state before slot LAT_SLOTS (the scheduler's
-carry floor; the capture that copies it comes at most LAT_SLOTS cycles after the accept), the
-next item's first write-back lands no earlier than the current item's capture, that capture
-cannot stall (the next item is accepted only while the output register is free), and the
-current item's meta and pass-through words move to drain registers. No stall can happen inside
-a run: the output register is the only place an item waits.
+apart. This is safe because a term reading carried state issues no earlier than the previous
+item's write of it reaches the operand fetch (the scheduler's per-symbol floor, from the
+previous link's schedule), the other bank is not written by the next item, the next item's
+first write-back lands no earlier than the current item's capture (every program issues for
+more than LAT_SLOTS slots), that capture cannot stall (the next item is accepted only while
+the output register is free), and the current item's meta and pass-through words move to drain
+registers. No stall can happen inside a run: the output register is the only place an item
+waits.
 """
 from __future__ import annotations
 
@@ -61,10 +64,11 @@ def payload_layout(fields):
 
 @dataclass
 class Schedule:
-    registers: list          # register names, index = address
+    registers: list          # register names, index = address ("x@0", "x@1": banks of a source)
     slots: list              # per program: list over lanes of list (per slot) of instr dict|None
     lengths: list            # per program: issue slots
     acc_width: int
+    banked: set              # carried-state sources, one register per bank
 
 
 def _acc_width(programs):
@@ -78,26 +82,49 @@ def _acc_width(programs):
 
 _PRIORITIES = (lambda start, chain, terms, k: (start, -chain, k),
                lambda start, chain, terms, k: (start, -terms, -chain, k),
-               lambda start, chain, terms, k: (start - chain, start, k))
+               lambda start, chain, terms, k: (start - chain, start, k),
+               lambda start, chain, terms, k: (-chain, start, k),
+               lambda start, chain, terms, k: (start - 2 * chain, start, k))
 
 
-def schedule(spec, lanes: int, carry_floor: int = 0) -> Schedule:
+def schedule(spec, lanes: int, overlap: bool = False) -> Schedule:
     """List-schedule each link's statements onto `lanes` lanes (one term per lane per slot).
 
     A statement's terms occupy consecutive slots of one lane; it may start once every register
     it reads is on the write-back (READ_SLOTS after its producer's last term). Among ready statements
     the one that can start earliest goes first, ties broken by the longest chain behind it.
-    carry_floor: no term reading carried state issues before this slot (the previous item may
-    still be writing it back); a statement's other terms go first (the sum is exact, so the
-    order of its terms does not change the result)."""
-    regs = list(spec.inputs) + list(spec.carry_fmt)
+
+    Carried state has no registers of its own: a source (e.g. the link's R, read by the next
+    link as R_prev) has two banks, program k writes bank k % 2 and reads the previous link's
+    value from the other bank, so nothing is copied between items and no write of one link can
+    hit a value the other still reads. overlap: the next item is accepted as soon as this one
+    has issued its last slot, so a term of program k reading carried x issues no earlier than
+    finish_{k-1}(source of x) + READ_SLOTS - length_{k-1} (its operand fetch then meets the
+    previous item's write-back, bypassed). The order of a statement's terms does not change
+    its exact sum, so the terms are issued in the order their operands become ready."""
+    carried = dict(spec.carry)
+    banked = set(carried.values())
+    regs = list(spec.inputs)
     for prog in spec.programs:
         for s in prog.stmts:
-            if s.dst not in regs:
-                regs.append(s.dst)
+            for name in ([f"{s.dst}@0", f"{s.dst}@1"] if s.dst in banked else [s.dst]):
+                if name not in regs:
+                    regs.append(name)
     index = {r: k for k, r in enumerate(regs)}
+    if spec.programs and any(x in carried for st in spec.programs[0].stmts for t in st.terms
+                             for x in (t.a, t.b)):
+        raise ValueError(f"{spec.name}: the first link's program reads carried state")
+
+    def addr(sym, k):
+        if sym in carried:
+            return index[f"{carried[sym]}@{(k - 1) % 2}"]
+        if sym in banked:
+            return index[f"{sym}@{k % 2}"]
+        return index[sym]
+
     all_slots, lengths = [], []
-    for prog in spec.programs:
+    prev = None                     # (finish slot per statement dst, length) of program k-1
+    for kp, prog in enumerate(spec.programs):
         stmts = prog.stmts
         prod = {s.dst: k for k, s in enumerate(stmts)}
         deps = [{prod[x] for t in s.terms for x in (t.a, t.b) if x in prod} for s in stmts]
@@ -109,13 +136,21 @@ def schedule(spec, lanes: int, carry_floor: int = 0) -> Schedule:
         for k in reversed(range(len(stmts))):
             chain[k] = len(stmts[k].terms) + max((chain[u] + READ_SLOTS for u in users[k]),
                                                  default=0)
+        floor = {}
+        if overlap and prev is not None:
+            pfin, plen = prev
+            for x, src in carried.items():
+                if src in pfin:
+                    floor[x] = max(0, pfin[src] + READ_SLOTS - plen)
+
         def order_terms(stmt, finish):
-            """Terms sorted by when their operands are ready (carried state at carry_floor, a
+            """Terms sorted by when their operands are ready (carried state at its floor, a
             result READ_SLOTS after its producer's last term), and the statement's earliest
             start such that every term issues no earlier than its operands are readable."""
             def ready(t):
-                r = carry_floor if t.a in spec.carry or t.b in spec.carry else 0
-                return max([r] + [finish[prod[x]] + READ_SLOTS for x in (t.a, t.b) if x in prod])
+                r = [floor.get(x, 0) for x in (t.a, t.b) if x in carried]
+                return max([0] + r + [finish[prod[x]] + READ_SLOTS
+                                      for x in (t.a, t.b) if x in prod])
             terms = sorted(stmt.terms, key=ready)
             return tuple(terms), max(0, max(ready(t) - n for n, t in enumerate(terms)))
 
@@ -144,27 +179,28 @@ def schedule(spec, lanes: int, carry_floor: int = 0) -> Schedule:
                 for n, t in enumerate(s.terms):
                     sl.append({
                         "valid": 1,
-                        "a": index[t.a] if t.kind in ("vv", "vc") else 0,
+                        "a": addr(t.a, kp) if t.kind in ("vv", "vc") else 0,
                         "a_imm": int(t.kind == "c"),
-                        "b": index[t.b] if t.kind == "vv" else 0,
+                        "b": addr(t.b, kp) if t.kind == "vv" else 0,
                         "b_mode": {"vv": B_REG, "vc": B_IMM, "c": B_ONE}[t.kind],
                         "imm": t.imm, "neg": int(t.neg), "shl": t.shl,
                         "first": int(n == 0), "last": int(n == len(s.terms) - 1),
-                        "shift": s.shift, "dst": index[s.dst],
+                        "shift": s.shift, "dst": addr(s.dst, kp),
                     })
                 lane_free[lane] = start + len(s.terms)
                 finish[k] = start + len(s.terms) - 1
-            # With a carry floor, a program lasts past it (overlap needs > LAT_SLOTS slots).
-            length = max(lane_free + [carry_floor + 1 if carry_floor else 0])
+            # Overlap needs every program to issue for > LAT_SLOTS slots (DataflowUnit).
+            length = max(lane_free + [LAT_SLOTS + 1 if overlap else 0])
             for sl in lane_slots:
                 sl.extend([None] * (length - len(sl)))
-            return length, lane_slots
-        length, lane_slots = min(
+            return length, lane_slots, finish
+        length, lane_slots, finish = min(
             (place(key_of) for key_of in _PRIORITIES), key=lambda r: r[0])
         all_slots.append(lane_slots)
         lengths.append(length)
+        prev = ({stmts[k].dst: f for k, f in finish.items()}, length)
     return Schedule(registers=regs, slots=all_slots, lengths=lengths,
-                    acc_width=_acc_width(spec.programs))
+                    acc_width=_acc_width(spec.programs), banked=banked)
 
 
 def instr_layout(reg_bits):
@@ -195,7 +231,7 @@ class DataflowUnit(wiring.Component):
         self.sched = schedule(spec, lanes)
         if overlap and not (set(spec.inputs) | set(spec.carry)) & dsts:
             plain = sum(self.cycles_per_link)
-            self.overlap, self.sched = True, schedule(spec, lanes, LAT_SLOTS)
+            self.overlap, self.sched = True, schedule(spec, lanes, overlap=True)
             if sum(self.cycles_per_link) >= plain:
                 self.overlap, self.sched = False, schedule(spec, lanes)
         super().__init__({
@@ -261,6 +297,7 @@ class DataflowUnit(wiring.Component):
         else:
             d_meta, d_held = meta, held
         start_of = Array(Const(starts[prog_of_link[l]], pc.shape()) for l in range(1 << LINK_BITS))
+        bank_of = Array(Const(prog_of_link[l] % 2, 1) for l in range(1 << LINK_BITS))
         length_of = Array(Const(sch.lengths[prog_of_link[l]], count.shape())
                           for l in range(1 << LINK_BITS))
         issuing = Signal()
@@ -305,16 +342,19 @@ class DataflowUnit(wiring.Component):
             with m.If(drain == 1):              # last write-back lands this cycle
                 m.d.sync += pending.eq(1)
 
-        # Capture: results -> output register, carried state <- results.
+        # Capture: results -> output register (carried state stays in its bank).
         with m.If(can_capture):
             m.d.sync += [out_valid.eq(1), pending.eq(0), saturated.eq(0),
                          out_payload.meta.eq(d_meta),
                          out_payload.meta.flags.eq(d_meta.flags | Mux(saturated, FLAG_OVERFLOW, 0))]
             for f in self.out_fields:
-                src = regs[index[f]] if f in spec.outputs else getattr(d_held, f)
+                if f in sch.banked:         # the bank of the captured item's program
+                    src = Mux(bank_of[d_meta.link], regs[index[f"{f}@1"]], regs[index[f"{f}@0"]])
+                elif f in spec.outputs:
+                    src = regs[index[f]]
+                else:
+                    src = getattr(d_held, f)
                 m.d.sync += getattr(out_payload, f).eq(src)
-            for dst, src in spec.carry.items():
-                m.d.sync += regs[index[dst]].eq(regs[index[src]])
 
         # Accept.
         with m.If(accepting):

@@ -1,17 +1,18 @@
 """Force unit model: link i's net force and moment (about its origin, its frame), with gravity.
 
-RTL: hw/force.py. Inputs: the link's world rotation R (ROT), v, w, a, dw. Constants per link:
-mass m, mc = m * com, inertia about the origin I_o = I_c - m [c]x^2, g_up = -gravity (the base
-accelerates upwards at g: the RNEA gravity trick):
+RTL: hw/force.py. Inputs: the link's world rotation R (ROT), v, w, a, dw (a is the spatial
+acceleration of the link origin, as in golden.tsctc.link_pass). Constants per link: mass m,
+centre of mass c, mc = m * c, inertia I_c about the centre of mass, g_up = -gravity (the base
+accelerates upwards at g: the RNEA gravity trick). Newton about the centre of mass, Euler about
+it, then the moment moved to the origin (cheaper than the spatial form about the origin: 60
+multiply-accumulates a link instead of 72, and no 9-term statement):
 
-    ag = a + R^T g_up                        (LIN_ACC)
-    L  = m v + w x mc                        (MOMENTUM,  = m (v + w x c))
-    H  = I_o w + mc x v                      (ANG_MOMENTUM)
-    f  = m ag + dw x mc + w x L              (FORCE)
-    n  = I_o dw + mc x ag + w x H + v x L    (MOMENT)
+    ag  = a + R^T g_up                       (LIN_ACC)
+    L   = m v + w x mc                       (MOMENTUM,  = m (v + w x c))
+    f   = m ag + dw x mc + w x L             (FORCE,     = m * centre-of-mass acceleration)
+    Hc  = I_c w                              (ANG_MOMENTUM, about the centre of mass)
+    n   = I_c dw + w x Hc + c x f            (MOMENT, about the origin)
 """
-import numpy as np
-
 from golden.fixed.formats import (ANG_ACC, ANG_MOMENTUM, ANG_VEL, FORCE, LIN_ACC, LIN_VEL,
                                   MOMENT, MOMENTUM, ROT)
 from golden.fixed.program import UnitBuilder, UnitSpec, cross
@@ -23,32 +24,27 @@ INPUTS = {**{x: ROT for x in flat(mat("R"))}, **{x: LIN_VEL for x in vec("v")},
 OUTPUTS = {**{x: FORCE for x in vec("f")}, **{x: MOMENT for x in vec("m")}}
 
 
-def _skew(a):
-    return np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]], dtype=float)
-
-
 def link_program(robot, i):
-    mass, c = float(robot.mass[i]), robot.com[i]
-    Io = robot.inertia[i] - mass * (_skew(c) @ _skew(c))
-    mc = list(mass * c)
+    mass, c = float(robot.mass[i]), list(robot.com[i])
+    Ic = robot.inertia[i]
+    mc = list(mass * robot.com[i])
     g_up = -robot.gravity
     b = UnitBuilder(INPUTS)
     R, v, w, a, dw = mat("R"), vec("v"), vec("w"), vec("a"), vec("dw")
-    ag, L, H = vec("ag"), vec("L"), vec("H")
+    ag, L, Hc, f = vec("ag"), vec("L"), vec("Hc"), vec("f")
     for k in range(3):
         b.stmt(ag[k], LIN_ACC, [(a[k], 1.0)] + [(R[j][k], g_up[j]) for j in range(3)])
-    wxmc, mcxv = cross(w, mc), cross(mc, v)
+    wxmc = cross(w, mc)
     for k in range(3):
         b.stmt(L[k], MOMENTUM, [(v[k], mass)] + wxmc[k])
     for k in range(3):
-        b.stmt(H[k], ANG_MOMENTUM, [(w[j], Io[k, j]) for j in range(3)] + mcxv[k])
+        b.stmt(Hc[k], ANG_MOMENTUM, [(w[j], Ic[k, j]) for j in range(3)])
     dwxmc, wxL = cross(dw, mc), cross(w, L)
     for k in range(3):
-        b.stmt(vec("f")[k], FORCE, [(ag[k], mass)] + dwxmc[k] + wxL[k])
-    mcxag, wxH, vxL = cross(mc, ag), cross(w, H), cross(v, L)
+        b.stmt(f[k], FORCE, [(ag[k], mass)] + dwxmc[k] + wxL[k])
+    wxHc, cxf = cross(w, Hc), cross(c, f)
     for k in range(3):
-        b.stmt(vec("m")[k], MOMENT, [(dw[j], Io[k, j]) for j in range(3)]
-               + mcxag[k] + wxH[k] + vxL[k])
+        b.stmt(vec("m")[k], MOMENT, [(dw[j], Ic[k, j]) for j in range(3)] + wxHc[k] + cxf[k])
     return b.program(list(OUTPUTS))
 
 

@@ -109,7 +109,7 @@ ANG_ACC = _q("ang_acc", 21, "rad/s^2",
 MOMENTUM = _q("momentum", 21, "kg m/s",
               "link linear momentum m (v + w x c): +-1024 >= 13 kg * 40 m/s")
 ANG_MOMENTUM = _q("ang_momentum", 23, "kg m^2/s",
-                  "link angular momentum about its origin I_o w + m c x v: +-256")
+                  "link angular momentum about its centre of mass I_c w: +-256")
 FORCE = _q("force", 17, "N",
            "per-link and accumulated (backward pass) forces: +-16384 N >= n * 13 kg * 1000 m/s^2")
 MOMENT = _q("moment", 17, "N m",
