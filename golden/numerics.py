@@ -30,8 +30,8 @@ from golden.fixed import dataflow as dfm
 from golden.fixed import reciprocal as recip
 from golden.fixed import sincos
 from golden.fixed import taskspace as ts
-from golden.fixed.formats import (ANGLE, FLAG_OVERFLOW, OUTPUT_FORMATS, TRIG, WORD, QFormat,
-                                  format_table_markdown)
+from golden.fixed.formats import (ANGLE, FLAG_OVERFLOW, IMM_BITS, OUTPUT_FORMATS, TRIG, WORD,
+                                  QFormat, format_table_markdown)
 from golden.robot import load_robot
 from golden.tsctc import axis_rotation, clamp_torque, control, terms
 
@@ -70,12 +70,12 @@ def reciprocal_dsp() -> int:
 
 
 def dataflow_mults(consts) -> dict:
-    """unit -> multiplies per step (register x register or register x immediate), all
-    WORD x WORD, counted from the dataflow programs themselves."""
+    """unit -> (register x register, register x immediate) multiplies per step, counted from
+    the dataflow programs themselves (WORD x WORD and WORD x IMM_BITS)."""
     out = {}
     for name, unit in consts.units.items():
-        out[name] = sum(1 for prog in unit.programs for s in prog.stmts for t in s.terms
-                        if t.kind in ("vv", "vc"))
+        terms = [t.kind for prog in unit.programs for s in prog.stmts for t in s.terms]
+        out[name] = (terms.count("vv"), terms.count("vc"))
     return out
 
 
@@ -310,11 +310,14 @@ def dsp_tables(st: Study, consts) -> str:
     lines = ["DSP48E1 slices of one multiplier: signed a x b on the 25 x 18 ports, operands "
              "wider than a port split into limbs (`golden.numerics.dsp_cost`). Counts are "
              "multiplies per control step, from the models' own statements.", "",
-             "Dataflow part (every word 32 bits: one 32 x 32 multiply = "
-             f"{dsp_cost(WORD, WORD)} DSP48E1):", "",
-             "| unit | multiplies / step | DSP per multiplier |", "|---|---|---|"]
-    for name, k in dataflow_mults(consts).items():
-        lines.append(f"| {name} | {k} | {dsp_cost(WORD, WORD)} |")
+             "Dataflow part (words 32 bits, constants IMM_BITS = "
+             f"{IMM_BITS}: register x register {WORD} x {WORD} = {dsp_cost(WORD, WORD)} "
+             f"DSP48E1, register x constant {WORD} x {IMM_BITS} = {dsp_cost(WORD, IMM_BITS)}; "
+             "the RTL's lanes are built that way, hw/mac.py):", "",
+             "| unit | register x register / step | register x constant / step |",
+             "|---|---|---|"]
+    for name, (vv, vc) in dataflow_mults(consts).items():
+        lines.append(f"| {name} | {vv} | {vc} |")
     lines += ["", "Task-space part (widths from the format tables):", "",
               "| unit | operand widths | multiplies / step | DSP per multiplier |",
               "|---|---|---|---|"]

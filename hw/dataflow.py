@@ -17,7 +17,7 @@ Formats: golden/fixed/formats.py. Bit-accurate model: golden.fixed.dataflow.run_
 
 Build options (the paper's ablation): pipelined=False issues one link only when the whole
 datapath is idle; reuse=False runs one link pass per consumer (hw.fields.PASSES_NO_REUSE).
-`lanes` = {unit name: multiply-accumulate lanes} (4 DSP48E1 per lane).
+`lanes` = {unit name: (full lanes, constant lanes)} of multiply-accumulate lanes (hw.mac).
 """
 from amaranth.hdl import Module, Signal, signed, unsigned
 from amaranth.lib import data, fifo, memory, stream, wiring
@@ -37,8 +37,9 @@ from hw.stream_fork import StreamFork
 from hw.torque import TorqueUnit
 from hw.velocity import VelocityUnit
 
-DEFAULT_LANES = {"pose": 2, "velocity": 2, "acceleration": 2, "force": 5, "torque": 3,
-                 "end_effector": 1}
+# (full lanes, constant lanes) per unit: 4 + 2 DSP48E1 each (hw.mac); 60 DSP48E1 in all.
+DEFAULT_LANES = {"pose": (2, 1), "velocity": (1, 1), "acceleration": (2, 2), "force": (4, 0),
+                 "torque": (3, 0), "end_effector": (1, 0)}
 POSE_WORDS = fields.R + fields.P
 
 

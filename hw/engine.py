@@ -27,12 +27,13 @@ read the other one (see `schedule`).
 Overlap (`overlap=True`, the pipelined build; used where it shortens the unit's pass): the
 unit accepts the next item as soon as the current one has issued its last slot, so its
 write-back overlaps the next item's issue and back-to-back items are `slots[link]` cycles
-apart. This is safe because a term reading carried state issues no earlier than the previous
-item's write of it reaches the operand fetch (the scheduler's per-symbol floor, from the
-previous link's schedule), the other bank is not written by the next item, the next item's
-first write-back lands no earlier than the current item's capture (every program issues for
-more than LAT_SLOTS slots), that capture cannot stall (the next item is accepted only while
-the output register is free), and the current item's meta and pass-through words move to drain
+apart (or, for a next program shorter than the drain left, when the drain has caught up).
+This is safe because a term reading carried state issues no earlier than the previous item's
+write of it reaches the operand fetch (the scheduler's per-symbol floor, from the previous
+link's schedule), the other bank is not written by the next item, the next item's first
+write-back lands no earlier than the current item's capture, the next item's drain starts only
+after that capture, which cannot stall (the next item is accepted only while the output
+register is free), and the current item's meta and pass-through words move to drain
 registers. No stall can happen inside a run: the output register is the only place an item
 waits.
 """
@@ -44,7 +45,7 @@ from amaranth.hdl import Array, Const, Module, Mux, Signal, signed, unsigned
 from amaranth.lib import data, memory, stream, wiring
 from amaranth.lib.wiring import In, Out
 
-from golden.fixed.formats import FLAG_OVERFLOW, WORD
+from golden.fixed.formats import FLAG_OVERFLOW, IMM_BITS, WORD
 from hw.mac import LATENCY as MAC_LATENCY, SHIFT_BITS, SHL_BITS, MacLane
 
 LAT_SLOTS = MAC_LATENCY + 1       # ROM read (1) + lane latency: slots from last term to readable
@@ -87,8 +88,11 @@ _PRIORITIES = (lambda start, chain, terms, k: (start, -chain, k),
                lambda start, chain, terms, k: (start - 2 * chain, start, k))
 
 
-def schedule(spec, lanes: int, overlap: bool = False) -> Schedule:
+def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None) -> Schedule:
     """List-schedule each link's statements onto `lanes` lanes (one term per lane per slot).
+
+    Lanes 0 .. full-1 multiply register by register; the others (constant lanes) only register
+    by constant, so a statement with a register product goes on a full lane.
 
     A statement's terms occupy consecutive slots of one lane; it may start once every register
     it reads is on the write-back (READ_SLOTS after its producer's last term). Among ready statements
@@ -102,6 +106,9 @@ def schedule(spec, lanes: int, overlap: bool = False) -> Schedule:
     finish_{k-1}(source of x) + READ_SLOTS - length_{k-1} (its operand fetch then meets the
     previous item's write-back, bypassed). The order of a statement's terms does not change
     its exact sum, so the terms are issued in the order their operands become ready."""
+    full = lanes if full is None else full
+    if not 1 <= full <= lanes:
+        raise ValueError(f"{spec.name}: {full} full lanes of {lanes}")
     carried = dict(spec.carry)
     banked = set(carried.values())
     regs = list(spec.inputs)
@@ -127,6 +134,8 @@ def schedule(spec, lanes: int, overlap: bool = False) -> Schedule:
     for kp, prog in enumerate(spec.programs):
         stmts = prog.stmts
         prod = {s.dst: k for k, s in enumerate(stmts)}
+        fits = [range(full) if any(t.kind == "vv" for t in s.terms) else range(lanes)
+                for s in stmts]
         deps = [{prod[x] for t in s.terms for x in (t.a, t.b) if x in prod} for s in stmts]
         users = [[] for _ in stmts]
         for k, d in enumerate(deps):
@@ -166,7 +175,7 @@ def schedule(spec, lanes: int, overlap: bool = False) -> Schedule:
                     if not deps[k] <= finish.keys():
                         continue
                     terms, ready = order_terms(stmts[k], finish)
-                    lane = min(range(lanes), key=lambda l: max(lane_free[l], ready))
+                    lane = min(fits[k], key=lambda l: max(lane_free[l], ready))
                     start = max(lane_free[lane], ready)
                     key = key_of(start, chain[k], len(stmts[k].terms), k)
                     if best is None or key < best[0]:
@@ -189,8 +198,7 @@ def schedule(spec, lanes: int, overlap: bool = False) -> Schedule:
                     })
                 lane_free[lane] = start + len(s.terms)
                 finish[k] = start + len(s.terms) - 1
-            # Overlap needs every program to issue for > LAT_SLOTS slots (DataflowUnit).
-            length = max(lane_free + [LAT_SLOTS + 1 if overlap else 0])
+            length = max(lane_free)
             for sl in lane_slots:
                 sl.extend([None] * (length - len(sl)))
             return length, lane_slots, finish
@@ -206,7 +214,7 @@ def schedule(spec, lanes: int, overlap: bool = False) -> Schedule:
 def instr_layout(reg_bits):
     return data.StructLayout({
         "valid": 1, "a": unsigned(reg_bits), "a_imm": 1, "b": unsigned(reg_bits),
-        "b_mode": unsigned(2), "imm": signed(WORD), "neg": 1, "shl": unsigned(SHL_BITS),
+        "b_mode": unsigned(2), "imm": signed(IMM_BITS), "neg": 1, "shl": unsigned(SHL_BITS),
         "first": 1, "last": 1, "shift": unsigned(SHIFT_BITS), "dst": unsigned(reg_bits)})
 
 
@@ -218,22 +226,23 @@ class DataflowUnit(wiring.Component):
         self.n_links = n_links
         self.in_fields = list(in_fields)
         self.out_fields = list(out_fields)
-        self.lanes = lanes
+        # lanes: an int (full lanes) or (full lanes, constant lanes); see hw.mac.
+        self.full_lanes, self.const_lanes = (lanes, 0) if isinstance(lanes, int) else lanes
+        self.lanes = self.full_lanes + self.const_lanes
         missing = [x for x in spec.inputs if x not in self.in_fields]
         if missing:
             raise ValueError(f"{spec.name}: inputs {missing} not in the input stream")
         # Overlap (see elaborate): the next item may be accepted while this one drains, if no
-        # statement writes an input or carried register, carried state is read no earlier than
-        # LAT_SLOTS slots into a program, and every program is longer than that (padded).
-        # Used where it shortens the unit's pass over the links.
+        # statement writes an input register. Used where it shortens the unit's pass.
         dsts = {s.dst for p in spec.programs for s in p.stmts}
         self.overlap = False
-        self.sched = schedule(spec, lanes)
-        if overlap and not (set(spec.inputs) | set(spec.carry)) & dsts:
+        self.sched = schedule(spec, self.lanes, full=self.full_lanes)
+        if overlap and not set(spec.inputs) & dsts:
             plain = sum(self.cycles_per_link)
-            self.overlap, self.sched = True, schedule(spec, lanes, overlap=True)
+            self.overlap = True
+            self.sched = schedule(spec, self.lanes, overlap=True, full=self.full_lanes)
             if sum(self.cycles_per_link) >= plain:
-                self.overlap, self.sched = False, schedule(spec, lanes)
+                self.overlap, self.sched = False, schedule(spec, self.lanes, full=self.full_lanes)
         super().__init__({
             "i": In(stream.Signature(payload_layout(self.in_fields))),
             "o": Out(stream.Signature(payload_layout(self.out_fields))),
@@ -242,9 +251,15 @@ class DataflowUnit(wiring.Component):
 
     @property
     def cycles_per_link(self):
-        """Cycles between accepting two items back to back, per program: the issue slots,
-        plus the write-back unless the unit overlaps it with the next item."""
-        return [max(1, n) + (0 if self.overlap else LAT_SLOTS) for n in self.sched.lengths]
+        """Cycles between accepting an item and the next one back to back, per program (the
+        next being the following link, cyclically): the issue slots, plus the write-back
+        unless the unit overlaps it with the next item, which it does only as far as the next
+        program issues for longer than the drain left (see elaborate)."""
+        n = self.sched.lengths
+        if not self.overlap:
+            return [max(1, x) + LAT_SLOTS for x in n]
+        return [max(1, x) + max(0, LAT_SLOTS + 1 - max(1, n[(k + 1) % len(n)]))
+                for k, x in enumerate(n)]
 
     def elaborate(self, platform):
         m = Module()
@@ -274,7 +289,8 @@ class DataflowUnit(wiring.Component):
         regs_arr = Array(regs)
         lanes = []
         for lane in range(self.lanes):
-            mac = MacLane(acc_width=sch.acc_width, tag_bits=reg_bits)
+            mac = MacLane(acc_width=sch.acc_width, tag_bits=reg_bits,
+                          const_only=lane >= self.full_lanes)
             m.submodules[f"mac{lane}"] = mac
             lanes.append(mac)
 
@@ -311,10 +327,11 @@ class DataflowUnit(wiring.Component):
         idle = ~run & (drain == 0) & ~pending
         accept_ok = idle | (~run & can_capture)
         if overlap:
-            # Every program issues for > LAT_SLOTS slots, so the next item ends its issue no
-            # earlier than this item's capture; the output register is free now and nothing
-            # else fills it, so that capture cannot stall.
-            accept_ok = accept_ok | (~run & (drain != 0) & out_free)
+            # The next item may be accepted while this one drains if it issues for longer than
+            # the drain left (so its own drain starts after this item's capture) and the output
+            # register is free now (nothing else fills it, so that capture cannot stall).
+            accept_ok = accept_ok | (~run & (drain != 0) & out_free
+                                     & (length_of[self.i.payload.meta.link] > drain))
         m.d.comb += [self.i.ready.eq(accept_ok),
                      self.busy.eq(run | (drain != 0) | pending | out_valid)]
 

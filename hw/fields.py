@@ -24,7 +24,8 @@ def streams(robot) -> dict:
     return {
         "sincos_in": SINCOS_IN, "pose_in": POSE_IN, "pose_out": pose_out,
         "velocity_out": pose_out + vec("v") + vec("w"),                    # -> FIFO 2 -> acc.
-        "acceleration_out": rot + R + P + vec("v") + vec("w") + vec("a") + vec("dw"),  # FIFO 3
+        "acceleration_out": (rot + R + P + vec("v") + vec("w") + vec("a") + vec("dw")
+                             + vec("L") + vec("Hc")),                  # FIFO 3
         "force_out": rot + vec("f") + vec("m"),                            # -> line buffer
         "torque_out": TORQUE_OUT, "end_effector_out": END_EFFECTOR_OUT,
     }

@@ -8,8 +8,10 @@ Ports:
     i    In  stream {meta, fields}   links 0 .. n-1 of a step, in order
     o    Out stream {meta, fields}   the same items, links n-1 .. 0
     busy Out  a bank holds a step or is being read
-A bank is written only when empty and read only when full: no read/write conflict. Reading
-costs 3 cycles per link (address, read, present) which the torque unit's run time hides.
+A bank is written only when empty and read only when full: no read/write conflict (the last
+link, read first, is passed straight through as it is written when the read side waits for
+that bank). Reading costs 3 cycles per link (address, read, present), which the torque unit's
+run time hides.
 """
 from amaranth.hdl import Module, Signal
 from amaranth.lib import memory, stream, wiring
@@ -54,11 +56,18 @@ class LineBuffer(wiring.Component):
         out_data = Signal(width)
         m.d.comb += [rp.addr.eq(rbank * n + k), rp.en.eq(1),
                      self.o.valid.eq(out_valid), self.o.payload.as_value().eq(out_data)]
+        # The last link of a step is the first one out: when the read side is waiting for
+        # this very bank, it goes straight to the output (no memory round trip).
+        last_in = self.i.valid & self.i.ready & (link == n - 1)
         with m.FSM():
             with m.State("IDLE"):
                 with m.If(full.bit_select(rbank, 1)):
                     m.d.sync += k.eq(n - 1)
                     m.next = "ADDRESS"
+                with m.Elif(last_in & (rbank == wbank)):
+                    m.d.sync += [k.eq(n - 1), out_data.eq(self.i.payload.as_value()),
+                                 out_valid.eq(1)]
+                    m.next = "PRESENT"
             with m.State("ADDRESS"):
                 m.next = "READ"
             with m.State("READ"):

@@ -11,6 +11,10 @@ Ports (always-ready streams: the lane never stalls, its owner schedules it stati
     op      In   a, b (signed 32), neg, shl, first, last, shift, dst (tag)
     result  Out  value (signed 32), saturated, dst       valid for the `last` op of a run
 
+A constant lane (`const_only=True`) multiplies only by an immediate or 1: b fits IMM_BITS (25)
+bits (golden.fixed.formats), so its product is two 25x18 DSP48E1 multiplies of b by the two
+halves of a (17 low bits, 15 high bits) side by side, added: two DSP48E1 instead of four.
+
 Timing: fully pipelined, one op per cycle; `result.valid` rises LATENCY cycles after the `last`
 op was presented. Every multiplier input and output is registered (a 32x32 product maps to four
 DSP48E1 with their input/output registers): no path holds more than one multiplier.
@@ -28,7 +32,7 @@ from amaranth.hdl import Const, Module, Mux, Signal, signed, unsigned
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
-from golden.fixed.formats import WORD, WORD_MAX, WORD_MIN
+from golden.fixed.formats import IMM_BITS, WORD, WORD_MAX, WORD_MIN
 
 LATENCY = 3
 SHL_BITS = 7
@@ -46,10 +50,12 @@ def result_layout(tag_bits):
 
 
 class MacLane(wiring.Component):
-    """See module docstring. acc_width: accumulator bits (>= 62 + max shl + log2(terms) + 2)."""
+    """See module docstring. acc_width: accumulator bits (>= 62 + max shl + log2(terms) + 2);
+    const_only: a constant lane (b is an immediate or 1)."""
 
-    def __init__(self, acc_width=100, tag_bits=8):
+    def __init__(self, acc_width=100, tag_bits=8, const_only=False):
         self.acc_width = acc_width
+        self.const_only = const_only
         super().__init__({
             "op": In(stream.Signature(op_layout(tag_bits), always_ready=True)),
             "result": Out(stream.Signature(result_layout(tag_bits), always_ready=True)),
@@ -61,14 +67,20 @@ class MacLane(wiring.Component):
         op = self.op.payload
 
         # Stage 0: operand registers (DSP A/B registers).
-        a0, b0 = Signal(signed(WORD)), Signal(signed(WORD))
+        a0 = Signal(signed(WORD))
+        b0 = Signal(signed(IMM_BITS if self.const_only else WORD))
         v0 = Signal()
         c0 = Signal.like(op)
         m.d.sync += [a0.eq(op.a), b0.eq(op.b), v0.eq(self.op.valid), c0.eq(op)]
         # Stage 1: the product (DSP M/P registers).
         prod = Signal(signed(2 * WORD))
         v1, c1 = Signal(), Signal.like(op)
-        m.d.sync += [prod.eq(a0 * b0), v1.eq(v0), c1.eq(c0)]
+        if self.const_only:     # two 25x18 multiplies: b by a's low 17 and high 15 bits
+            a_lo, a_hi = a0[:17], a0[17:].as_signed()
+            m.d.sync += prod.eq(a_lo * b0 + ((a_hi * b0) << 17))
+        else:
+            m.d.sync += prod.eq(a0 * b0)
+        m.d.sync += [v1.eq(v0), c1.eq(c0)]
         # Stage 2: align the product to the statement's binary point and accumulate; a run
         # starts from the rounding half 2^(shift-1).
         acc = Signal(signed(W))

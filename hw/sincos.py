@@ -6,7 +6,7 @@ Ports:
     o   Out stream {meta, s, c (TRIG), dq}              meta and dq passed through
     busy Out  an angle is inside the pipeline
 Latency STAGES = ceil(ITERATIONS / PER_STAGE) + 2 cycles: PER_STAGE CORDIC iterations share
-one register stage (two chained add/subtracts of 32 bits per stage, no multipliers), because
+one register stage (PER_STAGE chained add/subtracts of 32 bits, no multipliers), because
 the first link's angle waits for this unit once per step, on the critical path. The whole
 pipeline advances when its last stage is empty or taken (a stalled output holds every stage,
 nothing is dropped).
@@ -20,7 +20,7 @@ from golden.fixed.formats import WORD
 from hw import fields
 from hw.engine import META, payload_layout
 
-PER_STAGE = 2
+PER_STAGE = 3
 CORDIC_STAGES = -(-model.ITERATIONS // PER_STAGE)
 STAGES = CORDIC_STAGES + 2
 

@@ -8,7 +8,7 @@ import pytest
 from amaranth.sim import Simulator
 
 from golden.fixed import sincos as sincos_model
-from golden.fixed.formats import ANGLE, ROT, WORD_MAX, WORD_MIN
+from golden.fixed.formats import ANGLE, IMM_BITS, IMM_MAX, ROT, WORD_MAX, WORD_MIN
 from golden.fixed.program import Program, Stmt, Term, execute
 from hw import fields
 from hw.engine import payload_layout
@@ -28,17 +28,20 @@ def _sim(dut, *benches, cycles=5000):
     sim.run_until(1e-8 * cycles)
 
 
-def test_mac_lane_matches_model_rounding_and_saturation():
+@pytest.mark.parametrize("const_only", [False, True])
+def test_mac_lane_matches_model_rounding_and_saturation(const_only):
+    """Full lane: b any word; constant lane: b an immediate (IMM_BITS) - same results."""
     rng = np.random.default_rng(SEED)
     print(f"seed {SEED}")
+    b_lo, b_hi = (-(1 << (IMM_BITS - 1)), IMM_MAX) if const_only else (WORD_MIN, WORD_MAX)
     runs = []
     for _ in range(300):
         k = int(rng.integers(1, 6))
         terms = []
         for _ in range(k):
             a = int(rng.integers(WORD_MIN, WORD_MAX + 1))
-            b = int(rng.integers(WORD_MIN, WORD_MAX + 1)) if rng.random() < 0.8 else \
-                int(rng.integers(-5, 6))
+            b = int(rng.integers(b_lo, b_hi + 1)) if rng.random() < 0.8 else \
+                int(rng.choice([b_lo, b_hi, -1, 0, 1]))
             terms.append((a, b, bool(rng.random() < 0.3), int(rng.integers(0, 8))))
         shift = int(rng.choice([0, 1, 2, 17, 30, 45, 62]))
         runs.append((terms, shift))
@@ -51,7 +54,7 @@ def test_mac_lane_matches_model_rounding_and_saturation():
             ts.append(Term("vv", f"a{j}", f"b{j}", 0, shl, neg))
         regs, sat = execute(Program([Stmt("z", ROT, tuple(ts), shift)], {}), regs, 1)
         expected.append((int(regs["z"][0]), bool(sat[0])))
-    dut = MacLane(acc_width=80, tag_bits=8)
+    dut = MacLane(acc_width=80, tag_bits=8, const_only=const_only)
     got, last_at, result_at = [], [], []
     clock = [0]
 

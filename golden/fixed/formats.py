@@ -126,9 +126,13 @@ FORMATS = {f.name: f for f in (ANGLE, JOINT_VEL, TRIG, ROT, POS, LIN_VEL, ANG_VE
                                ANG_ACC, MOMENTUM, ANG_MOMENTUM, FORCE, MOMENT, TORQUE,
                                JACOBIAN)}
 
-# Constant (ROM / immediate) words are also 32-bit signed; each constant gets the finest binary
-# point that fits it and the accumulation it feeds (golden.fixed.program chooses it, at most
-# CONST_GUARD bits finer than the destination's binary point).
+# Constant (ROM / immediate) words are IMM_BITS-bit signed: 25 bits, the DSP48E1's wide
+# multiplier port, so a register x constant product takes two DSP48E1 instead of four (hw.mac);
+# 24 bits of mantissa keep 7.2 significant digits, more than a URDF writes. Each constant gets
+# the finest binary point that fits it and the accumulation it feeds (golden.fixed.program
+# chooses it, at most CONST_GUARD bits finer than the destination's binary point).
+IMM_BITS = 25
+IMM_MAX = (1 << (IMM_BITS - 1)) - 1
 CONST_GUARD = 32
 
 # Output quantities of the dataflow part and their formats.

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from golden.fixed.formats import CONST_GUARD, WORD_MAX, WORD_MIN, QFormat
+from golden.fixed.formats import CONST_GUARD, IMM_MAX, WORD_MAX, WORD_MIN, QFormat
 
 
 @dataclass(frozen=True)
@@ -59,9 +59,9 @@ class Program:
 
 
 def const_frac(c: float, limit: int) -> int:
-    """Finest binary point (<= limit) at which the constant c still fits a signed word."""
+    """Finest binary point (<= limit) at which the constant c still fits an immediate."""
     f = limit
-    while f > -64 and abs(round(c * 2.0 ** f)) > WORD_MAX:
+    while f > -64 and abs(round(c * 2.0 ** f)) > IMM_MAX:
         f -= 1
     return f
 
