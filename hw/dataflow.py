@@ -19,7 +19,7 @@ Build options (the paper's ablation): pipelined=False issues one link only when 
 datapath is idle; reuse=False runs one link pass per consumer (hw.fields.PASSES_NO_REUSE).
 `lanes` = {unit name: (full lanes, constant lanes)} of multiply-accumulate lanes (hw.mac).
 """
-from amaranth.hdl import Module, Signal, signed, unsigned
+from amaranth.hdl import Module, Mux, Signal, signed, unsigned
 from amaranth.lib import data, fifo, memory, stream, wiring
 from amaranth.lib.wiring import In, Out
 
@@ -154,9 +154,13 @@ class Dataflow(wiring.Component):
             with m.If(trq.o.payload.meta.link == 0):
                 m.d.sync += h_done.eq(1)
 
+        # The result is valid in the cycle link 0's torque arrives (the last h), and stays
+        # valid from the registers if it is not taken then.
+        last_now = trq.o.valid & ~h_done & (trq.o.payload.meta.link == 0)
         res = self.result.payload
-        m.d.comb += [self.result.valid.eq(fe.r_rdy & h_done & ts.r_rdy),
-                     res.flags.eq(h_flags | ee_res.meta.flags),
+        m.d.comb += [self.result.valid.eq(fe.r_rdy & ts.r_rdy & (h_done | last_now)),
+                     res.flags.eq(h_flags | ee_res.meta.flags
+                                  | Mux(last_now, trq.o.payload.meta.flags, 0)),
                      res.cycles.eq(now - ts.r_data)]
         for k, f in enumerate(fields.END_EFFECTOR_OUT[:3]):
             m.d.comb += res.p[k].eq(getattr(ee_res, f))
@@ -167,7 +171,7 @@ class Dataflow(wiring.Component):
         for k, f in enumerate(fields.END_EFFECTOR_OUT[18:24]):
             m.d.comb += res.dJdq[k].eq(getattr(ee_res, f))
         for i in range(n):
-            m.d.comb += res.h[i].eq(h[i])
+            m.d.comb += res.h[i].eq(h[i] if i else Mux(last_now, trq.o.payload.h, h[0]))
         with m.If(self.result.valid & self.result.ready):
             m.d.comb += [fe.r_en.eq(1), ts.r_en.eq(1)]
             m.d.sync += [h_done.eq(0), h_flags.eq(0)]

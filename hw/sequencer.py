@@ -6,7 +6,8 @@ Ports:
     accepted Out  pulse: a state was accepted (time stamp for the cycle counter)
     can_accept In the time-stamp queue has room
     idle     In  the whole datapath is empty (used only when pipelined=False)
-Bad input is clamped, never wrapped: q to [q_min, q_max], dq to +-dq_max (limits generated from
+Pipelined, link 0 is issued in the cycle the state is accepted. Bad input is clamped, never
+wrapped: q to [q_min, q_max], dq to +-dq_max (limits generated from
 golden.robot, rounded to nearest like the states), setting FLAG_Q_CLAMPED / FLAG_DQ_CLAMPED in
 the link's flags.
 `passes` lists the meta.mask of each pass over the links (one pass with data reuse; one per
@@ -61,7 +62,11 @@ class Sequencer(wiring.Component):
         qmin = Array(Const(int(x), signed(WORD)) for x in K.q_min)
         qmax = Array(Const(int(x), signed(WORD)) for x in K.q_max)
         dqmax = Array(Const(int(x), signed(WORD)) for x in K.dq_max)
-        qi, dqi = Array(q)[link], Array(dq)[link]
+        # Pipelined: link 0 leaves in the cycle its state is accepted, straight from the input
+        # (`link` is 0 whenever no state is held).
+        forward = (self.states.valid & self.states.ready) if self.pipelined else Const(0)
+        qi = Mux(forward, self.states.payload.q[0], Array(q)[link])
+        dqi = Mux(forward, self.states.payload.dq[0], Array(dq)[link])
         lo, hi = qmin[link], qmax[link]
         vmax = dqmax[link]
         q_low, q_high = qi < lo, qi > hi
@@ -70,10 +75,10 @@ class Sequencer(wiring.Component):
         m.d.comb += [
             out.q.eq(Mux(q_low, lo, Mux(q_high, hi, qi))),
             out.dq.eq(Mux(v_low, -vmax, Mux(v_high, vmax, dqi))),
-            out.meta.link.eq(link), out.meta.mask.eq(masks[pas]),
+            out.meta.link.eq(link), out.meta.mask.eq(Mux(forward, masks[0], masks[pas])),
             out.meta.flags.eq(Mux(q_low | q_high, FLAG_Q_CLAMPED, 0)
                               | Mux(v_low | v_high, FLAG_DQ_CLAMPED, 0)),
-            self.links.valid.eq(have & (self.idle if not self.pipelined else 1)),
+            self.links.valid.eq((have & (self.idle if not self.pipelined else 1)) | forward),
         ]
         with m.If(self.links.valid & self.links.ready):
             with m.If(link == n - 1):

@@ -5,7 +5,7 @@ Ports:
     i   In  stream {meta, q (ANGLE), dq (JOINT_VEL)}   q already clamped to the joint limits
     o   Out stream {meta, s, c (TRIG), dq}              meta and dq passed through
     busy Out  an angle is inside the pipeline
-Latency STAGES = ceil(ITERATIONS / PER_STAGE) + 2 cycles: PER_STAGE CORDIC iterations share
+Latency STAGES = ceil(ITERATIONS / PER_STAGE) + 1 cycles (range reduction, then the CORDIC): PER_STAGE CORDIC iterations share
 one register stage (PER_STAGE chained add/subtracts of 32 bits, no multipliers), because
 the first link's angle waits for this unit once per step, on the critical path. The whole
 pipeline advances when its last stage is empty or taken (a stalled output holds every stage,
@@ -20,9 +20,9 @@ from golden.fixed.formats import WORD
 from hw import fields
 from hw.engine import META, payload_layout
 
-PER_STAGE = 3
+PER_STAGE = 2
 CORDIC_STAGES = -(-model.ITERATIONS // PER_STAGE)
-STAGES = CORDIC_STAGES + 2
+STAGES = CORDIC_STAGES + 1
 
 
 class SinCosUnit(wiring.Component):
@@ -36,22 +36,21 @@ class SinCosUnit(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         n = CORDIC_STAGES
-        valid = [Signal(name=f"valid{k}") for k in range(n + 2)]
-        meta = [Signal(META, name=f"meta{k}") for k in range(n + 2)]
-        dq = [Signal(signed(WORD), name=f"dq{k}") for k in range(n + 2)]
-        flip = [Signal(name=f"flip{k}") for k in range(n + 1)]
+        valid = [Signal(name=f"valid{k}") for k in range(n + 1)]
+        meta = [Signal(META, name=f"meta{k}") for k in range(n + 1)]
+        dq = [Signal(signed(WORD), name=f"dq{k}") for k in range(n + 1)]
         x = [Signal(signed(WORD), name=f"x{k}") for k in range(n + 1)]
         y = [Signal(signed(WORD), name=f"y{k}") for k in range(n + 1)]
         z = [Signal(signed(WORD), name=f"z{k}") for k in range(n + 1)]
-        s_out, c_out = Signal(signed(WORD)), Signal(signed(WORD))
 
         advance = ~valid[-1] | self.o.ready
         m.d.comb += [self.i.ready.eq(advance), self.o.valid.eq(valid[-1]),
                      self.o.payload.meta.eq(meta[-1]), self.o.payload.dq.eq(dq[-1]),
-                     self.o.payload.s.eq(s_out), self.o.payload.c.eq(c_out),
+                     self.o.payload.s.eq(y[-1]), self.o.payload.c.eq(x[-1]),
                      self.busy.eq(sum(valid) != 0)]
 
-        # Stage 0: reduce to |q| <= pi, then to |q| <= pi/2 with a sign flip.
+        # Stage 0: reduce to |q| <= pi, then to |q| <= pi/2; a removed half-turn starts the
+        # rotation from -K instead of K (the model's reduce / sincos).
         q = self.i.payload.q
         q1 = Signal(signed(WORD + 1))
         q2 = Signal(signed(WORD + 1))
@@ -60,11 +59,11 @@ class SinCosUnit(wiring.Component):
             q2.eq(Mux(q1 > model.HALF_PI, q1 - model.PI,
                       Mux(q1 < -model.HALF_PI, q1 + model.PI, q1))),
         ]
+        flip = (q1 > model.HALF_PI) | (q1 < -model.HALF_PI)
         with m.If(advance):
             m.d.sync += [valid[0].eq(self.i.valid), meta[0].eq(self.i.payload.meta),
-                         dq[0].eq(self.i.payload.dq),
-                         flip[0].eq((q1 > model.HALF_PI) | (q1 < -model.HALF_PI)),
-                         z[0].eq(q2 << model.ZSHIFT), x[0].eq(model.X0), y[0].eq(0)]
+                         dq[0].eq(self.i.payload.dq), z[0].eq(q2 << model.ZSHIFT),
+                         x[0].eq(Mux(flip, -model.X0, model.X0)), y[0].eq(0)]
             # Stages 1..n: PER_STAGE CORDIC iterations each.
             for k in range(n):
                 xs, ys, zs = x[k], y[k], z[k]
@@ -75,12 +74,6 @@ class SinCosUnit(wiring.Component):
                                   Mux(d, zs - model.ATAN[i], zs + model.ATAN[i]))
                 m.d.sync += [
                     valid[k + 1].eq(valid[k]), meta[k + 1].eq(meta[k]), dq[k + 1].eq(dq[k]),
-                    flip[k + 1].eq(flip[k]),
                     x[k + 1].eq(xs), y[k + 1].eq(ys), z[k + 1].eq(zs),
                 ]
-            # Last stage: undo the half-turn.
-            m.d.sync += [valid[n + 1].eq(valid[n]), meta[n + 1].eq(meta[n]),
-                         dq[n + 1].eq(dq[n]),
-                         s_out.eq(Mux(flip[n], -y[n], y[n])),
-                         c_out.eq(Mux(flip[n], -x[n], x[n]))]
         return m

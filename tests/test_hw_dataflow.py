@@ -47,7 +47,7 @@ def panda():
     robot = load_robot("panda")
     rng = np.random.default_rng(SEED)
     print(f"seed {SEED}")
-    q, dq = robot.random_states(1, rng)
+    q, dq = robot.random_states(2, rng)     # two steps: the second starts from the first's state
     qf, dqf, _ = quantize_states(q, dq)
     K = fixed_constants(robot)
     return K, qf, dqf, run_dataflow(K, qf, dqf)

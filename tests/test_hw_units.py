@@ -81,7 +81,7 @@ def test_unit_rtl_matches_fixed_model_bit_exact(panda_model, name, cls, lanes):
     robot, out = panda_model
     dut = cls(robot, lanes=lanes)
     ins, exp = unit_items(out, name, dut.in_fields, dut.out_fields)
-    rng = np.random.default_rng(SEED + lanes)
+    rng = np.random.default_rng(SEED + sum(np.atleast_1d(lanes)))
     got = run_unit(dut, ins, rng)
     assert len(got) == len(exp)
     for k, ((gl, gf), (el, ef)) in enumerate(zip(got, exp)):

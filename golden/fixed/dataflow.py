@@ -25,8 +25,9 @@ from golden.fixed.symbols import flat, mat, vec
 
 # Accuracy of the dataflow outputs converted to SI against the float golden / Pinocchio, for
 # states within the limits (max abs error; tests/test_fixed_dataflow.py measures the actual
-# maxima, about 5x below these: p 1.6e-8 m, R 2.4e-8, dx 1.5e-7, dJdq 1.5e-6, h 3.1e-5 N m on
-# 1,000 Panda states). The RTL is bit-exact to this model, so the same bounds hold for it.
+# maxima, 3-7x below these: p 3.3e-8 m, R 3.4e-8, dx 1.5e-7, dJdq 1.5e-6, h 2.9e-5 N m on
+# 1,000 Panda states + edge cases; the 25-bit constants set p and R). The RTL is bit-exact to
+# this model, so the same bounds hold for it.
 SI_TOLERANCE = {"p": 1e-7, "R": 1e-7, "dx": 1e-6, "dJdq": 1e-5, "h": 2e-4}
 
 

@@ -7,10 +7,11 @@ first, and every supported limit is within +-2*pi). Output: s = sin q, c = cos q
 
   stage 0   q > pi: q -= 2pi;  q < -pi: q += 2pi          (now |q| <= pi)
             q > pi/2: q -= pi, flip;  q < -pi/2: q += pi, flip   (now |q| <= pi/2)
-            z = q << 2 (Q1.30), x = K (CORDIC gain, Q1.30), y = 0
+            z = q << 2 (Q1.30), x = flip ? -K : K (CORDIC gain, Q1.30), y = 0
+            (starting from -K turns the result by the half-turn removed from q)
   stage i   d = (z >= 0);  x -= d ? y >> i : -(y >> i);  y += d ? x >> i : -(x >> i);
             z -= d ? atan(2^-i) : -atan(2^-i)           (i = 0 .. ITERATIONS-1; >> = floor)
-  last      (c, s) = flip ? (-x, -y) : (x, y)
+  result    (c, s) = (x, y)
 
 Error over the whole +-2*pi range (tests/test_fixed_dataflow.py, 200,001 angles): max
 |sin - s|, |cos - c| = 1.34e-8 (about 14 lsb of Q1.30; the test holds it below 2e-8): the floor
@@ -46,11 +47,11 @@ def reduce(q):
 def sincos(q):
     """int array of angles (ANGLE) -> (s, c) int64 arrays (TRIG)."""
     z, flip = reduce(q)
-    x = np.full(z.shape, X0, dtype=np.int64)
+    x = np.where(flip, -X0, X0).astype(np.int64)
     y = np.zeros(z.shape, dtype=np.int64)
     for i in range(ITERATIONS):
         d = z >= 0
         xs, ys = x >> i, y >> i
         x, y = np.where(d, x - ys, x + ys), np.where(d, y + xs, y - xs)
         z = np.where(d, z - ATAN[i], z + ATAN[i])
-    return np.where(flip, -y, y), np.where(flip, -x, x)
+    return y, x
