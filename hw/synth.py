@@ -5,9 +5,9 @@
 Generates the Verilog (sim/build.py cache), synthesises it for 7-series, and prints LUT / FF /
 DSP48E1 / BRAM against the XC7Z045 and the paper's whole-accelerator use, plus a timing proxy:
 the deepest chain of logic cells (LUT, MUXF, CARRY4, DSP48E1, distributed-RAM read) between
-sequential elements (flip-flops, ports) in the mapped netlist. (yosys' `ltp -noff` does not know
-the mapped FDRE cells as flip-flops, so this walks the netlist itself.) A DSP48E1 counts as one
-level even when yosys absorbed its pipeline registers, so the figure is pessimistic. Results are
+sequential elements (flip-flops, ports, and the input registers yosys absorbed into a DSP48E1:
+AREG, BREG, CREG) in the mapped netlist. (yosys' `ltp -noff` does not know the mapped FDRE cells
+as flip-flops, so this walks the netlist itself.) A DSP48E1 counts as one level. Results are
 written to build/synth/<design>/ (stat.txt, netlist.json, summary.json).
 
 --bitstream: a real ZC706 bitstream needs Vivado. Without `vivado` on PATH this says so and
@@ -70,14 +70,27 @@ def logic_depth(netlist_json):
     depth, via = {}, {}
     _sys.setrecursionlimit(1_000_000)
 
+    def registered_inputs(c):
+        """Input ports of a DSP48E1 that its own pipeline registers (AREG, BREG, CREG) end."""
+        if c["type"] != "DSP48E1":
+            return set()
+        p = c.get("parameters", {})
+
+        def on(k):
+            v = str(p.get(k, "0"))
+            return int(v, 2) if set(v) <= {"0", "1"} else int(v)
+        return (({"A", "ACIN"} if on("AREG") else set()) | ({"B", "BCIN"} if on("BREG") else set())
+                | ({"C"} if on("CREG") else set()))
+
     def level(name):
         if name in depth:
             return depth[name]
         c = cells[name]
         depth[name] = 0                           # breaks combinational loops, if any
         best, arg = 0, None
+        cut = registered_inputs(c)
         for port, bits in c["connections"].items():
-            if c.get("port_directions", {}).get(port) != "input":
+            if c.get("port_directions", {}).get(port) != "input" or port in cut:
                 continue
             if c["type"].startswith("RAM32M") and not port.startswith("ADDR"):
                 continue                          # write data/enable: registered inside

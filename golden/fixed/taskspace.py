@@ -19,9 +19,9 @@ sum of products computed exactly (products aligned to the finest binary point am
 rounded ONCE to the destination format (round half up: add half an LSB, arithmetic shift),
 then saturated to the destination's width with a flag. Operation order inside a sum does not
 matter (exact accumulation); the order *between* roundings is what the functions below fix.
-Robot constants (masses, COMs, inertias, axes) are signed 32-bit immediates at the finest
-binary point that fits (golden.fixed.program.const_frac; one shared point per COM vector or
-inertia matrix), independent of the other formats.
+Robot constants (masses, COMs, inertias, axes) are signed IMM_BITS-bit (25) immediates, as in
+the dataflow part, at the finest binary point that fits (golden.fixed.program.const_frac; one
+shared point per COM vector or inertia matrix), independent of the other formats.
 
 Singular poses: the hardware always adds damping^2 I to J M^-1 J^T (register DAMPING, default
 0.01), so Lambda <= 1/damping^2 stays inside LAMBDA's range; pivots are inverted by the
@@ -170,7 +170,7 @@ def _cross(a, b):
 
 
 def _const(c, frac_limit):
-    """Robot constant -> (int, frac): finest binary point that fits a CONST_BITS word."""
+    """Robot constant -> (int, frac): finest binary point that fits an immediate (IMM_BITS)."""
     f = const_frac(float(c), frac_limit)
     return int(round(float(c) * 2.0 ** f)), f
 
