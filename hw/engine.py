@@ -2,8 +2,10 @@
 
 A unit (pose, velocity, ...) is described once in golden/fixed/<unit>.py as one program of
 rounded sums of products per link (golden.fixed.program). Here those very programs are
-list-scheduled onto `lanes` MacLane multipliers and stored as microcode in a ROM per lane, with
-the robot's constants as immediates: the robot-specific part of the RTL is generated data.
+list-scheduled onto the unit's MacLane multipliers (`lanes` = full lanes, or (full, constant):
+a constant lane multiplies only by an immediate, hw/mac.py, and takes only statements without a
+register x register product) and stored as microcode in a ROM per lane, with the robot's
+constants as immediates: the robot-specific part of the RTL is generated data.
 The scheduler issues a statement's terms in the order their operands become ready (the sum is
 exact, so the order does not change the result), each term no earlier than READ_SLOTS after
 the statement that produces its operand; the operand fetch takes a result that is being

@@ -76,9 +76,12 @@ def run_unit(dut, items, rng, stall_in=0.3, stall_out=0.3):
 
 
 @pytest.mark.parametrize("name,cls", UNITS)
-@pytest.mark.parametrize("lanes", [1, 3])
+@pytest.mark.parametrize("lanes", [1, 3, "default"])
 def test_unit_rtl_matches_fixed_model_bit_exact(panda_model, name, cls, lanes):
+    """1 or 3 full lanes, or the default (full, constant) lanes, random stalls on both sides."""
+    from hw.dataflow import DEFAULT_LANES
     robot, out = panda_model
+    lanes = DEFAULT_LANES[name] if lanes == "default" else lanes
     dut = cls(robot, lanes=lanes)
     ins, exp = unit_items(out, name, dut.in_fields, dut.out_fields)
     rng = np.random.default_rng(SEED + sum(np.atleast_1d(lanes)))
