@@ -33,11 +33,12 @@ apart (or, for a next program shorter than the drain left, when the drain has ca
 This is safe because a term reading carried state issues no earlier than the previous item's
 write of it reaches the operand fetch (the scheduler's per-symbol floor, from the previous
 link's schedule), the other bank is not written by the next item, the next item's first
-write-back lands no earlier than the current item's capture, the next item's drain starts only
-after that capture, which cannot stall (the next item is accepted only while the output
-register is free), and the current item's meta and pass-through words move to drain
-registers. No stall can happen inside a run: the output register is the only place an item
-waits.
+write-back lands no earlier than the current item's capture, the next item's drain starts no
+earlier than that capture (a one-slot program is accepted only when the drain is over and
+starts its own drain at once), which cannot stall (the next item is accepted only while the
+output register is free), and the item's meta and pass-through words move to drain registers
+when its drain starts. No stall can happen inside a run: the output register is the only place
+an item waits.
 """
 from __future__ import annotations
 
@@ -97,8 +98,9 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None) -
     by constant, so a statement with a register product goes on a full lane.
 
     A statement's terms occupy consecutive slots of one lane; it may start once every register
-    it reads is on the write-back (READ_SLOTS after its producer's last term). Among ready statements
-    the one that can start earliest goes first, ties broken by the longest chain behind it.
+    it reads is on the write-back (READ_SLOTS after its producer's last term). Among ready
+    statements the one that can start earliest goes first, ties broken by the longest chain
+    behind it (and other priorities: the shortest schedule is kept).
 
     Carried state has no registers of its own: a source (e.g. the link's R, read by the next
     link as R_prev) has two banks, program k writes bank k % 2 and reads the previous link's
@@ -123,6 +125,17 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None) -
     if spec.programs and any(x in carried for st in spec.programs[0].stmts for t in st.terms
                              for x in (t.a, t.b)):
         raise ValueError(f"{spec.name}: the first link's program reads carried state")
+    for k, prog in enumerate(spec.programs):
+        written = {st.dst for st in prog.stmts}
+        if written & set(carried):
+            raise ValueError(f"{spec.name}: program {k} writes carried state "
+                             f"{written & set(carried)}")
+        if k + 1 < len(spec.programs):
+            read = {x for st in spec.programs[k + 1].stmts for t in st.terms for x in (t.a, t.b)}
+            missing = {carried[x] for x in read & set(carried)} - written
+            if missing:
+                raise ValueError(f"{spec.name}: program {k + 1} reads {missing}, which program "
+                                 f"{k} does not write")
 
     def addr(sym, k):
         if sym in carried:
@@ -385,6 +398,10 @@ class DataflowUnit(wiring.Component):
                 m.d.sync += run.eq(1)
             with m.Else():                      # at most one slot, issued now: drain
                 m.d.sync += [run.eq(0), drain.eq(LAT_SLOTS)]
+                if overlap:                     # (the drain registers are free: drain was 0)
+                    m.d.sync += d_meta.eq(self.i.payload.meta)
+                    for f in through:
+                        m.d.sync += getattr(d_held, f).eq(getattr(self.i.payload, f))
 
         # Operand fetch -> lanes; write-back from lanes. A register being written back this
         # cycle is read from the lane's result (bypass), so a dependent statement issues

@@ -6,8 +6,9 @@ Ports:
     accepted Out  pulse: a state was accepted (time stamp for the cycle counter)
     can_accept In the time-stamp queue has room
     idle     In  the whole datapath is empty (used only when pipelined=False)
-Pipelined, link 0 is issued in the cycle the state is accepted. Bad input is clamped, never
-wrapped: q to [q_min, q_max], dq to +-dq_max (limits generated from
+Pipelined, link 0 is offered in the cycle the state is accepted, straight from the input (if
+the sin/cos unit does not take it then, it goes the next cycle from the registers). Bad input
+is clamped, never wrapped: q to [q_min, q_max], dq to +-dq_max (limits generated from
 golden.robot, rounded to nearest like the states), setting FLAG_Q_CLAMPED / FLAG_DQ_CLAMPED in
 the link's flags.
 `passes` lists the meta.mask of each pass over the links (one pass with data reuse; one per

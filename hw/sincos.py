@@ -5,11 +5,12 @@ Ports:
     i   In  stream {meta, q (ANGLE), dq (JOINT_VEL)}   q already clamped to the joint limits
     o   Out stream {meta, s, c (TRIG), dq}              meta and dq passed through
     busy Out  an angle is inside the pipeline
-Latency STAGES = ceil(ITERATIONS / PER_STAGE) + 1 cycles (range reduction, then the CORDIC): PER_STAGE CORDIC iterations share
-one register stage (PER_STAGE chained add/subtracts of 32 bits, no multipliers), because
-the first link's angle waits for this unit once per step, on the critical path. The whole
-pipeline advances when its last stage is empty or taken (a stalled output holds every stage,
-nothing is dropped).
+Latency STAGES = ceil(ITERATIONS / PER_STAGE) + 1 cycles (range reduction, then the CORDIC):
+PER_STAGE (2) CORDIC iterations share one register stage, two chained 32-bit add/subtracts and
+no multiplier, because the first link's angle waits for this unit once per step, on the
+critical path (3 per stage made this the design's deepest logic). The whole pipeline advances
+when its last stage is empty or taken (a stalled output holds every stage, nothing is
+dropped).
 """
 from amaranth.hdl import Module, Mux, Signal, signed
 from amaranth.lib import stream, wiring

@@ -55,7 +55,6 @@ def panda():
 
 CONFIGS = {"pipelined+reuse": dict(), "no-pipelining": dict(pipelined=False),
            "no-reuse,no-pipelining": dict(pipelined=False, reuse=False)}
-latency = {}
 
 
 @pytest.mark.parametrize("name", list(CONFIGS))
@@ -67,11 +66,19 @@ def test_every_build_configuration_is_bit_exact(panda, name):
         assert r["p"] == list(model["p"][b]) and r["R"] == list(model["R"][b].ravel())
         assert r["dx"] == list(model["dx"][b]) and r["dJdq"] == list(model["dJdq"][b])
         assert r["h"] == list(model["h"][b]) and r["flags"] == model["flags"][b]
-    latency[name] = got[0]["cycles"]
-    print(f"{name}: latency {latency[name]} cycles")
-    if len(latency) == len(CONFIGS):
-        assert (latency["pipelined+reuse"] < latency["no-pipelining"]
-                < latency["no-reuse,no-pipelining"])
+    print(f"{name}: latency {got[0]['cycles']} cycles")
+
+
+def test_pipelining_and_reuse_each_cut_latency_and_panda_meets_200_cycles(panda):
+    """The ablation's order, and the issue's target: Panda pass <= 200 cycles (60 DSP48E1 is
+    checked by `make synth`)."""
+    K, qf, dqf, _ = panda
+    latency = {name: run_top(K, qf[:1], dqf[:1], **opts)[0]["cycles"]
+               for name, opts in CONFIGS.items()}
+    print(latency)
+    assert (latency["pipelined+reuse"] < latency["no-pipelining"]
+            < latency["no-reuse,no-pipelining"])
+    assert latency["pipelined+reuse"] <= 200
 
 
 def test_general_arm_computes_and_sends_the_relative_rotation_bit_exact(tmp_path):
@@ -88,6 +95,7 @@ def test_general_arm_computes_and_sends_the_relative_rotation_bit_exact(tmp_path
     K = fixed_constants(robot)
     model = run_dataflow(K, qf, dqf)
     got = run_top(K, qf, dqf)
+    assert len(got) == len(qf)
     for b, r in enumerate(got):
         assert r["p"] == list(model["p"][b]) and r["R"] == list(model["R"][b].ravel())
         assert r["dx"] == list(model["dx"][b]) and r["dJdq"] == list(model["dJdq"][b])

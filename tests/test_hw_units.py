@@ -76,13 +76,16 @@ def run_unit(dut, items, rng, stall_in=0.3, stall_out=0.3):
 
 
 @pytest.mark.parametrize("name,cls", UNITS)
-@pytest.mark.parametrize("lanes", [1, 3, "default"])
+@pytest.mark.parametrize("lanes", [1, 3, 8, "default"])
 def test_unit_rtl_matches_fixed_model_bit_exact(panda_model, name, cls, lanes):
-    """1 or 3 full lanes, or the default (full, constant) lanes, random stalls on both sides."""
+    """1, 3 or 8 full lanes (8: one-slot programs, e.g. the velocity unit's link 0), or the
+    default (full, constant) lanes; random stalls on both sides."""
     from hw.dataflow import DEFAULT_LANES
     robot, out = panda_model
     lanes = DEFAULT_LANES[name] if lanes == "default" else lanes
     dut = cls(robot, lanes=lanes)
+    if name == "velocity" and lanes == 8:
+        assert dut.overlap and 1 in dut.sched.lengths
     ins, exp = unit_items(out, name, dut.in_fields, dut.out_fields)
     rng = np.random.default_rng(SEED + sum(np.atleast_1d(lanes)))
     got = run_unit(dut, ins, rng)

@@ -117,7 +117,8 @@ def run_dataflow(consts: FixedConstants, q_fixed, dq_fixed) -> dict:
     A = run("acceleration", [{**rot(i), **V[i], "dq": dq[:, i]} for i in range(n)])
     F = run("force", [{**_pick(P[i], flat(mat("R"))), **V[i], **A[i]} for i in range(n)])
     last = n - 1
-    E = run("end_effector", [{**_pick(P[last], flat(mat("R")) + vec("p")), **V[last], **A[last]}])[0]
+    E = run("end_effector",
+            [{**_pick(P[last], flat(mat("R")) + vec("p")), **V[last], **A[last]}])[0]
     T = run("torque", [{**rot(i), **F[i]} for i in reversed(range(n))])
     h = np.stack([T[n - 1 - i]["h"] for i in range(n)], axis=1)
     flags = flags | np.where(sat, FLAG_OVERFLOW, 0)

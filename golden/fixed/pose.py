@@ -11,8 +11,10 @@ so each entry of R_rel is a constant plus constant multiples of s and c:
     p  = p_prev + R_prev p_parent           (POS)
 
 Axis-aligned robots (`rotation_aliases`: every joint axis along an axis of its frame and every
-fixed rotation a signed permutation, as for the Panda and the UR arms): every entry of R_rel is
-exactly 0, +-1, +-s or +-c, so R_rel is never computed: the units that need it (here, velocity,
+fixed rotation a signed permutation, as for the Panda and the UR arms, whose URDF constants are
+within EXACT of 0 or +-1): every entry of R_rel is 0, +-1, +-s or +-c (the very value the
+general statement would compute from the quantised constants), so R_rel is never computed: the
+units that need it (here, velocity,
 acceleration, torque) multiply by s and c directly, zero entries cost nothing, and the stream
 carries s, c instead of nine words (`rotation_words`). Other robots compute and send Rr.
 """

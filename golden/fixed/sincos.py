@@ -14,7 +14,7 @@ first, and every supported limit is within +-2*pi). Output: s = sin q, c = cos q
   result    (c, s) = (x, y)
 
 Error over the whole +-2*pi range (tests/test_fixed_dataflow.py, 200,001 angles): max
-|sin - s|, |cos - c| = 1.34e-8 (about 14 lsb of Q1.30; the test holds it below 2e-8): the floor
+|sin - s|, |cos - c| = 1.33e-8 (about 14 lsb of Q1.30; the test holds it below 2e-8): the floor
 shifts of 30 iterations, the rounding of pi, the atan table and the angle's lsb (3.7e-9 rad).
 """
 import math
