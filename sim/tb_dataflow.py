@@ -135,6 +135,16 @@ def compare(got, vec, first=0):
     return bad
 
 
+async def expect_no_result(dut, cycles, why):
+    """Hold result ready for `cycles` cycles and fail (`why`) if any result appears."""
+    for _ in range(cycles):
+        dut.result__ready.value = 1
+        await ReadOnly()
+        extra = int(dut.result__valid.value)
+        await RisingEdge(dut.clk)
+        assert not extra, why
+
+
 def _seed():
     seed = int(os.environ.get("CORKI_SEED", "1"))
     print(f"CORKI_SEED={seed}")
@@ -178,12 +188,7 @@ async def chain(dut):
     await h.run(vec["qf"], vec["dqf"], B, 3000 * (B + 2))
     got = [r for _, r in h.results]
     # Nothing may arrive after the last expected result either.
-    for _ in range(2000):
-        dut.result__ready.value = 1
-        await ReadOnly()
-        extra = int(dut.result__valid.value)
-        await RisingEdge(dut.clk)
-        assert not extra, "a result beyond the number of states (duplicate)"
+    await expect_no_result(dut, 2000, "a result beyond the number of states (duplicate)")
     dut.result__ready.value = 0
     assert len(got) == B, f"{len(got)} results for {B} states"
     bad = compare(got, vec)
@@ -221,12 +226,7 @@ async def reset_mid_step(dut):
     k2 = min(5, len(vec["qf"]))
     first = len(vec["qf"]) - k2
     await h2.run(vec["qf"][first:], vec["dqf"][first:], k2, 3000 * (k2 + 2))
-    for _ in range(1500):
-        dut.result__ready.value = 1
-        await ReadOnly()
-        extra = int(dut.result__valid.value)
-        await RisingEdge(dut.clk)
-        assert not extra, "stale or duplicate result after reset"
+    await expect_no_result(dut, 1500, "stale or duplicate result after reset")
     got = [r for _, r in h2.results]
     assert len(got) == k2
     bad = compare(got, vec, first=first)

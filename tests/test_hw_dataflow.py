@@ -57,24 +57,39 @@ CONFIGS = {"pipelined+reuse": dict(), "no-pipelining": dict(pipelined=False),
            "no-reuse,no-pipelining": dict(pipelined=False, reuse=False)}
 
 
-@pytest.mark.parametrize("name", list(CONFIGS))
-def test_every_build_configuration_is_bit_exact(panda, name):
-    K, qf, dqf, model = panda
-    got = run_top(K, qf, dqf, **CONFIGS[name])
-    assert len(got) == len(qf)
+def assert_equals_model(got, model):
+    assert len(got) == len(model["h"])
     for b, r in enumerate(got):
         assert r["p"] == list(model["p"][b]) and r["R"] == list(model["R"][b].ravel())
         assert r["dx"] == list(model["dx"][b]) and r["dJdq"] == list(model["dJdq"][b])
         assert r["h"] == list(model["h"][b]) and r["flags"] == model["flags"][b]
+
+
+@pytest.fixture(scope="module")
+def top_runs(panda):
+    """run_top of each build configuration on the Panda states, simulated once per module."""
+    K, qf, dqf, _ = panda
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            cache[name] = run_top(K, qf, dqf, **CONFIGS[name])
+        return cache[name]
+    return get
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_every_build_configuration_is_bit_exact(panda, top_runs, name):
+    got = top_runs(name)
+    assert_equals_model(got, panda[3])
     print(f"{name}: latency {got[0]['cycles']} cycles")
 
 
-def test_pipelining_and_reuse_each_cut_latency_and_panda_meets_200_cycles(panda):
+def test_pipelining_and_reuse_each_cut_latency_and_panda_meets_200_cycles(top_runs):
     """The ablation's order, and the issue's target: Panda pass <= 200 cycles (60 DSP48E1 is
-    checked by `make synth`)."""
-    K, qf, dqf, _ = panda
-    latency = {name: run_top(K, qf[:1], dqf[:1], **opts)[0]["cycles"]
-               for name, opts in CONFIGS.items()}
+    checked by `make synth`). run_top sends a state only after the previous result, so the
+    first state's cycles are the latency of one state alone."""
+    latency = {name: top_runs(name)[0]["cycles"] for name in CONFIGS}
     print(latency)
     assert (latency["pipelined+reuse"] < latency["no-pipelining"]
             < latency["no-reuse,no-pipelining"])
@@ -96,7 +111,4 @@ def test_general_arm_computes_and_sends_the_relative_rotation_bit_exact(tmp_path
     model = run_dataflow(K, qf, dqf)
     got = run_top(K, qf, dqf)
     assert len(got) == len(qf)
-    for b, r in enumerate(got):
-        assert r["p"] == list(model["p"][b]) and r["R"] == list(model["R"][b].ravel())
-        assert r["dx"] == list(model["dx"][b]) and r["dJdq"] == list(model["dJdq"][b])
-        assert r["h"] == list(model["h"][b]) and r["flags"] == model["flags"][b]
+    assert_equals_model(got, model)

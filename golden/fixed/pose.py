@@ -23,6 +23,7 @@ import numpy as np
 from golden.fixed.formats import POS, ROT, TRIG
 from golden.fixed.program import UnitBuilder, UnitSpec
 from golden.fixed.symbols import flat, mat, vec
+from golden.tsctc import skew
 
 INPUTS = {"s": TRIG, "c": TRIG}
 CARRY = {**dict(zip(flat(mat("Rprev")), flat(mat("R")))), **dict(zip(vec("pprev"), vec("p")))}
@@ -32,13 +33,9 @@ CARRY_FMT = {**{x: ROT for x in flat(mat("Rprev"))}, **{x: POS for x in vec("ppr
 EXACT = ROT.lsb / 64
 
 
-def _skew(a):
-    return np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]], dtype=float)
-
-
 def _rodrigues(robot, i):
     """R_rel of link i = bias + A sin q + B cos q (3x3 constants each)."""
-    K = _skew(robot.axis[i])
+    K = skew(np.asarray(robot.axis[i], dtype=float))
     Rp = robot.R_parent[i]
     return Rp @ (np.eye(3) + K @ K), Rp @ K, -(Rp @ K @ K)
 
