@@ -30,6 +30,7 @@ from golden.fixed import dataflow as dfm
 from golden.fixed import reciprocal as recip
 from golden.fixed import sincos
 from golden.fixed import taskspace as ts
+from golden.fixed.program import reciprocal_format
 from golden.fixed.formats import (ANGLE, FLAG_OVERFLOW, IMM_BITS, OUTPUT_FORMATS, TRIG, WORD,
                                   QFormat, format_table_markdown)
 from golden.robot import load_robot
@@ -395,7 +396,7 @@ def render(st: Study, robot, consts, damping, ablation=None, others=(), sens=(),
          f"- reciprocal (golden/fixed/reciprocal.py): normalised 1.{recip.M_FRAC} input "
          f"mantissa, seed table 2^{recip.SEED_INDEX} x {recip.SEED_FRAC} bits, two "
          f"Newton-Raphson steps; the LDL^T units use its floating form (mantissa "
-         f"1.{recip.MANT_FRAC} in [1, 2) and an exponent, `{ts.RECIP.name}`), so a reciprocal "
+         f"1.{recip.MANT_FRAC} in [1, 2) and an exponent, `{reciprocal_format(ts.MASS_TS).name}`, `{reciprocal_format(ts.A_TS).name}`: one register each, golden.fixed.program.pack_reciprocal), so a reciprocal "
          "keeps its relative precision whatever the pivot's size. Measured on 20,000 "
          f"log-uniform inputs each in {ts.MASS_TS.name} and {ts.A_TS.name}: max relative "
          f"error {max(rm, ra):.2e} (documented bound 2^-33 = {2.0 ** -33:.2e}). A pivot <= 0 "

@@ -77,38 +77,54 @@ def test_clamp_flag_and_overflow_flag(panda):
 
 
 def test_pivot_flag_on_indefinite_matrix():
-    ops = ts.Ops(2)
+    from golden.fixed.program import execute
+    from golden.fixed.program import unpack_reciprocal
+    prog, L, r = ts.ldlt_program(3, ts.MASS_TS, ts.L_M)
     one = 1 << ts.MASS_TS.frac
-    A = np.array([[[one, 0, 0], [0, one, 0], [0, 0, one]],
-                  [[one, 2 * one, one], [2 * one, one, one], [one, one, one]]], dtype=object)
-    L, mant, expo, piv = ts.ldlt(ops, A, ts.MASS_TS, ts.L_M)
-    assert list(piv) == [False, True]                               # second pivot is -3
-
-    def value(k, j):
-        return float(mant[k, j]) * 2.0 ** (int(expo[k, j]) - recip.MANT_FRAC)
-    assert value(0, 0) == pytest.approx(1.0, rel=2.0 ** -33)      # 1/1
-    assert value(1, 1) == 2.0 ** ts.MASS_TS.frac                    # pivot -3 -> one LSB
-    assert ops.sat[1] and not ops.sat[0]                            # L_32 saturated, flagged
-    assert L[1, 2, 1] == ts.L_M.max_int or L[1, 2, 1] == ts.L_M.min_int
+    A = [np.array([[one, 0, 0], [0, one, 0], [0, 0, one]], dtype=object),
+         np.array([[one, 2 * one, one], [2 * one, one, one], [one, one, one]], dtype=object)]
+    regs = {f"A_{i}_{j}": np.array([int(a[i, j]) for a in A], dtype=np.int64)
+            for i in range(3) for j in range(i + 1)}
+    events = {}
+    regs, sat = execute(prog, regs, 2, events=events)
+    assert list(events["pivot"]) == [False, True]                   # second pivot is -3
+    mant, expo = unpack_reciprocal(regs[r[0]])
+    assert mant[0] == 1 << recip.MANT_FRAC and expo[0] == 0          # 1/1, exact
+    mant, expo = unpack_reciprocal(regs[r[1]])
+    value = Fraction(int(mant[1])) * Fraction(2) ** (int(expo[1]) - recip.MANT_FRAC)
+    assert value == 1 << ts.MASS_TS.frac                             # pivot -3 -> one LSB
+    assert sat[1] and not sat[0]                                    # L_32 saturated, flagged
+    assert regs[L[2][1]][1] in (ts.L_M.max_int, ts.L_M.min_int)
 
 
 def test_times_reciprocal_rounds_and_shifts_like_a_division():
+    from golden.fixed.program import UnitBuilder, execute
     rng = np.random.default_rng(SEED + 5)
     print(f"seed {SEED + 5}")
     fa, fy = ts.A_TS, ts.L_A
-    x = np.array([int(v) for v in rng.integers(1, 1 << 40, 200)], dtype=object)
-    a = np.array([int(v) for v in rng.integers(-(1 << 40), 1 << 40, 200)], dtype=object)
-    mant, expo, _ = recip.reciprocal_float(x, fa.width, fa.frac)
-    ops = ts.Ops(200)
-    y = ts.times_reciprocal(ops, a, fa.frac, mant, expo, fy)
+    b = UnitBuilder({"x": fa, "a": fa})
+    b.recip("r", "x")
+    b.stmt("y", fy, [("a", "r")])
+    x = np.array([int(v) for v in rng.integers(1, 1 << 40, 200)], dtype=np.int64)
+    a = np.array([int(v) for v in rng.integers(-(1 << 40), 1 << 40, 200)], dtype=np.int64)
+    regs, sat = execute(b.program(["y"]), {"x": x, "a": a}, len(x))
     checked = 0
-    for ai, xi, yi in zip(a, x, y):
+    for ai, xi, yi, si in zip(a, x, regs["y"], sat):
         exact = Fraction(int(ai) << fy.frac, int(xi))
         if abs(exact) >= fy.max_int:
-            continue                                            # saturated (flagged) instead
+            assert si                                               # saturated, flagged
+            continue
         assert abs(int(yi) - exact) <= Fraction(1, 2) + abs(exact) / (1 << 33)
         checked += 1
     assert checked > 50
+
+
+def test_reciprocal_is_the_only_product_of_its_statement():
+    from golden.fixed.program import UnitBuilder
+    b = UnitBuilder({"x": ts.A_TS, "a": ts.A_TS})
+    b.recip("r", "x")
+    with pytest.raises(ValueError, match="only product"):
+        b.stmt("y", ts.L_A, [("a", "r"), ("a", "a")])
 
 
 def test_dsp_cost_matches_device_facts():
@@ -130,24 +146,29 @@ def test_write_doc_replaces_only_the_generated_section(tmp_path):
 def test_jacobian_unit_with_a_general_axis(panda):
     # the column-select shortcut only applies to +-e_k axes; a tilted axis takes the MAC path
     import dataclasses
-    from golden.fixed.formats import JACOBIAN, POS, ROT
-    from golden.tsctc import jacobian, link_pass, end_effector
+    from golden.fixed.formats import JACOBIAN, ROT
     axis = panda.axis.copy()
     axis[2] = np.array([0.0, 0.6, 0.8])
     robot = dataclasses.replace(panda, axis=axis)
+    assert ts._axis_kind(axis[2]) is None
     rng = np.random.default_rng(SEED + 3)
     q, dq = robot.random_states(50, rng)
-    lp = link_pass(robot, q, dq)
-    _, p_ee = end_effector(robot, lp)
-    J_float = jacobian(robot, lp, p_ee)
-    ops = ts.Ops(50)
-    _, J = ts.jacobian(ops, robot, ROT.to_fixed(lp.R)[0], POS.to_fixed(lp.p)[0],
-                       POS.to_fixed(p_ee)[0])
-    err = np.abs(J.astype(float) * JACOBIAN.lsb - J_float).max()
-    # worst case: inputs rounded to ROT / POS (half an lsb each, two products per entry, levers
-    # <= 1.3 m), z rounded once on the MAC path, J rounded once: about 3.3 JACOBIAN lsb
-    assert err <= 4 * JACOBIAN.lsb
-    assert not ops.sat.any()
+    t = terms(robot, q, dq)
+    df = nm.rounded_dataflow(robot, q, dq, t)
+    out = ts.run_taskspace(robot, df, t.p, t.R, t.dx, np.zeros((50, 6)), 400.0, 40.0)
+    J = out.si()["J"]
+    # the axis enters as IMM_BITS immediates (golden.fixed.program.const_frac): their
+    # quantisation error moves z by at most sum_c |err_c| (|R_rc| <= 1)
+    from golden.fixed.formats import CONST_GUARD
+    from golden.fixed.program import const_frac
+    f = [const_frac(a, ROT.frac + CONST_GUARD - ROT.frac) for a in axis[2]]
+    z_err = sum(abs(round(a * 2.0 ** fc) / 2.0 ** fc - a) for a, fc in zip(axis[2], f))
+    # worst case otherwise: inputs rounded to ROT / POS (half an lsb each, two products per
+    # entry, levers <= 1.3 m), z rounded once on the MAC path, J rounded once: 3.3 JACOBIAN
+    # lsb; the axis error reaches J_lin through two products with levers <= 1.3 m
+    assert np.abs(J[:, :3] - t.J[:, :3]).max() <= 4 * JACOBIAN.lsb + 2 * 1.3 * z_err
+    assert np.abs(J[:, 3:] - t.J[:, 3:]).max() <= 2 * ROT.lsb + z_err
+    assert not out.sat_by
 
 
 def test_study_command_runs_and_reports_the_spec_verdict(capsys):

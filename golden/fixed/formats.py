@@ -146,6 +146,10 @@ FLAG_Q_CLAMPED = 1 << 0      # some q outside [q_min, q_max]: clamped to the lim
 FLAG_DQ_CLAMPED = 1 << 1     # some |dq| > dq_max: clamped to +-dq_max
 FLAG_OVERFLOW = 1 << 2       # some intermediate saturated to its format's range
 FLAG_INPUT_SAT = 1 << 3      # host conversion float -> fixed saturated (set by the host side)
+FLAG_PIVOT = 1 << 4          # an LDL^T pivot <= 0 (indefinite / singular matrix)
+FLAG_NEAR_SINGULAR = 1 << 5  # max_k Lambda_kk > taskspace.LAMBDA_SINGULAR
+FLAG_TAU_CLAMPED = 1 << 6    # some |tau_i| > tau_max_i: clamped to the URDF effort limit
+FLAG_BITS = 7                # width of every status word (meta.flags, result flags)
 
 
 def format_table_markdown() -> str:

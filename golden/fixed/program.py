@@ -17,8 +17,16 @@ Term kinds (what the RTL multiplier sees):
   "vv": register * register           product binary point fa + fb
   "vc": register * immediate           immediate at binary point fc, chosen as fine as fits
   "c" : immediate * 1                  a constant bias term
-Products are exact (64-bit), shifted left by shl_k to the statement's common binary point S,
-summed exactly, rounded half up once to dst's format, then saturated (flag).
+Products are exact, shifted left by shl_k to the statement's common binary point S, summed
+exactly, rounded half up once to dst's format, then saturated to dst's width (flag).
+
+A second statement kind, `op="recip"`, is the reciprocal unit (golden.fixed.reciprocal) in
+floating form: dst holds 1/src as a mantissa in [1, 2) (MANT_FRAC fraction bits, bits
+0 .. MANT_FRAC) and an exponent (the bits above, signed), `pack_reciprocal`; a pivot src <= 0
+is taken as one LSB and raises the PIVOT event. It is read only by a "vr" term, register *
+reciprocal, alone in its statement: the product a * mant is rounded by a shift that depends on
+the exponent (shift - exp: right, or left when negative), so the reciprocal keeps its relative
+precision whatever the pivot's size. The engine schedules reciprocals on a reciprocal lane.
 """
 from __future__ import annotations
 
@@ -26,11 +34,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from golden.fixed.formats import CONST_GUARD, IMM_MAX, WORD_MAX, WORD_MIN, QFormat
+from golden.fixed import reciprocal as recip
+from golden.fixed.formats import CONST_GUARD, IMM_MAX, QFormat
 
 
 @dataclass(frozen=True)
 class Term:
+    """One product of a statement (see the module docstring for the kinds)."""
     kind: str            # "vv", "vc" or "c"
     a: str | None        # register operand (None for "c")
     b: str | None        # second register operand ("vv" only)
@@ -41,10 +51,14 @@ class Term:
 
 @dataclass(frozen=True)
 class Stmt:
+    """dst = sat(round(sum of terms >> shift)) in fmt; or, op "recip", dst = 1 / terms[0].a
+    (src_fmt: the operand's format, which the reciprocal unit is built for)."""
     dst: str
     fmt: QFormat
     terms: tuple         # of Term; an empty sum is written as one "c" term with imm 0
     shift: int           # rounding right shift from the product point to dst's point
+    op: str = "mac"      # "mac" or "recip"
+    src_fmt: QFormat | None = None
 
 
 @dataclass
@@ -87,6 +101,7 @@ class UnitBuilder:
             if bad:
                 raise ValueError(f"alias {x!r}: register coefficients must be +-1, got {bad}")
         self.stmts: list[Stmt] = []
+        self.recips: set = set()            # registers holding a reciprocal (floating form)
 
     def _expand(self, products):
         """Products with aliased factors -> products of registers and constants."""
@@ -114,11 +129,47 @@ class UnitBuilder:
             return ("v", x)
         return ("c", float(x))
 
-    def stmt(self, dst: str, fmt: QFormat, products):
-        """dst = sum of sign * x * y over `products` [(x, y) or (x, y, sign), ...]; x, y are
-        symbols or float constants, sign +1 or -1."""
+    def recip(self, dst: str, src: str):
+        """dst = 1 / src (the reciprocal unit, floating form: see the module docstring)."""
+        self._value(src)
+        if src in self.known or src in self.aliases:
+            raise ValueError(f"reciprocal of {src!r}: the operand must be a register")
+        fmt = reciprocal_format(self.fmt[src])
+        self.stmts.append(Stmt(dst, fmt, (Term("r", src, None, 0, 0),), 0, op="recip",
+                               src_fmt=self.fmt[src]))
+        self.fmt[dst] = fmt
+        self.recips.add(dst)
+        self.known.pop(dst, None)
+
+    def _times_reciprocal(self, dst, fmt, products, halve):
+        """dst = a * (1/x): the one product of a statement reading a reciprocal register."""
+        if len(products) != 1 or halve:
+            raise ValueError(f"{dst}: a reciprocal must be the only product of its statement")
+        x, y, sign = products[0]
+        a, r = (x, y) if isinstance(y, str) and y in self.recips else (y, x)
+        if sign != 1 or (isinstance(a, str) and a in self.recips):
+            raise ValueError(f"{dst}: a reciprocal multiplies one register or constant, "
+                             "positively")
+        kind, value = self._value(a)
+        if kind == "v":
+            term, fa = Term("vr", a, r, 0, 0), self.fmt[a].frac
+        else:                               # a constant: an immediate at its finest point
+            fa = const_frac(value, fmt.frac + CONST_GUARD)
+            term = Term("vr", None, r, int(round(value * 2.0 ** fa)), 0)
+        shift = recip.MANT_FRAC + fa - fmt.frac
+        self.stmts.append(Stmt(dst, fmt, (term,), shift))
+        self.fmt[dst] = fmt
+        self.known.pop(dst, None)
+
+    def stmt(self, dst: str, fmt: QFormat, products, halve: int = 0):
+        """dst = 2^-halve * sum of sign * x * y over `products` [(x, y) or (x, y, sign), ...];
+        x, y are symbols or float constants, sign +1 or -1; halve >= 0 extra rounding shift
+        (e.g. the 1/2 of the orientation error, free in the rounding)."""
+        expanded = [(p[0], p[1], p[2] if len(p) > 2 else 1) for p in self._expand(products)]
+        if any(isinstance(v, str) and v in self.recips for p in expanded for v in p[:2]):
+            return self._times_reciprocal(dst, fmt, expanded, halve)
         raw = []
-        for pr in self._expand(products):
+        for pr in expanded:
             x, y = pr[0], pr[1]
             sign = pr[2] if len(pr) > 2 else 1
             (kx, vx), (ky, vy) = self._value(x), self._value(y)
@@ -151,7 +202,7 @@ class UnitBuilder:
         S = max(max(r[4] for r in raw), fmt.frac)
         terms = tuple(Term(k, a, b, 0, S - s, neg=(imm == -1)) if k == "vv" else
                       Term(k, a, b, imm, S - s) for k, a, b, imm, s in raw)
-        self.stmts.append(Stmt(dst, fmt, terms, S - fmt.frac))
+        self.stmts.append(Stmt(dst, fmt, terms, S - fmt.frac + halve))
         self.fmt[dst] = fmt
         self.known.pop(dst, None)
 
@@ -179,12 +230,34 @@ def _to_obj(x):
     return np.asarray(x).astype(object)
 
 
-def execute(program: Program, regs: dict, batch: int):
+def execute(program: Program, regs: dict, batch: int, events: dict | None = None,
+            on_result=None):
     """Run one link's program on integer registers (B,) -> (regs updated, saturated (B,) bool).
 
-    Exact integer arithmetic (Python ints in object arrays), as the RTL's wide accumulator."""
+    Exact integer arithmetic (Python ints in object arrays), as the RTL's wide accumulator.
+    events (optional dict): "pivot" (B,) bool is ORed with the reciprocal statements' pivot
+    events (an operand <= 0). on_result(stmt, value before saturation) is called for every
+    statement (statistics of the numerics study)."""
     sat = np.zeros(batch, dtype=bool)
     for s in program.stmts:
+        if s.op == "recip":
+            x = np.asarray(regs[s.terms[0].a]).astype(object)
+            mant, expo, fl = recip.reciprocal_float(x, s.src_fmt.width, s.src_fmt.frac)
+            if events is not None:
+                events["pivot"] = events.get("pivot", False) | ((fl & recip.NONPOSITIVE) != 0)
+            regs[s.dst] = pack_reciprocal(mant, expo)
+            continue
+        if s.terms[0].kind == "vr":
+            t = s.terms[0]
+            mant, expo = unpack_reciprocal(regs[t.b])
+            acc = (_to_obj(regs[t.a]) if t.a is not None else t.imm) * mant
+            sh = s.shift - expo
+            right = np.maximum(sh, 1).astype(object)
+            left = np.maximum(-sh, 0).astype(object)
+            acc = np.where(sh > 0, (acc + (np.ones_like(right) << (right - 1))) >> right,
+                           acc * (np.ones_like(left) << left)).astype(object)
+            sat |= _finish(s, acc, regs, on_result)
+            continue
         acc = np.zeros(batch, dtype=object)
         for t in s.terms:
             if t.kind == "vv":
@@ -198,11 +271,40 @@ def execute(program: Program, regs: dict, batch: int):
             acc = acc + (p * (1 << t.shl) if t.shl else p)
         if s.shift:
             acc = (acc + (1 << (s.shift - 1))) >> s.shift
-        hi, lo = acc > WORD_MAX, acc < WORD_MIN
-        sat |= (hi | lo).astype(bool)
-        acc = np.where(hi, WORD_MAX, np.where(lo, WORD_MIN, acc))
-        regs[s.dst] = acc.astype(np.int64)
+        sat |= _finish(s, acc, regs, on_result)
     return regs, sat
+
+
+def _finish(s, acc, regs, on_result):
+    """Saturate a rounded statement result to its format, store it -> saturated (B,)."""
+    if on_result is not None:
+        on_result(s, acc)
+    hi, lo = acc > s.fmt.max_int, acc < s.fmt.min_int
+    regs[s.dst] = np.where(hi, s.fmt.max_int, np.where(lo, s.fmt.min_int, acc)).astype(np.int64)
+    return np.asarray(hi | lo, dtype=bool)
+
+
+def reciprocal_format(src: QFormat) -> QFormat:
+    """Format of a reciprocal register of an operand in `src`: mantissa bits 0 .. MANT_FRAC,
+    the signed exponent above (its range from golden.fixed.reciprocal.exp_range)."""
+    lo, hi = recip.exp_range(src.width, src.frac)
+    exp_bits = max(abs(lo), abs(hi)).bit_length() + 1
+    return QFormat(name=f"recip_{src.name}", frac=recip.MANT_FRAC, unit="1/unit",
+                   why=f"1/pivot of {src.name}: mantissa 1.{recip.MANT_FRAC} in [1, 2) and a "
+                       f"{exp_bits}-bit exponent (reciprocal unit, floating form)",
+                   width=recip.MANT_FRAC + 1 + exp_bits)
+
+
+def pack_reciprocal(mant, expo):
+    """(mantissa, exponent) -> one register word: exponent * 2^(MANT_FRAC+1) + mantissa."""
+    word = _to_obj(expo) * (1 << (recip.MANT_FRAC + 1)) + _to_obj(mant)
+    return np.asarray(word).astype(np.int64)
+
+
+def unpack_reciprocal(word):
+    """Inverse of pack_reciprocal -> (mantissa, exponent) as object arrays."""
+    w = _to_obj(word)
+    return w & ((1 << (recip.MANT_FRAC + 1)) - 1), w >> (recip.MANT_FRAC + 1)
 
 
 @dataclass

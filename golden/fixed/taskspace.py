@@ -1,37 +1,36 @@
-"""Bit-accurate-intent model of the task-space chain (the accelerator's yellow blocks).
+"""Bit-accurate model of the task-space chain (the accelerator's yellow blocks), as ONE program.
 
-One function per future RTL unit, vectorised over states (B,), integer arithmetic only
-(Python ints in object arrays: exact like the RTL's wide accumulators):
+The chain is written once, here, as statements of golden.fixed.program (rounded sums of
+products, and reciprocals as their own operation), exactly like the dataflow units: the model
+runs the program (`execute`), the RTL (hw/taskspace.py) schedules the very same program onto
+its multiply-accumulate and reciprocal lanes. Multiply counts come from the program.
 
-    jacobian      link R, p, p_ee            -> z (joint axes, world), J (6 x n)
-    mass_matrix   link R, p, z               -> M (n x n)
-    ldlt          M  (and again A)           -> L (unit lower), 1/pivots       [reciprocal unit]
-    project       L, 1/pivots of M, J, h     -> A = J M^-1 J^T + damping^2 I,  g = J M^-1 h
-    lambda_matrix L, 1/pivots of A           -> Lambda = A^-1 (explicit: the approximation gate
-                                                reuses it), near-singular flag
-    bias_force    Lambda, g, dJdq            -> hx = Lambda (g - dJdq)
-    control_law   p, R, dx, targets, gains   -> e, de, u, F = Lambda u + hx
-    torque        J, F                       -> tau = J^T F, clamped to the URDF limits + flag
-    run_taskspace the whole chain on the dataflow model's outputs (golden.fixed.dataflow)
+    group          statements                                   inputs
+    jacobian       z_i (joint axes, world), J (6 x n)           link R, p; p_ee
+    mass_matrix    M (n x n) by composite bodies                link R, p; z
+    ldlt_m         M = L D L^T, 1/D by the reciprocal unit      M
+    project        Y = L^-1 [J^T | h], Z = D^-1 Y,
+                   A = Z^T Y + damping^2 I, g = Z^T w = J M^-1 h
+    ldlt_a         A = L_A D_A L_A^T, 1/D_A
+    lambda         Lambda = L_A^-T D_A^-1 L_A^-1 (explicit: the gate reuses it)
+    bias_force     b = g - dJdq, hx = Lambda b
+    control_law    e_p, e_o, de, u = ddx_d + Kp e + Kv de, F = Lambda u + hx
+    torque         tau = J^T F                                  (then the output stage)
 
-Arithmetic rule (the same as the dataflow part, golden/fixed/formats.py): every result is a
-sum of products computed exactly (products aligned to the finest binary point among them),
-rounded ONCE to the destination format (round half up: add half an LSB, arithmetic shift),
-then saturated to the destination's width with a flag. Operation order inside a sum does not
-matter (exact accumulation); the order *between* roundings is what the functions below fix.
-Robot constants (masses, COMs, inertias, axes) are signed IMM_BITS-bit (25) immediates, as in
-the dataflow part, at the finest binary point that fits (golden.fixed.program.const_frac; one
-shared point per COM vector or inertia matrix), independent of the other formats.
+Output stage (after the program, hw/taskspace.py's `OutputStage`): tau clamped to +-tau_max
+(FLAG_TAU_CLAMPED), FLAG_NEAR_SINGULAR when max_k Lambda_kk > LAMBDA_SINGULAR, FLAG_PIVOT when
+a reciprocal saw a pivot <= 0, FLAG_OVERFLOW when a statement saturated.
 
-Singular poses: the hardware always adds damping^2 I to J M^-1 J^T (register DAMPING, default
-0.01), so Lambda <= 1/damping^2 stays inside LAMBDA's range; pivots are inverted by the
-reciprocal unit (floating form: mantissa and exponent, no saturation; a pivot <= 0 is taken as
-one LSB and flagged FLAG_PIVOT);
-FLAG_NEAR_SINGULAR is raised when max_k Lambda_kk > LAMBDA_SINGULAR (the task-space inertia,
-which is what amplifies errors and torques near singularities); every saturation raises
-formats.FLAG_OVERFLOW; the final torque is clamped to tau_max with FLAG_TAU_CLAMPED.
-The formats of the task-space quantities are the table TS_FORMATS below (docs/NUMERICS.md
-renders it and measures the error of the whole chain, `make numerics`).
+Arithmetic (golden/fixed/program.py): every result is an exact sum of products rounded ONCE to
+its format (round half up), then saturated to its width with a flag. Robot constants (masses,
+first moments, inertias about the joint origins, axes) are IMM_BITS-bit immediates at the
+finest binary point that fits. Joint axes along +-e_k make z_i a signed column of R_i (an
+alias: no statement), and J's angular rows are z itself (in ROT).
+
+Singular poses: the program always adds damping^2 I (DAMPING register, default 0.01), so
+Lambda <= 1/damping^2 stays inside LAMBDA's range; reciprocals are in floating form
+(golden.fixed.program: mantissa and exponent in one register, never saturating), and a pivot
+<= 0 is taken as one LSB (FLAG_PIVOT).
 """
 from __future__ import annotations
 
@@ -39,10 +38,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from golden.fixed import reciprocal as recip
-from golden.fixed.formats import (ANG_ACC, ANG_VEL, FLAG_OVERFLOW, JACOBIAN, LIN_ACC, LIN_VEL,
-                                  POS, ROT, TORQUE, QFormat)
-from golden.fixed.program import const_frac
+from golden.fixed.formats import (ANG_ACC, ANG_VEL, FLAG_NEAR_SINGULAR, FLAG_OVERFLOW,
+                                  FLAG_PIVOT, FLAG_TAU_CLAMPED, IMM_BITS, JACOBIAN, LIN_ACC,
+                                  LIN_VEL, POS, ROT, TORQUE, QFormat)
+from golden.fixed.program import Program, UnitBuilder, cross, execute
 
 # ---- task-space formats (signed; `width` bits, `frac` fraction bits) ------------------------
 
@@ -53,10 +52,10 @@ def _f(name, width, frac, unit, why):
 
 # The "why" strings quote maxima measured over random states of the Panda and the UR10 (the
 # widest ranges of the supported arms); docs/NUMERICS.md shows the peaks of its own study.
-COM_OFF = _f("ts_com_offset", 32, 30, "m", "R_i com_i: link COM offset from its joint, world")
 MOMENT1 = _f("ts_first_moment", 48, 41, "kg m",
              "composite first moment about p_k, m r and mc d (Panda 6, UR10 13)")
-IWORLD = _f("ts_inertia", 32, 31, "kg m^2", "R_i I_i R_i^T: link inertia about its COM, world")
+IWORLD = _f("ts_inertia", 48, 41, "kg m^2",
+            "R_k I_k^o: link inertia about its joint origin, rotated to world (one side)")
 COMP_INERTIA = _f("ts_comp_inertia", 48, 41, "kg m^2",
                   "composite inertia about p_k, world (Panda 4.4, UR10 11.4)")
 MOMENTUM = _f("ts_momentum", 48, 41, "kg m or kg m^2",
@@ -70,8 +69,6 @@ Z_J = _f("ts_z", 48, 36, "", "Z = D^-1 Y (Panda 155, UR10 1.9e3)")
 A_TS = _f("ts_lambda_inv", 48, 36, "1/kg",
           "A = J M^-1 J^T + damping^2 I and its LDL^T columns (Panda 151, UR10 1.9e3)")
 L_A = _f("ts_ldl_a", 43, 33, "", "unit lower factor of A (<= 255 near singularities)")
-RECIP = _f("ts_recip_mant", recip.MANT_FRAC + 2, recip.MANT_FRAC, "",
-           "mantissa of 1/pivot, in [1, 2), times 2^exponent (reciprocal unit, floating form)")
 LINV = _f("ts_linv", 35, 23, "", "L_A^-1 (Panda 207, UR10 1.3e3 near singularities)")
 W_TS = _f("ts_dlinv", 48, 24, "kg", "D_A^-1 L_A^-1 (<= 1/damping^2 * max L_A^-1)")
 LAMBDA = _f("ts_lambda", 48, 32, "kg or kg m", "Lambda = A^-1 (<= 1/damping^2)")
@@ -83,422 +80,367 @@ FORCE_TS = _f("ts_force", 48, 24, "N or N m",
               "hx and F = Lambda u + hx (<= 1/damping^2 * |u|)")
 DAMPING = _f("ts_damping", 32, 30, "", "damping (register); damping^2 is added in A_TS")
 
-TS_FORMATS = {f.name: f for f in (COM_OFF, MOMENT1, IWORLD, COMP_INERTIA, MOMENTUM, MASS_TS,
-                                  L_M, RECIP, Y_J, Y_H,
-                                  Z_J, A_TS, L_A, LINV, W_TS, LAMBDA, G_TS, ORI_ERR,
-                                  GAIN, U_TS, FORCE_TS, DAMPING)}
+TS_FORMATS = {f.name: f for f in (MOMENT1, IWORLD, COMP_INERTIA, MOMENTUM, MASS_TS, L_M,
+                                  Y_J, Y_H, Z_J, A_TS, L_A, LINV, W_TS,
+                                  LAMBDA, G_TS, ORI_ERR, GAIN, U_TS, FORCE_TS, DAMPING)}
 # Inputs of the control law taken in the dataflow's formats: p_d POS, R_d ROT, dx_d
 # LIN_VEL;ANG_VEL, ddx_d LIN_ACC;ANG_ACC (what the trajectory unit produces). tau: TORQUE.
 
-CONST_BITS = 32                # robot constants: signed 32-bit immediates ...
-CONST_FRAC_LIMIT = 62          # ... at the finest binary point that fits (capped here)
 DEFAULT_DAMPING = 0.01
 LAMBDA_SINGULAR = 100.0        # max_k Lambda_kk above this: FLAG_NEAR_SINGULAR (Panda: regular
                                # poses, sigma_min(J) >= 0.05, stay below 80; docs/NUMERICS.md)
+# (FLAG_PIVOT, FLAG_NEAR_SINGULAR, FLAG_TAU_CLAMPED live with the other flags in formats.py.)
 
-FLAG_PIVOT = 1 << 4            # an LDL^T pivot <= 0 (indefinite / singular matrix)
-FLAG_NEAR_SINGULAR = 1 << 5    # max_k Lambda_kk > LAMBDA_SINGULAR
-FLAG_TAU_CLAMPED = 1 << 6      # some |tau_i| > tau_max_i: clamped
-
-
-# ---- arithmetic helpers (what one MAC statement of the RTL does) ---------------------------
-
-def _obj(x):
-    return np.asarray(x).astype(object)
+GROUPS = ("jacobian", "mass_matrix", "ldlt_m", "project", "ldlt_a", "lambda", "bias_force",
+          "control_law", "torque")
 
 
-class Ops:
-    """Counts multiplications per unit and operand-width pair (for the DSP table) and collects
-    saturation flags per state."""
+# ---- register names (shared with the RTL's stream fields) ----------------------------------
 
-    def __init__(self, batch):
-        self.batch = batch
-        self.sat = np.zeros(batch, dtype=bool)
-        self.mults = {}          # (unit, wa, wb) -> multiplies per state
-        self.sat_by = {}         # format name -> (B,) bool: states where it saturated
-        self.peak = {}           # format name -> largest |value| before saturation (int)
-        self.acc_bits = {}       # unit -> widest exact accumulator seen (signed bits)
-        self.unit = "?"
-
-    def count(self, wa, wb, k):
-        key = (self.unit, *sorted((wa, wb), reverse=True))
-        self.mults[key] = self.mults.get(key, 0) + k
-
-    def finish(self, acc, frac_acc, fmt: QFormat):
-        """Round an exact accumulator at binary point frac_acc to fmt, saturate, flag."""
-        if np.size(acc):
-            wide = max(int(np.max(acc)), -int(np.min(acc)))
-            self.acc_bits[self.unit] = max(self.acc_bits.get(self.unit, 0),
-                                           wide.bit_length() + 1)
-        s = frac_acc - fmt.frac
-        if s > 0:
-            acc = (acc + (1 << (s - 1))) >> s
-        elif s < 0:
-            acc = acc * (1 << -s)
-        if np.size(acc):
-            peak = max(int(np.max(acc)), -int(np.min(acc)))
-            self.peak[fmt.name] = max(self.peak.get(fmt.name, 0), peak)
-        hi, lo = acc > fmt.max_int, acc < fmt.min_int
-        bad = np.asarray(hi | lo, dtype=bool)
-        if bad.any():
-            per_state = bad.reshape(self.batch, -1).any(axis=1)
-            self.sat |= per_state
-            self.sat_by[fmt.name] = self.sat_by.get(fmt.name, False) | per_state
-            acc = np.where(hi, fmt.max_int, np.where(lo, fmt.min_int, acc)).astype(object)
-        return acc
-
-    def note(self, fmt: QFormat, values):
-        """Record the peak of values produced outside finish (the reciprocal unit's output)."""
-        if np.size(values):
-            self.peak[fmt.name] = max(self.peak.get(fmt.name, 0), int(np.max(np.abs(values))))
-
-    def sum(self, fmt: QFormat, terms):
-        """fmt <- round(sum of terms); terms: [(value_obj_array, frac)], already products.
-        Products are aligned to the finest binary point (exact), summed, rounded once."""
-        S = max(max(f for _, f in terms), fmt.frac)
-        acc = 0
-        for v, f in terms:
-            acc = acc + (v * (1 << (S - f)) if S > f else v)
-        return self.finish(acc, S, fmt)
+def link_R(i):
+    return [[f"R{i}_{r}{c}" for c in range(3)] for r in range(3)]
 
 
-def _cross(a, b):
-    """Exact cross product of object arrays (..., 3) (6 products per vector)."""
-    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+def link_p(i):
+    return [f"p{i}_{k}" for k in range(3)]
 
 
-def _const(c, frac_limit):
-    """Robot constant -> (int, frac): finest binary point that fits an immediate (IMM_BITS)."""
-    f = const_frac(float(c), frac_limit)
-    return int(round(float(c) * 2.0 ** f)), f
+def _v(name, k):
+    return [f"{name}_{j}" for j in range(k)]
 
 
-def _const_array(c, frac_limit):
-    """A constant array at one shared binary point (the finest that fits its largest entry)."""
-    c = np.asarray(c, dtype=float)
-    big = float(np.abs(c).max()) if c.size else 0.0
-    f = const_frac(big, frac_limit)
-    return np.vectorize(lambda v: int(round(v * 2.0 ** f)), otypes=[object])(c), f
+def _m(name, rows, cols):
+    return [[f"{name}_{r}_{c}" for c in range(cols)] for r in range(rows)]
+
+
+TWIST = (LIN_VEL,) * 3 + (ANG_VEL,) * 3
+ACCEL = (LIN_ACC,) * 3 + (ANG_ACC,) * 3
+
+
+def input_formats(n) -> dict:
+    """{register: QFormat} of the program's inputs, in stream order: the link poses and the
+    dataflow results (p_ee, R_ee, dx, dJdq, h), then targets, gains and damping."""
+    f = {}
+    for i in range(n):
+        f.update({x: ROT for row in link_R(i) for x in row})
+        f.update({x: POS for x in link_p(i)})
+    f.update({x: POS for x in _v("pe", 3)})
+    f.update({x: ROT for row in _m("Re", 3, 3) for x in row})
+    f.update(dict(zip(_v("dx", 6), TWIST)))
+    f.update(dict(zip(_v("dJ", 6), ACCEL)))
+    f.update({x: TORQUE for x in _v("h", n)})
+    f.update({x: POS for x in _v("pd", 3)})
+    f.update({x: ROT for row in _m("Rd", 3, 3) for x in row})
+    f.update(dict(zip(_v("dxd", 6), TWIST)))
+    f.update(dict(zip(_v("ddxd", 6), ACCEL)))
+    f.update({x: GAIN for x in _v("kp", 6) + _v("kv", 6)})
+    f["damping"] = DAMPING
+    return f
 
 
 def _axis_kind(axis):
-    """(k, sign) if axis is +-e_k exactly (column select in hardware), else None."""
+    """(k, sign) if axis is +-e_k exactly (a column select), else None."""
     nz = np.flatnonzero(np.abs(axis) > 0)
     if len(nz) == 1 and abs(abs(axis[nz[0]]) - 1.0) == 0.0:
         return int(nz[0]), int(np.sign(axis[nz[0]]))
     return None
 
 
-# ---- units --------------------------------------------------------------------------------
+# ---- the program, group by group ----------------------------------------------------------
 
-def jacobian(ops: Ops, robot, link_R, link_p, p_ee):
-    """Jacobian unit. link_R (B,n,3,3) ROT, link_p (B,n,3) POS, p_ee (B,3) POS ->
-    z (B,n,3) ROT (world joint axes), J (B,6,n) JACOBIAN.
+class _Builder:
+    """A UnitBuilder that records the group of every statement, and the LDL^T group (used by
+    the chain twice, and alone by the tests)."""
 
-    z_i = R_i s_i (a column select when s_i = +-e_k, else 3 MACs with s_i as ROT immediates);
-    J_lin,i = z_i x (p_ee - p_i) (6 products, one rounding); J_ang,i = z_i (rounded to JACOBIAN).
-    """
-    ops.unit = "jacobian"
-    R, p, pe = _obj(link_R), _obj(link_p), _obj(p_ee)
-    n = robot.n
-    z = np.empty(p.shape, dtype=object)
-    for i in range(n):
-        kind = _axis_kind(robot.axis[i])
-        if kind is not None:
-            z[:, i] = R[:, i, :, kind[0]] * kind[1]
-        else:
-            ax = [int(round(a * 2.0 ** ROT.frac)) for a in robot.axis[i]]
-            prod = sum(R[:, i, :, k] * ax[k] for k in range(3))
-            z[:, i] = ops.finish(prod, 2 * ROT.frac, ROT)
-            ops.count(ROT.width, ROT.width, 9)
-    d = ops.finish(pe[:, None, :] - p, POS.frac, POS)           # exact subtraction, range check
-    lin = ops.finish(_cross(z, d), ROT.frac + POS.frac, JACOBIAN)
-    ops.count(ROT.width, POS.width, 6 * n)
-    ang = ops.finish(z, ROT.frac, JACOBIAN)
-    J = np.concatenate([lin, ang], axis=-1).transpose(0, 2, 1)
-    return z, J
+    def __init__(self, inputs):
+        self.b = UnitBuilder(inputs)
+        self.group_of = {}
+        self.group = "?"
 
+    def S(self, dst, fmt, products, halve=0):
+        self.b.stmt(dst, fmt, products, halve)
+        self.group_of[dst] = self.group
+        return dst
 
-def mass_matrix(ops: Ops, robot, link_R, link_p, z):
-    """Mass-matrix unit, composite rigid bodies about the joint origins (world axes).
+    def R(self, dst, src):
+        self.b.recip(dst, src)
+        self.group_of[dst] = self.group
+        return dst
 
-    Composite body k = links k..n-1, taken about joint k's origin p_k (no world-origin
-    moments: every lever is a short difference, so nothing large cancels). Tip to base:
-
-        r_k     = R_k com_k                                   (COM_OFF)  COM offset
-        mr_k    = m_k r_k                                     (MOMENT1)
-        Iw_k    = (R_k I_k) R_k^T                             (IWORLD, two roundings)
-        md_k    = mc_{k+1} d_k,  d_k = p_{k+1} - p_k         (MOMENT1)  mc: composite mass
-        sigma_k = mr_k + sigma_{k+1} + md_k                   (MOMENT1)  first moment
-        C_k     = Iw_k + (mr_k . r_k) I - mr_k r_k^T + C_{k+1}
-                  + (md_k . d_k + 2 sigma_{k+1} . d_k) I
-                  - (md_k + sigma_{k+1}) d_k^T - d_k sigma_{k+1}^T   (COMP_INERTIA, about p_k)
-        L_k     = z_k x sigma_k,  H_k = C_k z_k               (MOMENTUM) momenta of a unit
-                                                                          rate of joint k
-        M_jk    = z_j . (H_k + (p_k - p_j) x L_k),  j <= k    (MASS_TS; H_k + (.) x L_k
-                                                               rounded to MOMENTUM first)
-    M is mirrored (symmetric by construction). C_k's sum is one exact accumulation.
-    """
-    ops.unit = "mass_matrix"
-    R, p, zz = _obj(link_R), _obj(link_p), _obj(z)
-    B, n = p.shape[:2]
-    eye = np.eye(3, dtype=int).astype(object)
-    sigma = C = None
-    mc_next = 0.0                                       # mass of links k+1..n-1
-    H, L = [None] * n, [None] * n
-    for k in reversed(range(n)):
-        com, fc = _const_array(robot.com[k], CONST_FRAC_LIMIT)
-        r = ops.finish(sum(R[:, k, :, a] * com[a] for a in range(3)), ROT.frac + fc, COM_OFF)
-        mass, fm = _const(robot.mass[k], CONST_FRAC_LIMIT)
-        mr = ops.finish(r * mass, COM_OFF.frac + fm, MOMENT1)
-        inertia, fi = _const_array(robot.inertia[k], CONST_FRAC_LIMIT)
-        RI = ops.finish(np.einsum("bjk,kl->bjl", R[:, k], inertia), ROT.frac + fi, IWORLD)
-        Iw = ops.finish(np.einsum("bjl,bkl->bjk", RI, R[:, k]), IWORLD.frac + ROT.frac, IWORLD)
-        ops.count(ROT.width, CONST_BITS, 9 + 27)
-        ops.count(COM_OFF.width, CONST_BITS, 3)
-        ops.count(IWORLD.width, ROT.width, 18)          # symmetric: 6 entries x 3
-        own = mr[:, :, None] * r[:, None, :]            # mr_a r_b
-        own_t = np.einsum("bii->b", own)[:, None, None] * eye - own
-        ops.count(MOMENT1.width, COM_OFF.width, 9)
-        c_terms = [(Iw, IWORLD.frac), (own_t, MOMENT1.frac + COM_OFF.frac)]
-        s_terms = [(mr, MOMENT1.frac)]
-        if k < n - 1:
-            d = ops.finish(p[:, k + 1] - p[:, k], POS.frac, POS)
-            mcn, fmc = _const(mc_next, CONST_FRAC_LIMIT)
-            md = ops.finish(d * mcn, POS.frac + fmc, MOMENT1)
-            ops.count(POS.width, CONST_BITS, 3)
-            a_d = md + 2 * sigma                        # exact (same format)
-            dot = (a_d * d).sum(-1)                     # (md + 2 sigma) . d
-            outer = (md + sigma)[:, :, None] * d[:, None, :] + d[:, :, None] * sigma[:, None, :]
-            ops.count(MOMENT1.width, POS.width, 18)
-            c_terms += [(C, COMP_INERTIA.frac),
-                        (dot[:, None, None] * eye - outer, MOMENT1.frac + POS.frac)]
-            s_terms += [(sigma, MOMENT1.frac), (md, MOMENT1.frac)]
-        C = ops.sum(COMP_INERTIA, c_terms)
-        sigma = ops.sum(MOMENT1, s_terms)
-        mc_next += float(robot.mass[k])
-        L[k] = ops.finish(_cross(zz[:, k], sigma), ROT.frac + MOMENT1.frac, MOMENTUM)
-        H[k] = ops.finish(np.einsum("bij,bj->bi", C, zz[:, k]), COMP_INERTIA.frac + ROT.frac,
-                          MOMENTUM)
-        ops.count(ROT.width, MOMENT1.width, 6)
-        ops.count(COMP_INERTIA.width, ROT.width, 9)
-    M = np.zeros((B, n, n), dtype=object)
-    for k in range(n):
-        for j in range(k + 1):
-            v = H[k]
-            if j < k:
-                lever = ops.finish(p[:, k] - p[:, j], POS.frac, POS)
-                v = ops.sum(MOMENTUM, [(H[k], MOMENTUM.frac),
-                                       (_cross(lever, L[k]), POS.frac + MOMENTUM.frac)])
-                ops.count(MOMENTUM.width, POS.width, 6)
-            M[:, j, k] = ops.finish((zz[:, j] * v).sum(-1), ROT.frac + MOMENTUM.frac, MASS_TS)
-            M[:, k, j] = M[:, j, k]
-            ops.count(MOMENTUM.width, ROT.width, 3)
-    return M
+    def ldlt(self, name, A, size, fmt_a, fmt_l):
+        """Left-looking LDL^T (no square roots): E_ij = A_ij - sum_{k<j} E_ik L_jk (i >= j),
+        r_j = 1/E_jj (reciprocal unit), L_ij = E_ij r_j (i > j). Returns (L, r)."""
+        self.group = f"ldlt_{name}"
+        E = [[None] * size for _ in range(size)]
+        L = [[None] * size for _ in range(size)]
+        r = [None] * size
+        for j in range(size):
+            for i in range(j, size):
+                E[i][j] = self.S(f"E{name}_{i}_{j}", fmt_a, [(A[i][j], 1.0)]
+                                 + [(E[i][k], L[j][k], -1) for k in range(j)])
+            r[j] = self.R(f"r{name}_{j}", E[j][j])
+            for i in range(j + 1, size):
+                L[i][j] = self.S(f"L{name}_{i}_{j}", fmt_l, [(E[i][j], r[j])])
+        return L, r
 
 
-def times_reciprocal(ops: Ops, a, f_a: int, mant, exp, fmt: QFormat):
-    """fmt <- a * (1/x) with 1/x = mant * 2^(exp - MANT_FRAC) (the reciprocal unit's floating
-    form): one multiply a * mant, then a rounding shift by the pivot's own amount
-    s = MANT_FRAC + f_a - fmt.frac - exp (a barrel shifter after the multiplier), saturate."""
-    acc = _obj(a) * _obj(mant)
-    s = recip.MANT_FRAC + f_a - fmt.frac - _obj(exp)
-    s = np.broadcast_to(s, acc.shape).astype(object)
-    right = np.maximum(s, 1).astype(object)
-    left = np.maximum(-s, 0).astype(object)
-    shifted = np.where(s > 0, (acc + (np.ones_like(right) << (right - 1))) >> right,
-                       acc * (np.ones_like(left) << left)).astype(object)
-    return ops.finish(shifted, fmt.frac, fmt)
+class _Chain(_Builder):
+    """Builds the task-space program; each method is one group (the table above)."""
+
+    def __init__(self, robot):
+        super().__init__(input_formats(robot.n))
+        self.robot = robot
+        self.n = robot.n
+
+    def jacobian(self):
+        """z_i = R_i axis_i (alias of a signed column when axis_i = +-e_k); J_lin,i = z_i x
+        (p_ee - p_i); J_ang,i = z_i."""
+        self.group = "jacobian"
+        n, pe = self.n, _v("pe", 3)
+        self.z = [_v(f"z{i}", 3) for i in range(n)]
+        for i in range(n):
+            R, kind = link_R(i), _axis_kind(self.robot.axis[i])
+            for r in range(3):
+                if kind is not None:
+                    self.b.aliases[self.z[i][r]] = ((float(kind[1]), R[r][kind[0]]),)
+                else:
+                    self.S(self.z[i][r], ROT,
+                           [(R[r][c], float(self.robot.axis[i][c])) for c in range(3)])
+        self.J = [[None] * n for _ in range(6)]
+        for i in range(n):
+            d = [self.S(f"d{i}_{k}", POS, [(pe[k], 1.0), (link_p(i)[k], 1.0, -1)])
+                 for k in range(3)]
+            for a, prods in enumerate(cross(self.z[i], d)):
+                self.J[a][i] = self.S(f"J_{a}_{i}", JACOBIAN, prods)
+            for a in range(3):
+                self.J[3 + a][i] = self.z[i][a]
+
+    def mass_matrix(self):
+        """Composite rigid bodies about the joint origins, tip to base (no world-origin moments:
+        every lever is a short difference). For body k = links k..n-1 about p_k:
+            RI_k    = R_k I_k^o            (I_k^o: link inertia about its joint origin)
+            sigma_k = R_k (m c)_k + sigma_{k+1} + md_k,   md_k = mc_{k+1} d_k, d_k = p_{k+1}-p_k
+            C_k     = RI_k R_k^T + C_{k+1} + (md_k.d_k + 2 sigma_{k+1}.d_k) I
+                      - (md_k + sigma_{k+1}) d_k^T - d_k sigma_{k+1}^T
+            L_k = z_k x sigma_k,  H_k = C_k z_k
+            M_jk = z_j . (H_k + (p_k - p_j) x L_k), j <= k (M_kk = z_k . H_k), mirrored."""
+        self.group = "mass_matrix"
+        rb, n = self.robot, self.n
+        sig = C = None
+        mc_next = 0.0
+        self.Lk, self.Hk = [None] * n, [None] * n
+        for k in reversed(range(n)):
+            R, m, c = link_R(k), float(rb.mass[k]), np.asarray(rb.com[k], float)
+            Io = np.asarray(rb.inertia[k], float) + m * (c @ c * np.eye(3) - np.outer(c, c))
+            RI = [[self.S(f"RI{k}_{a}{e}", IWORLD, [(R[a][j], float(Io[j, e])) for j in range(3)])
+                   for e in range(3)] for a in range(3)]
+            own = [[(R[a][j], float(m * c[j])) for j in range(3)] for a in range(3)]
+            if k < n - 1:
+                d = [self.S(f"dk{k}_{a}", POS, [(link_p(k + 1)[a], 1.0), (link_p(k)[a], 1.0, -1)])
+                     for a in range(3)]
+                md = [self.S(f"md{k}_{a}", MOMENT1, [(d[a], mc_next)]) for a in range(3)]
+                new_sig = [self.S(f"sig{k}_{a}", MOMENT1,
+                                  own[a] + [(sig[a], 1.0), (md[a], 1.0)]) for a in range(3)]
+            else:
+                new_sig = [self.S(f"sig{k}_{a}", MOMENT1, own[a]) for a in range(3)]
+            new_C = {}
+            for a in range(3):
+                for bb in range(a, 3):
+                    prods = [(RI[a][e], R[bb][e]) for e in range(3)]
+                    if k < n - 1:
+                        prods.append((C[a, bb], 1.0))
+                        if a == bb:
+                            prods += [(md[e], d[e]) for e in range(3)]
+                            prods += [(sig[e], d[e]) for e in range(3)] * 2
+                        prods += [(md[a], d[bb], -1), (sig[a], d[bb], -1), (d[a], sig[bb], -1)]
+                    new_C[a, bb] = new_C[bb, a] = self.S(f"C{k}_{a}{bb}", COMP_INERTIA, prods)
+            sig, C = new_sig, new_C
+            mc_next += m
+            self.Lk[k] = [self.S(f"L{k}_{a}", MOMENTUM, pr)
+                          for a, pr in enumerate(cross(self.z[k], sig))]
+            self.Hk[k] = [self.S(f"H{k}_{a}", MOMENTUM,
+                                 [(C[a, e], self.z[k][e]) for e in range(3)]) for a in range(3)]
+        self.M = [[None] * n for _ in range(n)]
+        for k in range(n):
+            for j in range(k + 1):
+                if j == k:
+                    v = self.Hk[k]
+                else:
+                    pk, pj = link_p(k), link_p(j)
+                    v = [self.S(f"v{j}_{k}_{a}", MOMENTUM,
+                                [(self.Hk[k][a], 1.0)] + cross(pk, self.Lk[k])[a]
+                                + [(x, y, -s) for x, y, s in cross(pj, self.Lk[k])[a]])
+                         for a in range(3)]
+                self.M[j][k] = self.M[k][j] = self.S(
+                    f"M_{j}_{k}", MASS_TS, [(self.z[j][a], v[a]) for a in range(3)])
+
+    def project(self):
+        """Y = L^-1 J^T, w = L^-1 h (forward substitution), Z = D^-1 Y, A = Z^T Y + d^2 I
+        (upper triangle, mirrored), g = Z^T w = J M^-1 h."""
+        self.group = "project"
+        n, L, r = self.n, self.LM, self.rM
+        Y = [[None] * 6 for _ in range(n)]
+        w = [None] * n
+        for i in range(n):
+            for a in range(6):
+                Y[i][a] = self.S(f"Y_{i}_{a}", Y_J, [(self.J[a][i], 1.0)]
+                                 + [(L[i][k], Y[k][a], -1) for k in range(i)])
+            w[i] = self.S(f"w_{i}", Y_H, [(f"h_{i}", 1.0)] + [(L[i][k], w[k], -1)
+                                                             for k in range(i)])
+        Z = [[self.S(f"Z_{i}_{a}", Z_J, [(Y[i][a], r[i])]) for a in range(6)] for i in range(n)]
+        d2 = self.S("damping_sq", A_TS, [("damping", "damping")])
+        self.A = [[None] * 6 for _ in range(6)]
+        for a in range(6):
+            for c in range(a, 6):
+                prods = [(Z[i][a], Y[i][c]) for i in range(n)] + ([(d2, 1.0)] if a == c else [])
+                self.A[a][c] = self.A[c][a] = self.S(f"A_{a}_{c}", A_TS, prods)
+        self.g = [self.S(f"g_{a}", G_TS, [(Z[i][a], w[i]) for i in range(n)]) for a in range(6)]
+
+    def lambda_matrix(self):
+        """Linv = L_A^-1 (Linv_ij = -sum_{j<=k<i} L_ik Linv_kj, unit diagonal), W = D^-1 Linv,
+        Lambda_ab = sum_{k>=b} W_ka Linv_kb (upper triangle, mirrored)."""
+        self.group = "lambda"
+        L, r = self.LA, self.rA
+        Li = [[None] * 6 for _ in range(6)]
+        for j in range(6):
+            Li[j][j] = f"Linv_{j}_{j}"
+            self.b.known[Li[j][j]] = 1.0
+            for i in range(j + 1, 6):
+                Li[i][j] = self.S(f"Linv_{i}_{j}", LINV,
+                                  [(L[i][k], Li[k][j], -1) for k in range(j, i)])
+        W = [[self.S(f"W_{k}_{a}", W_TS, [(Li[k][a], r[k])]) if k >= a else None
+              for a in range(6)] for k in range(6)]
+        self.Lam = [[None] * 6 for _ in range(6)]
+        for a in range(6):
+            for c in range(a, 6):
+                self.Lam[a][c] = self.Lam[c][a] = self.S(
+                    f"Lam_{a}_{c}", LAMBDA, [(W[k][a], Li[k][c]) for k in range(c, 6)])
+
+    def bias_force(self):
+        """b = g - dJdq, hx = Lambda b."""
+        self.group = "bias_force"
+        bb = [self.S(f"b_{a}", G_TS, [(self.g[a], 1.0), (f"dJ_{a}", 1.0, -1)]) for a in range(6)]
+        self.hx = [self.S(f"hx_{a}", FORCE_TS, [(self.Lam[a][c], bb[c]) for c in range(6)])
+                   for a in range(6)]
+
+    def control_law(self):
+        """e_p = p_d - p, e_o = 1/2 sum_i R[:,i] x R_d[:,i], de = dx_d - dx,
+        u = ddx_d + kp e + kv de (per task axis), F = Lambda u + hx."""
+        self.group = "control_law"
+        Re, Rd = _m("Re", 3, 3), _m("Rd", 3, 3)
+        e = [self.S(f"e_{k}", POS, [(f"pd_{k}", 1.0), (f"pe_{k}", 1.0, -1)]) for k in range(3)]
+        col = [[[Re[r][i] for r in range(3)], [Rd[r][i] for r in range(3)]] for i in range(3)]
+        e += [self.S(f"e_{3 + k}", ORI_ERR,
+                     [pr for i in range(3) for pr in cross(*col[i])[k]], halve=1)
+              for k in range(3)]
+        de = [self.S(f"de_{k}", TWIST[k], [(f"dxd_{k}", 1.0), (f"dx_{k}", 1.0, -1)])
+              for k in range(6)]
+        u = [self.S(f"u_{k}", U_TS, [(f"kp_{k}", e[k]), (f"kv_{k}", de[k]),
+                                     (f"ddxd_{k}", 1.0)]) for k in range(6)]
+        self.F = [self.S(f"F_{a}", FORCE_TS, [(self.Lam[a][c], u[c]) for c in range(6)]
+                         + [(self.hx[a], 1.0)]) for a in range(6)]
+
+    def torque(self):
+        """tau = J^T F (before the output stage's clamp)."""
+        self.group = "torque"
+        self.tau = [self.S(f"tau_{i}", TORQUE, [(self.J[a][i], self.F[a]) for a in range(6)])
+                    for i in range(self.n)]
+
+    def build(self):
+        self.jacobian()
+        self.mass_matrix()
+        self.LM, self.rM = self.ldlt("m", self.M, self.n, MASS_TS, L_M)
+        self.project()
+        self.LA, self.rA = self.ldlt("a", self.A, 6, A_TS, L_A)
+        self.lambda_matrix()
+        self.bias_force()
+        self.control_law()
+        self.torque()
+        self.outputs = exposed(self)
+        self.program = self.b.program([x for names in self.outputs.values() for x in names
+                                       if x in self.b.fmt])
+        return self
 
 
-def ldlt(ops: Ops, A, fmt_a: QFormat, fmt_l: QFormat, unit="ldlt"):
-    """LDL^T unit (left-looking, no square roots), A (B,n,n) symmetric in fmt_a.
-
-    for j: E_ij = A_ij - sum_{k<j} E_ik L_jk  (i >= j, fmt_a)    unscaled column
-           1/E_jj = mant_j 2^(exp_j - 33)     the reciprocal unit (floating form)
-           L_ij = E_ij * (1/E_jj)             (i > j, fmt_l; times_reciprocal)
-    Returns L (B,n,n) (unit diagonal implicit, zeros elsewhere), mant (B,n), exp (B,n) of the
-    reciprocal pivots, pivot flags (B,) (some pivot <= 0: taken as one LSB, flagged).
-    """
-    ops.unit = unit
-    A = _obj(A)
-    B, n = A.shape[:2]
-    E = np.zeros((B, n, n), dtype=object)
-    L = np.zeros((B, n, n), dtype=object)
-    mant = np.zeros((B, n), dtype=object)
-    expo = np.zeros((B, n), dtype=object)
-    pivot = np.zeros(B, dtype=bool)
-    fp = fmt_a.frac + fmt_l.frac
-    for j in range(n):
-        for i in range(j, n):
-            acc = A[:, i, j] * (1 << fmt_l.frac)
-            for k in range(j):
-                acc = acc - E[:, i, k] * L[:, j, k]
-            E[:, i, j] = ops.finish(acc, fp, fmt_a)
-        ops.count(fmt_a.width, fmt_l.width, j * (n - j))
-        mj, ej, fl = recip.reciprocal_float(E[:, j, j], fmt_a.width, fmt_a.frac)
-        mant[:, j], expo[:, j] = mj, ej
-        ops.note(RECIP, mj)
-        pivot |= fl != 0
-        if j + 1 < n:
-            L[:, j + 1:, j] = times_reciprocal(ops, E[:, j + 1:, j], fmt_a.frac, mj[:, None],
-                                               ej[:, None], fmt_l)
-        ops.count(fmt_a.width, RECIP.width, n - 1 - j)
-    return L, mant, expo, pivot
+def ldlt_program(size, fmt_a, fmt_l):
+    """The LDL^T group alone on a symmetric input matrix A_i_j (i >= j, fmt_a):
+    -> (Program, L names [i][j] (i > j), reciprocal names [j])."""
+    bld = _Builder({f"A_{i}_{j}": fmt_a for i in range(size) for j in range(i + 1)})
+    A = [[f"A_{max(i, j)}_{min(i, j)}" for j in range(size)] for i in range(size)]
+    L, r = bld.ldlt("x", A, size, fmt_a, fmt_l)
+    return bld.b.program([x for row in L for x in row if x] + r), L, r
 
 
-def project(ops: Ops, L, mant, expo, J, h, damping_sq):
-    """J M^-1 J^T unit, from M = L D L^T (1/D from the reciprocal unit, floating form):
-
-    Y = L^-1 [J^T | h]      forward substitution (n x 6 in Y_J, n x 1 in Y_H)
-    Z = D^-1 Y_J            (Z_J; row k times the reciprocal pivot mant_k 2^(exp_k - 33))
-    A = Z^T Y_J + damping^2 I   (A_TS, one rounding per entry; symmetric, upper computed)
-    g = Z^T w               (G_TS)  = J M^-1 h
-    damping_sq: int, damping^2 in A_TS (from the DAMPING register, see damping_register).
-    """
-    ops.unit = "project"
-    L, J, h = _obj(L), _obj(J), _obj(h)
-    B, n = mant.shape
-    m = J.shape[1]
-    Y = np.zeros((B, n, m), dtype=object)
-    w = np.zeros((B, n), dtype=object)
-    for i in range(n):
-        accY = J[:, :, i] * (1 << (L_M.frac + Y_J.frac - JACOBIAN.frac))
-        accw = h[:, i] * (1 << (L_M.frac + Y_H.frac - TORQUE.frac))
-        for k in range(i):
-            accY = accY - L[:, i, k, None] * Y[:, k]
-            accw = accw - L[:, i, k] * w[:, k]
-        Y[:, i] = ops.finish(accY, L_M.frac + Y_J.frac, Y_J)
-        w[:, i] = ops.finish(accw, L_M.frac + Y_H.frac, Y_H)
-        ops.count(L_M.width, Y_J.width, m * i)
-        ops.count(L_M.width, Y_H.width, i)
-    Z = times_reciprocal(ops, Y, Y_J.frac, _obj(mant)[:, :, None], _obj(expo)[:, :, None], Z_J)
-    ops.count(Y_J.width, RECIP.width, n * m)
-    fa = Z_J.frac + Y_J.frac
-    A = np.zeros((B, m, m), dtype=object)
-    for a in range(m):
-        for b in range(a, m):
-            acc = (Z[:, :, a] * Y[:, :, b]).sum(axis=-1)
-            if a == b:
-                acc = acc + damping_sq * (1 << (fa - A_TS.frac))
-            A[:, a, b] = ops.finish(acc, fa, A_TS)
-            A[:, b, a] = A[:, a, b]
-    ops.count(Z_J.width, Y_J.width, n * m * (m + 1) // 2)
-    g = ops.finish((Z * w[:, :, None]).sum(axis=1), Z_J.frac + Y_H.frac, G_TS)
-    ops.count(Z_J.width, Y_H.width, n * m)
-    return A, g
+def exposed(chain) -> dict:
+    """{output name: register names (row-major)} of the results the chain exposes."""
+    n = chain.n
+    return {"tau": chain.tau, "J": [chain.J[a][i] for a in range(6) for i in range(n)],
+            "M": [chain.M[j][k] for j in range(n) for k in range(n)],
+            "Lambda": [chain.Lam[a][c] for a in range(6) for c in range(6)],
+            "hx": chain.hx, "F": chain.F}
 
 
-def damping_register(damping: float) -> tuple[int, int]:
-    """DAMPING register word and the damping^2 it adds to A (in A_TS), as the RTL squares it."""
-    d, _ = DAMPING.to_fixed(damping)
-    d = int(d)
-    s = 2 * DAMPING.frac - A_TS.frac
-    return d, (d * d + (1 << (s - 1))) >> s
+@dataclass
+class TaskSpaceProgram:
+    """The task-space chain of one robot: the program, its register formats, aliases (J's
+    angular rows and axis-aligned z are columns of the link rotations), the group of every
+    statement, the exposed outputs and the input fields in stream order."""
+    robot: object
+    program: Program
+    formats: dict            # register -> QFormat (inputs and results)
+    aliases: dict            # symbol -> ((+-1, register),)
+    group_of: dict           # dst -> group name (GROUPS)
+    outputs: dict            # output name -> register or alias names
+    inputs: list             # input register names in stream order
+
+    def resolve(self, name):
+        """(register, sign) of an output name (an alias is a signed register)."""
+        if name in self.aliases:
+            (sign, reg), = self.aliases[name]
+            return reg, int(sign)
+        return name, 1
+
+    def mults(self) -> dict:
+        """(group, width a, width b) -> multiplies per step, counted from the program."""
+        out = {}
+        for s in self.program.stmts:
+            for t in s.terms:
+                if t.kind == "vv":
+                    w = (self.formats[t.a].width, self.formats[t.b].width)
+                elif t.kind == "vr":
+                    wa = self.formats[t.a].width if t.a is not None else IMM_BITS
+                    w = (wa, self.formats[t.b].frac + 2)
+                elif t.kind == "vc":
+                    w = (self.formats[t.a].width, IMM_BITS)
+                else:
+                    continue
+                key = (self.group_of[s.dst], *sorted(w, reverse=True))
+                out[key] = out.get(key, 0) + 1
+        return out
 
 
-def lambda_matrix(ops: Ops, LA, mant, expo):
-    """Lambda unit: Lambda = L^-T D^-1 L^-1 from A = L D L^T.
-
-    Linv = L^-1 by substitution, column by column: Linv_ij = -sum_{j<=k<i} L_ik Linv_kj (LINV);
-    W = D^-1 Linv (W_TS); Lambda_ab = sum_k W_ka Linv_kb (LAMBDA, upper computed, mirrored).
-    Returns Lambda and the near-singular flag (max_k Lambda_kk > LAMBDA_SINGULAR)."""
-    ops.unit = "lambda"
-    LA = _obj(LA)
-    B, m = mant.shape
-    one = 1 << LINV.frac
-    Linv = np.zeros((B, m, m), dtype=object)
-    for j in range(m):
-        Linv[:, j, j] = one
-        for i in range(j + 1, m):
-            acc = -sum(LA[:, i, k] * Linv[:, k, j] for k in range(j, i))
-            Linv[:, i, j] = ops.finish(acc, L_A.frac + LINV.frac, LINV)
-            ops.count(L_A.width, LINV.width, i - j)
-    W = times_reciprocal(ops, Linv, LINV.frac, _obj(mant)[:, :, None], _obj(expo)[:, :, None],
-                         W_TS)
-    ops.count(LINV.width, RECIP.width, m * (m + 1) // 2)
-    Lam = np.zeros((B, m, m), dtype=object)
-    for a in range(m):
-        for b in range(a, m):
-            acc = (W[:, b:, a] * Linv[:, b:, b]).sum(axis=-1)
-            Lam[:, a, b] = ops.finish(acc, W_TS.frac + LINV.frac, LAMBDA)
-            Lam[:, b, a] = Lam[:, a, b]
-            ops.count(W_TS.width, LINV.width, m - b)
-    thr = int(round(LAMBDA_SINGULAR * 2.0 ** LAMBDA.frac))
-    near = np.any(np.stack([Lam[:, k, k] for k in range(m)], -1) > thr, axis=-1)
-    return Lam, np.asarray(near, dtype=bool)
+_CACHE = {}
 
 
-def _twist_at(v, f_lin, f_ang):
-    """A (lin; ang) 6-vector with two binary points, aligned exactly (left shifts) to the finer
-    one: -> (values, binary point)."""
-    v, f = _obj(v), max(f_lin, f_ang)
-    return np.concatenate([v[..., :3] * (1 << (f - f_lin)),
-                           v[..., 3:] * (1 << (f - f_ang))], axis=-1), f
+def build_program(robot) -> TaskSpaceProgram:
+    """The task-space program of `robot` (cached per robot and per format table)."""
+    key = (id(robot), tuple(sorted((k, v) for k, v in globals().items()
+                                   if isinstance(v, QFormat))))
+    if key not in _CACHE:
+        ch = _Chain(robot).build()
+        _CACHE[key] = (robot, TaskSpaceProgram(
+            robot=robot, program=ch.program, formats=dict(ch.b.fmt),
+            aliases={k: v for k, v in ch.b.aliases.items()}, group_of=ch.group_of,
+            outputs=ch.outputs, inputs=list(input_formats(robot.n))))
+    return _CACHE[key][1]
 
 
-def bias_force(ops: Ops, Lam, g, dJdq):
-    """Bias-force unit: b = g - dJdq (G_TS, one rounding), hx = Lambda b (FORCE_TS)."""
-    ops.unit = "bias_force"
-    Lam = _obj(Lam)
-    dj, fj = _twist_at(dJdq, LIN_ACC.frac, ANG_ACC.frac)
-    b = ops.sum(G_TS, [(_obj(g), G_TS.frac), (-dj, fj)])
-    hx = ops.finish(np.einsum("bij,bj->bi", Lam, b), LAMBDA.frac + G_TS.frac, FORCE_TS)
-    ops.count(LAMBDA.width, G_TS.width, 36)
-    return hx
-
-
-def control_law(ops: Ops, p, R, dx, p_d, R_d, dx_d, ddx_d, kp, kv, Lam, hx):
-    """Control-law unit. p, p_d POS; R, R_d ROT; dx, dx_d LIN_VEL;ANG_VEL; ddx_d
-    LIN_ACC;ANG_ACC; kp, kv (B,6) GAIN; Lam LAMBDA; hx FORCE_TS. Returns e (B,6) (POS; ORI_ERR),
-    de (B,6) (LIN_VEL;ANG_VEL), u (U_TS), F = Lambda u + hx (FORCE_TS)."""
-    ops.unit = "control_law"
-    e_p = ops.finish(_obj(p_d) - _obj(p), POS.frac, POS)
-    Rt, Rdt = _obj(R).transpose(0, 2, 1), _obj(R_d).transpose(0, 2, 1)
-    e_o = ops.finish(_cross(Rt, Rdt).sum(axis=1), 2 * ROT.frac + 1, ORI_ERR)   # 1/2: one shift
-    ops.count(ROT.width, ROT.width, 18)
-    de = np.concatenate([ops.finish(_obj(dx_d)[:, :3] - _obj(dx)[:, :3], LIN_VEL.frac, LIN_VEL),
-                         ops.finish(_obj(dx_d)[:, 3:] - _obj(dx)[:, 3:], ANG_VEL.frac,
-                                    ANG_VEL)], -1)
-    kp, kv, dd = _obj(kp), _obj(kv), _obj(ddx_d)
-    lin = ops.sum(U_TS, [(kp[:, :3] * e_p, GAIN.frac + POS.frac),
-                         (kv[:, :3] * de[:, :3], GAIN.frac + LIN_VEL.frac),
-                         (dd[:, :3], LIN_ACC.frac)])
-    ang = ops.sum(U_TS, [(kp[:, 3:] * e_o, GAIN.frac + ORI_ERR.frac),
-                         (kv[:, 3:] * de[:, 3:], GAIN.frac + ANG_VEL.frac),
-                         (dd[:, 3:], ANG_ACC.frac)])
-    ops.count(GAIN.width, POS.width, 12)
-    u = np.concatenate([lin, ang], -1)
-    F = ops.sum(FORCE_TS, [(np.einsum("bij,bj->bi", _obj(Lam), u), LAMBDA.frac + U_TS.frac),
-                           (_obj(hx), FORCE_TS.frac)])
-    ops.count(LAMBDA.width, U_TS.width, 36)
-    e = np.concatenate([e_p, e_o], -1)
-    return e, de, u, F
-
-
-def tau_limit(robot) -> np.ndarray:
-    """tau_max in TORQUE ints, rounded inwards (a clamped torque never exceeds the limit)."""
-    return np.floor(robot.tau_max * 2.0 ** TORQUE.frac).astype(np.int64)
-
-
-def torque(ops: Ops, robot, J, F):
-    """Torque unit: tau = J^T F (TORQUE), then clamp to +-tau_max (FLAG_TAU_CLAMPED).
-    Returns (tau before clamp, tau clamped, clamped flag (B,))."""
-    ops.unit = "torque"
-    tau = ops.finish(np.einsum("bij,bi->bj", _obj(J), _obj(F)), JACOBIAN.frac + FORCE_TS.frac,
-                     TORQUE)
-    ops.count(JACOBIAN.width, FORCE_TS.width, 6 * robot.n)
-    lim = tau_limit(robot)
-    clamped = np.clip(tau.astype(np.int64), -lim, lim)
-    return tau.astype(np.int64), clamped, np.any(clamped != tau.astype(np.int64), axis=-1)
-
-
-# ---- the chain ----------------------------------------------------------------------------
+# ---- running it ------------------------------------------------------------------------------
 
 @dataclass
 class TaskSpaceOut:
+    """Model outputs: integer arrays in the formats of their registers (J rows 0-2 JACOBIAN,
+    rows 3-5 ROT; M MASS_TS; Lambda LAMBDA; hx, F FORCE_TS; tau TORQUE)."""
     J: np.ndarray
     M: np.ndarray
     A: np.ndarray
@@ -512,25 +454,18 @@ class TaskSpaceOut:
     tau_raw: np.ndarray      # TORQUE ints before the clamp
     tau: np.ndarray          # TORQUE ints, clamped
     flags: np.ndarray        # FLAG_* bits (B,)
-    mults: dict              # (unit, width a, width b) -> multiplies per state
+    mults: dict              # (group, width a, width b) -> multiplies per state
     sat_by: dict             # format name -> (B,) bool, states where that format saturated
     peak: dict               # format name -> largest |integer| seen before saturation
-    acc_bits: dict           # unit -> widest exact accumulator seen (signed bits)
+    acc_bits: dict           # group -> widest exact accumulator seen (signed bits)
+    regs: dict               # every register of the program (B,) ints
 
     def si(self) -> dict:
         """Float views of the main outputs in SI units."""
-        return {"J": _to_float(self.J, JACOBIAN),
-                "M": _to_float(self.M, MASS_TS), "Lambda": _to_float(self.Lambda, LAMBDA),
-                "hx": _to_float(self.hx, FORCE_TS), "F": _to_float(self.F, FORCE_TS),
+        J = np.concatenate([JACOBIAN.to_float(self.J[:, :3]), ROT.to_float(self.J[:, 3:])], 1)
+        return {"J": J, "M": MASS_TS.to_float(self.M), "Lambda": LAMBDA.to_float(self.Lambda),
+                "hx": FORCE_TS.to_float(self.hx), "F": FORCE_TS.to_float(self.F),
                 "tau_raw": TORQUE.to_float(self.tau_raw), "tau": TORQUE.to_float(self.tau)}
-
-
-def _to_float(X, fmt: QFormat):
-    """Object/int arrays (possibly wider than 53 bits) -> float, exactly rounded."""
-    X = np.asarray(X)
-    if X.dtype != object:
-        return X.astype(float) * fmt.lsb
-    return np.vectorize(lambda v: float(v) * fmt.lsb, otypes=[float])(X)
 
 
 def gains_fixed(kp, kv, batch):
@@ -539,14 +474,23 @@ def gains_fixed(kp, kv, batch):
     for k in (kp, kv):
         k = np.broadcast_to(np.asarray(k, dtype=float), (batch, 6))
         ki, sat = GAIN.to_fixed(k)
-        if np.any(sat) or np.any(k < 0):
-            raise ValueError(f"gains must be in [0, {GAIN.max_value:.4g}]")
+        if np.any(sat) or np.any(k < 0) or not np.all(np.isfinite(k)):
+            raise ValueError(f"gains must be finite and in [0, {GAIN.max_value:.4g}]")
         out.append(ki)
     return out
 
 
+def damping_fixed(damping, batch):
+    """Damping (scalar or (B,)) -> DAMPING ints (B,); raises outside [0, 1)."""
+    d = np.broadcast_to(np.asarray(damping, dtype=float), (batch,))
+    if not np.all(np.isfinite(d)) or np.any(d < 0) or np.any(d >= 1.0):
+        raise ValueError("damping must be finite and in [0, 1)")
+    return DAMPING.to_fixed(d)[0]
+
+
 def targets_fixed(p_d, R_d, dx_d, ddx_d, batch):
-    """Float targets -> fixed inputs of the control law (what the trajectory unit delivers)."""
+    """Float targets -> fixed inputs of the control law (what the trajectory unit delivers):
+    (p_d POS (B,3), R_d ROT (B,3,3), dx_d (B,6), ddx_d (B,6), saturated (B,))."""
     p_d = np.broadcast_to(np.asarray(p_d, float), (batch, 3))
     R_d = np.broadcast_to(np.asarray(R_d, float), (batch, 3, 3))
     dx_d = np.broadcast_to(np.asarray(dx_d, float), (batch, 6))
@@ -563,31 +507,126 @@ def targets_fixed(p_d, R_d, dx_d, ddx_d, batch):
     return pd, Rd, np.concatenate([vl, va], -1), np.concatenate([al, aa], -1), sat
 
 
+def input_words(tsp: TaskSpaceProgram, df: dict, pd, Rd, dxd, ddxd, kp, kv, damping) -> dict:
+    """{input register: (B,) ints} from the dataflow outputs and the fixed targets / gains."""
+    n = tsp.robot.n
+    w = {}
+    for i in range(n):
+        for r in range(3):
+            for c in range(3):
+                w[link_R(i)[r][c]] = df["link_R"][:, i, r, c]
+            w[link_p(i)[r]] = df["link_p"][:, i, r]
+    for k in range(3):
+        w[f"pe_{k}"] = df["p"][:, k]
+        w[f"pd_{k}"] = pd[:, k]
+        for c in range(3):
+            w[f"Re_{k}_{c}"] = df["R"][:, k, c]
+            w[f"Rd_{k}_{c}"] = Rd[:, k, c]
+    for k in range(6):
+        w[f"dx_{k}"], w[f"dJ_{k}"] = df["dx"][:, k], df["dJdq"][:, k]
+        w[f"dxd_{k}"], w[f"ddxd_{k}"] = dxd[:, k], ddxd[:, k]
+        w[f"kp_{k}"], w[f"kv_{k}"] = kp[:, k], kv[:, k]
+    for i in range(n):
+        w[f"h_{i}"] = df["h"][:, i]
+    w["damping"] = np.asarray(damping, dtype=np.int64)
+    missing = set(tsp.inputs) - set(w)
+    if missing:
+        raise KeyError(f"task-space inputs not supplied: {sorted(missing)[:5]}")
+    return {x: np.asarray(w[x], dtype=np.int64) for x in tsp.inputs}
+
+
+def tau_limit(robot) -> np.ndarray:
+    """tau_max in TORQUE ints, rounded inwards (a clamped torque never exceeds the limit)."""
+    return np.floor(robot.tau_max * 2.0 ** TORQUE.frac).astype(np.int64)
+
+
+def lambda_singular_word() -> int:
+    """LAMBDA_SINGULAR in LAMBDA ints (the output stage's comparison constant)."""
+    return int(round(LAMBDA_SINGULAR * 2.0 ** LAMBDA.frac))
+
+
+class _Stats:
+    """Peaks, saturations and accumulator widths per format / group (numerics study)."""
+
+    def __init__(self, tsp, batch):
+        self.tsp, self.batch = tsp, batch
+        self.sat_by, self.peak, self.acc_bits = {}, {}, {}
+
+    def __call__(self, s, value):
+        v = np.asarray(value, dtype=object)
+        if not v.size:
+            return
+        big = max(int(np.max(v)), -int(np.min(v)))
+        f = s.fmt
+        self.peak[f.name] = max(self.peak.get(f.name, 0), big)
+        g = self.tsp.group_of.get(s.dst, "?")
+        self.acc_bits[g] = max(self.acc_bits.get(g, 0), big.bit_length() + s.shift + 1)
+        bad = np.asarray((v > f.max_int) | (v < f.min_int), dtype=bool)
+        if bad.any():
+            self.sat_by[f.name] = self.sat_by.get(f.name, False) | bad
+
+
+def output_stage(tsp, regs, batch):
+    """The RTL's output stage: (tau_raw, tau clamped, clamped (B,), near-singular (B,))."""
+    n = tsp.robot.n
+    raw = np.stack([regs[x] for x in tsp.outputs["tau"]], -1).astype(np.int64)
+    lim = tau_limit(tsp.robot)
+    tau = np.clip(raw, -lim, lim)
+    diag = np.stack([regs[tsp.outputs["Lambda"][7 * k]] for k in range(6)], -1)
+    near = np.any(diag.astype(object) > lambda_singular_word(), axis=-1)
+    return raw, tau, np.any(tau != raw, axis=-1), np.asarray(near, dtype=bool)
+
+
+def run_program(tsp: TaskSpaceProgram, words: dict, in_flags):
+    """Execute the program on input words -> (regs, flags (B,), stats)."""
+    batch = len(next(iter(words.values())))
+    regs = dict(words)
+    events = {}
+    stats = _Stats(tsp, batch)
+    regs, sat = execute(tsp.program, regs, batch, events=events, on_result=stats)
+    raw, tau, clamped, near = output_stage(tsp, regs, batch)
+    flags = np.asarray(in_flags, dtype=np.int64).copy()
+    flags |= np.where(sat, FLAG_OVERFLOW, 0)
+    flags |= np.where(np.asarray(events.get("pivot", False)), FLAG_PIVOT, 0)
+    flags |= np.where(near, FLAG_NEAR_SINGULAR, 0)
+    flags |= np.where(clamped, FLAG_TAU_CLAMPED, 0)
+    return regs, raw, tau, flags, stats
+
+
+def _matrix(tsp, regs, names, shape):
+    """Registers (or signed aliases) -> int64 array (B, *shape)."""
+    cols = []
+    for x in names:
+        reg, sign = tsp.resolve(x)
+        cols.append(np.asarray(regs[reg], dtype=np.int64) * sign)
+    return np.stack(cols, -1).reshape(len(cols[0]), *shape)
+
+
 def run_taskspace(robot, df: dict, p_d, R_d, dx_d, ddx_d, kp, kv,
                   damping: float = DEFAULT_DAMPING) -> TaskSpaceOut:
     """The task-space chain on the outputs `df` of golden.fixed.dataflow.run_dataflow (or any
     dict with the same keys and formats: p, R, dx, dJdq, h, link_R, link_p, flags).
     Targets and gains are floats (converted as the host / trajectory unit would)."""
     B = df["p"].shape[0]
-    ops = Ops(B)
+    tsp = build_program(robot)
     pd, Rd, dxd, ddxd, in_sat = targets_fixed(p_d, R_d, dx_d, ddx_d, B)
     kpf, kvf = gains_fixed(kp, kv, B)
-    _, d2 = damping_register(damping)
-    z, J = jacobian(ops, robot, df["link_R"], df["link_p"], df["p"])
-    M = mass_matrix(ops, robot, df["link_R"], df["link_p"], z)
-    L, mm, em, piv_m = ldlt(ops, M, MASS_TS, L_M, unit="ldlt_m")
-    A, g = project(ops, L, mm, em, J, df["h"], d2)
-    LA, ma, ea, piv_a = ldlt(ops, A, A_TS, L_A, unit="ldlt_a")
-    Lam, near = lambda_matrix(ops, LA, ma, ea)
-    hx = bias_force(ops, Lam, g, df["dJdq"])
-    e, de, u, F = control_law(ops, df["p"], df["R"], df["dx"], pd, Rd, dxd, ddxd, kpf, kvf,
-                              Lam, hx)
-    tau_raw, tau, clamped = torque(ops, robot, J, F)
-    flags = np.asarray(df.get("flags", np.zeros(B, dtype=np.int64)), dtype=np.int64).copy()
-    flags |= np.where(ops.sat | in_sat, FLAG_OVERFLOW, 0)
-    flags |= np.where(piv_m | piv_a, FLAG_PIVOT, 0)
-    flags |= np.where(near, FLAG_NEAR_SINGULAR, 0)
-    flags |= np.where(clamped, FLAG_TAU_CLAMPED, 0)
-    return TaskSpaceOut(J=J, M=M, A=A, Lambda=Lam, g=g, hx=hx, e=e, de=de, u=u, F=F,
-                        tau_raw=tau_raw, tau=tau, flags=flags, mults=ops.mults,
-                        sat_by=ops.sat_by, peak=ops.peak, acc_bits=ops.acc_bits)
+    words = input_words(tsp, df, pd, Rd, dxd, ddxd, kpf, kvf, damping_fixed(damping, B))
+    flags0 = np.asarray(df.get("flags", np.zeros(B, dtype=np.int64)), dtype=np.int64)
+    flags0 = flags0 | np.where(in_sat, FLAG_OVERFLOW, 0)
+    regs, raw, tau, flags, st = run_program(tsp, words, flags0)
+    n = robot.n
+
+    def vec(prefix, k):
+        return _matrix(tsp, regs, [f"{prefix}_{j}" for j in range(k)], (k,))
+    return TaskSpaceOut(
+        J=_matrix(tsp, regs, tsp.outputs["J"], (6, n)),
+        M=_matrix(tsp, regs, tsp.outputs["M"], (n, n)),
+        A=_matrix(tsp, regs, [f"A_{min(a, c)}_{max(a, c)}" for a in range(6) for c in range(6)],
+                  (6, 6)),
+        Lambda=_matrix(tsp, regs, tsp.outputs["Lambda"], (6, 6)),
+        g=vec("g", 6), hx=vec("hx", 6), e=vec("e", 6), de=vec("de", 6), u=vec("u", 6),
+        F=vec("F", 6), tau_raw=raw, tau=tau, flags=flags, mults=tsp.mults(),
+        sat_by={k: np.asarray(v, bool).reshape(B, -1).any(-1) if np.ndim(v) else
+                np.full(B, bool(v)) for k, v in st.sat_by.items()},
+        peak=st.peak, acc_bits=st.acc_bits, regs=regs)
