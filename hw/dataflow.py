@@ -23,7 +23,7 @@ from amaranth.hdl import Module, Mux, Signal, signed, unsigned
 from amaranth.lib import data, fifo, memory, stream, wiring
 from amaranth.lib.wiring import In, Out
 
-from golden.fixed.formats import WORD
+from golden.fixed.formats import FLAG_BITS, WORD
 from hw import fields
 from hw.acceleration import AccelerationUnit
 from hw.end_effector import EndEffectorUnit
@@ -46,7 +46,7 @@ POSE_WORDS = fields.R + fields.P
 def result_layout(n):
     def arr(k):
         return data.ArrayLayout(signed(WORD), k)
-    return data.StructLayout({"flags": unsigned(4), "cycles": unsigned(32), "p": arr(3),
+    return data.StructLayout({"flags": unsigned(FLAG_BITS), "cycles": unsigned(32), "p": arr(3),
                               "R": arr(9), "dx": arr(6), "dJdq": arr(6), "h": arr(n)})
 
 
@@ -142,7 +142,7 @@ class Dataflow(wiring.Component):
                      ee.o.ready.eq(fe.w_rdy)]
         ee_res = payload_layout(fields.END_EFFECTOR_OUT)(fe.r_data)
         h = [Signal(signed(WORD), name=f"h{i}") for i in range(n)]
-        h_flags = Signal(4)
+        h_flags = Signal(FLAG_BITS)
         h_done = Signal()
         m.d.comb += trq.o.ready.eq(~h_done)
         with m.If(trq.o.valid & ~h_done):

@@ -42,46 +42,92 @@ an item waits.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, fields as dc_fields, replace
 
-from amaranth.hdl import Array, Const, Module, Mux, Signal, signed, unsigned
+from amaranth.hdl import Array, Cat, Const, Module, Mux, Signal, signed, unsigned
 from amaranth.lib import data, memory, stream, wiring
 from amaranth.lib.wiring import In, Out
 
-from golden.fixed.formats import FLAG_OVERFLOW, IMM_BITS, WORD
-from hw.mac import LATENCY as MAC_LATENCY, SHIFT_BITS, SHL_BITS, MacLane
+from golden.fixed.formats import FLAG_BITS, FLAG_OVERFLOW, FLAG_PIVOT, IMM_BITS, WORD
+from hw.mac import LATENCY as MAC_LATENCY, SHIFT_BITS, SHL_BITS, MacLane, sat_bits
+from hw.reciprocal import LATENCY as RECIP_LATENCY, ReciprocalLane
 
 LAT_SLOTS = MAC_LATENCY + 1       # ROM read (1) + lane latency: slots from last term to readable
 READ_SLOTS = LAT_SLOTS - 1        # ... by a later statement's operand fetch, which takes the lane
                                   # result straight off the write-back (bypass)
+RECIP_READ_SLOTS = RECIP_LATENCY  # the same for a reciprocal lane's result
 LINK_BITS = 4
 MASK_BITS = 5
-FLAG_BITS = 4
 META = data.StructLayout({"link": unsigned(LINK_BITS), "mask": unsigned(MASK_BITS),
                           "flags": unsigned(FLAG_BITS)})
 B_REG, B_IMM, B_ONE = 0, 1, 2
 
 
-def payload_layout(fields):
-    return data.StructLayout({"meta": META, **{f: signed(WORD) for f in fields}})
+def payload_layout(fields, widths=None):
+    """Stream payload {meta, one signed word per field}; widths: {field: bits} (default WORD)."""
+    widths = widths or {}
+    return data.StructLayout({"meta": META,
+                              **{f: signed(widths.get(f, WORD)) for f in fields}})
+
+
+@dataclass(frozen=True)
+class Instr:
+    """One microcode word of one lane and slot (a term of a statement, or a reciprocal).
+    MAC lanes: a (register or, a_imm, the immediate), b (register, immediate or 1 by b_mode;
+    recip: b is a reciprocal register), neg, shl, first / last term of the statement, the
+    rounding shift, the saturation width index sat, the destination register. Reciprocal
+    lanes use valid, a and dst only."""
+    valid: int = 1
+    a: int = 0
+    a_imm: int = 0
+    b: int = 0
+    b_mode: int = B_REG
+    imm: int = 0
+    neg: int = 0
+    shl: int = 0
+    first: int = 0
+    last: int = 0
+    shift: int = 0
+    sat: int = 0
+    recip: int = 0
+    dst: int = 0
+
+
+IDLE = Instr(valid=0)
 
 
 @dataclass
 class Schedule:
+    """Result of `schedule`: registers, microcode per program / lane / slot, lengths."""
     registers: list          # register names, index = address ("x@0", "x@1": banks of a source)
-    slots: list              # per program: list over lanes of list (per slot) of instr dict|None
+    slots: list              # per program: list over lanes of list (per slot) of Instr | None
     lengths: list            # per program: issue slots
     acc_width: int
     banked: set              # carried-state sources, one register per bank
+    width: int = WORD        # register and lane width (the widest format)
+    sat_widths: tuple = (WORD,)     # saturation widths, index = Instr.sat
+    recip_formats: tuple = ()       # source format of each reciprocal lane
+    reg_widths: dict = None         # register -> bits of its format
 
 
-def _acc_width(programs):
-    width = 64
+def formats_of(spec) -> dict:
+    """{register: QFormat} of a unit: inputs, carried state and every statement's result."""
+    fmt = dict(spec.inputs)
+    fmt.update(getattr(spec, "carry_fmt", {}) or {})
+    for prog in spec.programs:
+        for s in prog.stmts:
+            fmt[s.dst] = s.fmt
+    return fmt
+
+
+def _acc_width(programs, width=WORD):
+    base = 2 * width - 2
+    acc = 2 * width
     for prog in programs:
         for s in prog.stmts:
             nbits = max(1, len(s.terms)).bit_length()
-            width = max(width, 62 + max(t.shl for t in s.terms) + nbits + 2)
-    return width
+            acc = max(acc, base + max(t.shl for t in s.terms) + nbits + 2)
+    return acc
 
 
 _PRIORITIES = (lambda start, chain, terms, k: (start, -chain, k),
@@ -95,7 +141,9 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None) -
     """List-schedule each link's statements onto `lanes` lanes (one term per lane per slot).
 
     Lanes 0 .. full-1 multiply register by register; the others (constant lanes) only register
-    by constant, so a statement with a register product goes on a full lane.
+    by constant, so a statement with a register product goes on a full lane. A reciprocal
+    statement goes on the reciprocal lane built for its operand's format (one lane per format,
+    numbered after the MAC lanes); its result is readable RECIP_READ_SLOTS after its slot.
 
     A statement's terms occupy consecutive slots of one lane; it may start once every register
     it reads is on the write-back (READ_SLOTS after its producer's last term). Among ready
@@ -115,13 +163,151 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None) -
         raise ValueError(f"{spec.name}: {full} full lanes of {lanes}")
     carried = dict(spec.carry)
     banked = set(carried.values())
+    fmt = formats_of(spec)
+    width = max(f.width for f in fmt.values())
+    sat_widths = tuple(sorted({st.fmt.width for p in spec.programs for st in p.stmts
+                               if st.op == "mac"} or {width}))
+    recip_formats = tuple(sorted({st.src_fmt for p in spec.programs for st in p.stmts
+                                  if st.op == "recip"}, key=lambda f: (f.width, f.frac)))
+    recip_src = {st.dst: st.src_fmt for p in spec.programs for st in p.stmts if st.op == "recip"}
     regs = list(spec.inputs)
     for prog in spec.programs:
-        for s in prog.stmts:
-            for name in ([f"{s.dst}@0", f"{s.dst}@1"] if s.dst in banked else [s.dst]):
+        for st in prog.stmts:
+            for name in ([f"{st.dst}@0", f"{st.dst}@1"] if st.dst in banked else [st.dst]):
                 if name not in regs:
                     regs.append(name)
     index = {r: k for k, r in enumerate(regs)}
+    _check_programs(spec, carried)
+
+    def addr(sym, k):
+        if sym in carried:
+            return index[f"{carried[sym]}@{(k - 1) % 2}"]
+        if sym in banked:
+            return index[f"{sym}@{k % 2}"]
+        return index[sym]
+
+    def instr(st, t, n, kp):
+        """The microcode word of term n of statement st (program kp)."""
+        if st.op == "recip":
+            return Instr(a=addr(t.a, kp), first=1, last=1, dst=addr(st.dst, kp))
+        for name, v, bits in (("shl", t.shl, SHL_BITS), ("shift", st.shift, SHIFT_BITS)):
+            if not 0 <= v < 1 << bits:
+                raise ValueError(f"{spec.name}: {st.dst}: {name} {v} out of range")
+        return Instr(
+            a=addr(t.a, kp) if t.a is not None and t.kind != "c" else 0,
+            a_imm=int(t.kind == "c" or (t.kind == "vr" and t.a is None)),
+            b=addr(t.b, kp) if t.kind in ("vv", "vr") else 0,
+            b_mode={"vv": B_REG, "vr": B_REG, "vc": B_IMM, "c": B_ONE}[t.kind],
+            imm=t.imm, neg=int(t.neg), shl=t.shl, first=int(n == 0),
+            last=int(n == len(st.terms) - 1), shift=st.shift,
+            sat=sat_widths.index(st.fmt.width), recip=int(t.kind == "vr"),
+            dst=addr(st.dst, kp))
+
+    all_slots, lengths = [], []
+    prev = None                     # (finish slot per statement dst, length) of program k-1
+    n_lanes = lanes + len(recip_formats)
+    for kp, prog in enumerate(spec.programs):
+        stmts = prog.stmts
+        prod = {st.dst: k for k, st in enumerate(stmts)}
+        fits = [[lanes + recip_formats.index(st.src_fmt)] if st.op == "recip" else
+                range(full) if any(t.kind in ("vv", "vr") for t in st.terms) else range(lanes)
+                for st in stmts]
+        read = [RECIP_READ_SLOTS if st.op == "recip" else READ_SLOTS for st in stmts]
+        deps = [{prod[x] for t in st.terms for x in (t.a, t.b) if x in prod} for st in stmts]
+        users = [[] for _ in stmts]
+        for k, d in enumerate(deps):
+            for j in d:
+                users[j].append(k)
+        chain = [0] * len(stmts)
+        for k in reversed(range(len(stmts))):
+            chain[k] = len(stmts[k].terms) + max((chain[u] + read[k] for u in users[k]),
+                                                 default=0)
+        floor = {}
+        if overlap and prev is not None:
+            pfin, plen = prev
+            for x, src in carried.items():
+                if src in pfin:
+                    floor[x] = max(0, pfin[src] + READ_SLOTS - plen)
+
+        def order_terms(stmt, finish):
+            """Terms sorted by when their operands are ready (carried state at its floor, a
+            result READ_SLOTS after its producer's last term), and the statement's earliest
+            start such that every term issues no earlier than its operands are readable."""
+            def ready(t):
+                r = [floor.get(x, 0) for x in (t.a, t.b) if x in carried]
+                return max([0] + r + [finish[prod[x]] + read[prod[x]]
+                                      for x in (t.a, t.b) if x in prod])
+            terms = sorted(stmt.terms, key=ready)
+            return tuple(terms), max(0, max(ready(t) - n for n, t in enumerate(terms)))
+
+        # Priority variants (the list scheduler is a heuristic): keep the shortest schedule.
+        def place(key_of):
+            lane_free = [0] * n_lanes
+            finish = {}
+            lane_slots = [[] for _ in range(n_lanes)]
+            todo = set(range(len(stmts)))
+            ready_at = {}
+            while todo:
+                best = None
+                for k in todo:
+                    if not deps[k] <= finish.keys():
+                        continue
+                    if k not in ready_at:
+                        ready_at[k] = order_terms(stmts[k], finish)
+                    terms, ready = ready_at[k]
+                    lane = min(fits[k], key=lambda l: max(lane_free[l], ready))
+                    start = max(lane_free[lane], ready)
+                    key = key_of(start, chain[k], len(stmts[k].terms), k)
+                    if best is None or key < best[0]:
+                        best = (key, k, lane, start)
+                _, k, lane, start = best
+                todo.discard(k)
+                st = replace(stmts[k], terms=ready_at[k][0])
+                sl = lane_slots[lane]
+                sl.extend([None] * (start - len(sl)))
+                sl.extend(instr(st, t, n, kp) for n, t in enumerate(st.terms))
+                lane_free[lane] = start + len(st.terms)
+                finish[k] = start + len(st.terms) - 1
+            length = max(lane_free)
+            for sl in lane_slots:
+                sl.extend([None] * (length - len(sl)))
+            return length, lane_slots, finish
+        length, lane_slots, finish = min(
+            (place(key_of) for key_of in _PRIORITIES), key=lambda r: r[0])
+        late = [stmts[k].dst for k, f in finish.items()
+                if read[k] > READ_SLOTS and f + read[k] > length + READ_SLOTS]
+        if late:
+            raise ValueError(f"{spec.name}: reciprocal results {late} land after the drain")
+        all_slots.append(lane_slots)
+        lengths.append(length)
+        prev = ({stmts[k].dst: f for k, f in finish.items()}, length)
+    acc = _acc_width(spec.programs, width)
+    for prog in spec.programs:          # a reciprocal product may shift left by exp - shift
+        for st in prog.stmts:
+            for t in st.terms:
+                if t.kind == "vr":
+                    left = max(0, recip_exp_max(recip_src[t.b]) - st.shift)
+                    acc = max(acc, width + recip_mant_bits() + left + 2)
+    return Schedule(registers=regs, slots=all_slots, lengths=lengths, acc_width=acc,
+                    banked=banked, width=width, sat_widths=sat_widths,
+                    recip_formats=recip_formats,
+                    reg_widths={r: fmt[r.split("@")[0]].width for r in regs})
+
+
+def recip_exp_max(src) -> int:
+    """Largest exponent of a reciprocal of an operand in format src."""
+    from golden.fixed.reciprocal import exp_range
+    return exp_range(src.width, src.frac)[1]
+
+
+def recip_mant_bits() -> int:
+    from golden.fixed.reciprocal import MANT_FRAC
+    return MANT_FRAC + 2
+
+
+def _check_programs(spec, carried):
+    """The first program reads no carried state; no program writes carried state; a program
+    reads only carried state its predecessor writes."""
     if spec.programs and any(x in carried for st in spec.programs[0].stmts for t in st.terms
                              for x in (t.a, t.b)):
         raise ValueError(f"{spec.name}: the first link's program reads carried state")
@@ -137,104 +323,23 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None) -
                 raise ValueError(f"{spec.name}: program {k + 1} reads {missing}, which program "
                                  f"{k} does not write")
 
-    def addr(sym, k):
-        if sym in carried:
-            return index[f"{carried[sym]}@{(k - 1) % 2}"]
-        if sym in banked:
-            return index[f"{sym}@{k % 2}"]
-        return index[sym]
 
-    all_slots, lengths = [], []
-    prev = None                     # (finish slot per statement dst, length) of program k-1
-    for kp, prog in enumerate(spec.programs):
-        stmts = prog.stmts
-        prod = {s.dst: k for k, s in enumerate(stmts)}
-        fits = [range(full) if any(t.kind == "vv" for t in s.terms) else range(lanes)
-                for s in stmts]
-        deps = [{prod[x] for t in s.terms for x in (t.a, t.b) if x in prod} for s in stmts]
-        users = [[] for _ in stmts]
-        for k, d in enumerate(deps):
-            for j in d:
-                users[j].append(k)
-        chain = [0] * len(stmts)
-        for k in reversed(range(len(stmts))):
-            chain[k] = len(stmts[k].terms) + max((chain[u] + READ_SLOTS for u in users[k]),
-                                                 default=0)
-        floor = {}
-        if overlap and prev is not None:
-            pfin, plen = prev
-            for x, src in carried.items():
-                if src in pfin:
-                    floor[x] = max(0, pfin[src] + READ_SLOTS - plen)
-
-        def order_terms(stmt, finish):
-            """Terms sorted by when their operands are ready (carried state at its floor, a
-            result READ_SLOTS after its producer's last term), and the statement's earliest
-            start such that every term issues no earlier than its operands are readable."""
-            def ready(t):
-                r = [floor.get(x, 0) for x in (t.a, t.b) if x in carried]
-                return max([0] + r + [finish[prod[x]] + READ_SLOTS
-                                      for x in (t.a, t.b) if x in prod])
-            terms = sorted(stmt.terms, key=ready)
-            return tuple(terms), max(0, max(ready(t) - n for n, t in enumerate(terms)))
-
-        # Priority variants (the list scheduler is a heuristic): keep the shortest schedule.
-        def place(key_of):
-            lane_free = [0] * lanes
-            finish = {}
-            lane_slots = [[] for _ in range(lanes)]
-            todo = set(range(len(stmts)))
-            while todo:
-                best = None
-                for k in todo:
-                    if not deps[k] <= finish.keys():
-                        continue
-                    terms, ready = order_terms(stmts[k], finish)
-                    lane = min(fits[k], key=lambda l: max(lane_free[l], ready))
-                    start = max(lane_free[lane], ready)
-                    key = key_of(start, chain[k], len(stmts[k].terms), k)
-                    if best is None or key < best[0]:
-                        best = (key, k, lane, start)
-                _, k, lane, start = best
-                todo.discard(k)
-                s = replace(stmts[k], terms=order_terms(stmts[k], finish)[0])
-                sl = lane_slots[lane]
-                sl.extend([None] * (start - len(sl)))
-                for n, t in enumerate(s.terms):
-                    sl.append({
-                        "valid": 1,
-                        "a": addr(t.a, kp) if t.kind in ("vv", "vc") else 0,
-                        "a_imm": int(t.kind == "c"),
-                        "b": addr(t.b, kp) if t.kind == "vv" else 0,
-                        "b_mode": {"vv": B_REG, "vc": B_IMM, "c": B_ONE}[t.kind],
-                        "imm": t.imm, "neg": int(t.neg), "shl": t.shl,
-                        "first": int(n == 0), "last": int(n == len(s.terms) - 1),
-                        "shift": s.shift, "dst": addr(s.dst, kp),
-                    })
-                lane_free[lane] = start + len(s.terms)
-                finish[k] = start + len(s.terms) - 1
-            length = max(lane_free)
-            for sl in lane_slots:
-                sl.extend([None] * (length - len(sl)))
-            return length, lane_slots, finish
-        length, lane_slots, finish = min(
-            (place(key_of) for key_of in _PRIORITIES), key=lambda r: r[0])
-        all_slots.append(lane_slots)
-        lengths.append(length)
-        prev = ({stmts[k].dst: f for k, f in finish.items()}, length)
-    return Schedule(registers=regs, slots=all_slots, lengths=lengths,
-                    acc_width=_acc_width(spec.programs), banked=banked)
-
-
-def instr_layout(reg_bits):
+def instr_layout(reg_bits, sat_widths=(WORD,)):
+    """Microcode word layout (one field per Instr field)."""
     return data.StructLayout({
         "valid": 1, "a": unsigned(reg_bits), "a_imm": 1, "b": unsigned(reg_bits),
         "b_mode": unsigned(2), "imm": signed(IMM_BITS), "neg": 1, "shl": unsigned(SHL_BITS),
-        "first": 1, "last": 1, "shift": unsigned(SHIFT_BITS), "dst": unsigned(reg_bits)})
+        "first": 1, "last": 1, "shift": unsigned(SHIFT_BITS),
+        "sat": unsigned(sat_bits(sat_widths)), "recip": 1, "dst": unsigned(reg_bits)})
 
 
 class DataflowUnit(wiring.Component):
-    """See module docstring. spec: golden.fixed.program.UnitSpec; n_links: links of the robot."""
+    """A program unit (module docstring: ports, meta, timing, overlap). spec:
+    golden.fixed.program.UnitSpec; n_links: links of the robot; in_fields / out_fields: the
+    stream words in order (32 bits in; out: a spec output is as wide as its format, a
+    pass-through word 32 bits); lanes: full MAC lanes, or (full, constant) lanes. Reciprocal
+    statements get one reciprocal lane per operand format. Refuses a spec whose inputs are not
+    all in the input stream, and (schedule) programs that break the carried-state rules."""
 
     def __init__(self, spec, n_links, in_fields, out_fields, lanes=1, overlap=True):
         self.spec = spec
@@ -258,9 +363,11 @@ class DataflowUnit(wiring.Component):
             self.sched = schedule(spec, self.lanes, overlap=True, full=self.full_lanes)
             if sum(self.cycles_per_link) >= plain:
                 self.overlap, self.sched = False, schedule(spec, self.lanes, full=self.full_lanes)
+        self.out_widths = {f: spec.outputs[f].width for f in self.out_fields
+                           if f in spec.outputs}
         super().__init__({
             "i": In(stream.Signature(payload_layout(self.in_fields))),
-            "o": Out(stream.Signature(payload_layout(self.out_fields))),
+            "o": Out(stream.Signature(payload_layout(self.out_fields, self.out_widths))),
             "busy": Out(1),
         })
 
@@ -281,7 +388,8 @@ class DataflowUnit(wiring.Component):
         sch, spec = self.sched, self.spec
         regs_n = len(sch.registers)
         reg_bits = max(1, (regs_n - 1).bit_length())
-        ilay = instr_layout(reg_bits)
+        ilay = instr_layout(reg_bits, sch.sat_widths)
+        n_recip = len(sch.recip_formats)
         index = {r: k for k, r in enumerate(sch.registers)}
 
         # Microcode: program k occupies [start[k], start[k] + lengths[k]) in every lane's ROM.
@@ -292,22 +400,28 @@ class DataflowUnit(wiring.Component):
         prog_of_link = [0] * (1 << LINK_BITS)
         for k, link in enumerate(spec.link_order):
             prog_of_link[link] = k
-        zero = {f: 0 for f in ilay.members}
+        zero = asdict(IDLE)
         roms = []
-        for lane in range(self.lanes):
-            init = [ins or zero for prog in sch.slots for ins in prog[lane]]
+        for lane in range(self.lanes + n_recip):
+            init = [asdict(ins) if ins else zero for prog in sch.slots for ins in prog[lane]]
             rom = memory.Memory(shape=ilay, depth=max(1, total), init=init or [zero])
             m.submodules[f"rom{lane}"] = rom
             roms.append(rom.read_port())
 
-        regs = [Signal(signed(WORD), name=f"r_{name}") for name in sch.registers]
+        regs = [Signal(signed(sch.width), name=f"r_{name}") for name in sch.registers]
         regs_arr = Array(regs)
+        has_vr = any(t.kind == "vr" for p in spec.programs for s in p.stmts for t in s.terms)
         lanes = []
         for lane in range(self.lanes):
             mac = MacLane(acc_width=sch.acc_width, tag_bits=reg_bits,
-                          const_only=lane >= self.full_lanes)
+                          const_only=lane >= self.full_lanes, width=sch.width,
+                          sat_widths=sch.sat_widths, reciprocals=has_vr)
             m.submodules[f"mac{lane}"] = mac
             lanes.append(mac)
+        for k, src in enumerate(sch.recip_formats):
+            rl = ReciprocalLane(src, sch.width, reg_bits)
+            m.submodules[f"recip{k}"] = rl
+            lanes.append(rl)
 
         # Control. An item is first issuing (`count` slots left), then draining (`drain`
         # cycles until its last write-back has landed), then pending capture. With `overlap`
@@ -320,6 +434,7 @@ class DataflowUnit(wiring.Component):
         pending = Signal()                      # results complete, waiting for the output
         meta = Signal(META)
         saturated = Signal()
+        pivot = Signal()                        # a reciprocal lane saw an operand <= 0
         held = Signal(payload_layout(self.in_fields))        # pass-through copy of the item
         through = [f for f in self.out_fields if f not in spec.outputs]
         if overlap:
@@ -333,7 +448,7 @@ class DataflowUnit(wiring.Component):
                           for l in range(1 << LINK_BITS))
         issuing = Signal()
         out_valid = Signal()
-        out_payload = Signal(payload_layout(self.out_fields))
+        out_payload = Signal(payload_layout(self.out_fields, self.out_widths))
         m.d.comb += [self.o.valid.eq(out_valid), self.o.payload.eq(out_payload)]
         with m.If(self.o.ready):
             m.d.sync += out_valid.eq(0)
@@ -376,9 +491,10 @@ class DataflowUnit(wiring.Component):
 
         # Capture: results -> output register (carried state stays in its bank).
         with m.If(can_capture):
-            m.d.sync += [out_valid.eq(1), pending.eq(0), saturated.eq(0),
+            m.d.sync += [out_valid.eq(1), pending.eq(0), saturated.eq(0), pivot.eq(0),
                          out_payload.meta.eq(d_meta),
-                         out_payload.meta.flags.eq(d_meta.flags | Mux(saturated, FLAG_OVERFLOW, 0))]
+                         out_payload.meta.flags.eq(d_meta.flags | Mux(saturated, FLAG_OVERFLOW, 0)
+                                                   | Mux(pivot, FLAG_PIVOT, 0))]
             for f in self.out_fields:
                 if f in sch.banked:         # the bank of the captured item's program
                     src = Mux(bank_of[d_meta.link], regs[index[f"{f}@1"]], regs[index[f"{f}@0"]])
@@ -418,21 +534,27 @@ class DataflowUnit(wiring.Component):
         for lane, (rp, mac) in enumerate(zip(roms, lanes)):
             ins = rp.data
             op = mac.op.payload
-            m.d.comb += [
-                mac.op.valid.eq(issued & ins.valid),
-                op.a.eq(Mux(ins.a_imm, ins.imm, operand(ins.a))),
-                op.b.eq(Mux(ins.b_mode == B_REG, operand(ins.b),
-                            Mux(ins.b_mode == B_IMM, ins.imm, 1))),
-                op.neg.eq(ins.neg), op.shl.eq(ins.shl), op.first.eq(ins.first),
-                op.last.eq(ins.last), op.shift.eq(ins.shift), op.dst.eq(ins.dst),
-            ]
+            m.d.comb += [mac.op.valid.eq(issued & ins.valid), op.dst.eq(ins.dst)]
+            if lane < self.lanes:
+                m.d.comb += [
+                    op.a.eq(Mux(ins.a_imm, ins.imm, operand(ins.a))),
+                    op.b.eq(Mux(ins.b_mode == B_REG, operand(ins.b),
+                                Mux(ins.b_mode == B_IMM, ins.imm, 1))),
+                    op.neg.eq(ins.neg), op.shl.eq(ins.shl), op.first.eq(ins.first),
+                    op.last.eq(ins.last), op.shift.eq(ins.shift), op.sat.eq(ins.sat),
+                    op.recip.eq(ins.recip),
+                ]
+            else:
+                m.d.comb += op.a.eq(operand(ins.a))
+                with m.If(mac.result.valid & mac.result.payload.pivot):
+                    m.d.sync += pivot.eq(1)
             with m.If(mac.result.valid & mac.result.payload.saturated):
                 m.d.sync += saturated.eq(1)
             for prog in sch.slots:
                 for ins_d in prog[lane]:
-                    if ins_d and ins_d["last"]:
-                        if lane not in writers[ins_d["dst"]]:
-                            writers[ins_d["dst"]].append(lane)
+                    if ins_d and ins_d.last:
+                        if lane not in writers[ins_d.dst]:
+                            writers[ins_d.dst].append(lane)
         for k, ls in writers.items():
             for lane in ls:
                 res = lanes[lane].result

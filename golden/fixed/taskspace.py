@@ -41,7 +41,7 @@ import numpy as np
 from golden.fixed.formats import (ANG_ACC, ANG_VEL, FLAG_NEAR_SINGULAR, FLAG_OVERFLOW,
                                   FLAG_PIVOT, FLAG_TAU_CLAMPED, IMM_BITS, JACOBIAN, LIN_ACC,
                                   LIN_VEL, POS, ROT, TORQUE, QFormat)
-from golden.fixed.program import Program, UnitBuilder, cross, execute
+from golden.fixed.program import Program, UnitBuilder, UnitSpec, cross, execute
 
 # ---- task-space formats (signed; `width` bits, `frac` fraction bits) ------------------------
 
@@ -86,6 +86,7 @@ TS_FORMATS = {f.name: f for f in (MOMENT1, IWORLD, COMP_INERTIA, MOMENTUM, MASS_
 # Inputs of the control law taken in the dataflow's formats: p_d POS, R_d ROT, dx_d
 # LIN_VEL;ANG_VEL, ddx_d LIN_ACC;ANG_ACC (what the trajectory unit produces). tau: TORQUE.
 
+TASK_AXES = 6                  # rows of J: linear x, y, z; angular x, y, z (world axes)
 DEFAULT_DAMPING = 0.01
 LAMBDA_SINGULAR = 100.0        # max_k Lambda_kk above this: FLAG_NEAR_SINGULAR (Panda: regular
                                # poses, sigma_min(J) >= 0.05, stay below 80; docs/NUMERICS.md)
@@ -417,6 +418,25 @@ class TaskSpaceProgram:
                 key = (self.group_of[s.dst], *sorted(w, reverse=True))
                 out[key] = out.get(key, 0) + 1
         return out
+
+
+def output_registers(tsp) -> list:
+    """The registers behind every exposed output (aliases resolved), each once, in order."""
+    out = []
+    for names in tsp.outputs.values():
+        for x in names:
+            reg = tsp.resolve(x)[0]
+            if reg not in out:
+                out.append(reg)
+    return out
+
+
+def unit_spec(tsp) -> UnitSpec:
+    """The task-space program as a one-program unit for hw.engine (no carried state)."""
+    outs = output_registers(tsp)
+    return UnitSpec(name="taskspace", inputs={x: tsp.formats[x] for x in tsp.inputs},
+                    outputs={x: tsp.formats[x] for x in outs if x not in tsp.inputs},
+                    carry={}, carry_fmt={}, programs=[tsp.program], link_order=[0])
 
 
 _CACHE = {}

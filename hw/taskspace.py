@@ -1,0 +1,240 @@
+"""Task-space circuits (paper Sec. 4.2, yellow blocks) and one whole TS-CTC step in RTL.
+
+    TaskSpaceUnit   the task-space program (golden/fixed/taskspace.py: Jacobian, mass matrix,
+                    both LDL^T factorisations, J M^-1 J^T, Lambda, bias force, control law,
+                    J^T F) scheduled by hw/engine.py onto MAC lanes and two reciprocal lanes
+    OutputStage     tau clamped to the URDF effort limits, FLAG_TAU_CLAMPED,
+                    FLAG_NEAR_SINGULAR (max_k Lambda_kk > LAMBDA_SINGULAR); one register stage
+    ControlStep     the top: Dataflow -> gather (link poses from the scratchpad) ->
+                    TaskSpaceUnit -> OutputStage, time-stamped
+
+Bit-accurate model: golden.fixed.taskspace.run_taskspace on golden.fixed.dataflow's outputs
+(the same program: a mismatch is a hardware bug, never a drift between two copies).
+"""
+from amaranth.hdl import Module, Mux, Signal, signed, unsigned
+from amaranth.lib import data, fifo, stream, wiring
+from amaranth.lib.wiring import In, Out
+
+from golden.fixed import taskspace as model
+from golden.fixed.formats import FLAG_BITS, FLAG_NEAR_SINGULAR, FLAG_TAU_CLAMPED, WORD
+from hw.dataflow import POSE_WORDS, Dataflow
+from hw.engine import DataflowUnit, payload_layout
+
+# (full lanes, constant lanes) of the task-space unit: 6 x 6 + 2 x 3 DSP48E1 (48-bit lanes,
+# hw.mac), plus 2 reciprocal lanes of 9: 60 DSP48E1 beside the dataflow part's 60.
+DEFAULT_LANES = (6, 2)
+TARGET_WORDS = {"p_d": 3, "R_d": 9, "dx_d": 6, "ddx_d": 6}
+
+
+class TaskSpaceUnit(DataflowUnit):
+    """The task-space program as one engine unit.
+
+    Ports (hw/engine.py contract): i {meta, the program's inputs (golden.fixed.taskspace.
+    input_formats order, 32-bit words)}; o {meta, `self.out_fields`: the registers behind tau,
+    J, M, Lambda, hx, F (golden.fixed.taskspace.output_registers), each as wide as its
+    format}. Latency: sched.lengths[0] + LAT_SLOTS + 1 cycles from accept to o.valid; one
+    item at a time. meta.flags gains FLAG_OVERFLOW (a statement saturated) and FLAG_PIVOT."""
+
+    def __init__(self, robot, lanes=DEFAULT_LANES):
+        self.program = model.build_program(robot)
+        spec = model.unit_spec(self.program)
+        super().__init__(spec, 1, self.program.inputs, model.output_registers(self.program),
+                         lanes=lanes, overlap=False)
+
+
+def step_result_layout(tsu: TaskSpaceUnit):
+    """Result of one control step: tau (TORQUE words), flags, cycles (state accepted -> tau
+    valid), updated (J, M, Lambda groups recomputed: all three until the gate exists), and
+    the exposed registers of the task-space unit (their own widths)."""
+    n = tsu.program.robot.n
+    regs = {f: signed(tsu.out_widths.get(f, WORD)) for f in tsu.out_fields}
+    return data.StructLayout({"tau": data.ArrayLayout(signed(WORD), n),
+                              "flags": unsigned(FLAG_BITS), "cycles": unsigned(32),
+                              "updated": unsigned(3), "regs": data.StructLayout(regs)})
+
+
+class OutputStage(wiring.Component):
+    """tau clamp and flags, one register stage.
+
+    Ports: i  In  stream = the task-space unit's output payload
+           o  Out stream step_result_layout (cycles and updated are filled by the top)
+    Clamp: each tau_i to [-tau_max_i, tau_max_i] (golden.fixed.taskspace.tau_limit, from the
+    URDF) with FLAG_TAU_CLAMPED; FLAG_NEAR_SINGULAR when some Lambda_kk exceeds
+    LAMBDA_SINGULAR. Latency 1 cycle; i.ready = o.ready | ~o.valid (nothing lost)."""
+
+    def __init__(self, tsu: TaskSpaceUnit):
+        self.tsu = tsu
+        self.tau_regs = [tsu.program.resolve(x)[0] for x in tsu.program.outputs["tau"]]
+        lam = tsu.program.outputs["Lambda"]
+        self.diag_regs = [tsu.program.resolve(lam[7 * k])[0] for k in range(6)]
+        super().__init__({
+            "i": In(stream.Signature(tsu.o.payload.shape())),
+            "o": Out(stream.Signature(step_result_layout(tsu))),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        lim = model.tau_limit(self.tsu.program.robot)
+        thr = model.lambda_singular_word()
+        src = self.i.payload
+        take = self.i.valid & self.i.ready
+        m.d.comb += self.i.ready.eq(self.o.ready | ~self.o.valid)
+        with m.If(self.o.ready):
+            m.d.sync += self.o.valid.eq(0)
+        clamped, near = [], []
+        out = self.o.payload
+        with m.If(take):
+            m.d.sync += self.o.valid.eq(1)
+            for i, reg in enumerate(self.tau_regs):
+                raw = getattr(src, reg)
+                hi, lo = raw > int(lim[i]), raw < -int(lim[i])
+                clamped.append(hi | lo)
+                m.d.sync += out.tau[i].eq(Mux(hi, int(lim[i]), Mux(lo, -int(lim[i]), raw)))
+            near = [getattr(src, r) > thr for r in self.diag_regs]
+            any_clamp = clamped[0]
+            for c in clamped[1:]:
+                any_clamp = any_clamp | c
+            any_near = near[0]
+            for c in near[1:]:
+                any_near = any_near | c
+            m.d.sync += out.flags.eq(src.meta.flags | Mux(any_clamp, FLAG_TAU_CLAMPED, 0)
+                                     | Mux(any_near, FLAG_NEAR_SINGULAR, 0))
+            for f in self.tsu.out_fields:
+                m.d.sync += getattr(out.regs, f).eq(getattr(src, f))
+        return m
+
+
+def step_layout(n):
+    """One control step in: q[n] (ANGLE), dq[n] (JOINT_VEL), targets p_d[3] (POS), R_d[9]
+    (ROT, row-major), dx_d[6] (LIN_VEL; ANG_VEL), ddx_d[6] (LIN_ACC; ANG_ACC)."""
+    return data.StructLayout({"q": data.ArrayLayout(signed(WORD), n),
+                              "dq": data.ArrayLayout(signed(WORD), n),
+                              **{k: data.ArrayLayout(signed(WORD), w)
+                                 for k, w in TARGET_WORDS.items()}})
+
+
+class ControlStep(wiring.Component):
+    """One whole TS-CTC step: state and targets in, clamped torques out.
+
+    Ports:
+        steps    In  stream step_layout(n)
+        result   Out stream step_result_layout
+        kp, kv   In  6 GAIN words each (per task axis), damping In DAMPING word: sampled
+                     when a step enters the task-space unit
+        busy     Out work in flight
+    Flow: a step enters the dataflow part (hw/dataflow.py) while no earlier step waits for its
+    link poses (the scratchpad keeps two steps' poses); its targets wait in a FIFO; when the
+    dataflow result is valid the n link poses are read from the scratchpad (n + 1 cycles) and
+    the task-space item {poses, p, R, dx, dJdq, h, targets, gains, damping} goes to the
+    TaskSpaceUnit, whose result passes the OutputStage. `cycles` counts from the step's
+    acceptance to its result being valid. Nothing is dropped or reordered under
+    back-pressure (every stage is a stream; the only queues are lib.fifo FIFOs)."""
+
+    def __init__(self, consts, lanes=None, ts_lanes=DEFAULT_LANES):
+        self.consts = consts
+        self.n = consts.n
+        self.dataflow = Dataflow(consts, lanes=lanes)
+        self.tsu = TaskSpaceUnit(consts.robot, ts_lanes)
+        super().__init__({
+            "steps": In(stream.Signature(step_layout(self.n))),
+            "result": Out(stream.Signature(step_result_layout(self.tsu))),
+            "kp": In(data.ArrayLayout(signed(WORD), model.TASK_AXES)),
+            "kv": In(data.ArrayLayout(signed(WORD), model.TASK_AXES)),
+            "damping": In(signed(WORD)),
+            "busy": Out(1),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        n = self.n
+        m.submodules.dataflow = dfl = self.dataflow
+        m.submodules.taskspace = tsu = self.tsu
+        m.submodules.output = ost = OutputStage(tsu)
+        tlay = data.StructLayout({k: data.ArrayLayout(signed(WORD), w)
+                                  for k, w in TARGET_WORDS.items()})
+        m.submodules.targets = tq = fifo.SyncFIFO(width=tlay.size, depth=2)
+        m.submodules.stamps = sq = fifo.SyncFIFO(width=32, depth=4)
+
+        now = Signal(32)
+        m.d.sync += now.eq(now + 1)
+
+        # Admission: at most one step waits for its poses (scratchpad banks) at a time.
+        waiting = Signal()                  # a step is in the dataflow part, not yet gathered
+        st = self.steps.payload
+        ok = dfl.states.ready & tq.w_rdy & sq.w_rdy & ~waiting
+        m.d.comb += [self.steps.ready.eq(ok), dfl.states.valid.eq(self.steps.valid & ok),
+                     tq.w_en.eq(self.steps.valid & ok), sq.w_en.eq(self.steps.valid & ok),
+                     sq.w_data.eq(now)]
+        for i in range(n):
+            m.d.comb += [dfl.states.payload.q[i].eq(st.q[i]), dfl.states.payload.dq[i].eq(st.dq[i])]
+        tin = tlay(tq.w_data)
+        for k in TARGET_WORDS:
+            m.d.comb += getattr(tin, k).eq(getattr(st, k))
+        accepted = self.steps.valid & ok
+
+        # Gather: read link poses 0 .. n-1 of the result's bank (one per cycle, 1-cycle read).
+        bank = Signal()
+        reading = Signal()
+        link = Signal(range(n + 1))
+        got = Signal(range(n + 1))
+        poses = [[Signal(signed(WORD), name=f"pose{i}_{w}") for w in POSE_WORDS]
+                 for i in range(n)]
+        item_valid = Signal()
+        m.d.comb += dfl.pose_addr.eq(bank * n + link)
+        with m.If(accepted):                # (only while ~waiting: at most one in gather)
+            m.d.sync += waiting.eq(1)
+        with m.If(dfl.result.valid & ~reading & ~item_valid & (got == 0)):
+            m.d.sync += [reading.eq(1), link.eq(1)]
+        with m.If(reading):
+            with m.Switch(got):
+                for i in range(n):
+                    with m.Case(i):
+                        m.d.sync += [poses[i][k].eq(dfl.pose_data[k])
+                                     for k in range(len(POSE_WORDS))]
+            m.d.sync += [got.eq(got + 1), link.eq(link + 1)]
+            with m.If(got == n - 1):
+                m.d.sync += [reading.eq(0), item_valid.eq(1)]
+
+        # The task-space item.
+        res, tout = dfl.result.payload, tlay(tq.r_data)
+        ip = tsu.i.payload
+        words = {}
+        for i in range(n):
+            for k, w in enumerate(POSE_WORDS):
+                words[self._pose_field(i, w)] = poses[i][k]
+        for k in range(3):
+            words[f"pe_{k}"], words[f"pd_{k}"] = res.p[k], tout.p_d[k]
+            for c in range(3):
+                words[f"Re_{k}_{c}"], words[f"Rd_{k}_{c}"] = res.R[3 * k + c], tout.R_d[3 * k + c]
+        for k in range(6):
+            words[f"dx_{k}"], words[f"dJ_{k}"] = res.dx[k], res.dJdq[k]
+            words[f"dxd_{k}"], words[f"ddxd_{k}"] = tout.dx_d[k], tout.ddx_d[k]
+            words[f"kp_{k}"], words[f"kv_{k}"] = self.kp[k], self.kv[k]
+        for i in range(n):
+            words[f"h_{i}"] = res.h[i]
+        words["damping"] = self.damping
+        for f in tsu.in_fields:
+            m.d.comb += getattr(ip, f).eq(words[f])
+        m.d.comb += [ip.meta.flags.eq(res.flags), tsu.i.valid.eq(item_valid)]
+        with m.If(tsu.i.valid & tsu.i.ready):
+            m.d.comb += [dfl.result.ready.eq(1), tq.r_en.eq(1)]
+            m.d.sync += [item_valid.eq(0), got.eq(0), link.eq(0), bank.eq(~bank),
+                         waiting.eq(0)]
+
+        # Task-space result -> output stage -> result stream (cycles, updated added here).
+        wiring.connect(m, tsu.o, ost.i)
+        out = self.result.payload
+        m.d.comb += [out.eq(ost.o.payload), out.cycles.eq(now - sq.r_data),
+                     out.updated.eq(0b111), self.result.valid.eq(ost.o.valid & sq.r_rdy),
+                     ost.o.ready.eq(self.result.ready & sq.r_rdy)]
+        with m.If(self.result.valid & self.result.ready):
+            m.d.comb += sq.r_en.eq(1)
+        m.d.comb += self.busy.eq(dfl.busy | waiting | tsu.busy | ost.o.valid)
+        return m
+
+    @staticmethod
+    def _pose_field(i, word):
+        """Task-space input name of link i's pose word (hw.fields R00.., p0..)."""
+        if word.startswith("R"):
+            return model.link_R(i)[int(word[1])][int(word[2])]
+        return model.link_p(i)[int(word[1])]
