@@ -47,11 +47,15 @@ def design_key(robot_spec, ee_frame=None, top="dataflow", **options):
 
 
 def make_design(robot, top="dataflow", **options):
-    """The Amaranth component for `top`: "dataflow" or a unit name."""
+    """The Amaranth component for `top`: "dataflow", "step" (one whole control step), "units"
+    or a unit name."""
     from golden.fixed.dataflow import fixed_constants
     if top == "dataflow":
         from hw.dataflow import Dataflow
         return Dataflow(fixed_constants(robot), **options)
+    if top == "step":
+        from hw.taskspace import ControlStep
+        return ControlStep(fixed_constants(robot), **options)
     if top == "units":
         from sim.unit_wrapper import UnitWrapper
         return UnitWrapper({name: make_design(robot, name) for name in

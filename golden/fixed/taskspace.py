@@ -628,12 +628,25 @@ def run_taskspace(robot, df: dict, p_d, R_d, dx_d, ddx_d, kp, kv,
     dict with the same keys and formats: p, R, dx, dJdq, h, link_R, link_p, flags).
     Targets and gains are floats (converted as the host / trajectory unit would)."""
     B = df["p"].shape[0]
-    tsp = build_program(robot)
     pd, Rd, dxd, ddxd, in_sat = targets_fixed(p_d, R_d, dx_d, ddx_d, B)
     kpf, kvf = gains_fixed(kp, kv, B)
-    words = input_words(tsp, df, pd, Rd, dxd, ddxd, kpf, kvf, damping_fixed(damping, B))
+    df = dict(df)
+    df["flags"] = (np.asarray(df.get("flags", np.zeros(B, dtype=np.int64)), dtype=np.int64)
+                   | np.where(in_sat, FLAG_OVERFLOW, 0))
+    return run_taskspace_fixed(robot, df, pd, Rd, dxd, ddxd, kpf, kvf,
+                               damping_fixed(damping, B))
+
+
+def run_taskspace_fixed(robot, df: dict, pd, Rd, dxd, ddxd, kp, kv, damping) -> TaskSpaceOut:
+    """The task-space chain on fixed-point words, exactly what the RTL's task-space unit is
+    given: pd (B,3) POS, Rd (B,3,3) ROT, dxd, ddxd (B,6), kp, kv (B,6) GAIN, damping (B,)
+    DAMPING ints; df as in run_taskspace (its flags are carried into the result's)."""
+    B = df["p"].shape[0]
+    tsp = build_program(robot)
+    words = input_words(tsp, df, np.asarray(pd), np.asarray(Rd), np.asarray(dxd),
+                        np.asarray(ddxd), np.broadcast_to(kp, (B, TASK_AXES)),
+                        np.broadcast_to(kv, (B, TASK_AXES)), np.broadcast_to(damping, (B,)))
     flags0 = np.asarray(df.get("flags", np.zeros(B, dtype=np.int64)), dtype=np.int64)
-    flags0 = flags0 | np.where(in_sat, FLAG_OVERFLOW, 0)
     regs, raw, tau, flags, st = run_program(tsp, words, flags0)
     n = robot.n
 
