@@ -156,6 +156,8 @@ def test_line_buffer_reverses_link_order_for_two_steps(n):
 
 
 def test_stream_fork_delivers_each_item_once_per_needing_branch():
+    """Each branch's own payload, in order: items needed by a branch appear on it exactly once
+    (a stall on the other branch neither loses nor duplicates them)."""
     dut = StreamFork(payload_layout(fields.TORQUE_OUT))
     rng = np.random.default_rng(SEED + 2)
     N = 200
@@ -176,12 +178,13 @@ def test_stream_fork_delivers_each_item_once_per_needing_branch():
             ra, rb = rng.random() < 0.5, rng.random() < 0.3
             ctx.set(dut.a.ready, ra)
             ctx.set(dut.b.ready, rb)
-            va, vb, h = ctx.get(dut.a.valid), ctx.get(dut.b.valid), ctx.get(dut.a.payload.h)
+            va, vb = ctx.get(dut.a.valid), ctx.get(dut.b.valid)
+            ha, hb = ctx.get(dut.a.payload.h), ctx.get(dut.b.payload.h)   # each branch's own
             await ctx.tick()
             if ra and va:
-                got_a.append(h)
+                got_a.append(ha)
             if rb and vb:
-                got_b.append(h)
+                got_b.append(hb)
 
     _sim(dut, drive, take, cycles=1600)
     assert got_a == [k for k in range(N) if need[k][0]]
