@@ -1,5 +1,6 @@
 """amaranth.sim: the whole dataflow top == the fixed model in every build configuration
-(pipelined / not, with / without data reuse), and the pipelined build is the fastest."""
+(all four of pipelined / not x with / without data reuse), and the pipelined build with reuse
+is the fastest."""
 import numpy as np
 import pytest
 from amaranth.sim import Simulator
@@ -54,7 +55,8 @@ def panda():
 
 
 CONFIGS = {"pipelined+reuse": dict(), "no-pipelining": dict(pipelined=False),
-           "no-reuse,no-pipelining": dict(pipelined=False, reuse=False)}
+           "no-reuse,no-pipelining": dict(pipelined=False, reuse=False),
+           "no-reuse,pipelined": dict(reuse=False)}
 
 
 def assert_equals_model(got, model):
@@ -93,6 +95,8 @@ def test_pipelining_and_reuse_each_cut_latency_and_panda_meets_200_cycles(top_ru
     print(latency)
     assert (latency["pipelined+reuse"] < latency["no-pipelining"]
             < latency["no-reuse,no-pipelining"])
+    assert latency["pipelined+reuse"] < latency["no-reuse,pipelined"] \
+        < latency["no-reuse,no-pipelining"]
     assert latency["pipelined+reuse"] <= 200
 
 
