@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from golden.robot import Robot
+from golden.robot import Robot, frame_id
 
 
 class PinocchioReferee:
@@ -18,7 +18,7 @@ class PinocchioReferee:
         self.robot = robot
         self.model = robot.pinocchio_model()
         self.data = self.model.createData()
-        self.frame = self.model.getFrameId(robot.ee_frame)
+        self.frame = frame_id(self.model, robot.ee_frame)   # the BODY frame where ambiguous
 
     def state(self, q, dq) -> dict:
         """All terms of one state, as SPEC §2 defines them through Pinocchio's functions."""

@@ -16,6 +16,10 @@ Per joint i (0-based, base to tip), as NumPy arrays:
     q_min, q_max, dq_max, tau_max   (n,)  limits, rad, rad/s, N m
     R_ee, p_ee              end-effector frame in the last joint's frame
 
+A joint and a link may share a name (z1's "gripperStator", so100's "gripper"): the end effector
+is named by a link, so the BODY frame is taken where a name is ambiguous (`frame_id`), and such
+joints are locked like any other (`_reduced`).
+
 Unbounded (continuous) revolute joints are refused: the hardware's angle formats need a finite
 range. URDF parsing and the merging of fixed / locked bodies use Pinocchio's parser, so the
 golden models and the referee agree on what the URDF says; the golden *algorithms* never call
@@ -83,8 +87,7 @@ class Robot:
         """The same reduced chain as a Pinocchio model, for the referee in tests and benchmarks."""
         import pinocchio as pin
         full = pin.buildModelFromUrdf(str(self.urdf))
-        lock = [full.getJointId(nm) for nm in self.locked_joints]
-        return pin.buildReducedModel(full, lock, pin.neutral(full)) if lock else full
+        return _reduced(full, [full.getJointId(nm) for nm in self.locked_joints])
 
     def random_states(self, count: int, rng: np.random.Generator, dq_scale: float = 1.0):
         """Seeded (q, dq) batches uniformly within the position and velocity limits."""
@@ -108,6 +111,57 @@ def _resolve(name_or_urdf) -> tuple[str, Path, str | None]:
         return text, matches[0], None
     raise ValueError(f"unknown robot {text!r}: give a URDF path or one of {sorted(KNOWN_ROBOTS)} "
                      "(or the stem of a URDF in example-robot-data)")
+
+
+def frame_id(model, name: str) -> int:
+    """Index of the Pinocchio frame `name`. URDFs may give a joint and a link the same name
+    (several arms in example-robot-data do), and then several frames carry it: a user names a
+    link as the end effector, so the BODY frame is taken. ValueError if no frame has the name,
+    or several do and not exactly one of them is a BODY frame."""
+    import pinocchio as pin
+    found = [i for i, f in enumerate(model.frames) if f.name == name]
+    if len(found) > 1:
+        found = [i for i in found if model.frames[i].type == pin.FrameType.BODY]
+        if len(found) != 1:
+            raise ValueError(f"several frames are named {name!r} and {len(found)} of them are "
+                             "link (BODY) frames")
+    if not found:
+        raise ValueError(f"no frame named {name!r}")
+    return found[0]
+
+
+def _reduced(full, locked_ids):
+    """pin.buildReducedModel(full, locked_ids, neutral), also when a locked joint shares its
+    name with another frame (a link of the same name): Pinocchio looks the joint's frame up by
+    name alone and raises "Several frames match the filter". Such joints are renamed for the
+    reduction and their frames (now fixed) get the original name back."""
+    import pinocchio as pin
+    if not locked_ids:
+        return full
+    full = full.copy()
+    taken = {f.name for f in full.frames}
+    renamed = {}
+    for j in locked_ids:
+        name = full.names[j]
+        if sum(f.name == name for f in full.frames) > 1:
+            tmp = name + "#locked"
+            while tmp in taken:
+                tmp += "#"
+            taken.add(tmp)
+            renamed[tmp] = name
+            full.names[j] = tmp
+            for i in range(len(full.frames)):
+                f = full.frames[i]
+                if f.name == name and f.type == pin.FrameType.JOINT and f.parentJoint == j:
+                    f.name = tmp
+                    full.frames[i] = f
+    model = pin.buildReducedModel(full, list(locked_ids), pin.neutral(full))
+    for i in range(len(model.frames)):
+        f = model.frames[i]
+        if f.name in renamed:
+            f.name = renamed[f.name]
+            model.frames[i] = f
+    return model
 
 
 def _tip_frames(model) -> list[str]:
@@ -141,9 +195,10 @@ def load_robot(name_or_urdf="panda", ee_frame: str | None = None) -> Robot:
             raise ValueError(f"{urdf.name}: the kinematic tree branches into tips {tips}; "
                              "pass ee_frame= to choose the end effector")
         ee = tips[0]
-    if not full.existFrame(ee):
-        raise ValueError(f"{urdf.name}: no frame named {ee!r}")
-    frame = full.frames[full.getFrameId(ee)]
+    try:
+        frame = full.frames[frame_id(full, ee)]
+    except ValueError as exc:
+        raise ValueError(f"{urdf.name}: {exc}") from None
 
     chain = []
     j = frame.parentJoint
@@ -171,7 +226,7 @@ def load_robot(name_or_urdf="panda", ee_frame: str | None = None) -> Robot:
 
     locked_ids = [j for j in range(1, full.njoints) if j not in chain]
     locked = tuple(full.names[j] for j in locked_ids)
-    model = (pin.buildReducedModel(full, locked_ids, pin.neutral(full)) if locked_ids else full)
+    model = _reduced(full, locked_ids)
     assert model.njoints - 1 == len(chain) and model.nq == len(chain)
 
     n = len(chain)
@@ -201,7 +256,7 @@ def load_robot(name_or_urdf="panda", ee_frame: str | None = None) -> Robot:
     if np.any(dq_max <= 0) or np.any(tau_max <= 0):
         raise ValueError(f"{urdf.name}: velocity and effort limits must be positive")
 
-    ee_model = model.frames[model.getFrameId(ee)]
+    ee_model = model.frames[frame_id(model, ee)]
     return Robot(
         name=name, urdf=urdf, ee_frame=ee,
         joint_names=tuple(model.names[1:]),

@@ -130,3 +130,67 @@ def test_frame_on_the_base_is_refused(tmp_path):
     urdf = write_urdf(tmp_path, [("fixed", "base", "plate"), ("revolute", "base", "l1")])
     with pytest.raises(ValueError, match="fixed to the base"):
         load_robot(urdf, ee_frame="plate")
+
+
+# --- URDFs in which a joint and a link share a name ---------------------------------------------
+
+# Real arms from example-robot-data: z1's fixed joint "gripperStator" and its child link of the
+# same name (the link named as end effector); so100's revolute joint "gripper" and its parent
+# link "gripper" (the joint is locked when that link is the end effector).
+SHARED = [("z1", "gripperStator"), ("so100", "gripper")]
+SHARED_SEED = 4408
+
+
+@pytest.mark.parametrize("name,ee", SHARED)
+def test_arm_whose_joint_and_link_share_a_name_loads_with_the_link_as_end_effector(name, ee):
+    import pinocchio as pin
+
+    from golden.referee import PinocchioReferee
+    robot = load_robot(name, ee_frame=ee)
+    root = ET.parse(robot.urdf).getroot()
+    assert ee in {j.get("name") for j in root.findall("joint")} & {l.get("name") for l in
+                                                                root.findall("link")}
+    ref = PinocchioReferee(robot)
+    assert ref.model.frames[ref.frame].type == pin.FrameType.BODY
+    # The chain ends at the link: its parent joint is the last kept joint, the rest is locked.
+    parent = {j.find("child").get("link"): j for j in root.findall("joint")}
+    joint = parent[ee]
+    while joint.get("type") == "fixed":
+        joint = parent[joint.find("parent").get("link")]
+    assert robot.joint_names[-1] == joint.get("name")
+    if name == "so100":
+        assert robot.locked_joints == ("gripper",)      # locked although a link has its name
+
+
+def _rel_err(a, b):
+    axes = tuple(range(1, a.ndim))
+    return np.max(np.abs(a - b), axis=axes) / np.max(np.abs(b), axis=axes)
+
+
+@pytest.mark.parametrize("name,ee", SHARED)
+def test_arm_whose_joint_and_link_share_a_name_matches_pinocchio(name, ee):
+    """golden.tsctc.terms against the referee as tests/test_golden_tsctc.py does (1e-9 relative;
+    Lambda and hx also cond * 1e-15). so100 has 5 joints, so its 6 x 6 J M^-1 J^T is singular:
+    Lambda and hx are compared with damping 0.01 there. The fixed dataflow model serves it too
+    (SI_TOLERANCE against Pinocchio)."""
+    from golden.fixed.dataflow import SI_TOLERANCE, fixed_constants, quantize_states, run_dataflow, to_si
+    from golden.referee import PinocchioReferee
+    from golden.tsctc import terms
+    from sim.vectors import pinocchio_outputs
+    robot = load_robot(name, ee_frame=ee)
+    rng = np.random.default_rng(SHARED_SEED)
+    print(f"seed={SHARED_SEED} robot={name} ee={ee}")
+    q, dq = robot.random_states(300, rng)
+    damping = 0.01 if robot.n < 6 else 0.0
+    golden = terms(robot, q, dq, damping=damping)
+    ref = PinocchioReferee(robot).terms(q, dq, damping=damping)
+    for k in ("p", "R", "J", "dx", "dJdq", "M", "h"):
+        assert _rel_err(getattr(golden, k), ref[k]).max() <= 1e-9, k
+    tol = np.maximum(1e-9, np.linalg.cond(ref["Lambda_inv"]) * 1e-15)
+    for k in ("Lambda", "hx"):
+        assert np.all(_rel_err(getattr(golden, k), ref[k]) <= tol), k
+    qf, dqf, _ = quantize_states(q, dq)
+    si = to_si(run_dataflow(fixed_constants(robot), qf, dqf))
+    pin_out = pinocchio_outputs(robot, q, dq)
+    for k in ("p", "R", "dx", "dJdq", "h"):
+        assert np.abs(si[k] - pin_out[k]).max() <= SI_TOLERANCE[k], k
