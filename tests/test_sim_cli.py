@@ -53,3 +53,15 @@ def test_cli_rejects_bad_input_files_clearly(tmp_path):
     r = run_cli("--robot", "no_such_arm", "--states", str(tmp_path / "wide.npz"),
                 "--out", str(tmp_path / "o.npz"))
     assert r.returncode != 0 and "unknown robot" in r.stderr
+
+
+def test_timeline_cli_prints_each_unit_the_latency_and_the_pacer():
+    r = subprocess.run([sys.executable, "-m", "sim.run", "timeline"], capture_output=True,
+                       text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    from sim.timeline import TRACED
+    lines = r.stdout.splitlines()
+    for name in TRACED:
+        assert any(line.startswith(name + " ") for line in lines), name
+    assert "result valid at" in r.stdout and "bit-exact against the model: True" in r.stdout
+    assert "pacer: force" in r.stdout
