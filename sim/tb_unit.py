@@ -2,9 +2,12 @@
 
 Environment (set by sim/units.py): CORKI_UNIT (the unit's port prefix in the sim/unit_wrapper.py
 top), CORKI_UNIT_VECTORS npz with in_fields, out_fields (names),
-links (K,), ins (K, len(in_fields)), exp (K, len(out_fields)) int64 from the model's unit trace;
-CORKI_SEED, CORKI_STALL_IN, CORKI_STALL_OUT. Drives i with random gaps, takes o with random
-stalls; every output item == the model's, in order, none lost or duplicated.
+links (K,), ins (K, len(in_fields)), exp (K, len(out_fields)) int64 from the model's unit trace,
+exp_links (K,), mask, flags (K,) meta driven in, exp_flags (K,) the meta flags the model gives
+out; CORKI_SEED, CORKI_STALL_IN, CORKI_STALL_OUT. Drives i with random gaps, takes o with random
+stalls; every output item == the model's (words, link, mask passed through, flags), in order,
+none lost, and none extra: after the last expected item the output is held ready for
+EXTRA_CYCLES cycles and any further valid item fails.
 """
 import os
 import random
@@ -15,7 +18,8 @@ from cocotb.clock import Clock
 from cocotb.triggers import ReadOnly, RisingEdge
 
 from hw.engine import payload_layout
-from hw.fields import MASK_ALL
+
+EXTRA_CYCLES = 400        # > any unit's cycles for one item (the end effector's 73 + drain)
 
 
 def _signed(x):
@@ -33,6 +37,7 @@ async def unit_stream(dut):
     o_payload = getattr(dut, f"{unit}_o__payload")
     in_fields, out_fields = [str(x) for x in v["in_fields"]], [str(x) for x in v["out_fields"]]
     links, ins, exp = v["links"], v["ins"], v["exp"]
+    exp_links, mask, flags, exp_flags = v["exp_links"], v["mask"], v["flags"], v["exp_flags"]
     seed = int(os.environ.get("CORKI_SEED", "1"))
     print(f"CORKI_SEED={seed}")
     rng = random.Random(seed)
@@ -42,7 +47,8 @@ async def unit_stream(dut):
     meta = lin["meta"].shape
 
     def pack(k):
-        word = (int(links[k]) << meta["link"].offset) | (MASK_ALL << meta["mask"].offset)
+        word = ((int(links[k]) << meta["link"].offset) | (int(mask[k]) << meta["mask"].offset)
+                | (int(flags[k]) << meta["flags"].offset))
         for j, f in enumerate(in_fields):
             word |= (int(ins[k, j]) & 0xFFFFFFFF) << lin[f].offset
         return word
@@ -68,17 +74,27 @@ async def unit_stream(dut):
             offering = False
         if ready and int(o_valid.value):
             word = o_payload.value.to_unsigned()
-            link = (word >> (lout["meta"].offset + meta["link"].offset)) & 0xF
-            got.append((link, [_signed(word >> lout[f].offset) for f in out_fields]))
+            m = word >> lout["meta"].offset
+            got.append(({f: (m >> meta[f].offset) & ((1 << meta[f].width) - 1)
+                         for f in ("link", "mask", "flags")},
+                        [_signed(word >> lout[f].offset) for f in out_fields]))
         await RisingEdge(dut.clk)
         if len(got) == len(links):
             break
     i_valid.value = 0
     assert len(got) == len(links), f"{len(got)} outputs for {len(links)} inputs"
+    # Nothing may follow the last expected item.
+    o_ready.value = 1
+    for cycle in range(EXTRA_CYCLES):
+        await ReadOnly()
+        extra = int(o_valid.value)
+        await RisingEdge(dut.clk)
+        assert not extra, f"an output item beyond the {len(links)} expected ({cycle} cycles after)"
     bad = []
-    for k, (link, vals) in enumerate(got):
-        if link != int(links[k]):
-            bad.append(f"item {k}: link {link} != {int(links[k])} (reordered)")
+    for k, (m, vals) in enumerate(got):
+        want = {"link": int(exp_links[k]), "mask": int(mask[k]), "flags": int(exp_flags[k])}
+        if m != want:
+            bad.append(f"item {k}: meta (rtl, model) {m} != {want}")
         diff = {f: (vals[j], int(exp[k, j])) for j, f in enumerate(out_fields)
                 if vals[j] != int(exp[k, j])}
         if diff:

@@ -1,6 +1,7 @@
 """cocotb, one testbench per unit (sin/cos, pose, velocity, acceleration, force, torque, end
 effector) on the generated Verilog, Icarus and Verilator: outputs == fixed model under random
-input gaps and output stalls, in order, none lost or duplicated."""
+input gaps and output stalls, in order, none lost or duplicated, no item after the last
+expected one; meta (link, mask, flags) == the model's (random mask and flags driven in)."""
 import pytest
 
 from sim.runner import available_simulators
