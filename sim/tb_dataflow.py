@@ -9,7 +9,8 @@ Driven by environment variables (set by sim/chain.py, which computes the model's
 Tests: timing (latency of one state alone, initiation interval of a burst), chain (every state,
 random gaps and back-pressure: every output == model, none lost, duplicated or reordered,
 per-link poses in the scratchpad == model), reset_mid_step (reset while a step is in flight,
-then a clean restart giving exact results and no stale output).
+checked: a state accepted without its result and the datapath busy; then a clean restart giving
+exact results and no stale output).
 """
 import os
 import random
@@ -221,6 +222,14 @@ async def reset_mid_step(dut):
     await h.start()
     k = min(3, len(vec["qf"]))
     await h.run(vec["qf"][:k], vec["dqf"][:k], 10 ** 9, 150)   # stops mid-step
+    # The reset must hit a step in flight: a state accepted, its result not yet out, and the
+    # datapath busy in the cycle the reset is applied.
+    await ReadOnly()
+    busy = int(dut.busy.value)
+    await RisingEdge(dut.clk)
+    assert h.accepted and len(h.results) < len(h.accepted) and busy, (
+        f"no step in flight at the reset: {len(h.accepted)} accepted, {len(h.results)} results, "
+        f"busy {busy}")
     await h.reset()
     h2 = Harness(dut, n, seed + 1, 0.2, 0.2)
     k2 = min(5, len(vec["qf"]))

@@ -2,7 +2,8 @@
 
 Seeded random Panda states within limits (1,000 on each simulator) + edge
 cases (joint limits, zero / maximum velocity) + states beyond the limits: every output bit-exact against the fixed model (checked
-in the testbench and again here), SI outputs against Pinocchio within SI_TOLERANCE, random gaps
+in the testbench and again here), SI outputs against Pinocchio within SI_TOLERANCE, the II of
+a burst equal to the pacer's cycles per step (sim.timeline.pacer_ii), random gaps
 and back-pressure (nothing lost, duplicated, reordered), reset mid-step then a clean restart,
 per-link poses in the scratchpad. Each design is built once per session (sim/build.py cache).
 """
@@ -15,6 +16,7 @@ from golden.fixed.formats import ANGLE, FLAG_DQ_CLAMPED, FLAG_Q_CLAMPED, JOINT_V
 from golden.robot import load_robot
 from sim.chain import run_chain
 from sim.runner import available_simulators
+from sim.timeline import pacer_ii
 from sim.vectors import edge_states, pinocchio_outputs
 
 SEED = 4403
@@ -59,8 +61,14 @@ def test_chain_bit_exact_and_within_tolerance_under_backpressure(run):
     assert not flags[:-n_beyond].any(), "a state within limits was flagged"
     assert ((flags[-n_beyond:] & (FLAG_Q_CLAMPED | FLAG_DQ_CLAMPED)) != 0).all()
     t = res["timing"]
-    print(f"latency {t['latency']:.0f} cycles, II {t['ii']:.1f} cycles")
+    pacer, pacer_cycles = pacer_ii(robot)
+    print(f"latency {t['latency']:.0f} cycles, II {t['ii']:.1f} cycles (pacer {pacer}: "
+          f"{pacer_cycles} cycles per step)")
     assert t["latency"] == t["hw_cycles"] > 0
+    # II bound from the schedules: no unit is idle waiting for another in a burst, so steps
+    # follow each other as fast as the slowest unit takes a step's links (and no faster).
+    assert t["ii"] <= pacer_cycles, f"II {t['ii']} > {pacer_cycles}: a unit waits in the burst"
+    assert t["ii"] >= pacer_cycles, f"II {t['ii']} < {pacer_cycles}: the II measurement is wrong"
     assert (rtl["cycles"] >= t["latency"]).all()
 
 
