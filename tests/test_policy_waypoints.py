@@ -95,20 +95,71 @@ def test_small_wiggle_under_threshold_is_ignored():
     assert adaptive_length(pts, OPEN, 0.05) < 9
 
 
-def test_matches_sequential_reference_and_flop_budget():
+def counted_algorithm(points, gripper, d):
+    """(steps, FLOPs executed): sequential Algorithm 1 in the division-free form of
+    policy/waypoints.py's docstring, written out scalar by scalar, every floating-point +, -, *
+    and comparison counted as it is executed (comparisons short-circuit; each |p|^2 is computed
+    once, when a point is first needed; the gripper prediction is binarised beforehand, as
+    CALVIN's +-1 needs no arithmetic)."""
+    n = len(points)
+    state = gripper > (0.0 if np.any(gripper < 0) else 0.5)
+    flops = 0
+
+    def op(value):
+        nonlocal flops
+        flops += 1
+        return value
+
+    def dot(a, b):
+        return op(op(op(a[0] * b[0]) + op(a[1] * b[1])) + op(a[2] * b[2]))
+
+    norms = {}
+
+    def norm2(k):
+        if k not in norms:
+            norms[k] = dot(points[k], points[k])
+        return norms[k]
+
+    d2 = op(d * d)
+    for j in range(n - 1):                       # candidate P = point j + 1 (1-based)
+        if op(state[j] != state[j + 1]):
+            return j + 1, flops
+        c = points[j]
+        cc = norm2(j)
+        d2cc = op(d2 * cc)
+        line = op(cc > 0.0)
+        for k in range(j):
+            uu = norm2(k)
+            if line:
+                uc = dot(points[k], c)
+                if (op(uc < 0.0) or op(uc > cc)
+                        or op(op(op(uu * cc) - op(uc * uc)) > d2cc)):
+                    return j + 1, flops
+            elif op(uu > d2):
+                return j + 1, flops
+    return n, flops
+
+
+def test_matches_sequential_references_and_executed_flops_stay_under_500():
+    """adaptive_length == the angle-and-distance reference and the counted division-free loop
+    on 300 seeded random trajectories; the FLOPs that loop executes, worst case a straight line
+    (no candidate ends it, every pair is tested), stay under the paper's 500 for N = 9."""
     rng = np.random.default_rng(12345)
     print("seed 12345")
-    worst = 0
+    counts = []
     for trial in range(300):
         steps = rng.normal(0, 1, (9, 3)) * rng.uniform(0.05, 1.0) + rng.normal(0, 1, 3)
         pts = np.cumsum(steps, axis=0)
         g = np.where(rng.random(9) < 0.05, -1.0, 1.0)
         d = rng.uniform(0.1, 1.5)
-        n_ref, flops = reference(pts, g, d)
-        assert adaptive_length(pts, g, d) == n_ref, trial
-    # the documented count of the sequential algorithm, worst case (nothing ends early)
-    assert flop_count(9) == 9 * 5 + 8 + 28 * 11 + 8
-    assert flop_count(9) < 500
+        n_counted, flops = counted_algorithm(pts, g, d)
+        assert adaptive_length(pts, g, d) == reference(pts, g, d)[0] == n_counted, trial
+        counts.append(flops)
+    n_line, worst = counted_algorithm(line(), OPEN, 0.5)
+    assert n_line == 9 and max(counts) <= worst
+    print(f"executed FLOPs: worst case {worst} (straight line), random trials "
+          f"{min(counts)}..{max(counts)}; documented worst case flop_count(9) = {flop_count(9)}")
+    assert worst < 500
 
 
 @pytest.mark.parametrize("points, gripper, d, match", [

@@ -14,7 +14,10 @@ def test_base_joint_leaves_the_mass_matrix_unchanged_and_changes_grow_with_the_s
     assert middle > changes["rel_norm"][[0, 6], 0].max()     # ... dominate joints 1 and 7
 
 
-def test_impact_factors_predict_the_relative_change_of_M_to_first_order():
+def test_impact_factors_are_within_5x_of_the_relative_change_of_M_at_the_home_pose():
+    """The factor is a median over random states, the change is measured at one pose (home):
+    nothing ties the two closer than their order of magnitude, so that is what is checked:
+    within a factor 5 either way, for joints 2 and 4."""
     robot = load_robot("panda")
     factors = impact_factors(robot, states=32)
     assert set(factors) == set(GATED) and all(len(v) == robot.n for v in factors.values())
@@ -27,4 +30,4 @@ def test_impact_factors_predict_the_relative_change_of_M_to_first_order():
     for j in (1, 3):
         q = q0.copy(); q[j] += step
         change = np.linalg.norm(terms(robot, q, zero).M - M0) / np.linalg.norm(M0)
-        assert 0.2 < change / (factors["M"][j] * step) < 5   # same order as the median factor
+        assert 0.2 < change / (factors["M"][j] * step) < 5
