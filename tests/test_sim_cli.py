@@ -1,4 +1,5 @@
-"""The outside-check CLI: python -m sim.run dataflow, on the Panda and on a second arm."""
+"""The outside-check CLI: python -m sim.run dataflow on the Panda, a second arm and an arm whose
+end-effector link shares its name with a joint (z1); python -m sim.run timeline."""
 import subprocess
 import sys
 
@@ -18,16 +19,17 @@ def run_cli(*args):
                           capture_output=True, text=True)
 
 
-@pytest.mark.parametrize("name", ["ur5", "panda"])
-def test_cli_writes_si_outputs_cycles_and_flags(tmp_path, name):
-    robot = load_robot(name)
+@pytest.mark.parametrize("name,ee", [("ur5", None), ("panda", None),
+                                     ("z1", "gripperStator")])   # z1: a joint named as the link
+def test_cli_writes_si_outputs_cycles_and_flags(tmp_path, name, ee):
+    robot = load_robot(name, ee)
     rng = np.random.default_rng(SEED)
     print(f"seed {SEED}")
     q, dq = robot.random_states(3, rng)
     q[2, 0] = 100.0                               # beyond the limit and the angle format
     np.savez(tmp_path / "in.npz", q=q, dq=dq)
-    r = run_cli("--robot", name, "--states", str(tmp_path / "in.npz"),
-                "--out", str(tmp_path / "out.npz"), "--sim", "icarus")
+    r = run_cli("--robot", name, *(["--ee-frame", ee] if ee else []), "--states",
+                str(tmp_path / "in.npz"), "--out", str(tmp_path / "out.npz"), "--sim", "icarus")
     assert r.returncode == 0, r.stdout + r.stderr
     z = np.load(tmp_path / "out.npz")
     B, n = q.shape
