@@ -18,7 +18,7 @@ from amaranth.lib.wiring import In, Out
 from golden.fixed import taskspace as model
 from golden.fixed.formats import FLAG_BITS, FLAG_NEAR_SINGULAR, FLAG_TAU_CLAMPED, WORD
 from hw.dataflow import POSE_WORDS, Dataflow
-from hw.engine import DataflowUnit, payload_layout
+from hw.engine import DataflowUnit
 
 # (full lanes, constant lanes) of the task-space unit: 6 x 6 + 2 x 3 DSP48E1 (48-bit lanes,
 # hw.mac), plus 2 reciprocal lanes of 9: 60 DSP48E1 beside the dataflow part's 60.
@@ -39,7 +39,7 @@ class TaskSpaceUnit(DataflowUnit):
         self.program = model.build_program(robot)
         spec = model.unit_spec(self.program)
         super().__init__(spec, 1, self.program.inputs, model.output_registers(self.program),
-                         lanes=lanes, overlap=False)
+                         lanes=lanes, overlap=False, allocate=True)
 
 
 def step_result_layout(tsu: TaskSpaceUnit):

@@ -10,6 +10,17 @@
         robot; its outputs are also checked bit for bit against the fixed model (exit code 1 on
         any mismatch).
 
+    python -m sim.run tsctc --robot NAME_OR_URDF [--ee-frame F] --states IN.npz --out OUT.npz
+                            [--sim verilator|icarus] [--seed S]
+        One whole control step per row (hw.taskspace.ControlStep). IN.npz: q, dq (B, n);
+        p_d (B, 3); R_d (B, 3, 3); dx_d, ddx_d (B, 6) (linear; angular, world axes); kp, kv
+        (6,); damping (scalar). OUT.npz: tau (B, n) N m (clamped to the URDF limits), flags
+        (B,), cycles (B,) (step accepted -> tau valid), updated (B, 3) (J, M, Lambda groups
+        recomputed), and the SI values of J (B, 6, n), M (B, n, n), Lambda (B, 6, 6), hx, F
+        (B, 6). Checked bit for bit against the fixed model (exit 1 on a mismatch). Not in
+        the RTL yet, refused with a clear error: --gate on, --threshold, --law joint-bias,
+        --rate-limit, --no-gravity, --kn.
+
     python -m sim.run summary [--states N] [--seed S]      (= make sim)
         Builds the RTL, runs the chain testbench on a seeded batch on each available simulator
         (versions printed) and prints: states, bit-exact mismatches, max error vs Pinocchio per
@@ -218,6 +229,19 @@ def main(argv=None):
     s = sub.add_parser("summary", help="verification summary table (make sim)")
     s.add_argument("--states", type=int, default=200)
     s.add_argument("--seed", type=int, default=2026)
+    c = sub.add_parser("tsctc", help="run one whole TS-CTC step per row in RTL (torques out)")
+    c.add_argument("--robot", default="panda")
+    c.add_argument("--ee-frame", default=None)
+    c.add_argument("--states", required=True)
+    c.add_argument("--out", required=True)
+    c.add_argument("--sim", default="verilator", choices=["icarus", "verilator"])
+    c.add_argument("--seed", type=int, default=1)
+    c.add_argument("--gate", default="off", choices=["off", "on"])
+    c.add_argument("--threshold", type=float, default=None)
+    c.add_argument("--law", default="paper", choices=["paper", "joint-bias"])
+    c.add_argument("--rate-limit", type=float, default=None, metavar="NM_PER_STEP")
+    c.add_argument("--no-gravity", action="store_true")
+    c.add_argument("--kn", type=float, default=None)
     t = sub.add_parser("timeline", help="per-unit cycle timeline of one state (amaranth.sim)")
     t.add_argument("--robot", default="panda")
     t.add_argument("--unlimited-lanes", action="store_true",
@@ -228,6 +252,9 @@ def main(argv=None):
         from golden.robot import load_robot
         from sim.timeline import report
         return report(load_robot(args.robot), args.unlimited_lanes, args.seed)
+    if args.cmd == "tsctc":
+        from sim.step import cli_tsctc
+        return cli_tsctc(args)
     return cmd_dataflow(args) if args.cmd == "dataflow" else cmd_summary(args)
 
 

@@ -52,6 +52,8 @@ def payload_maps(robot, **options):
     "out_names", ...}; a name is "<field>.<word index>"."""
     from hw.taskspace import ControlStep, step_layout
     top = ControlStep(fixed_constants(robot), **options)
+    top._MustUse__silence = True            # built for its layouts only, never elaborated
+    top.tsu._MustUse__silence = True
 
     def walk(layout, prefix=""):
         for name, f in layout:
@@ -84,7 +86,9 @@ def expected_fields(tsu, out) -> dict:
 
 
 def run_step(robot_spec, words, sim="icarus", seed=1, tests="steps", ee_frame=None,
-             stall_in=0.3, stall_out=0.3, robot=None, **options):
+             stall_in=0.3, stall_out=0.3, robot=None, spaced=False, **options):
+    """spaced: offer each step only after the previous result (so `cycles` is each step's own
+    latency, as in a control loop), else back to back."""
     robot = robot or load_robot(robot_spec, ee_frame)
     df, out = model_step(robot, words)
     maps, tsu = payload_maps(robot, **options)
@@ -100,7 +104,8 @@ def run_step(robot_spec, words, sim="icarus", seed=1, tests="steps", ee_frame=No
              damping=np.int64(words["damping"]))
     env = {"CORKI_VECTORS": str(vec), "CORKI_OUT": str(work / "rtl.npz"),
            "CORKI_TIMING_OUT": str(work / "timing.npz"), "CORKI_SEED": str(seed),
-           "CORKI_STALL_IN": str(stall_in), "CORKI_STALL_OUT": str(stall_out)}
+           "CORKI_STALL_IN": str(stall_in), "CORKI_STALL_OUT": str(stall_out),
+           "CORKI_SPACED": str(int(spaced))}
     ntests, fails, results = run_cocotb(sim, path, "step", "sim.tb_step", env, testcase=tests)
     res = {"tests": ntests, "fails": fails, "results": results, "model": out, "dataflow": df,
            "tsu": tsu}
@@ -124,3 +129,89 @@ def mismatches(res) -> int:
     for k, v in exp.items():
         bad |= (rtl[k[4:]].reshape(v.shape) != v).reshape(B, -1).any(axis=1)
     return int(bad.sum())
+
+
+# ---- command line: python -m sim.run tsctc (sim/run.py parses the arguments) ----------------
+
+def _load_steps(path, n):
+    """IN.npz -> float arrays; SystemExit with one clear line on any problem."""
+    try:
+        z = np.load(path)
+        d = {k: np.asarray(z[k], dtype=float) for k in
+             ("q", "dq", "p_d", "R_d", "dx_d", "ddx_d", "kp", "kv", "damping")}
+    except Exception as exc:          # missing file, not an npz, a key missing: a user error
+        raise SystemExit(f"error: {path} must be an .npz with float arrays q, dq, p_d, R_d, "
+                         f"dx_d, ddx_d, kp, kv, damping: {exc}")
+    B = len(d["q"]) if d["q"].ndim == 2 else -1
+    shapes = {"q": (B, n), "dq": (B, n), "p_d": (B, 3), "R_d": (B, 3, 3), "dx_d": (B, 6),
+              "ddx_d": (B, 6), "kp": (6,), "kv": (6,), "damping": ()}
+    for k, shape in shapes.items():
+        if d[k].shape != shape:
+            raise SystemExit(f"error: {k} must have shape {shape} (B steps, n = {n} joints), "
+                             f"got {d[k].shape}")
+        if not np.all(np.isfinite(d[k])):
+            raise SystemExit(f"error: {k} has non-finite values")
+    return d
+
+
+def si_outputs(tsu, rtl) -> dict:
+    """RTL result fields -> SI arrays J (B,6,n), M (B,n,n), Lambda (B,6,6), hx, F (B,6)."""
+    tsp = tsu.program
+    B = len(rtl["tau"])
+    n = tsp.robot.n
+    shapes = {"J": (6, n), "M": (n, n), "Lambda": (6, 6), "hx": (6,), "F": (6,)}
+    out = {}
+    for name, shape in shapes.items():
+        cols = []
+        for x in tsp.outputs[name]:
+            reg, sign = tsp.resolve(x)
+            cols.append(tsp.formats[reg].to_float(rtl[reg].reshape(B)) * sign)
+        out[name] = np.stack(cols, -1).reshape(B, *shape)
+    return out
+
+
+def cli_tsctc(args) -> int:
+    """Run the whole-step RTL on control steps from an .npz (see sim/run.py's docstring)."""
+    import time
+    from golden.fixed.formats import TORQUE
+    from sim.runner import available_simulators
+    unsupported = [f"--{k.replace('_', '-')} {v}" for k, v in
+                   (("gate", args.gate), ("law", args.law)) if v not in ("off", "paper")]
+    unsupported += [f"--{k.replace('_', '-')}" for k in ("rate_limit", "no_gravity", "kn",
+                                                         "threshold")
+                    if getattr(args, k) not in (None, False)]
+    if unsupported:
+        raise SystemExit(f"error: {', '.join(unsupported)}: not in the RTL yet (only the "
+                         "paper law, gate off, no rate limit, gravity included, Kn 0)")
+    try:
+        robot = load_robot(args.robot, args.ee_frame)
+    except ValueError as exc:
+        raise SystemExit(f"error: {exc}")
+    d = _load_steps(args.states, robot.n)
+    if args.sim not in available_simulators():
+        raise SystemExit(f"error: simulator {args.sim} not available "
+                         f"(found {available_simulators()})")
+    try:
+        words, host_flags = step_words(robot, d["q"], d["dq"], d["p_d"], d["R_d"], d["dx_d"],
+                                       d["ddx_d"], d["kp"], d["kv"], float(d["damping"]))
+    except ValueError as exc:
+        raise SystemExit(f"error: {exc}")
+    t0 = time.time()
+    res = run_step(args.robot, words, sim=args.sim, seed=args.seed, tests="steps",
+                   ee_frame=args.ee_frame, robot=robot, stall_in=0.0, stall_out=0.0,
+                   spaced=True)
+    if "rtl" not in res:
+        raise SystemExit(f"error: the RTL produced no results (see {res['results']})")
+    rtl = res["rtl"]
+    B = len(d["q"])
+    flags = (rtl["flags"].reshape(B) | host_flags).astype(np.int64)
+    si = si_outputs(res["tsu"], rtl)
+    np.savez(args.out, tau=TORQUE.to_float(rtl["tau"]), flags=flags,
+             cycles=rtl["cycles"].reshape(B).astype(np.int64),
+             updated=np.ones((B, 3), dtype=bool), **si)
+    bad = mismatches(res)
+    print(f"{robot.name}: {B} steps on {args.sim} in {time.time() - t0:.1f} s, bit-exact "
+          f"mismatches vs fixed model: {bad}, flagged steps: {int(np.count_nonzero(flags))}, "
+          f"cycles per step {int(rtl['cycles'].min())}..{int(rtl['cycles'].max())}; "
+          f"wrote {args.out}")
+    return 1 if bad or res["fails"] else 0

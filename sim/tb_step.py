@@ -9,6 +9,7 @@ Driven by environment variables (set by sim/step.py, which computes the model's 
     CORKI_TIMING_OUT  npz with latency, hw_cycles, ii (timing test)
     CORKI_SEED     seed of the random gaps / back-pressure (printed)
     CORKI_STALL_IN, CORKI_STALL_OUT   probabilities of an input gap / output stall per cycle
+    CORKI_SPACED   1: offer a step only after the previous result (steps test)
 Tests: timing (latency of one step alone, II of a burst), steps (every step with random gaps
 and back-pressure: every result field == model, none lost, duplicated or reordered),
 reset_mid_step (reset while a step is in flight, asserted, then exact results, nothing stale).
@@ -61,8 +62,9 @@ def unpack(vec, raw):
 
 
 class Harness:
-    def __init__(self, dut, vec, seed, stall_in=0.0, stall_out=0.0):
+    def __init__(self, dut, vec, seed, stall_in=0.0, stall_out=0.0, spaced=False):
         self.dut, self.vec = dut, vec
+        self.spaced = spaced
         self.rng = random.Random(seed)
         self.stall_in, self.stall_out = stall_in, stall_out
         self.cycle = 0
@@ -91,7 +93,9 @@ class Harness:
         dut = self.dut
         idx, offering = 0, False
         for _ in range(max_cycles):
-            if not offering and idx < len(steps) and self.rng.random() >= self.stall_in:
+            free = not self.spaced or len(self.results) == idx
+            if (not offering and idx < len(steps) and free
+                    and self.rng.random() >= self.stall_in):
                 dut.steps__payload.value = pack(self.vec, steps[idx])
                 offering = True
             dut.steps__valid.value = int(offering)
@@ -174,7 +178,8 @@ async def steps(dut):
     vec = _vectors()
     B = len(vec["in_q"])
     h = Harness(dut, vec, _seed(), float(os.environ.get("CORKI_STALL_IN", "0.3")),
-                float(os.environ.get("CORKI_STALL_OUT", "0.3")))
+                float(os.environ.get("CORKI_STALL_OUT", "0.3")),
+                os.environ.get("CORKI_SPACED", "0") == "1")
     await h.start()
     await h.run(list(range(B)), B, MAX_STEP_CYCLES * (B + 2))
     got = [r for _, r in h.results]

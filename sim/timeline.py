@@ -3,7 +3,7 @@
     python -m sim.run timeline [--robot panda] [--unlimited-lanes] [--seed S]
 
 `unit_pacing(robot, lanes)` (no simulation): per unit the cycles between accepting one link's
-item and the next back to back (DataflowUnit.cycles_per_link, from hw.engine.schedule of the
+item and the next back to back (DataflowUnit.cycles_per_link, from hw.schedule.schedule of the
 unit's programs), their sum over a step, and the pacer, the unit with the largest sum. No
 pipeline can start steps closer together than the pacer's cycles per step: the initiation
 interval's bound (`pacer_ii`).
@@ -12,7 +12,7 @@ interval's bound (`pacer_ii`).
 limits): for every unit the cycle, counted from the state's acceptance, at which each link's
 item leaves it (output valid and ready), and the cycle the result is valid (= the latency).
 
-`unlimited_lanes(robot)`: per unit the full-lane count beyond which hw.engine.schedule gives no
+`unlimited_lanes(robot)`: per unit the full-lane count beyond which hw.schedule.schedule gives no
 shorter program for any link (so more multipliers cannot help: the dependency chains bound the
 schedule); `--unlimited-lanes` runs the timeline with those lanes.
 """
@@ -56,7 +56,7 @@ def pacer_ii(robot, lanes=None) -> tuple[str, int]:
 
 def unlimited_lanes(robot, limit=32) -> dict:
     """{unit: full lanes} from which more full lanes shorten no link's program (hw.engine)."""
-    from hw.engine import schedule
+    from hw.schedule import schedule
     out = {}
     for name in UNITS:
         spec = _unit(robot, name, 1).spec

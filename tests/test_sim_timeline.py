@@ -35,7 +35,7 @@ def test_pacer_is_the_unit_with_most_cycles_per_step(panda):
 
 
 def test_unlimited_lanes_shorten_no_program_further_and_cut_latency(panda):
-    from hw.engine import schedule
+    from hw.schedule import schedule
     from sim.timeline import _unit
     full = unlimited_lanes(panda)
     for name, k in full.items():

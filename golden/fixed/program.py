@@ -315,7 +315,7 @@ class UnitSpec:
     inputs: dict                 # {symbol: QFormat} written from the input stream
     outputs: dict                # {symbol: QFormat} sent on the output stream
     carry: dict                  # {state symbol: result symbol of the previous link} (the RTL
-                                 # keeps these in two register banks, hw.engine.schedule)
+                                 # keeps these in two register banks, hw.schedule.schedule)
     carry_fmt: dict              # {state symbol: QFormat}
     programs: list               # Program per link
     link_order: list = field(default_factory=list)   # robot link index of each program

@@ -588,7 +588,6 @@ class _Stats:
 
 def output_stage(tsp, regs, batch):
     """The RTL's output stage: (tau_raw, tau clamped, clamped (B,), near-singular (B,))."""
-    n = tsp.robot.n
     raw = np.stack([regs[x] for x in tsp.outputs["tau"]], -1).astype(np.int64)
     lim = tau_limit(tsp.robot)
     tau = np.clip(raw, -lim, lim)

@@ -1,0 +1,191 @@
+"""The scheduler's rules in plain Python (hw/schedule.py), no simulator.
+
+A symbolic replay of the microcode (`replay`) follows the register file cycle by cycle with the
+engine's timing (operands fetched in slot + 1, MAC results written in f + READ_SLOTS + 1,
+reciprocal results in f + RECIP_READ_SLOTS + 1, same-cycle bypass) and checks that every
+operand read sees the value the statement names: hazards, bank use, lane fit and register
+sharing are all caught by it.
+"""
+import dataclasses
+
+import numpy as np
+import pytest
+
+from golden.fixed import taskspace as ts
+from golden.fixed.dataflow import fixed_constants
+from golden.fixed.formats import ROT, TORQUE
+from golden.fixed.program import UnitBuilder, UnitSpec
+from golden.robot import load_robot
+from hw.schedule import (B_REG, READ_SLOTS, RECIP_READ_SLOTS, schedule)
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return load_robot("panda")
+
+
+def check_reads(stmts, slots, initial, n_mac):
+    """Replay one program's microcode with value names -> problems (empty: every read is right).
+
+    stmts: the program's statements; slots: its microcode per lane; initial: {register index:
+    value name} at the start (inputs, carried state in the other bank); n_mac: MAC lanes (the
+    rest are reciprocal lanes). A run (a statement's consecutive terms on one lane) writes its
+    destination in cycle last slot + READ_SLOTS + 1 (reciprocal lanes RECIP_READ_SLOTS + 1);
+    an operand fetched in cycle slot + 1 sees the writes of that cycle (bypass). Each run must
+    read exactly the operands of one statement, which then names its result."""
+    runs = []
+    for lane, lane_slots in enumerate(slots):
+        cur = []
+        for t, ins in enumerate(lane_slots):
+            if ins is None:
+                continue
+            cur.append((t, ins))
+            if ins.last:
+                runs.append((lane, cur))
+                cur = []
+    if len(runs) != len(stmts):
+        return [f"{len(runs)} runs for {len(stmts)} statements"]
+    writes, reads = {}, {}
+    for lane, run in runs:
+        lat = RECIP_READ_SLOTS if lane >= n_mac else READ_SLOTS
+        writes.setdefault(run[-1][0] + lat + 1, []).append((lane, run))
+        for t, _ in run:
+            reads.setdefault(t + 1, []).append((lane, t))
+    value = dict(initial)
+    seen = {}                                   # (lane, slot) -> register file at its fetch
+    problems, named = [], set()
+    for c in range(max(list(writes) + list(reads)) + 1):
+        for lane, run in writes.get(c, []):
+            got = [_operands(seen[(lane, t)], ins, lane, n_mac) for t, ins in run]
+            ok = [st for st in stmts if st.dst not in named and len(st.terms) == len(run)
+                  and _same_operands(st, got)]
+            if not ok:
+                problems.append(f"cycle {c}: lane {lane} wrote r{run[-1][1].dst} from "
+                                f"{got[:3]}: no statement reads that")
+                continue
+            named.add(ok[0].dst)
+            value[run[-1][1].dst] = ok[0].dst
+        for lane, t in reads.get(c, []):
+            seen[(lane, t)] = dict(value)
+    return problems
+
+
+def _operands(regs, ins, lane, n_mac):
+    a = None if ins.a_imm else regs.get(ins.a, f"?r{ins.a}")
+    b = regs.get(ins.b, f"?r{ins.b}") if (lane < n_mac and ins.b_mode == B_REG) else None
+    return a, b
+
+
+def _same_operands(stmt, read_names):
+    want = sorted((str(t.a) if t.kind != "c" and t.a is not None else "None",
+                   str(t.b) if t.kind in ("vv", "vr") else "None") for t in stmt.terms)
+    got = sorted((str(a), str(b)) for a, b in read_names)
+    return want == got
+
+
+def test_taskspace_schedule_reads_every_operand_at_the_right_value(panda):
+    spec = ts.unit_spec(ts.build_program(panda))
+    for lanes, alloc in (((6, 2), False), ((6, 2), True), ((3, 1), True)):
+        sch = schedule(spec, sum(lanes), full=lanes[0], allocate=alloc)
+        assert _check(spec, sch, lanes) == [], (lanes, alloc)
+
+
+def _check(spec, sch, lanes, program=0):
+    """check_reads on a one-program unit without carried state."""
+    index = {n: k for k, n in enumerate(sch.registers)}
+    return check_reads(spec.programs[program].stmts, sch.slots[program],
+                       {index[x]: x for x in spec.inputs}, lanes[0] + lanes[1])
+
+
+def test_allocation_shares_registers_and_keeps_the_length(panda):
+    spec = ts.unit_spec(ts.build_program(panda))
+    plain = schedule(spec, 8, full=6)
+    shared = schedule(spec, 8, full=6, allocate=True)
+    assert shared.lengths == plain.lengths
+    pinned = len(spec.inputs) + len(spec.outputs)
+    assert pinned < len(shared.registers) < len(plain.registers) // 2
+    # inputs and outputs keep their own registers, at the same names
+    for x in list(spec.inputs) + list(spec.outputs):
+        assert x in shared.registers
+
+
+def test_register_products_only_on_full_lanes_and_reciprocals_on_their_lane(panda):
+    spec = ts.unit_spec(ts.build_program(panda))
+    full, const = 5, 3
+    sch = schedule(spec, full + const, full=full)
+    n_mac = full + const
+    assert len(sch.slots[0]) == n_mac + len(sch.recip_formats) == n_mac + 2
+    for lane, slots in enumerate(sch.slots[0]):
+        for ins in filter(None, slots):
+            if full <= lane < n_mac:
+                assert ins.b_mode != B_REG and not ins.recip, "register product on a const lane"
+
+
+def test_reciprocal_result_is_not_read_before_its_latency():
+    b = UnitBuilder({"x": ts.A_TS, "a": ts.A_TS})
+    b.recip("r", "x")
+    b.stmt("y", ts.L_A, [("a", "r")])
+    spec = UnitSpec(name="t", inputs={"x": ts.A_TS, "a": ts.A_TS}, outputs={"y": ts.L_A},
+                    carry={}, carry_fmt={}, programs=[b.program(["y"])], link_order=[0])
+    sch = schedule(spec, 1)
+    recip_slot = next(t for t, i in enumerate(sch.slots[0][1]) if i is not None)
+    use_slot = next(t for t, i in enumerate(sch.slots[0][0]) if i is not None)
+    assert use_slot - recip_slot == RECIP_READ_SLOTS
+    assert _check(spec, sch, (1, 0)) == []
+
+
+def test_dataflow_links_read_the_previous_links_bank(panda):
+    # carried state has no registers of its own: link k reads link k-1's results from the
+    # other bank (x@(k-1)%2) and writes its own bank; replay links 1 and 2 of two units
+    consts = fixed_constants(panda)
+    for name in ("pose", "velocity"):
+        unit = consts.units[name]
+        sch = schedule(unit, 2)
+        index = {n: k for k, n in enumerate(sch.registers)}
+        for k in (1, 2):
+            initial = {index[x]: x for x in unit.inputs}
+            initial.update({index[f"{src}@{(k - 1) % 2}"]: sym
+                            for sym, src in unit.carry.items()})
+            assert check_reads(unit.programs[k].stmts, sch.slots[k], initial, 2) == [], \
+                (name, k)
+
+
+def test_a_wrong_bank_is_caught(panda):
+    # the replay is not vacuous: point link 1's carried reads at its own bank and it fails
+    unit = fixed_constants(panda).units["pose"]
+    sch = schedule(unit, 2)
+    index = {n: k for k, n in enumerate(sch.registers)}
+    initial = {index[x]: x for x in unit.inputs}
+    initial.update({index[f"{src}@1"]: sym for sym, src in unit.carry.items()})
+    assert check_reads(unit.programs[1].stmts, sch.slots[1], initial, 2) != []
+
+
+def test_refuses_shifts_outside_the_instruction_fields():
+    b = UnitBuilder({"x": ROT})
+    b.stmt("y", TORQUE, [("x", "x")])
+    prog = b.program(["y"])
+    s = prog.stmts[0]
+    prog.stmts[0] = dataclasses.replace(s, shift=200)
+    spec = UnitSpec(name="t", inputs={"x": ROT}, outputs={"y": TORQUE}, carry={},
+                    carry_fmt={}, programs=[prog], link_order=[0])
+    with pytest.raises(ValueError, match="shift 200 out of range"):
+        schedule(spec, 1)
+
+
+def test_seeded_random_programs_replay():
+    rng = np.random.default_rng(77)
+    print("seed 77")
+    for trial in range(5):
+        inputs = {f"i{k}": ROT for k in range(4)}
+        b = UnitBuilder(inputs)
+        names = list(inputs)
+        for k in range(30):
+            picks = rng.choice(names, size=(int(rng.integers(1, 4)), 2))
+            b.stmt(f"s{k}", ROT, [(str(x), str(y)) for x, y in picks])
+            names.append(f"s{k}")
+        outs = names[-3:]
+        spec = UnitSpec(name="r", inputs=inputs, outputs={x: ROT for x in outs}, carry={},
+                        carry_fmt={}, programs=[b.program(outs)], link_order=[0])
+        for lanes, alloc in (((1, 0), True), ((3, 0), True), ((2, 0), False)):
+            sch = schedule(spec, sum(lanes), full=lanes[0], allocate=alloc)
+            assert _check(spec, sch, lanes) == [], (trial, lanes, alloc)
