@@ -1,0 +1,172 @@
+"""Task-space RTL in amaranth.sim (fast): the whole control step, the reciprocal lane and the
+engine's reciprocal products, each bit-exact against the fixed model."""
+import numpy as np
+import pytest
+from amaranth.sim import Simulator
+
+from golden.fixed import reciprocal as recip
+from golden.fixed import taskspace as ts
+from golden.fixed.dataflow import fixed_constants
+from golden.fixed.formats import FLAG_TAU_CLAMPED
+from golden.fixed.program import UnitBuilder, UnitSpec, execute, pack_reciprocal
+from golden.robot import load_robot
+from golden.tsctc import terms
+from hw.engine import DataflowUnit
+from hw.reciprocal import LATENCY, ReciprocalLane
+from hw.taskspace import ControlStep
+from sim.step import model_step, step_words
+from sim.vectors import general_arm_urdf
+
+SEED = 8080
+
+
+def run_control_step(robot, words, cycles=4000):
+    """Drive ControlStep in amaranth.sim with every step back to back -> results (dicts)."""
+    dut = ControlStep(fixed_constants(robot))
+    B = len(words["q"])
+    got = []
+
+    async def bench(ctx):
+        for k in range(ts.TASK_AXES):
+            ctx.set(dut.kp[k], int(words["kp"][k]))
+            ctx.set(dut.kv[k], int(words["kv"][k]))
+        ctx.set(dut.damping, words["damping"])
+        ctx.set(dut.result.ready, 1)
+        pl = dut.steps.payload
+        for b in range(B):
+            for f in ("q", "dq", "p_d", "R_d", "dx_d", "ddx_d"):
+                for k, v in enumerate(words[f][b]):
+                    ctx.set(getattr(pl, f)[k], int(v))
+            ctx.set(dut.steps.valid, 1)
+            await ctx.tick().until(dut.steps.ready)
+            ctx.set(dut.steps.valid, 0)
+        for _ in range(cycles * B):
+            await ctx.tick()
+            if ctx.get(dut.result.valid):
+                r = dut.result.payload
+                got.append({"tau": [int(x) for x in ctx.get(r.tau)],
+                            "flags": ctx.get(r.flags), "cycles": ctx.get(r.cycles),
+                            **{f: ctx.get(getattr(r.regs, f)) for f in dut.tsu.out_fields}})
+                if len(got) == B:
+                    break
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    sim.add_testbench(bench)
+    sim.run()
+    return got, dut
+
+
+def steps_for(robot, count, rng, far=False):
+    q, dq = robot.random_states(count, rng)
+    t = terms(robot, q, dq)
+    offset = 0.5 if far else 0.01          # far: a target 0.5 m away saturates the clamp
+    return step_words(robot, q, dq, t.p + offset, t.R, t.dx * 0.5, rng.normal(size=(count, 6)),
+                      400.0, 40.0, ts.DEFAULT_DAMPING)[0]
+
+
+@pytest.mark.parametrize("arm", ["panda", "ur5", "general"])
+def test_control_step_is_bit_exact_in_amaranth_sim(arm, tmp_path):
+    robot = (load_robot(general_arm_urdf(tmp_path), ee_frame="panda_hand_tcp") if arm == "general"
+             else load_robot(arm))
+    rng = np.random.default_rng(SEED)
+    print(f"seed {SEED}")
+    words = steps_for(robot, 2, rng)
+    _, out = model_step(robot, words)
+    got, dut = run_control_step(robot, words)
+    assert len(got) == 2
+    for b, r in enumerate(got):
+        assert r["tau"] == [int(x) for x in out.tau[b]]
+        assert r["flags"] == int(out.flags[b])
+        for f in dut.tsu.out_fields:
+            assert r[f] == int(out.regs[f][b]), f
+    assert got[0]["cycles"] > dut.tsu.sched.lengths[0]     # at least the task-space program
+
+
+def test_torque_clamp_flags_and_holds_the_limit():
+    robot = load_robot("panda")
+    rng = np.random.default_rng(SEED + 1)
+    words = steps_for(robot, 1, rng, far=True)
+    _, out = model_step(robot, words)
+    assert out.flags[0] & FLAG_TAU_CLAMPED, "the far target must drive tau past its limits"
+    got, _ = run_control_step(robot, words)
+    lim = ts.tau_limit(robot)
+    assert got[0]["tau"] == [int(x) for x in out.tau[0]]
+    assert got[0]["flags"] & FLAG_TAU_CLAMPED
+    assert all(abs(t) <= m for t, m in zip(got[0]["tau"], lim))
+
+
+def test_reciprocal_lane_packs_the_floating_form_and_flags_pivots():
+    src = ts.A_TS
+    rng = np.random.default_rng(SEED + 2)
+    bits = rng.integers(1, src.width - 1, 60)
+    xs = [int(rng.integers(1 << (b - 1), 1 << b)) for b in bits] + [0, -5, 1, src.max_int]
+    mant, expo, fl = recip.reciprocal_float(np.array(xs, dtype=object), src.width, src.frac)
+    want = pack_reciprocal(mant, expo)
+    dut = ReciprocalLane(src, 48, 8)
+    got = []
+
+    async def bench(ctx):
+        def sample():
+            if ctx.get(dut.result.valid):
+                r = dut.result.payload
+                got.append((ctx.get(r.value), ctx.get(r.pivot), ctx.get(r.dst)))
+        for k, x in enumerate(xs):
+            ctx.set(dut.op.payload.a, x)
+            ctx.set(dut.op.payload.dst, k % 256)
+            ctx.set(dut.op.valid, 1)
+            await ctx.tick()
+            sample()
+        ctx.set(dut.op.valid, 0)
+        for _ in range(LATENCY + 2):
+            await ctx.tick()
+            sample()
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    sim.add_testbench(bench)
+    sim.run()
+    assert [g[0] for g in got] == [int(w) for w in want]
+    assert [g[1] for g in got] == [int((f & recip.NONPOSITIVE) != 0) for f in fl]
+    assert [g[2] for g in got] == [k % 256 for k in range(len(xs))]
+
+
+def test_engine_reciprocal_products_round_like_the_model_including_left_shifts():
+    # a * (1/x) with x over its whole range: the exponent moves the rounding point past the
+    # statement's shift for the smallest x (a left shift), which the lane must do too.
+    # (Inputs arrive as 32-bit stream words.)
+    from golden.fixed.formats import QFormat
+    fa, fy = QFormat("in", frac=28), QFormat("fine", frac=45, width=48)   # shift 33+28-45
+    b = UnitBuilder({"x": fa, "a": fa})
+    b.recip("r", "x")
+    b.stmt("y", fy, [("a", "r")])
+    b.stmt("z", fy, [(0.75, "r")])              # a constant times a reciprocal
+    prog = b.program(["y", "z"])
+    spec = UnitSpec(name="t", inputs={"x": fa, "a": fa}, outputs={"y": fy, "z": fy},
+                    carry={}, carry_fmt={}, programs=[prog], link_order=[0])
+    rng = np.random.default_rng(SEED + 3)
+    bits = rng.integers(1, fa.width - 1, 40)
+    xs = [int(rng.integers(1 << (k - 1), 1 << k)) for k in bits] + [1, 2, 3, -7]
+    aa = [int(v) for v in rng.integers(-(1 << 12), 1 << 12, len(xs))]
+    regs, sat = execute(prog, {"x": np.array(xs), "a": np.array(aa)}, len(xs))
+    assert 0 < sat.sum() < len(xs)              # some saturate, most do not
+    assert any(prog.stmts[1].shift - e < 0 for e in recip.reciprocal_float(
+        np.array(xs, dtype=object), fa.width, fa.frac)[1]), "no left shift exercised"
+    dut = DataflowUnit(spec, 1, ["x", "a"], ["y", "z"], lanes=1, overlap=False,
+                       allocate=True)
+    got = []
+
+    async def bench(ctx):
+        ctx.set(dut.o.ready, 1)
+        for x, a in zip(xs, aa):
+            ctx.set(dut.i.payload.x, x)
+            ctx.set(dut.i.payload.a, a)
+            ctx.set(dut.i.valid, 1)
+            await ctx.tick().until(dut.i.ready)
+            ctx.set(dut.i.valid, 0)
+            await ctx.tick().until(dut.o.valid)
+            got.append((ctx.get(dut.o.payload.y), ctx.get(dut.o.payload.z)))
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    sim.add_testbench(bench)
+    sim.run()
+    assert [g[0] for g in got] == [int(v) for v in regs["y"]]
+    assert [g[1] for g in got] == [int(v) for v in regs["z"]]
