@@ -1,6 +1,7 @@
 """Corki's policy head and the per-frame baseline, one module (synthetic tasks, not CALVIN).
 
-    obs (B, W, OBS_DIM) --normalise--> token encoder (MLP -> token_dim)
+    obs (B, W, OBS_DIM) --normalise (training mean / std; a dimension constant in training
+        gets std 1, see `normalisation_std`)--> token encoder (MLP -> token_dim)
         frames the robot skipped: the token is replaced by one learned mask embedding
         (std 0.02 init), in training and at inference
     [close_loop: concatenated with a cheap encoding of an intermediate observation sent back
@@ -44,6 +45,18 @@ from policy.sim import OBS_DIM
 
 GRIPPER_WEIGHT = 0.01
 HUBER_DELTA = 1.0
+CONSTANT_STD = 1e-6     # a training std at or below this marks a dimension constant in training
+
+
+def normalisation_std(std) -> torch.Tensor:
+    """The std the observations are divided by: the training std, except that a dimension
+    constant in training (std <= CONSTANT_STD) gets 1, so a change of x in it at evaluation
+    enters the encoder as x. (The previous clamp at 1e-3 multiplied it by 1000: the tool's tilt,
+    ee_R[2, 0] and ee_R[2, 1], is exactly 0 in every training frame, and a 0.9 degree tilt at
+    evaluation became an input of about 16.)"""
+    std = torch.as_tensor(std, dtype=torch.float32)
+    return torch.where(std > CONSTANT_STD, std, torch.ones_like(std))
+
 
 
 @dataclass(frozen=True)
@@ -160,7 +173,7 @@ class TrajectoryPolicy(nn.Module):
         mean = torch.zeros(cfg.obs_dim) if obs_mean is None else torch.as_tensor(obs_mean).float()
         std = torch.ones(cfg.obs_dim) if obs_std is None else torch.as_tensor(obs_std).float()
         self.register_buffer("obs_mean", mean.clone())
-        self.register_buffer("obs_std", torch.clamp(std, min=1e-3).clone())
+        self.register_buffer("obs_std", normalisation_std(std).clone())
         self.encoder = nn.Sequential(nn.Linear(cfg.obs_dim, cfg.token_dim), nn.GELU(),
                                      nn.Linear(cfg.token_dim, cfg.token_dim),
                                      nn.LayerNorm(cfg.token_dim))

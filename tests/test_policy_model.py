@@ -147,3 +147,30 @@ def test_a_short_training_run_lowers_the_loss(sets, variant):
                            batch=16, lr=5e-3, seed=SEED, threads=1, progress=False, eval_every=60)
     print(variant, history["val_initial"], history["val"])
     assert history["val"][-1] < 0.7 * history["val_initial"]
+
+
+def test_a_dimension_constant_in_training_enters_as_its_change_not_1000_times_it():
+    rng = np.random.default_rng(SEED)
+    print(f"numpy seed {SEED}")
+    obs = rng.normal(size=(500, OBS_DIM))
+    obs[:, 5] = 0.0                                   # like ee_R[2, 0]: constant in training
+    obs[:, 8] = -0.25                                 # a constant other than 0
+    model = TrajectoryPolicy(PolicyConfig(**SMALL), obs.mean(0), obs.std(0))
+    assert model.obs_std[5] == 1.0 and model.obs_std[8] == 1.0
+    assert torch.allclose(model.obs_std[:5], torch.as_tensor(obs.std(0)[:5]).float())
+    probe = torch.as_tensor(obs[:1], dtype=torch.float32).clone()
+    probe[0, 5] += 0.016                              # ~0.9 degrees of tilt
+    probe[0, 8] -= 0.016
+    normalised = (probe - model.obs_mean) / model.obs_std
+    assert torch.all(normalised[0, [5, 8]].abs() <= 0.016 + 1e-6)
+
+
+def test_the_tilt_is_constant_in_the_training_demonstrations_and_gets_std_1(sets):
+    sampler = WindowSampler(sets["train"], PolicyConfig(**SMALL), np.random.default_rng(SEED))
+    std = sampler.obs.std(0)
+    tilt = [5, 8]                                     # ee_R[2, 0], ee_R[2, 1] (policy.sim)
+    assert np.all(std[tilt] == 0.0)
+    model = TrajectoryPolicy(PolicyConfig(**SMALL), sampler.obs.mean(0), std)
+    assert torch.all(model.obs_std[tilt] == 1.0)
+    assert torch.all(model.obs_std == torch.where(torch.as_tensor(std > 0), torch.as_tensor(std).float(),
+                                                  torch.tensor(1.0)))
