@@ -9,8 +9,12 @@
     -> LSTM (layers x hidden) over the window (W = 12 frames), one output per frame
     variant "corki":    six MLP heads (x, y, z, 3 orientation), 4 cubic coefficients each
                         -> N = 9 future points; gripper MLP head, N logits
-    variant "baseline": one MLP head -> 6 pose values (tanh, +-1 = CALVIN's clip) + 1 gripper
-                        logit (RoboFlamingo's per-frame 7-D action)
+    variant "baseline": RoboFlamingo's per-frame 7-D action. head "per_channel" (default):
+                        the same six per-channel MLP heads as Corki, one value each (tanh,
+                        +-1 = CALVIN's clip), and the same gripper MLP head, one logit; so the
+                        baseline and Corki-1 differ only in the output (one action vs a 9-point
+                        trajectory), as in the paper. head "shared" (the head ablation): one
+                        MLP head -> 6 pose values (tanh) + 1 gripper logit.
 
 Time basis. Point k (k = 1..N, displacement after k steps) sits at normalised time
 tau_k = (k - 1) / (N - 1) in [0, 1], and each channel is r(tau) = sum_i b_i B_i(tau) with the
@@ -46,6 +50,7 @@ from policy.sim import OBS_DIM
 GRIPPER_WEIGHT = 0.01
 HUBER_DELTA = 1.0
 CONSTANT_STD = 1e-6     # a training std at or below this marks a dimension constant in training
+HEADS = ("per_channel", "shared")
 
 
 def normalisation_std(std) -> torch.Tensor:
@@ -58,10 +63,10 @@ def normalisation_std(std) -> torch.Tensor:
     return torch.where(std > CONSTANT_STD, std, torch.ones_like(std))
 
 
-
 @dataclass(frozen=True)
 class PolicyConfig:
     variant: str = "corki"       # "corki" | "baseline"
+    head: str = "per_channel"    # "per_channel" | "shared" (baseline head ablation only)
     take: int = 5                # steps executed per inference (Corki-T); baseline: 1
     adaptive: bool = False       # Corki-ADAP: take = adaptive_length(...) <= n_points
     close_loop: bool = False     # paper Sec. 3.4 close-loop feature
@@ -80,6 +85,11 @@ class PolicyConfig:
     def __post_init__(self):
         if self.variant not in ("corki", "baseline"):
             raise ValueError(f"variant must be 'corki' or 'baseline', got {self.variant!r}")
+        if self.head not in HEADS:
+            raise ValueError(f"head must be one of {HEADS}, got {self.head!r}")
+        if self.head == "shared" and self.variant != "baseline":
+            raise ValueError("the shared head is the baseline's head ablation; Corki's heads are "
+                             "per channel")
         if self.variant == "baseline" and (self.take != 1 or self.adaptive or self.close_loop):
             raise ValueError("the per-frame baseline takes exactly 1 step per inference, "
                              "without adaptive length or close-loop features")
@@ -98,7 +108,7 @@ class PolicyConfig:
     @property
     def name(self) -> str:
         if self.variant == "baseline":
-            return "baseline"
+            return "baseline" if self.head == "per_channel" else "baseline-shared"
         return ("Corki-ADAP" if self.adaptive else f"Corki-{self.take}") + (
             "+CL" if self.close_loop else "")
 
@@ -190,6 +200,9 @@ class TrajectoryPolicy(nn.Module):
             self.gripper_head = _mlp(cfg.hidden, cfg.head_hidden, cfg.n_points, depth=1)
             self.register_buffer("basis", torch.as_tensor(bernstein(cfg.n_points)).float())
             self.bound = 1.5 * cfg.n_points
+        elif cfg.head == "per_channel":     # Corki-1's heads with one output each
+            self.pose_heads = GroupedMLP(6, cfg.hidden, cfg.head_hidden, 1)
+            self.gripper_head = _mlp(cfg.hidden, cfg.head_hidden, 1, depth=1)
         else:
             self.action_head = _mlp(cfg.hidden, cfg.head_hidden, 7)
 
@@ -228,8 +241,15 @@ class TrajectoryPolicy(nn.Module):
             coeffs = self.bound * torch.tanh(raw / self.bound)
             points = torch.einsum("kc,bwdc->bwkd", self.basis, coeffs)
             return points, self.gripper_head(h), coeffs
+        if self.cfg.head == "per_channel":
+            pose = torch.tanh(self.pose_heads(h)[..., 0])                        # (B, W, 6)
+            return pose[..., None, :], self.gripper_head(h), None
         a = self.action_head(h)
         return torch.tanh(a[..., None, :6]), a[..., 6:7], None
+
+
+def parameter_count(model: nn.Module) -> int:
+    return sum(p.numel() for p in model.parameters())
 
 
 def loss(points, grip_logits, target_points, target_grip):

@@ -1,6 +1,7 @@
 """Train a policy (synthetic tasks, not CALVIN).
 
-    python -m policy.train --variant {baseline,corki} --take T [--adaptive] [--close-loop] --out DIR
+    python -m policy.train --variant {baseline,corki} --take T [--adaptive] [--close-loop]
+                           [--head {per_channel,shared}] --out DIR
 
 Seeded (numpy and torch), CPU, torch.set_num_threads(--threads, default 1), tqdm progress.
 One thread by default: on the shared 2-core development machine torch's two-thread kernels ran
@@ -29,7 +30,8 @@ import torch
 from tqdm import tqdm
 
 from policy import data as demos
-from policy.model import PolicyConfig, TrajectoryPolicy, load_checkpoint, loss, save_checkpoint
+from policy.model import (PolicyConfig, TrajectoryPolicy, load_checkpoint, loss, parameter_count,
+                          save_checkpoint)
 from policy.sim import add_perception_noise
 from policy.waypoints import adaptive_length
 
@@ -155,7 +157,7 @@ def nn_utils_clip(model):
 
 def config_from_args(args) -> PolicyConfig:
     take = 1 if args.variant == "baseline" else args.take
-    return PolicyConfig(variant=args.variant, take=take, adaptive=args.adaptive,
+    return PolicyConfig(variant=args.variant, head=args.head, take=take, adaptive=args.adaptive,
                         close_loop=args.close_loop, hidden=args.hidden, layers=args.layers,
                         token_dim=args.token_dim, head_hidden=args.head_hidden)
 
@@ -177,6 +179,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--variant", choices=("baseline", "corki"), required=True)
     ap.add_argument("--take", type=int, default=5, help="steps executed per inference (corki)")
+    ap.add_argument("--head", choices=("per_channel", "shared"), default="per_channel",
+                    help="baseline only: Corki-1's per-channel heads (default) or one shared "
+                         "head (the head ablation)")
     ap.add_argument("--adaptive", action="store_true", help="Corki-ADAP")
     ap.add_argument("--close-loop", action="store_true", help="close-loop feature (Sec. 3.4)")
     ap.add_argument("--out", required=True, help="output directory (model.pt, history.json)")
@@ -196,6 +201,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.variant == "baseline" and (args.adaptive or args.close_loop or args.take not in (1, 5)):
         ap.error("the baseline takes 1 step per inference: no --take, --adaptive, --close-loop")
+    if args.variant != "baseline" and args.head != "per_channel":
+        ap.error("--head shared is the baseline's head ablation")
     cfg = config_from_args(args)
     print(f"{cfg.name}: seed {args.seed}, data seed {args.data_seed} (synthetic tasks, not CALVIN)")
     sets = load_sets(args.data, args.data_seed, args.per_family)
@@ -207,7 +214,8 @@ def main(argv=None):
                     data_seed=args.data_seed)
     load_checkpoint(out / "model.pt")          # refuse to leave a checkpoint that cannot load
     (out / "history.json").write_text(json.dumps(history, indent=1))
-    print(f"{cfg.name}: val loss {history['val_initial']:.4f} -> {history['val'][-1]:.4f} "
+    print(f"{cfg.name} ({parameter_count(model)} parameters): val loss "
+          f"{history['val_initial']:.4f} -> {history['val'][-1]:.4f} "
           f"in {history['seconds']:.0f} s; wrote {out / 'model.pt'}")
 
 

@@ -5,7 +5,7 @@ import torch
 
 from policy import data
 from policy.model import (PolicyConfig, TrajectoryPolicy, basis_condition, bernstein,
-                          load_checkpoint, monomial_coefficients, save_checkpoint)
+                          load_checkpoint, monomial_coefficients, parameter_count, save_checkpoint)
 from policy.sim import OBS_DIM
 from policy.train import WindowSampler, train
 
@@ -174,3 +174,38 @@ def test_the_tilt_is_constant_in_the_training_demonstrations_and_gets_std_1(sets
     assert torch.all(model.obs_std[tilt] == 1.0)
     assert torch.all(model.obs_std == torch.where(torch.as_tensor(std > 0), torch.as_tensor(std).float(),
                                                   torch.tensor(1.0)))
+
+
+def test_baseline_and_corki1_parameter_counts_are_within_10_percent():
+    base = TrajectoryPolicy(PolicyConfig(variant="baseline", take=1))
+    corki = TrajectoryPolicy(PolicyConfig(take=1))
+    shared = TrajectoryPolicy(PolicyConfig(variant="baseline", head="shared", take=1))
+    pb, pc, ps = (parameter_count(m) for m in (base, corki, shared))
+    print(f"parameters: baseline {pb}, Corki-1 {pc}, baseline-shared {ps}")
+    assert abs(pb - pc) <= 0.1 * pc
+    assert ps < 0.7 * pc                  # the ablation is the small one-head model
+
+
+def test_baseline_differs_from_corki1_only_in_the_output_layers():
+    base = TrajectoryPolicy(PolicyConfig(variant="baseline", take=1)).state_dict()
+    corki = TrajectoryPolicy(PolicyConfig(take=1)).state_dict()
+    corki.pop("basis")                                # Corki's fixed cubic basis (a buffer)
+    assert base.keys() == corki.keys()
+    out_layers = {"pose_heads.weights.2", "pose_heads.biases.2", "gripper_head.2.weight",
+                  "gripper_head.2.bias"}
+    for k in base:
+        if k in out_layers:
+            assert base[k].shape != corki[k].shape, k
+        else:
+            assert base[k].shape == corki[k].shape, k
+    assert base["pose_heads.weights.2"].shape == (6, 128, 1)      # one value per channel
+    assert corki["pose_heads.weights.2"].shape == (6, 128, 4)     # four cubic coefficients
+
+
+def test_the_shared_head_is_only_the_baselines_ablation():
+    with pytest.raises(ValueError, match="ablation"):
+        PolicyConfig(head="shared")
+    with pytest.raises(ValueError, match="head"):
+        PolicyConfig(variant="baseline", take=1, head="two")
+    assert PolicyConfig(variant="baseline", take=1, head="shared").name == "baseline-shared"
+    assert PolicyConfig(variant="baseline", take=1).name == "baseline"
