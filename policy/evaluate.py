@@ -6,10 +6,21 @@ For every checkpoint RUNS/*/model.pt, on the seen (test) and unseen splits:
 
 - single tasks: each test demonstration's start pose and task parameters, rolled out for at most
   MAX_STEPS steps: observe, predict, execute T steps open loop (skipped frames enter the LSTM
-  window as the mask embedding), observe again. Success per task family; trajectory RMSE and
-  maximum distance (mm) of the executed tool positions against the demonstration's, time-aligned
-  over the demonstration's length (a finished rollout holds its last position); model inferences
-  per episode and executed steps per inference (the frequency reduction against per-frame).
+  window as the mask embedding), observe again. Success per task family; model inferences per
+  episode (until success) and executed steps per inference (the frequency reduction against
+  per-frame). A rollout that succeeds before the demonstration's length runs on (the policy
+  keeps acting, uncounted) to that length, for the floor-free metrics. Trajectory metrics of
+  the executed tool positions against the demonstration's (`trajectory_errors`), mm:
+    rmse / max dist  time-aligned over the demonstration's length, the rollout frozen at its
+                     success (the earlier metric). Floor: the demonstrations go on after the
+                     success test is met (lift, hold), so even a perfect replay of the expert
+                     scores well above 0 here (tested; about 18 mm on the sweep's data).
+    rmse full        time-aligned over the demonstration's length, the rollout run on to it:
+                     0 for a perfect replay.
+    path             timing-free: the mean of (each executed position's distance to the
+                     demonstration's polyline) and (each demonstration position's distance to
+                     the executed polyline), the executed path up to the rollout's end: 0 for a
+                     perfect replay, and not raised by running ahead of or behind the expert.
 - sequences of 5 tasks (CALVIN style): the five families in a random order, task parameters from
   the split, each task starting where the previous one left the tool; a task that is not done
   within MAX_STEPS ends the sequence. Average completed length (0..5).
@@ -31,8 +42,8 @@ import numpy as np
 import torch
 
 from policy import data as demos
-from policy.actions import CLOSED, OPEN, POS_SCALE, points_to_actions, yaw_down
-from policy.model import TrajectoryPolicy, load_checkpoint
+from policy.actions import CLOSED, OPEN, POS_SCALE, ROT_SCALE, points_to_actions, yaw_down
+from policy.model import TrajectoryPolicy, load_checkpoint, parameter_count
 from policy.sim import FAMILIES, Tasks, World
 from policy.waypoints import adaptive_length
 
@@ -45,8 +56,10 @@ class Rollout:
     completed: np.ndarray       # (B,) tasks completed in order
     success: np.ndarray         # (B,) first task done
     steps: np.ndarray           # (B,) steps of the first task
-    inferences: np.ndarray      # (B,) model calls during the first task
+    inferences: np.ndarray      # (B,) model calls during the first task, until its success
     positions: np.ndarray       # (B, MAX_STEPS + 1, 3) tool positions during the first task
+                                # (with run_to: on to run_to after a success), then held
+    end_steps: np.ndarray       # (B,) steps the first task was rolled out for
     segments: list              # per scene: [(t0_step, p0, R0, poses (L, 3), rots (L, 3, 3))]
 
 
@@ -106,9 +119,18 @@ class Planner:
 
 
 def rollout(model, seq_tasks: list, init_p, init_R, seed=0, feedback=True, max_steps=MAX_STEPS,
-            record_segments=False) -> Rollout:
-    """Roll out B scenes through the task list seq_tasks (K Tasks of B each), batched."""
+            record_segments=False, run_to=None) -> Rollout:
+    """Roll out B scenes through the task list seq_tasks (K Tasks of B each), batched.
+
+    run_to (B,) steps, single tasks only (K = 1): a scene that succeeds earlier keeps running
+    (the policy acting as before) until run_to or max_steps; success, steps and inferences
+    are those at the first success, positions go on."""
     B, K = len(seq_tasks[0]), len(seq_tasks)
+    if run_to is not None and K != 1:
+        raise ValueError("run_to is for single tasks (one task list)")
+    run_to = np.zeros(B, int) if run_to is None else np.asarray(run_to, int)
+    post = np.zeros(B, bool)     # first (only) task done, running on to run_to
+    end_steps = np.zeros(B, int)
     world = World(seq_tasks[0], init_p, init_R)
     rng = np.random.default_rng(seed)            # perception noise (same for every model)
     cl_rng = np.random.default_rng(seed + 7919)  # close-loop sends
@@ -146,7 +168,7 @@ def rollout(model, seq_tasks: list, init_p, init_R, seed=0, feedback=True, max_s
                 plan_len[b], plan_pos[b] = L, 0
                 cl_step[b] = (int(cl_rng.integers(1, L)) if planner.feedback and L >= 2
                               and cl_rng.random() < 0.5 else -1)
-                if task[b] == 0:
+                if task[b] == 0 and not post[b]:
                     first_inf[b] += 1
                 if record_segments and task[b] == 0:
                     segments[b].append([int(t_task[b]), world.ee_p[b].copy(), world.ee_R[b].copy(),
@@ -161,14 +183,18 @@ def rollout(model, seq_tasks: list, init_p, init_R, seed=0, feedback=True, max_s
                 segments[b][-1][4].append(world.ee_R[b].copy())
         first = active & (task == 0)
         positions[first, np.minimum(t_task[first], max_steps)] = world.ee_p[first]
-        ok = world.success() & active
+        ok = world.success() & active & ~post
         timeout = active & ~ok & (t_task >= max_steps)
         first_steps[ok & (task == 0)] = t_task[ok & (task == 0)]
         completed[ok] += 1
         nxt = ok & (task + 1 < K)
-        done |= timeout | (ok & (task + 1 >= K))
-        for b in np.flatnonzero(first & (ok | timeout)):
+        last = ok & (task + 1 >= K)
+        post |= last & (t_task < run_to)
+        finished = timeout | (last & ~post) | (post & (t_task >= run_to))
+        done |= finished
+        for b in np.flatnonzero(first & (finished | nxt)):
             positions[b, t_task[b]:] = world.ee_p[b]
+            end_steps[b] = t_task[b]
         if np.any(nxt):
             task[nxt] += 1
             for k in np.unique(task[nxt]):
@@ -178,17 +204,67 @@ def rollout(model, seq_tasks: list, init_p, init_R, seed=0, feedback=True, max_s
             plan_len[nxt] = plan_pos[nxt] = 0
             t_task[nxt] = 0
     return Rollout(completed=completed, success=completed >= 1, steps=first_steps,
-                   inferences=first_inf, positions=positions, segments=segments)
+                   inferences=first_inf, positions=positions, end_steps=end_steps,
+                   segments=segments)
 
 
-def trajectory_errors(positions, ds: demos.DemoSet):
-    """Per-episode RMSE and max distance (mm) of rollout positions vs the demonstrations."""
-    rmse, worst = np.zeros(ds.n_episodes), np.zeros(ds.n_episodes)
-    for e in range(ds.n_episodes):
+def _point_polyline(points, line):
+    """(N,) distance of each of points (N, 3) to the polyline through line (M, 3)."""
+    if len(line) == 1:
+        return np.linalg.norm(points - line[0], axis=1)
+    a, b = line[:-1], line[1:]
+    ab = b - a
+    ab2 = np.einsum("mi,mi->m", ab, ab)
+    ap = points[:, None, :] - a[None]
+    t = np.clip(np.einsum("nmi,mi->nm", ap, ab) / np.where(ab2 > 0, ab2, 1.0), 0.0, 1.0)
+    d = np.linalg.norm(ap - t[..., None] * ab[None], axis=2)
+    return d.min(axis=1)
+
+
+def path_distance(executed, demo):
+    """Timing-free path distance: mean of the executed points' distances to the demonstration's
+    polyline and the demonstration points' distances to the executed polyline (units of the
+    inputs)."""
+    return 0.5 * (np.mean(_point_polyline(executed, demo)) + np.mean(_point_polyline(demo, executed)))
+
+
+def trajectory_errors(positions, ds: demos.DemoSet, success_steps, end_steps):
+    """Per-episode metrics (mm) of rollout positions vs the demonstrations (module docstring):
+    {"rmse", "max", "rmse_full", "path"}. positions (E, >= 1 + steps, 3) as recorded by rollout
+    (with run_to = the demonstrations' lengths); success_steps (E,) the step of each episode's
+    success (>= the horizon: none); end_steps (E,) the steps each was rolled out for."""
+    E = ds.n_episodes
+    out = {k: np.zeros(E) for k in ("rmse", "max", "rmse_full", "path")}
+    for e in range(E):
         gt = ds.trajectory(e)
-        d = np.linalg.norm(positions[e, :len(gt)] - gt, axis=1) * 1e3
-        rmse[e], worst[e] = np.sqrt(np.mean(d ** 2)), d.max()
-    return rmse, worst
+        run = positions[e, :len(gt)]
+        s = int(success_steps[e])
+        held = run.copy()
+        if s + 1 < len(held):
+            held[s + 1:] = positions[e, s]
+        d = np.linalg.norm(held - gt, axis=1) * 1e3
+        out["rmse"][e], out["max"][e] = np.sqrt(np.mean(d ** 2)), d.max()
+        out["rmse_full"][e] = np.sqrt(np.mean(np.sum((run - gt) ** 2, axis=1))) * 1e3
+        out["path"][e] = path_distance(positions[e, :int(end_steps[e]) + 1], gt) * 1e3
+    return out
+
+
+def expert_replay(ds: demos.DemoSet):
+    """Execute every demonstration's own actions in the world, recorded as a rollout with
+    run_to = length records them: (positions (E, MAX_STEPS + 1, 3), success_steps,
+    end_steps). A perfect policy: its trajectory_errors are the metrics' floors."""
+    E, T = ds.n_episodes, int(ds.length.max())
+    world = World(ds.tasks(), ds.init_p, ds.init_R)
+    positions = np.repeat(world.ee_p[:, None], max(MAX_STEPS, T) + 1, axis=1)
+    success = np.full(E, MAX_STEPS)
+    for t in range(T):
+        live = t < ds.length
+        frame = ds.start + np.minimum(t, ds.length - 1)
+        world.step(ds.actions[frame], active=live)
+        positions[live, t + 1:] = world.ee_p[live][:, None]
+        new = live & world.success() & (success == MAX_STEPS)
+        success[new] = t + 1
+    return positions, success, np.maximum(ds.length, np.minimum(success, MAX_STEPS))
 
 
 def sequence_tasks(split_unseen: bool, count: int, seed: int):
@@ -205,12 +281,15 @@ def sequence_tasks(split_unseen: bool, count: int, seed: int):
 def evaluate_model(model, sets: dict, sequences=50, seed=0, feedback=True, keep_positions=False):
     """Metrics dict for one model on the test (seen) and unseen splits."""
     out = {"name": model.cfg.name + ("" if not model.cfg.close_loop else
-                                     (" feedback on" if feedback else " feedback off"))}
+                                     (" feedback on" if feedback else " feedback off")),
+           "parameters": parameter_count(model)}
     for split, key in (("test", "seen"), ("unseen", "unseen")):
         ds = sets[split]
         t = time.perf_counter()
-        r = rollout(model, [ds.tasks()], ds.init_p, ds.init_R, seed=seed, feedback=feedback)
-        rmse, worst = trajectory_errors(r.positions, ds)
+        r = rollout(model, [ds.tasks()], ds.init_p, ds.init_R, seed=seed, feedback=feedback,
+                    run_to=ds.length)
+        err = trajectory_errors(r.positions, ds, np.where(r.success, r.steps, MAX_STEPS),
+                                r.end_steps)
         seq, p0, R0 = sequence_tasks(split == "unseen", sequences, seed + 1)
         rs = rollout(model, seq, p0, R0, seed=seed + 2, feedback=feedback)
         m = {
@@ -218,8 +297,10 @@ def evaluate_model(model, sets: dict, sequences=50, seed=0, feedback=True, keep_
             "success_per_task": {FAMILIES[f]: float(np.mean(r.success[ds.ep_family == f]))
                                  for f in range(len(FAMILIES))},
             "avg_len": float(np.mean(rs.completed)),
-            "rmse_mm": float(np.mean(rmse)),
-            "max_dist_mm": float(np.mean(worst)),
+            "rmse_mm": float(np.mean(err["rmse"])),
+            "max_dist_mm": float(np.mean(err["max"])),
+            "rmse_full_mm": float(np.mean(err["rmse_full"])),
+            "path_mm": float(np.mean(err["path"])),
             "inferences": float(np.mean(r.inferences)),
             "steps": float(np.mean(r.steps)),
             "steps_per_inference": float(np.sum(np.minimum(r.steps, MAX_STEPS)) / np.sum(r.inferences)),
@@ -233,29 +314,56 @@ def evaluate_model(model, sets: dict, sequences=50, seed=0, feedback=True, keep_
     return out
 
 
+CHANNELS = ("x", "y", "z", "roll", "pitch", "yaw", "gripper")
+
+
 def open_loop_step_error(model, ds: demos.DemoSet):
-    """Teacher-forced first-step error: on the demonstrations' own (noise-free) frames, the RMS
-    difference (mm) between the first predicted step and the expert's step, per family. Windows
-    are the last 12 frames at every frame t >= 11; the real / skipped pattern is the variant's
-    (every frame for the baseline and Corki-1, every T-th ending at t for Corki-T; Corki-ADAP
-    uses T = 5). Separates how well a model imitates single steps from how it fares in closed
-    loop."""
+    """Teacher-forced first-step error on the demonstrations' own (noise-free) frames: the first
+    predicted step against the expert's, over every action channel. Windows are the last 12
+    frames at every frame t >= 11; the real / skipped pattern is the variant's (every frame for
+    the baseline and Corki-1, every T-th ending at t for Corki-T; Corki-ADAP uses T = 5).
+    Returns {"position": {family: RMS of the 3-D step error, mm}, "channels": {x, y, z: RMS mm;
+    roll, pitch, yaw: RMS mrad; gripper: % of frames whose predicted state (open probability
+    > 0.5) differs from the expert's}}, all families pooled for the channels. Separates how well
+    a model imitates single steps from how it fares in closed loop."""
     cfg = model.cfg
     obs = ds.observations().astype(np.float32)
     T = 1 if cfg.variant == "baseline" else (5 if cfg.adaptive else cfg.take)
     real = ((cfg.window - 1 - np.arange(cfg.window)) % T == 0)
+    scale = np.array([POS_SCALE] * 3 + [ROT_SCALE] * 3)
     err = {f: [] for f in range(len(FAMILIES))}
+    sq, grip_wrong = [], []
     for e in range(ds.n_episodes):
         s, L = ds.start[e], ds.length[e]
         if L < cfg.window:
             continue
         win = np.stack([obs[s + k - cfg.window + 1:s + k + 1] for k in range(cfg.window - 1, L)])
         with torch.no_grad():
-            pts, _, _ = model(win, np.broadcast_to(real, win.shape[:2]).copy())
-        step = pts[:, -1, 0, :3].numpy() / POS_SCALE
-        gt = ds.actions[s + cfg.window - 1:s + L, :3] / POS_SCALE
-        err[int(ds.ep_family[e])].append(np.sum((step - gt) ** 2, axis=1))
-    return {FAMILIES[f]: float(np.sqrt(np.mean(np.concatenate(v))) * 1e3) for f, v in err.items()}
+            pts, logits, _ = model(win, np.broadcast_to(real, win.shape[:2]).copy())
+        step = pts[:, -1, 0, :].numpy() / scale
+        gt = ds.actions[s + cfg.window - 1:s + L]
+        d = step - gt[:, :6] / scale
+        err[int(ds.ep_family[e])].append(np.sum(d[:, :3] ** 2, axis=1))
+        sq.append(d ** 2)
+        grip_wrong.append((logits[:, -1, 0].numpy() > 0) != (gt[:, 6] > 0))
+    sq = np.concatenate(sq)
+    rms = np.sqrt(sq.mean(axis=0)) * 1e3                   # mm, mrad
+    channels = {c: float(v) for c, v in zip(CHANNELS[:6], rms)}
+    channels["gripper"] = float(np.mean(np.concatenate(grip_wrong)) * 100)
+    return {"position": {FAMILIES[f]: float(np.sqrt(np.mean(np.concatenate(v))) * 1e3)
+                         for f, v in err.items()},
+            "channels": channels}
+
+
+def open_loop_table(rows) -> str:
+    """rows: [(name, open_loop_step_error result)] -> markdown table."""
+    head = ("| policy | " + " | ".join(f"{f} mm" for f in FAMILIES) + " | x mm | y mm | z mm | "
+            "roll mrad | pitch mrad | yaw mrad | gripper % wrong |")
+    out = [head, "|" + "---|" * (head.count("|") - 1)]
+    for name, e in rows:
+        out.append(f"| {name} | " + " | ".join(f"{e['position'][f]:.2f}" for f in FAMILIES) +
+                   " | " + " | ".join(f"{e['channels'][c]:.2f}" for c in CHANNELS) + " |")
+    return "\n".join(out)
 
 
 def find_checkpoints(runs):
@@ -264,16 +372,20 @@ def find_checkpoints(runs):
 
 def table(results) -> str:
     """Markdown table of evaluate_model results."""
-    head = ("| policy | split | success | " + " | ".join(FAMILIES) +
-            " | avg len (5) | traj RMSE mm | max dist mm | inferences / episode | steps / inference |")
+    head = ("| policy | params | split | success | " + " | ".join(FAMILIES) +
+            " | avg len (5) | RMSE time-aligned, frozen at success mm | max dist mm | "
+            "RMSE run on to demo length mm | path distance mm | inferences / episode | "
+            "steps / inference |")
     sep = "|" + "---|" * (head.count("|") - 1)
     rows = [head, sep]
     for res in results:
         for key in ("seen", "unseen"):
             m = res[key]
-            rows.append(f"| {res['name']} | {key} | {m['success']:.2f} | " +
+            rows.append(f"| {res['name']} | {res.get('parameters', '-')} | {key} | "
+                        f"{m['success']:.2f} | " +
                         " | ".join(f"{m['success_per_task'][f]:.2f}" for f in FAMILIES) +
                         f" | {m['avg_len']:.2f} | {m['rmse_mm']:.1f} | {m['max_dist_mm']:.1f} | "
+                        f"{m['rmse_full_mm']:.1f} | {m['path_mm']:.1f} | "
                         f"{m['inferences']:.1f} | {m['steps_per_inference']:.2f} |")
     return "\n".join(rows)
 
@@ -289,7 +401,7 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", default=None, help="write results JSON here")
     ap.add_argument("--open-loop", action="store_true",
-                    help="only the teacher-forced first-step error per family (test split)")
+                    help="only the teacher-forced first-step error (test split), every channel")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     from policy.train import load_sets
@@ -299,11 +411,11 @@ def main(argv=None):
         raise SystemExit(f"no checkpoints under {args.runs}/*/model.pt")
     print(f"evaluation seed {args.seed} (synthetic tasks, not CALVIN)")
     if args.open_loop:
-        print("| policy | " + " | ".join(FAMILIES) + " |\n|" + "---|" * (len(FAMILIES) + 1))
+        rows = []
         for path in ckpts:
             model, _ = load_checkpoint(path)
-            e = open_loop_step_error(model, sets["test"])
-            print(f"| {model.cfg.name} | " + " | ".join(f"{e[f]:.2f}" for f in FAMILIES) + " |")
+            rows.append((model.cfg.name, open_loop_step_error(model, sets["test"])))
+        print(open_loop_table(rows))
         return
     results = []
     for path in ckpts:
