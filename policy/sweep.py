@@ -1,8 +1,12 @@
 """The policy sweep, one command: `make policy-sweep` (= `python -m policy.sweep`).
 
-Generates the default demonstrations (seeded), trains the per-frame baseline, Corki-1/3/5/7/9,
-Corki-ADAP and Corki-5 with the close-loop feature (default training configuration each),
-evaluates all of them in closed loop on the seen and unseen splits (policy.evaluate), and writes
+Generates the default demonstrations (seeded), trains the per-frame baseline (Corki-1's
+encoder, LSTM, per-channel heads and gripper head, one action out), its head ablation
+(baseline-shared: one shared head, the earlier baseline), Corki-1/3/5/7/9, Corki-ADAP and
+Corki-5 with the close-loop feature (default training configuration each), evaluates all of
+them in closed loop on the seen and unseen splits and teacher-forced on the test split
+(policy.evaluate), scores a perfect replay of the expert on the same metrics (their floors),
+and writes
 
     runs/policy/sweep/            demos.npz, one RUN/model.pt per variant, results.json
     docs/figures/policy_trajectories.png   x / y / z of one test episode: ground truth,
@@ -27,14 +31,16 @@ import numpy as np
 import torch
 
 from policy import data as demos
-from policy.evaluate import MAX_STEPS, evaluate_model, table
-from policy.model import PolicyConfig, load_checkpoint
+from policy.evaluate import (MAX_STEPS, evaluate_model, expert_replay, open_loop_step_error,
+                             open_loop_table, table, trajectory_errors)
+from policy.model import PolicyConfig, load_checkpoint, parameter_count
 from policy.report import RESULTS, update_results
 from policy.sim import FAMILIES, PICK_PLACE
 from policy.train import DEFAULT_STEPS
 
 VARIANTS = {
     "baseline": PolicyConfig(variant="baseline", take=1),
+    "baseline_shared": PolicyConfig(variant="baseline", head="shared", take=1),
     "corki1": PolicyConfig(take=1),
     "corki3": PolicyConfig(take=3),
     "corki5": PolicyConfig(take=5),
@@ -44,6 +50,8 @@ VARIANTS = {
     "corki5_cl": PolicyConfig(take=5, close_loop=True),
 }
 FIGURES = RESULTS.parent / "figures"
+TRAIN_ORDER = ["baseline", "corki1", "baseline_shared", "corki5", "corki_adap", "corki3", "corki9",
+               "corki7", "corki5_cl"]
 
 
 def train_command(name, cfg: PolicyConfig, out: Path, data_path: Path, steps, seed, threads):
@@ -52,6 +60,8 @@ def train_command(name, cfg: PolicyConfig, out: Path, data_path: Path, steps, se
            "--threads", str(threads), "--quiet"]
     if cfg.variant == "corki":
         cmd += ["--take", str(cfg.take)]
+    if cfg.head != "per_channel":
+        cmd += ["--head", cfg.head]
     if cfg.adaptive:
         cmd.append("--adaptive")
     if cfg.close_loop:
@@ -74,6 +84,8 @@ def usable(path: Path, cfg, steps, seed):
 def train_all(names, out: Path, data_path: Path, steps, seed, jobs, threads, retrain):
     """Train the variants as `python -m policy.train` processes, `jobs` at a time."""
     todo = [n for n in names if retrain or not usable(out / n / "model.pt", VARIANTS[n], steps, seed)]
+    # the comparisons that matter most first, so a sweep cut short leaves them trained
+    todo.sort(key=lambda n: TRAIN_ORDER.index(n) if n in TRAIN_ORDER else len(TRAIN_ORDER))
     for n in set(names) - set(todo):
         print(f"{n}: reusing {out / n / 'model.pt'}")
     running = []
@@ -114,7 +126,9 @@ def figure_trajectories(sets, results_by_name, path):
     fig, axes = plt.subplots(3, 1, figsize=(7, 6.5), sharex=True)
     for k, ax in enumerate(axes):
         ax.plot(t[:len(gt)], gt[:, k], "k-", lw=2.5, label="ground truth (expert)")
-        for name, style in (("baseline", "C0--"), ("Corki-5", "C3-")):
+        for name, style in (("baseline", "C0--"), ("baseline-shared", "C2:"), ("Corki-5", "C3-")):
+            if name not in results_by_name:
+                continue
             pos = results_by_name[name]["seen"]["positions"][e, :n]
             ax.plot(t[:len(pos)], pos[:, k], style, lw=1.5, label=name)
         ax.set_ylabel(f"{'xyz'[k]} (m)")
@@ -178,47 +192,118 @@ def main(argv=None):
         f"{s} {d.n_episodes} demos / {len(d.episode)} frames" for s, d in sets.items()))
 
     names = [n for n in args.variants.split(",") if n]
+    config = {"variants": names, "data_seed": args.data_seed, "seed": args.seed,
+              "steps": args.steps, "sequences": args.sequences, "max_steps": MAX_STEPS,
+              "episodes": {s: d.n_episodes for s, d in sets.items()}, "jobs": args.jobs,
+              "threads": args.threads}
+    print("sweep config:", json.dumps(config), flush=True)
     models, histories = train_all(names, out, data_path, args.steps, args.seed, args.jobs,
                                   args.threads, args.retrain)
-    results = []
+    results, open_rows = [], []
     for name in names:
         model = models[name]
         for fb in ((True, False) if model.cfg.close_loop else (True,)):
             res = evaluate_model(model, sets, args.sequences, args.seed, fb, keep_positions=True)
             res["train_seconds"] = histories[name]["seconds"]
             results.append(res)
-            print(f"evaluated {res['name']}")
+            print(f"evaluated {res['name']}", flush=True)
+        open_rows.append((model.cfg.name, open_loop_step_error(model, sets["test"])))
+    floors = {}
+    for split, key in (("test", "seen"), ("unseen", "unseen")):
+        pos, succ, end = expert_replay(sets[split])
+        err = trajectory_errors(pos, sets[split], succ, end)
+        floors[key] = {k: float(np.mean(v)) for k, v in err.items()}
     by_name = {r["name"]: r for r in results}
     tab = table(results)
+    otab = open_loop_table(open_rows)
     print(tab)
+    print(otab)
+    print("perfect expert replay:", json.dumps(floors))
     (out / "results.json").write_text(json.dumps(
-        [{k: ({kk: vv for kk, vv in v.items() if kk != "positions"} if isinstance(v, dict) else v)
-          for k, v in r.items()} for r in results], indent=1))
+        {"config": config, "floors": floors, "open_loop": dict(open_rows),
+         "results": [{k: ({kk: vv for kk, vv in v.items() if kk != "positions"}
+                          if isinstance(v, dict) else v) for k, v in r.items()} for r in results]},
+        indent=1))
     if args.no_write:
         return
     FIGURES.mkdir(parents=True, exist_ok=True)
     lines = [f"Command: `make policy-sweep` (`python -m policy.sweep`), data seed {args.data_seed}, "
              f"training seed {args.seed}, evaluation seed {args.seed}; "
              f"{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, "
-             f"{time.perf_counter() - t_all:.0f} s wall in all on 2 CPU cores "
-             f"(data generation {t_data:.0f} s). **Synthetic tasks, not CALVIN.**", ""]
+             f"{time.perf_counter() - t_all:.0f} s wall in all on 2 CPU cores shared with other "
+             f"jobs (data generation {t_data:.0f} s). **Synthetic tasks, not CALVIN.**", ""]
     lines.append("Demonstrations: " + ", ".join(
         f"{s} {d.n_episodes} ({len(d.episode)} frames)" for s, d in sets.items()) +
         f"; {len(FAMILIES)} task families ({', '.join(FAMILIES)}); unseen = held-out "
         "task-parameter combinations. Training: " + ", ".join(
             f"{n} {h['seconds']:.0f} s" for n, h in histories.items()) +
         f" ({args.steps} steps, batch 64, {args.jobs} trainings at once, {args.threads} "
-        "thread each, wall clock on a shared machine).")
+        "thread each, wall clock on a shared machine). Parameters: " + ", ".join(
+            f"{models[n].cfg.name} {parameter_count(models[n])}" for n in names) + ".")
     lines += ["", f"Single tasks: one episode per test / unseen demonstration, at most {MAX_STEPS} "
-              f"steps; avg len: {args.sequences} sequences of 5 tasks per split; RMSE / max dist: "
-              "executed vs expert tool positions, time-aligned, mean over episodes.", "", tab, ""]
+              f"steps; avg len: {args.sequences} sequences of 5 tasks per split. Trajectory "
+              "metrics, executed vs expert tool positions, mean over episodes: *time-aligned, "
+              "frozen at success* (the earlier metric; the rollout holds its position after its "
+              "success while the demonstration goes on), *run on to demo length* (time-aligned, "
+              "the policy keeps acting after its success until the demonstration's length) and "
+              "*path distance* (timing-free, mean distance between the executed and the expert "
+              "polylines, both ways).", "", tab, ""]
+    lines.append("A perfect replay of the expert (its own actions executed in the world) scores: " +
+                 "; ".join(f"{k}: frozen at success {f['rmse']:.1f} mm, run on {f['rmse_full']:.1f} "
+                           f"mm, path {f['path']:.1f} mm" for k, f in floors.items()) +
+                 " (the frozen metric's floor; the other two are 0 by construction).")
+    lines += ["", "Teacher-forced first step on the noise-free test demonstrations (every frame "
+              "t >= 11, the variant's real / skipped pattern): RMS 3-D position error per family, "
+              "RMS error per action channel (all families), gripper state mismatch. Also "
+              "`python -m policy.evaluate --runs runs/policy/sweep --data "
+              "runs/policy/sweep/demos.npz --open-loop`.", "", otab, ""]
+    lines += target_lines(by_name, models, names)
+    lines += ["", system_table(results)]
+    if "baseline" in by_name and "Corki-5" in by_name:
+        e = figure_trajectories(sets, by_name, FIGURES / "policy_trajectories.png")
+        lines += ["", f"![x/y/z of test pick_place episode {e}: ground truth, baselines, Corki-5]"
+                  "(figures/policy_trajectories.png)"]
+    figure_loss(histories, FIGURES / "policy_loss.png")
+    lines += ["", "![validation loss curves](figures/policy_loss.png)"]
+    update_results("policy-sweep", "\n".join(lines))
+    print(f"wrote {RESULTS} (policy section) and {FIGURES}/policy_*.png")
+
+
+LLM_MS = 249.4 * 0.727     # RoboFlamingo's LLM time per frame in the paper (SPEC section 7)
+
+
+def system_table(results) -> str:
+    """What the inferences cost with the paper's per-inference model time."""
+    rows = [f"Model time that follows from the inference counts, with the paper's RoboFlamingo "
+            f"LLM time of {LLM_MS:.1f} ms per inference (72.7 % of 249.4 ms per frame, SPEC "
+            "section 7; communication, 17.4 %, is also paid per inference). Seen split:", "",
+            "| policy | inferences / episode | LLM s / episode | LLM ms / executed step |",
+            "|---|---|---|---|"]
+    for r in results:
+        m = r["seen"]
+        rows.append(f"| {r['name']} | {m['inferences']:.1f} | {m['inferences'] * LLM_MS / 1e3:.1f} | "
+                    f"{LLM_MS / m['steps_per_inference']:.1f} |")
+    return "\n".join(rows)
+
+
+def target_lines(by_name, models, names) -> list:
+    lines = []
+    b_key = {n: models[n].cfg.name for n in names}
+    inv = {v: k for k, v in b_key.items()}
+    if "baseline" in inv and "Corki-1" in inv:
+        pb, pc = parameter_count(models[inv["baseline"]]), parameter_count(models[inv["Corki-1"]])
+        lines.append(f"- Fairness check: baseline {pb} vs Corki-1 {pc} parameters, "
+                     f"{abs(pb - pc) / pc * 100:.1f} % apart (<= 10 %: "
+                     f"{'yes' if abs(pb - pc) <= 0.1 * pc else 'NO'}).")
     if "baseline" in by_name and "Corki-5" in by_name:
         for split in ("seen", "unseen"):
             b, c = by_name["baseline"][split], by_name["Corki-5"][split]
-            ratio = c["rmse_mm"] / b["rmse_mm"]
-            lines.append(f"- Target Corki-5 RMSE <= 0.75 x baseline, {split}: {c['rmse_mm']:.1f} / "
-                         f"{b['rmse_mm']:.1f} mm = {ratio:.2f} x -> "
-                         f"{'met' if ratio <= 0.75 else 'MISSED'}.")
+            for key, what in (("rmse_mm", "time-aligned frozen"), ("rmse_full_mm", "run-on"),
+                              ("path_mm", "path distance")):
+                ratio = c[key] / b[key]
+                lines.append(f"- Target Corki-5 RMSE <= 0.75 x baseline ({what}), {split}: "
+                             f"{c[key]:.1f} / {b[key]:.1f} mm = {ratio:.2f} x -> "
+                             f"{'met' if ratio <= 0.75 else 'MISSED'}.")
     if "baseline" in by_name and "Corki-ADAP" in by_name:
         for split in ("seen", "unseen"):
             b, a = by_name["baseline"][split], by_name["Corki-ADAP"][split]
@@ -228,14 +313,13 @@ def main(argv=None):
                          f"{split}: {b['inferences']:.1f} / {a['inferences']:.1f} = {red:.1f}x fewer, "
                          f"success {a['success']:.2f} vs {b['success']:.2f} -> "
                          f"{'met' if ok else 'MISSED'}.")
-    if "baseline" in by_name and "Corki-5" in by_name:
-        e = figure_trajectories(sets, by_name, FIGURES / "policy_trajectories.png")
-        lines += ["", f"![x/y/z of test pick_place episode {e}: ground truth, baseline, Corki-5]"
-                  "(figures/policy_trajectories.png)"]
-    figure_loss(histories, FIGURES / "policy_loss.png")
-    lines += ["", "![validation loss curves](figures/policy_loss.png)"]
-    update_results("policy-sweep", "\n".join(lines))
-    print(f"wrote {RESULTS} (policy section) and {FIGURES}/policy_*.png")
+    if "baseline" in by_name and "baseline-shared" in by_name:
+        for split in ("seen", "unseen"):
+            b, h = by_name["baseline"][split], by_name["baseline-shared"][split]
+            lines.append(f"- Head ablation, {split}: baseline (per-channel heads) success "
+                         f"{b['success']:.2f}, RMSE frozen {b['rmse_mm']:.1f} mm; baseline-shared "
+                         f"(one head) {h['success']:.2f}, {h['rmse_mm']:.1f} mm.")
+    return lines
 
 
 if __name__ == "__main__":
