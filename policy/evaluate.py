@@ -366,6 +366,33 @@ def open_loop_table(rows) -> str:
     return "\n".join(out)
 
 
+def gripper_probe(model, ds: demos.DemoSet, family: int, seed=0, last=60):
+    """Why a pick_place rollout fails: single-task rollouts of the family's episodes, recording
+    every prediction's open probabilities. For the failing episodes: how many still hold the
+    block at the end, and the median over them of the largest open probability, over their last
+    `last` inferences, for the next step (point 1) and for the third step (point 3)."""
+    idx = np.flatnonzero(ds.ep_family == family)
+    hist = [[] for _ in idx]
+    planner_predict = Planner.predict
+
+    def predict(self, which):
+        pts, grip = planner_predict(self, which)
+        for j, b in enumerate(which):
+            hist[b].append(grip[j].copy())
+        return pts, grip
+    Planner.predict = predict
+    try:
+        r = rollout(model, [ds.tasks(idx)], ds.init_p[idx], ds.init_R[idx], seed=seed)
+    finally:
+        Planner.predict = planner_predict
+    fail = np.flatnonzero(~r.success)
+    p_next = [np.max(np.array(hist[b])[-last:, 0]) for b in fail]
+    p_third = [np.max(np.array(hist[b])[-last:, min(2, model.cfg.outputs - 1)]) for b in fail]
+    return {"episodes": len(idx), "failures": len(fail),
+            "p_open_next_max_median": float(np.median(p_next)) if len(fail) else float("nan"),
+            "p_open_third_max_median": float(np.median(p_third)) if len(fail) else float("nan")}
+
+
 def find_checkpoints(runs):
     return sorted(Path(runs).glob("*/model.pt"))
 
@@ -402,6 +429,9 @@ def main(argv=None):
     ap.add_argument("--out", default=None, help="write results JSON here")
     ap.add_argument("--open-loop", action="store_true",
                     help="only the teacher-forced first-step error (test split), every channel")
+    ap.add_argument("--gripper-probe", action="store_true",
+                    help="only: pick_place failures on the test split and the open probabilities "
+                         "predicted for the next and the third step (gripper_probe)")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     from policy.train import load_sets
@@ -416,6 +446,16 @@ def main(argv=None):
             model, _ = load_checkpoint(path)
             rows.append((model.cfg.name, open_loop_step_error(model, sets["test"])))
         print(open_loop_table(rows))
+        return
+    if args.gripper_probe:
+        from policy.sim import PICK_PLACE
+        print("| policy | pick_place episodes | failures | median max p(open) next step | "
+              "median max p(open) third step |\n|---|---|---|---|---|")
+        for path in ckpts:
+            model, _ = load_checkpoint(path)
+            g = gripper_probe(model, sets["test"], PICK_PLACE, args.seed)
+            print(f"| {model.cfg.name} | {g['episodes']} | {g['failures']} | "
+                  f"{g['p_open_next_max_median']:.2f} | {g['p_open_third_max_median']:.2f} |")
         return
     results = []
     for path in ckpts:
