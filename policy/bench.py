@@ -3,7 +3,8 @@
     python -m policy.bench [--calls 500] [--threads 1,2] [--no-write]
 
 Times one model call (batch 1, a full 12-frame window, torch.no_grad, eval mode) of the default
-per-frame baseline and the default Corki head, after a warm-up, as minimum, median and 95th
+per-frame baseline (per-channel heads), its one-head ablation and the default Corki head,
+after a warm-up, as minimum, median and 95th
 percentile over --calls calls; and adaptive_length on a 9-point prediction. The weights do not change the
 cost, so freshly initialised default models are timed (the sweep's checkpoints have the same
 shapes). Prints the table and writes it into the policy section of docs/RESULTS.md.
@@ -47,7 +48,9 @@ def main(argv=None):
     threads = [int(t) for t in str(args.threads).split(",")]
     for th in threads:
         torch.set_num_threads(th)
-        for cfg in (PolicyConfig(variant="baseline", take=1), PolicyConfig(variant="corki", take=5),
+        for cfg in (PolicyConfig(variant="baseline", take=1),
+                    PolicyConfig(variant="baseline", head="shared", take=1),
+                    PolicyConfig(variant="corki", take=5),
                     PolicyConfig(variant="corki", take=5, close_loop=True)):
             model = TrajectoryPolicy(cfg).eval()
             obs = torch.as_tensor(rng.normal(size=(1, cfg.window, cfg.obs_dim)),
