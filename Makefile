@@ -3,7 +3,7 @@ PY      := .venv/bin/python
 STAMP   := .venv/.installed
 JOBS    ?= 2
 
-.PHONY: setup test test-all sim bench numerics synth bitstream sensitivity policy-sweep clean
+.PHONY: setup test test-all sim bench numerics synth bitstream sensitivity policy-sweep policy-sweep-late clean
 
 setup: $(STAMP)
 
@@ -40,6 +40,10 @@ sensitivity: $(STAMP)
 
 policy-sweep: $(STAMP)
 	$(PY) -m policy.sweep
+
+# a separate, named condition: observations reach the policy 5 frames (167 ms) late
+policy-sweep-late: $(STAMP)
+	$(PY) -m policy.sweep --obs-delay 5 --variants baseline,corki1,corki5,corki9,corki_adap
 
 clean:
 	rm -rf build sim_build .pytest_cache

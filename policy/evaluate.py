@@ -26,7 +26,10 @@ For every checkpoint RUNS/*/model.pt, on the seen (test) and unseen splits:
   within MAX_STEPS ends the sequence. Average completed length (0..5).
 
 Observations carry perception noise (policy.sim.OBS_NOISE) from a seeded generator that is the
-same for every model (common random numbers). Corki-ADAP executes
+same for every model (common random numbers). Late-observation condition (cfg.obs_delay d > 0):
+the observation the policy receives at step t is the one taken at step t - d (the task's first
+one if earlier), while the robot keeps executing; d = 5 frames is 167 ms at 30 Hz, about the
+paper's 180 ms of inference per frame. Corki-ADAP executes
 adaptive_length(points, gripper, 0.5) steps of each prediction; close-loop models get one
 intermediate observation per trajectory with probability 0.5 ("feedback on") or never ("off").
 """
@@ -148,9 +151,20 @@ def rollout(model, seq_tasks: list, init_p, init_R, seed=0, feedback=True, max_s
     first_inf = np.zeros(B, int)
     positions = np.repeat(world.ee_p[:, None], max_steps + 1, axis=1)
     segments = [[] for _ in range(B)]
+    delay = model.cfg.obs_delay
+    taken = None                  # (B, delay + 1, D) observations taken, oldest first
+    fresh = np.ones(B, bool)      # a task starts: no older observation of it exists
     while not np.all(done):
         active = ~done
         obs = world.observe(rng).astype(np.float32)
+        if delay:
+            if taken is None:
+                taken = np.repeat(obs[:, None], delay + 1, axis=1)
+            taken[active] = np.roll(taken[active], -1, axis=1)
+            taken[active, -1] = obs[active]
+            taken[fresh] = obs[fresh][:, None]
+            fresh[:] = False
+            obs = taken[:, 0].copy()
         need = active & (plan_pos >= plan_len)
         # a close-loop feature: the observation at the chosen intermediate step of the plan
         grab = active & (plan_pos == cl_step) & ~need
@@ -201,6 +215,7 @@ def rollout(model, seq_tasks: list, init_p, init_R, seed=0, feedback=True, max_s
                 sel = nxt & (task == k)
                 world.set_tasks(sel, seq_tasks[k].take(np.flatnonzero(sel)))
             planner.reset(nxt)
+            fresh |= nxt
             plan_len[nxt] = plan_pos[nxt] = 0
             t_task[nxt] = 0
     return Rollout(completed=completed, success=completed >= 1, steps=first_steps,
@@ -321,7 +336,8 @@ def open_loop_step_error(model, ds: demos.DemoSet):
     """Teacher-forced first-step error on the demonstrations' own (noise-free) frames: the first
     predicted step against the expert's, over every action channel. Windows are the last 12
     frames at every frame t >= 11; the real / skipped pattern is the variant's (every frame for
-    the baseline and Corki-1, every T-th ending at t for Corki-T; Corki-ADAP uses T = 5).
+    the baseline and Corki-1, every T-th ending at t for Corki-T; Corki-ADAP uses T = 5); with
+    obs_delay d each frame's observation is that of d frames earlier (clamped to the episode).
     Returns {"position": {family: RMS of the 3-D step error, mm}, "channels": {x, y, z: RMS mm;
     roll, pitch, yaw: RMS mrad; gripper: % of frames whose predicted state (open probability
     > 0.5) differs from the expert's}}, all families pooled for the channels. Separates how well
@@ -337,7 +353,8 @@ def open_loop_step_error(model, ds: demos.DemoSet):
         s, L = ds.start[e], ds.length[e]
         if L < cfg.window:
             continue
-        win = np.stack([obs[s + k - cfg.window + 1:s + k + 1] for k in range(cfg.window - 1, L)])
+        frames = np.arange(cfg.window - 1, L)[:, None] + np.arange(1 - cfg.window, 1)[None, :]
+        win = obs[s + np.maximum(frames - cfg.obs_delay, 0)]
         with torch.no_grad():
             pts, logits, _ = model(win, np.broadcast_to(real, win.shape[:2]).copy())
         step = pts[:, -1, 0, :].numpy() / scale

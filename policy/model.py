@@ -51,6 +51,8 @@ GRIPPER_WEIGHT = 0.01
 HUBER_DELTA = 1.0
 CONSTANT_STD = 1e-6     # a training std at or below this marks a dimension constant in training
 HEADS = ("per_channel", "shared")
+ADDED_LATER = {"obs_delay": 0}   # config keys added after checkpoints were written, and the value
+                                 # those checkpoints were trained with
 
 
 def normalisation_std(std) -> torch.Tensor:
@@ -79,6 +81,8 @@ class PolicyConfig:
     window: int = 12
     n_points: int = 9
     cl_dim: int = 16
+    obs_delay: int = 0           # the "late observations" condition: frames an observation
+                                 # takes to reach the policy (0: the standard condition)
     adaptive_threshold_train: float = 0.3   # scaled units (0.3 = 6 mm), Corki's training value
     adaptive_threshold_eval: float = 0.5    # 1 cm, Corki's evaluation value
 
@@ -95,6 +99,8 @@ class PolicyConfig:
                              "without adaptive length or close-loop features")
         if not 1 <= self.take <= self.n_points:
             raise ValueError(f"take must be in 1..{self.n_points}, got {self.take}")
+        if not 0 <= self.obs_delay < self.window:
+            raise ValueError(f"obs_delay must be in 0..{self.window - 1}, got {self.obs_delay}")
         for name in ("obs_dim", "token_dim", "hidden", "layers", "head_hidden", "window",
                      "n_points", "cl_dim"):
             if getattr(self, name) < 1:
@@ -107,14 +113,16 @@ class PolicyConfig:
 
     @property
     def name(self) -> str:
+        late = f" late{self.obs_delay}" if self.obs_delay else ""
         if self.variant == "baseline":
-            return "baseline" if self.head == "per_channel" else "baseline-shared"
+            return ("baseline" if self.head == "per_channel" else "baseline-shared") + late
         return ("Corki-ADAP" if self.adaptive else f"Corki-{self.take}") + (
-            "+CL" if self.close_loop else "")
+            "+CL" if self.close_loop else "") + late
 
     @classmethod
     def from_dict(cls, d: dict) -> "PolicyConfig":
         known = {f.name for f in fields(cls)}
+        d = {**ADDED_LATER, **d}       # checkpoints written before these keys existed
         unknown, missing = set(d) - known, known - set(d)
         if unknown or missing:
             raise ValueError(f"checkpoint config does not match this code: unknown keys "

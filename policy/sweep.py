@@ -16,10 +16,16 @@ and writes
 
 Existing checkpoints whose config matches are reused unless --retrain. Every number is on
 synthetic tasks, not CALVIN.
+
+`--obs-delay D` runs the same sweep under the separate, named "late observations" condition
+(every observation reaches the policy D frames after it was taken, in training and evaluation;
+policy.evaluate): checkpoints under runs/policy/sweep_late{D}, its own RESULTS block
+(policy-sweep-late{D}) and figures; the standard condition's block is left alone.
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime
 import json
 import subprocess
@@ -62,6 +68,8 @@ def train_command(name, cfg: PolicyConfig, out: Path, data_path: Path, steps, se
         cmd += ["--take", str(cfg.take)]
     if cfg.head != "per_channel":
         cmd += ["--head", cfg.head]
+    if cfg.obs_delay:
+        cmd += ["--obs-delay", str(cfg.obs_delay)]
     if cfg.adaptive:
         cmd.append("--adaptive")
     if cfg.close_loop:
@@ -81,9 +89,11 @@ def usable(path: Path, cfg, steps, seed):
     return model.cfg == cfg and args.get("steps") == steps and args.get("seed") == seed
 
 
-def train_all(names, out: Path, data_path: Path, steps, seed, jobs, threads, retrain):
+def train_all(names, out: Path, data_path: Path, steps, seed, jobs, threads, retrain,
+              variants=None):
     """Train the variants as `python -m policy.train` processes, `jobs` at a time."""
-    todo = [n for n in names if retrain or not usable(out / n / "model.pt", VARIANTS[n], steps, seed)]
+    variants = VARIANTS if variants is None else variants
+    todo = [n for n in names if retrain or not usable(out / n / "model.pt", variants[n], steps, seed)]
     # the comparisons that matter most first, so a sweep cut short leaves them trained
     todo.sort(key=lambda n: TRAIN_ORDER.index(n) if n in TRAIN_ORDER else len(TRAIN_ORDER))
     for n in set(names) - set(todo):
@@ -94,7 +104,7 @@ def train_all(names, out: Path, data_path: Path, steps, seed, jobs, threads, ret
             n = todo.pop(0)
             (out / n).mkdir(parents=True, exist_ok=True)
             log = open(out / n / "train.log", "w")
-            running.append((n, subprocess.Popen(train_command(n, VARIANTS[n], out, data_path, steps,
+            running.append((n, subprocess.Popen(train_command(n, variants[n], out, data_path, steps,
                                                               seed, threads),
                                                 stdout=log, stderr=subprocess.STDOUT), log))
             print(f"{n}: training ({threads} thread(s))", flush=True)
@@ -163,7 +173,10 @@ def figure_loss(histories, path):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--out", default="runs/policy/sweep")
+    ap.add_argument("--out", default=None,
+                    help="default runs/policy/sweep (runs/policy/sweep_late{D} with --obs-delay D)")
+    ap.add_argument("--obs-delay", type=int, default=0,
+                    help="the late-observation condition: frames an observation takes to arrive")
     ap.add_argument("--data-seed", type=int, default=0)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--steps", type=int, default=DEFAULT_STEPS)
@@ -178,7 +191,11 @@ def main(argv=None):
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     t_all = time.perf_counter()
-    out = Path(args.out)
+    delay = args.obs_delay
+    suffix = f" late{delay}" if delay else ""
+    tag = f"-late{delay}" if delay else ""
+    variants = {n: dataclasses.replace(c, obs_delay=delay) for n, c in VARIANTS.items()}
+    out = Path(args.out or ("runs/policy/sweep" + tag.replace("-", "_")))
     out.mkdir(parents=True, exist_ok=True)
     data_path = out / "demos.npz"
     t = time.perf_counter()
@@ -198,7 +215,7 @@ def main(argv=None):
               "threads": args.threads}
     print("sweep config:", json.dumps(config), flush=True)
     models, histories = train_all(names, out, data_path, args.steps, args.seed, args.jobs,
-                                  args.threads, args.retrain)
+                                  args.threads, args.retrain, variants)
     results, open_rows = [], []
     for name in names:
         model = models[name]
@@ -213,7 +230,7 @@ def main(argv=None):
         pos, succ, end = expert_replay(sets[split])
         err = trajectory_errors(pos, sets[split], succ, end)
         floors[key] = {k: float(np.mean(v)) for k, v in err.items()}
-    by_name = {r["name"]: r for r in results}
+    by_name = {r["name"].replace(suffix, ""): r for r in results}   # condition-free names
     tab = table(results)
     otab = open_loop_table(open_rows)
     print(tab)
@@ -227,7 +244,12 @@ def main(argv=None):
     if args.no_write:
         return
     FIGURES.mkdir(parents=True, exist_ok=True)
-    lines = [f"Command: `make policy-sweep` (`python -m policy.sweep`), data seed {args.data_seed}, "
+    command = ("`make policy-sweep` (`python -m policy.sweep`)" if argv is None and len(sys.argv) == 1
+               else f"`python -m policy.sweep {' '.join(sys.argv[1:] if argv is None else argv)}`")
+    condition = (f"**Late-observation condition: every observation reaches the policy {delay} "
+                 f"frames ({delay / 30 * 1e3:.0f} ms) after it was taken, in training and "
+                 "evaluation.** " if delay else "")
+    lines = [f"{condition}Command: {command}, data seed {args.data_seed}, "
              f"training seed {args.seed}, evaluation seed {args.seed}; "
              f"{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, "
              f"{time.perf_counter() - t_all:.0f} s wall in all on 2 CPU cores shared with other "
@@ -260,12 +282,12 @@ def main(argv=None):
     lines += target_lines(by_name, models, names)
     lines += ["", system_table(results)]
     if "baseline" in by_name and "Corki-5" in by_name:
-        e = figure_trajectories(sets, by_name, FIGURES / "policy_trajectories.png")
+        e = figure_trajectories(sets, by_name, FIGURES / f"policy_trajectories{tag}.png")
         lines += ["", f"![x/y/z of test pick_place episode {e}: ground truth, baselines, Corki-5]"
-                  "(figures/policy_trajectories.png)"]
-    figure_loss(histories, FIGURES / "policy_loss.png")
-    lines += ["", "![validation loss curves](figures/policy_loss.png)"]
-    update_results("policy-sweep", "\n".join(lines))
+                  f"(figures/policy_trajectories{tag}.png)"]
+    figure_loss(histories, FIGURES / f"policy_loss{tag}.png")
+    lines += ["", f"![validation loss curves](figures/policy_loss{tag}.png)"]
+    update_results("policy-sweep" + tag, "\n".join(lines))
     print(f"wrote {RESULTS} (policy section) and {FIGURES}/policy_*.png")
 
 
@@ -288,7 +310,7 @@ def system_table(results) -> str:
 
 def target_lines(by_name, models, names) -> list:
     lines = []
-    b_key = {n: models[n].cfg.name for n in names}
+    b_key = {n: models[n].cfg.name.split(" late")[0] for n in names}
     inv = {v: k for k, v in b_key.items()}
     if "baseline" in inv and "Corki-1" in inv:
         pb, pc = parameter_count(models[inv["baseline"]]), parameter_count(models[inv["Corki-1"]])

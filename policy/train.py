@@ -16,7 +16,9 @@ inference: baseline and Corki-1 observe every frame; Corki-T observes every T-th
 random phase; Corki-ADAP walks the ground truth with adaptive_length (threshold 0.3 scaled
 units, gripper binarised) from a random earlier start. Every frame of the window is supervised
 (Corki supervises the outputs at masked frames too). Object and goal observations carry fresh
-perception noise each batch (policy.sim.OBS_NOISE), as at evaluation.
+perception noise each batch (policy.sim.OBS_NOISE), as at evaluation. Late-observation condition
+(obs_delay d > 0): the observation at frame t is that of frame t - d (the episode's first frame
+if earlier), the targets stay those of frame t, as at evaluation.
 """
 from __future__ import annotations
 
@@ -99,8 +101,12 @@ class WindowSampler:
                     if r - prev[j] >= 2 and self.rng.random() < 0.5:
                         cl_idx[b, j] = self.rng.integers(prev[j] + 1, r)
                         cl_flag[b, j] = True
-        obs = add_perception_noise(self.obs[idx], self.rng)
-        cl_obs = add_perception_noise(self.obs[cl_idx], self.rng) if self.cfg.close_loop else None
+        d = self.cfg.obs_delay
+        begin = self.ep_begin[f0][:, None]
+        seen = np.maximum(idx - d, begin) if d else idx
+        obs = add_perception_noise(self.obs[seen], self.rng)
+        cl_seen = np.maximum(cl_idx - d, begin) if d else cl_idx
+        cl_obs = add_perception_noise(self.obs[cl_seen], self.rng) if self.cfg.close_loop else None
         return (torch.as_tensor(obs, dtype=torch.float32), torch.as_tensor(real),
                 None if cl_obs is None else torch.as_tensor(cl_obs, dtype=torch.float32),
                 torch.as_tensor(cl_flag),
@@ -158,6 +164,7 @@ def nn_utils_clip(model):
 def config_from_args(args) -> PolicyConfig:
     take = 1 if args.variant == "baseline" else args.take
     return PolicyConfig(variant=args.variant, head=args.head, take=take, adaptive=args.adaptive,
+                        obs_delay=args.obs_delay,
                         close_loop=args.close_loop, hidden=args.hidden, layers=args.layers,
                         token_dim=args.token_dim, head_hidden=args.head_hidden)
 
@@ -184,6 +191,8 @@ def main(argv=None):
                          "head (the head ablation)")
     ap.add_argument("--adaptive", action="store_true", help="Corki-ADAP")
     ap.add_argument("--close-loop", action="store_true", help="close-loop feature (Sec. 3.4)")
+    ap.add_argument("--obs-delay", type=int, default=0,
+                    help="late-observation condition: frames an observation takes to arrive")
     ap.add_argument("--out", required=True, help="output directory (model.pt, history.json)")
     ap.add_argument("--data", default=None, help="demos .npz (generated and saved if missing)")
     ap.add_argument("--data-seed", type=int, default=0)
