@@ -86,3 +86,17 @@ def test_teacher_forced_error_covers_every_channel_gripper_included(test_set):
     assert np.allclose(got, want, rtol=1e-4, atol=1e-4)
     assert e["channels"]["gripper"] == pytest.approx(100 * np.mean(a[:, 6] < 0), abs=1e-6)
     assert e["channels"]["gripper"] > 0
+
+
+def test_the_seed_table_lists_every_seed_and_their_mean(tmp_path):
+    import json
+    from policy.report import seed_table
+    m = {"success": 0.5, "rmse_mm": 40.0, "path_mm": 8.0, "inferences": 100.0}
+    for seed, succ in ((0, 0.5), (1, 0.8)):
+        (tmp_path / str(seed)).mkdir()
+        res = {"name": "baseline", "seen": {**m, "success": succ}, "unseen": m}
+        (tmp_path / str(seed) / "results.json").write_text(json.dumps(
+            {"config": {"seed": seed}, "results": [res]}))
+    rows = seed_table([tmp_path / "0", tmp_path / "1"]).splitlines()
+    assert "seeds 0, 1" in rows[0]
+    assert rows[2].startswith("| baseline | seen | 0.50 / 0.80 | 0.65 |")
