@@ -277,8 +277,8 @@ def main(argv=None):
     lines += ["", "Teacher-forced first step on the noise-free test demonstrations (every frame "
               "t >= 11, the variant's real / skipped pattern): RMS 3-D position error per family, "
               "RMS error per action channel (all families), gripper state mismatch. Also "
-              "`python -m policy.evaluate --runs runs/policy/sweep --data "
-              "runs/policy/sweep/demos.npz --open-loop`.", "", otab, ""]
+              f"`python -m policy.evaluate --runs {out} --data {data_path} --open-loop`.", "",
+              otab, ""]
     lines += target_lines(by_name, models, names)
     lines += ["", system_table(results)]
     if "baseline" in by_name and "Corki-5" in by_name:
