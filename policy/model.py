@@ -1,6 +1,7 @@
 """Corki's policy head and the per-frame baseline, one module (synthetic tasks, not CALVIN).
 
-    obs (B, W, OBS_DIM) --normalise--> token encoder (MLP -> token_dim)
+    obs (B, W, OBS_DIM) --normalise (training mean / std; a dimension constant in training
+        gets std 1, see `normalisation_std`)--> token encoder (MLP -> token_dim)
         frames the robot skipped: the token is replaced by one learned mask embedding
         (std 0.02 init), in training and at inference
     [close_loop: concatenated with a cheap encoding of an intermediate observation sent back
@@ -8,8 +9,12 @@
     -> LSTM (layers x hidden) over the window (W = 12 frames), one output per frame
     variant "corki":    six MLP heads (x, y, z, 3 orientation), 4 cubic coefficients each
                         -> N = 9 future points; gripper MLP head, N logits
-    variant "baseline": one MLP head -> 6 pose values (tanh, +-1 = CALVIN's clip) + 1 gripper
-                        logit (RoboFlamingo's per-frame 7-D action)
+    variant "baseline": RoboFlamingo's per-frame 7-D action. head "per_channel" (default):
+                        the same six per-channel MLP heads as Corki, one value each (tanh,
+                        +-1 = CALVIN's clip), and the same gripper MLP head, one logit; so the
+                        baseline and Corki-1 differ only in the output (one action vs a 9-point
+                        trajectory), as in the paper. head "shared" (the head ablation): one
+                        MLP head -> 6 pose values (tanh) + 1 gripper logit.
 
 Time basis. Point k (k = 1..N, displacement after k steps) sits at normalised time
 tau_k = (k - 1) / (N - 1) in [0, 1], and each channel is r(tau) = sum_i b_i B_i(tau) with the
@@ -44,11 +49,26 @@ from policy.sim import OBS_DIM
 
 GRIPPER_WEIGHT = 0.01
 HUBER_DELTA = 1.0
+CONSTANT_STD = 1e-6     # a training std at or below this marks a dimension constant in training
+HEADS = ("per_channel", "shared")
+ADDED_LATER = {"obs_delay": 0}   # config keys added after checkpoints were written, and the value
+                                 # those checkpoints were trained with
+
+
+def normalisation_std(std) -> torch.Tensor:
+    """The std the observations are divided by: the training std, except that a dimension
+    constant in training (std <= CONSTANT_STD) gets 1, so a change of x in it at evaluation
+    enters the encoder as x. (The previous clamp at 1e-3 multiplied it by 1000: the tool's tilt,
+    ee_R[2, 0] and ee_R[2, 1], is exactly 0 in every training frame, and a 0.9 degree tilt at
+    evaluation became an input of about 16.)"""
+    std = torch.as_tensor(std, dtype=torch.float32)
+    return torch.where(std > CONSTANT_STD, std, torch.ones_like(std))
 
 
 @dataclass(frozen=True)
 class PolicyConfig:
     variant: str = "corki"       # "corki" | "baseline"
+    head: str = "per_channel"    # "per_channel" | "shared" (baseline head ablation only)
     take: int = 5                # steps executed per inference (Corki-T); baseline: 1
     adaptive: bool = False       # Corki-ADAP: take = adaptive_length(...) <= n_points
     close_loop: bool = False     # paper Sec. 3.4 close-loop feature
@@ -61,17 +81,26 @@ class PolicyConfig:
     window: int = 12
     n_points: int = 9
     cl_dim: int = 16
+    obs_delay: int = 0           # the "late observations" condition: frames an observation
+                                 # takes to reach the policy (0: the standard condition)
     adaptive_threshold_train: float = 0.3   # scaled units (0.3 = 6 mm), Corki's training value
     adaptive_threshold_eval: float = 0.5    # 1 cm, Corki's evaluation value
 
     def __post_init__(self):
         if self.variant not in ("corki", "baseline"):
             raise ValueError(f"variant must be 'corki' or 'baseline', got {self.variant!r}")
+        if self.head not in HEADS:
+            raise ValueError(f"head must be one of {HEADS}, got {self.head!r}")
+        if self.head == "shared" and self.variant != "baseline":
+            raise ValueError("the shared head is the baseline's head ablation; Corki's heads are "
+                             "per channel")
         if self.variant == "baseline" and (self.take != 1 or self.adaptive or self.close_loop):
             raise ValueError("the per-frame baseline takes exactly 1 step per inference, "
                              "without adaptive length or close-loop features")
         if not 1 <= self.take <= self.n_points:
             raise ValueError(f"take must be in 1..{self.n_points}, got {self.take}")
+        if not 0 <= self.obs_delay < self.window:
+            raise ValueError(f"obs_delay must be in 0..{self.window - 1}, got {self.obs_delay}")
         for name in ("obs_dim", "token_dim", "hidden", "layers", "head_hidden", "window",
                      "n_points", "cl_dim"):
             if getattr(self, name) < 1:
@@ -84,14 +113,16 @@ class PolicyConfig:
 
     @property
     def name(self) -> str:
+        late = f" late{self.obs_delay}" if self.obs_delay else ""
         if self.variant == "baseline":
-            return "baseline"
+            return ("baseline" if self.head == "per_channel" else "baseline-shared") + late
         return ("Corki-ADAP" if self.adaptive else f"Corki-{self.take}") + (
-            "+CL" if self.close_loop else "")
+            "+CL" if self.close_loop else "") + late
 
     @classmethod
     def from_dict(cls, d: dict) -> "PolicyConfig":
         known = {f.name for f in fields(cls)}
+        d = {**ADDED_LATER, **d}       # checkpoints written before these keys existed
         unknown, missing = set(d) - known, known - set(d)
         if unknown or missing:
             raise ValueError(f"checkpoint config does not match this code: unknown keys "
@@ -160,7 +191,7 @@ class TrajectoryPolicy(nn.Module):
         mean = torch.zeros(cfg.obs_dim) if obs_mean is None else torch.as_tensor(obs_mean).float()
         std = torch.ones(cfg.obs_dim) if obs_std is None else torch.as_tensor(obs_std).float()
         self.register_buffer("obs_mean", mean.clone())
-        self.register_buffer("obs_std", torch.clamp(std, min=1e-3).clone())
+        self.register_buffer("obs_std", normalisation_std(std).clone())
         self.encoder = nn.Sequential(nn.Linear(cfg.obs_dim, cfg.token_dim), nn.GELU(),
                                      nn.Linear(cfg.token_dim, cfg.token_dim),
                                      nn.LayerNorm(cfg.token_dim))
@@ -177,6 +208,9 @@ class TrajectoryPolicy(nn.Module):
             self.gripper_head = _mlp(cfg.hidden, cfg.head_hidden, cfg.n_points, depth=1)
             self.register_buffer("basis", torch.as_tensor(bernstein(cfg.n_points)).float())
             self.bound = 1.5 * cfg.n_points
+        elif cfg.head == "per_channel":     # Corki-1's heads with one output each
+            self.pose_heads = GroupedMLP(6, cfg.hidden, cfg.head_hidden, 1)
+            self.gripper_head = _mlp(cfg.hidden, cfg.head_hidden, 1, depth=1)
         else:
             self.action_head = _mlp(cfg.hidden, cfg.head_hidden, 7)
 
@@ -215,8 +249,15 @@ class TrajectoryPolicy(nn.Module):
             coeffs = self.bound * torch.tanh(raw / self.bound)
             points = torch.einsum("kc,bwdc->bwkd", self.basis, coeffs)
             return points, self.gripper_head(h), coeffs
+        if self.cfg.head == "per_channel":
+            pose = torch.tanh(self.pose_heads(h)[..., 0])                        # (B, W, 6)
+            return pose[..., None, :], self.gripper_head(h), None
         a = self.action_head(h)
         return torch.tanh(a[..., None, :6]), a[..., 6:7], None
+
+
+def parameter_count(model: nn.Module) -> int:
+    return sum(p.numel() for p in model.parameters())
 
 
 def loss(points, grip_logits, target_points, target_grip):
