@@ -12,6 +12,7 @@ Ports:
                                    Jacobian / mass-matrix units, address bank*n + link (bank =
                                    step parity), one cycle read latency
     busy     Out the datapath holds work
+    poses_done Out pulse: the step's last link pose is in the scratchpad (readable this cycle)
 Formats: golden/fixed/formats.py. Bit-accurate model: golden.fixed.dataflow.run_dataflow.
 `cycles` = cycles from the state's acceptance to the result being valid.
 
@@ -64,6 +65,7 @@ class Dataflow(wiring.Component):
             "pose_addr": In(range(2 * self.n)),
             "pose_data": Out(data.ArrayLayout(signed(WORD), len(POSE_WORDS))),
             "busy": Out(1),
+            "poses_done": Out(1),
         })
 
     def elaborate(self, platform):
@@ -135,6 +137,7 @@ class Dataflow(wiring.Component):
             m.d.comb += spw.data[k].eq(getattr(pose.o.payload, f))
         with m.If(keep & (pose.o.payload.meta.link == n - 1)):
             m.d.sync += pbank.eq(~pbank)
+        m.d.sync += self.poses_done.eq(keep & (pose.o.payload.meta.link == n - 1))
         m.d.comb += [spr.addr.eq(self.pose_addr), spr.en.eq(1), self.pose_data.eq(spr.data)]
 
         # End-effector results queue; h collector.

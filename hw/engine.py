@@ -251,8 +251,16 @@ class DataflowUnit(wiring.Component):
         with m.If(accepting):
             m.d.sync += [meta.eq(self.i.payload.meta), held.eq(self.i.payload),
                          pc.eq(start_of[link_in] + 1), count.eq(length_of[link_in] - 1)]
-            for f in spec.inputs:
-                m.d.sync += regs[index[f]].eq(getattr(self.i.payload, f))
+            if spec.program_inputs:             # each item writes its program's inputs only
+                with m.Switch(link_in):
+                    for k, link in enumerate(spec.link_order):
+                        with m.Case(link):
+                            for f in spec.inputs:
+                                if f in spec.program_inputs[k]:
+                                    m.d.sync += regs[index[f]].eq(getattr(self.i.payload, f))
+            else:
+                for f in spec.inputs:
+                    m.d.sync += regs[index[f]].eq(getattr(self.i.payload, f))
             with m.If(length_of[link_in] > 1):
                 m.d.sync += run.eq(1)
             with m.Else():                      # at most one slot, issued now: drain

@@ -272,6 +272,12 @@ def _allocate(spec, names, all_slots, finish_of, read_of, mac_lanes):
     same in every program. -> (register names, microcode with physical addresses)."""
     import heapq
     pinned = list(spec.inputs) + [x for x in spec.outputs if x not in spec.inputs]
+    # values one program leaves for another (read after the item boundary) keep theirs too
+    made = [{st.dst for st in p.stmts} for p in spec.programs]
+    used = [{x for st in p.stmts for t in st.terms for x in (t.a, t.b) if x} for p in
+            spec.programs]
+    pinned += sorted({x for k, mk in enumerate(made) for x in mk
+                      for j, uj in enumerate(used) if j != k and x in uj} - set(pinned))
     phys_names = list(pinned)
     old_index = {r: k for k, r in enumerate(names)}
     new_slots = []

@@ -32,13 +32,16 @@ class TaskSpaceUnit(DataflowUnit):
     Ports (hw/engine.py contract): i {meta, the program's inputs (golden.fixed.taskspace.
     input_formats order, 32-bit words)}; o {meta, `self.out_fields`: the registers behind tau,
     J, M, Lambda, hx, F (golden.fixed.taskspace.output_registers), each as wide as its
-    format}. Latency: sched.lengths[0] + LAT_SLOTS + 1 cycles from accept to o.valid; one
+    format}. Two items a step: meta.link 0 runs program 0 (inputs: link poses, damping),
+    meta.link 1 program 1 (the rest), on the registers program 0 left; each item writes only
+    its program's inputs and yields an output item (program 1's carries the step's results).
+    Latency of item k: sched.lengths[k] + LAT_SLOTS + 1 cycles from accept to o.valid; one
     item at a time. meta.flags gains FLAG_OVERFLOW (a statement saturated) and FLAG_PIVOT."""
 
     def __init__(self, robot, lanes=DEFAULT_LANES):
         self.program = model.build_program(robot)
         spec = model.unit_spec(self.program)
-        super().__init__(spec, 1, self.program.inputs, model.output_registers(self.program),
+        super().__init__(spec, 2, self.program.inputs, model.output_registers(self.program),
                          lanes=lanes, overlap=False, allocate=True)
 
 
@@ -122,11 +125,13 @@ class ControlStep(wiring.Component):
         kp, kv   In  6 GAIN words each (per task axis), damping In DAMPING word: sampled
                      when a step enters the task-space unit
         busy     Out work in flight
-    Flow: a step enters the dataflow part (hw/dataflow.py) while no earlier step waits for its
-    link poses (the scratchpad keeps two steps' poses); its targets wait in a FIFO; when the
-    dataflow result is valid the n link poses are read from the scratchpad (n + 1 cycles) and
-    the task-space item {poses, p, R, dx, dJdq, h, targets, gains, damping} goes to the
-    TaskSpaceUnit, whose result passes the OutputStage. `cycles` counts from the step's
+    Flow (the sequencer): a step enters the dataflow part (hw/dataflow.py) while no earlier
+    step is still in it; its targets wait in a FIFO. As soon as its link poses are in the
+    scratchpad (Dataflow.poses_done, ~70 cycles before h) they are read (n + 1 cycles) and
+    item 0 {poses, damping} starts the task-space unit's program 0 (J, M, both factorisations,
+    Lambda: the long chain) beside the dataflow's velocity, force and torque passes; when the
+    dataflow result is valid and program 0 is in, item 1 {dx, dJdq, h, targets, gains} runs the
+    tail (program 1), whose result passes the OutputStage. `cycles` counts from the step's
     acceptance to its result being valid. Nothing is dropped or reordered under
     back-pressure (every stage is a stream; the only queues are lib.fifo FIFOs)."""
 
@@ -172,19 +177,24 @@ class ControlStep(wiring.Component):
             m.d.comb += getattr(tin, k).eq(getattr(st, k))
         accepted = self.steps.valid & ok
 
-        # Gather: read link poses 0 .. n-1 of the result's bank (one per cycle, 1-cycle read).
+        # Gather: as soon as the step's link poses are in the scratchpad (poses_done), read
+        # links 0 .. n-1 of its bank (one per cycle, 1-cycle read) for program 0.
         bank = Signal()
+        pending = Signal()                  # poses_done seen, gather not started
         reading = Signal()
         link = Signal(range(n + 1))
         got = Signal(range(n + 1))
         poses = [[Signal(signed(WORD), name=f"pose{i}_{w}") for w in POSE_WORDS]
                  for i in range(n)]
-        item_valid = Signal()
+        item0 = Signal()                    # program 0's item offered
+        item1_due = Signal()                # program 0 accepted: the tail item is next
         m.d.comb += dfl.pose_addr.eq(bank * n + link)
-        with m.If(accepted):                # (only while ~waiting: at most one in gather)
+        with m.If(accepted):                # (only while ~waiting: one step in the dataflow)
             m.d.sync += waiting.eq(1)
-        with m.If(dfl.result.valid & ~reading & ~item_valid & (got == 0)):
-            m.d.sync += [reading.eq(1), link.eq(1)]
+        with m.If(dfl.poses_done):
+            m.d.sync += pending.eq(1)
+        with m.If(pending & ~reading):
+            m.d.sync += [pending.eq(0), reading.eq(1), link.eq(1), got.eq(0)]
         with m.If(reading):
             with m.Switch(got):
                 for i in range(n):
@@ -193,9 +203,9 @@ class ControlStep(wiring.Component):
                                      for k in range(len(POSE_WORDS))]
             m.d.sync += [got.eq(got + 1), link.eq(link + 1)]
             with m.If(got == n - 1):
-                m.d.sync += [reading.eq(0), item_valid.eq(1)]
+                m.d.sync += [reading.eq(0), item0.eq(1), link.eq(0)]
 
-        # The task-space item.
+        # The task-space items: 0 {link poses, damping}; 1 {dx, dJdq, h, targets, gains}.
         res, tout = dfl.result.payload, tlay(tq.r_data)
         ip = tsu.i.payload
         words = {}
@@ -203,9 +213,9 @@ class ControlStep(wiring.Component):
             for k, w in enumerate(POSE_WORDS):
                 words[self._pose_field(i, w)] = poses[i][k]
         for k in range(3):
-            words[f"pe_{k}"], words[f"pd_{k}"] = res.p[k], tout.p_d[k]
+            words[f"pd_{k}"] = tout.p_d[k]
             for c in range(3):
-                words[f"Re_{k}_{c}"], words[f"Rd_{k}_{c}"] = res.R[3 * k + c], tout.R_d[3 * k + c]
+                words[f"Rd_{k}_{c}"] = tout.R_d[3 * k + c]
         for k in range(6):
             words[f"dx_{k}"], words[f"dJ_{k}"] = res.dx[k], res.dJdq[k]
             words[f"dxd_{k}"], words[f"ddxd_{k}"] = tout.dx_d[k], tout.ddx_d[k]
@@ -215,21 +225,36 @@ class ControlStep(wiring.Component):
         words["damping"] = self.damping
         for f in tsu.in_fields:
             m.d.comb += getattr(ip, f).eq(words[f])
-        m.d.comb += [ip.meta.flags.eq(res.flags), tsu.i.valid.eq(item_valid)]
-        with m.If(tsu.i.valid & tsu.i.ready):
+        item1 = item1_due & dfl.result.valid
+        m.d.comb += [ip.meta.link.eq(Mux(item0, 0, 1)),
+                     ip.meta.flags.eq(Mux(item0, 0, res.flags)),
+                     tsu.i.valid.eq(item0 | item1)]
+        taken = tsu.i.valid & tsu.i.ready
+        with m.If(taken & item0):
+            m.d.sync += [item0.eq(0), item1_due.eq(1)]
+        with m.If(taken & ~item0):
             m.d.comb += [dfl.result.ready.eq(1), tq.r_en.eq(1)]
-            m.d.sync += [item_valid.eq(0), got.eq(0), link.eq(0), bank.eq(~bank),
-                         waiting.eq(0)]
+            m.d.sync += [item1_due.eq(0), bank.eq(~bank), waiting.eq(0)]
 
-        # Task-space result -> output stage -> result stream (cycles, updated added here).
-        wiring.connect(m, tsu.o, ost.i)
+        # Task-space result (program 1's; program 0's output item is dropped) -> output stage
+        # -> result stream (cycles, updated added here).
+        # Program 0's flags (a saturation, a pivot) are kept for the step's result.
+        tail_out = tsu.o.payload.meta.link == 1
+        flags0 = Signal(FLAG_BITS)
+        m.d.comb += [ost.i.payload.eq(tsu.o.payload),
+                     ost.i.payload.meta.flags.eq(tsu.o.payload.meta.flags | flags0),
+                     ost.i.valid.eq(tsu.o.valid & tail_out),
+                     tsu.o.ready.eq(ost.i.ready | ~tail_out)]
+        with m.If(tsu.o.valid & tsu.o.ready):
+            m.d.sync += flags0.eq(Mux(tail_out, 0, tsu.o.payload.meta.flags))
         out = self.result.payload
         m.d.comb += [out.eq(ost.o.payload), out.cycles.eq(now - sq.r_data),
                      out.updated.eq(0b111), self.result.valid.eq(ost.o.valid & sq.r_rdy),
                      ost.o.ready.eq(self.result.ready & sq.r_rdy)]
         with m.If(self.result.valid & self.result.ready):
             m.d.comb += sq.r_en.eq(1)
-        m.d.comb += self.busy.eq(dfl.busy | waiting | tsu.busy | ost.o.valid)
+        m.d.comb += self.busy.eq(dfl.busy | waiting | tsu.busy | ost.o.valid | pending
+                                 | reading | item0 | item1_due)
         return m
 
     @staticmethod

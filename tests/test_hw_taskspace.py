@@ -170,3 +170,34 @@ def test_engine_reciprocal_products_round_like_the_model_including_left_shifts()
     sim.run()
     assert [g[0] for g in got] == [int(v) for v in regs["y"]]
     assert [g[1] for g in got] == [int(v) for v in regs["z"]]
+
+
+def test_flags_of_the_poses_program_reach_the_steps_result():
+    # damping 0 at the most singular poses of a batch: Lambda saturates in program 0 (the
+    # poses-only program, whose own output item the top drops) while the tail does not
+    # saturate; the step's result must still carry FLAG_OVERFLOW
+    from golden.fixed.formats import FLAG_OVERFLOW
+    robot = load_robot("panda")
+    rng = np.random.default_rng(SEED + 4)
+    q, dq = robot.random_states(2000, rng)
+    t = terms(robot, q, dq)
+    sig = np.linalg.svd(t.J, compute_uv=False)[:, -1]
+    pick = np.argsort(sig)[:40]
+    words, _ = step_words(robot, q[pick], dq[pick] * 0, t.p[pick], t.R[pick],
+                          np.zeros((40, 6)), np.zeros((40, 6)), 0.0, 0.0, 0.0)
+    df, out = model_step(robot, words)
+    tsp = ts.build_program(robot)
+    regs = ts.input_words(tsp, df, words["p_d"], words["R_d"].reshape(-1, 3, 3),
+                          words["dx_d"], words["ddx_d"], np.broadcast_to(words["kp"], (40, 6)),
+                          np.broadcast_to(words["kv"], (40, 6)), np.zeros(40, dtype=np.int64))
+    regs, sat0 = execute(tsp.programs[0], dict(regs), 40)
+    _, sat1 = execute(tsp.programs[1], regs, 40)
+    only0 = np.flatnonzero(sat0 & ~sat1)
+    assert len(only0), "no state saturates in program 0 alone"
+    b = int(only0[0])
+    one = {k: (v[b:b + 1] if k in ("q", "dq", "p_d", "R_d", "dx_d", "ddx_d") else v)
+           for k, v in words.items()}
+    _, out1 = model_step(robot, one)
+    assert out1.flags[0] & FLAG_OVERFLOW
+    got, _ = run_control_step(robot, one)
+    assert got[0]["flags"] == int(out1.flags[0])

@@ -319,6 +319,8 @@ class UnitSpec:
     carry_fmt: dict              # {state symbol: QFormat}
     programs: list               # Program per link
     link_order: list = field(default_factory=list)   # robot link index of each program
+    program_inputs: list = field(default_factory=list)   # per program, the inputs its item
+                                                         # writes (empty: all, every item)
 
     def run(self, inputs_per_link, batch):
         """Model of the unit over all links: list of {input symbol: (B,) ints} in program order

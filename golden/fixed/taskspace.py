@@ -1,19 +1,22 @@
-"""Bit-accurate model of the task-space chain (the accelerator's yellow blocks), as ONE program.
+"""Bit-accurate model of the task-space chain (the accelerator's yellow blocks) as programs.
 
 The chain is written once, here, as statements of golden.fixed.program (rounded sums of
 products, and reciprocals as their own operation), exactly like the dataflow units: the model
-runs the program (`execute`), the RTL (hw/taskspace.py) schedules the very same program onto
-its multiply-accumulate and reciprocal lanes. Multiply counts come from the program.
+runs the programs (`execute`), the RTL (hw/taskspace.py) schedules the very same programs onto
+its multiply-accumulate and reciprocal lanes. Multiply counts come from the programs. The
+statements split into two programs on the same registers: program 0 needs only the link poses
+(and the damping), so it runs while the dataflow part still computes velocities, forces and h;
+program 1, the tail, reads what program 0 left plus dx, dJdq, h, the targets and the gains.
 
     group          statements                                   inputs
-    jacobian       z_i (joint axes, world), J (6 x n)           link R, p; p_ee
+    jacobian       p_ee, R_ee; z_i (joint axes, world), J       link R, p
     mass_matrix    M (n x n) by composite bodies                link R, p; z
     ldlt_m         M = L D L^T, 1/D by the reciprocal unit      M
-    project        Y = L^-1 [J^T | h], Z = D^-1 Y,
-                   A = Z^T Y + damping^2 I, g = Z^T w = J M^-1 h
+    project        Y = L^-1 J^T, Z = D^-1 Y, A = Z^T Y + damping^2 I,
+                   G = Z^T L^-1 = J M^-1
     ldlt_a         A = L_A D_A L_A^T, 1/D_A
     lambda         Lambda = L_A^-T D_A^-1 L_A^-1 (explicit: the gate reuses it)
-    bias_force     b = g - dJdq, hx = Lambda b
+    bias_force     P = Lambda G; hx = Lambda (J M^-1 h - dJdq) = P h - Lambda dJdq
     control_law    e_p, e_o, de, u = ddx_d + Kp e + Kv de, F = Lambda u + hx
     torque         tau = J^T F                                  (then the output stage)
 
@@ -64,7 +67,6 @@ MASS_TS = _f("ts_mass", 35, 30, "kg m^2",
              "M and its LDL^T unscaled columns E (Panda 3.7, UR10 11.4)")
 L_M = _f("ts_ldl_m", 35, 31, "", "unit lower factor of M (<= 2.9)")
 Y_J = _f("ts_y", 35, 31, "m or 1", "Y = L^-1 J^T (<= 2.9)")
-Y_H = _f("ts_w", 35, 26, "N m", "w = L^-1 h (Panda 70, UR10 143)")
 Z_J = _f("ts_z", 48, 36, "", "Z = D^-1 Y (Panda 155, UR10 1.9e3)")
 A_TS = _f("ts_lambda_inv", 48, 36, "1/kg",
           "A = J M^-1 J^T + damping^2 I and its LDL^T columns (Panda 151, UR10 1.9e3)")
@@ -72,7 +74,10 @@ L_A = _f("ts_ldl_a", 43, 33, "", "unit lower factor of A (<= 255 near singularit
 LINV = _f("ts_linv", 35, 23, "", "L_A^-1 (Panda 207, UR10 1.3e3 near singularities)")
 W_TS = _f("ts_dlinv", 48, 24, "kg", "D_A^-1 L_A^-1 (<= 1/damping^2 * max L_A^-1)")
 LAMBDA = _f("ts_lambda", 48, 32, "kg or kg m", "Lambda = A^-1 (<= 1/damping^2)")
-G_TS = _f("ts_jminvh", 35, 27, "m/s^2", "g = J M^-1 h and b = g - dJdq (Panda 64)")
+G_M = _f("ts_jminv", 48, 34, "1/(kg m)",
+         "G = J M^-1 (poses only; the tail's g = G h; Panda 155, UR10 1.9e3)")
+P_TS = _f("ts_lambda_jminv", 48, 32, "1/m or 1",
+          "P = Lambda J M^-1 (hx = P h - Lambda dJdq); bounded by the damping")
 ORI_ERR = _f("ts_ori_err", 32, 30, "rad", "orientation error e_o = 1/2 sum R_i x R_d,i")
 GAIN = _f("ts_gain", 32, 19, "1/s^2 or 1/s", "gains kp, kv per task axis (<= 4096)")
 U_TS = _f("ts_u", 35, 24, "m/s^2", "u = ddx_d + kp e + kv de (commanded acceleration)")
@@ -81,8 +86,8 @@ FORCE_TS = _f("ts_force", 48, 24, "N or N m",
 DAMPING = _f("ts_damping", 32, 30, "", "damping (register); damping^2 is added in A_TS")
 
 TS_FORMATS = {f.name: f for f in (MOMENT1, IWORLD, COMP_INERTIA, MOMENTUM, MASS_TS, L_M,
-                                  Y_J, Y_H, Z_J, A_TS, L_A, LINV, W_TS,
-                                  LAMBDA, G_TS, ORI_ERR, GAIN, U_TS, FORCE_TS, DAMPING)}
+                                  Y_J, Z_J, A_TS, L_A, LINV, W_TS, LAMBDA, G_M, P_TS,
+                                  ORI_ERR, GAIN, U_TS, FORCE_TS, DAMPING)}
 # Inputs of the control law taken in the dataflow's formats: p_d POS, R_d ROT, dx_d
 # LIN_VEL;ANG_VEL, ddx_d LIN_ACC;ANG_ACC (what the trajectory unit produces). tau: TORQUE.
 
@@ -118,15 +123,20 @@ TWIST = (LIN_VEL,) * 3 + (ANG_VEL,) * 3
 ACCEL = (LIN_ACC,) * 3 + (ANG_ACC,) * 3
 
 
-def input_formats(n) -> dict:
-    """{register: QFormat} of the program's inputs, in stream order: the link poses and the
-    dataflow results (p_ee, R_ee, dx, dJdq, h), then targets, gains and damping."""
+def pose_inputs(n) -> dict:
+    """{register: QFormat} of program 0's inputs (item 0): the link poses and the damping."""
     f = {}
     for i in range(n):
         f.update({x: ROT for row in link_R(i) for x in row})
         f.update({x: POS for x in link_p(i)})
-    f.update({x: POS for x in _v("pe", 3)})
-    f.update({x: ROT for row in _m("Re", 3, 3) for x in row})
+    f["damping"] = DAMPING
+    return f
+
+
+def input_formats(n) -> dict:
+    """{register: QFormat} of the program's inputs, in stream order: program 0's (link poses,
+    damping), then program 1's: the dataflow results dx, dJdq, h, the targets and gains."""
+    f = pose_inputs(n)
     f.update(dict(zip(_v("dx", 6), TWIST)))
     f.update(dict(zip(_v("dJ", 6), ACCEL)))
     f.update({x: TORQUE for x in _v("h", n)})
@@ -135,7 +145,6 @@ def input_formats(n) -> dict:
     f.update(dict(zip(_v("dxd", 6), TWIST)))
     f.update(dict(zip(_v("ddxd", 6), ACCEL)))
     f.update({x: GAIN for x in _v("kp", 6) + _v("kv", 6)})
-    f["damping"] = DAMPING
     return f
 
 
@@ -197,7 +206,9 @@ class _Chain(_Builder):
         """z_i = R_i axis_i (alias of a signed column when axis_i = +-e_k); J_lin,i = z_i x
         (p_ee - p_i); J_ang,i = z_i."""
         self.group = "jacobian"
-        n, pe = self.n, _v("pe", 3)
+        n = self.n
+        pe, Re = self.end_effector_pose()
+        self.pe, self.Re = pe, Re
         self.z = [_v(f"z{i}", 3) for i in range(n)]
         for i in range(n):
             R, kind = link_R(i), _axis_kind(self.robot.axis[i])
@@ -215,6 +226,18 @@ class _Chain(_Builder):
                 self.J[a][i] = self.S(f"J_{a}_{i}", JACOBIAN, prods)
             for a in range(3):
                 self.J[3 + a][i] = self.z[i][a]
+
+    def end_effector_pose(self):
+        """p_ee = p + R r, R_ee = R R_e of the last link (the end-effector unit's statements,
+        golden/fixed/end_effector.py, so the same words): from the poses alone, so the
+        Jacobian need not wait for the end-effector unit."""
+        last, r, Rt = self.n - 1, list(self.robot.p_ee), self.robot.R_ee
+        R, p = link_R(last), link_p(last)
+        pe = [self.S(f"pe_{j}", POS, [(p[j], 1.0)] + [(R[j][k], float(r[k])) for k in range(3)])
+              for j in range(3)]
+        Re = [[self.S(f"Re_{j}_{k}", ROT, [(R[j][m], float(Rt[m, k])) for m in range(3)])
+               for k in range(3)] for j in range(3)]
+        return pe, Re
 
     def mass_matrix(self):
         """Composite rigid bodies about the joint origins, tip to base (no world-origin moments:
@@ -276,18 +299,16 @@ class _Chain(_Builder):
                     f"M_{j}_{k}", MASS_TS, [(self.z[j][a], v[a]) for a in range(3)])
 
     def project(self):
-        """Y = L^-1 J^T, w = L^-1 h (forward substitution), Z = D^-1 Y, A = Z^T Y + d^2 I
-        (upper triangle, mirrored), g = Z^T w = J M^-1 h."""
+        """Y = L^-1 J^T (forward substitution), Z = D^-1 Y, A = Z^T Y + d^2 I (upper triangle,
+        mirrored), and G = Z^T L^-1 = J M^-1 (as G^T = L^-T Z, back substitution), so the
+        tail needs only g = G h once h arrives."""
         self.group = "project"
         n, L, r = self.n, self.LM, self.rM
         Y = [[None] * 6 for _ in range(n)]
-        w = [None] * n
         for i in range(n):
             for a in range(6):
                 Y[i][a] = self.S(f"Y_{i}_{a}", Y_J, [(self.J[a][i], 1.0)]
                                  + [(L[i][k], Y[k][a], -1) for k in range(i)])
-            w[i] = self.S(f"w_{i}", Y_H, [(f"h_{i}", 1.0)] + [(L[i][k], w[k], -1)
-                                                             for k in range(i)])
         Z = [[self.S(f"Z_{i}_{a}", Z_J, [(Y[i][a], r[i])]) for a in range(6)] for i in range(n)]
         d2 = self.S("damping_sq", A_TS, [("damping", "damping")])
         self.A = [[None] * 6 for _ in range(6)]
@@ -295,7 +316,12 @@ class _Chain(_Builder):
             for c in range(a, 6):
                 prods = [(Z[i][a], Y[i][c]) for i in range(n)] + ([(d2, 1.0)] if a == c else [])
                 self.A[a][c] = self.A[c][a] = self.S(f"A_{a}_{c}", A_TS, prods)
-        self.g = [self.S(f"g_{a}", G_TS, [(Z[i][a], w[i]) for i in range(n)]) for a in range(6)]
+        self.GT = [[None] * 6 for _ in range(n)]
+        for i in reversed(range(n)):
+            for a in range(6):
+                self.GT[i][a] = self.S(f"GT_{i}_{a}", G_M, [(Z[i][a], 1.0)]
+                                       + [(L[k][i], self.GT[k][a], -1)
+                                          for k in range(i + 1, n)])
 
     def lambda_matrix(self):
         """Linv = L_A^-1 (Linv_ij = -sum_{j<=k<i} L_ik Linv_kj, unit diagonal), W = D^-1 Linv,
@@ -318,18 +344,21 @@ class _Chain(_Builder):
                     f"Lam_{a}_{c}", LAMBDA, [(W[k][a], Li[k][c]) for k in range(c, 6)])
 
     def bias_force(self):
-        """b = g - dJdq, hx = Lambda b."""
+        """P = Lambda G (poses only), then hx = Lambda (G h - dJdq) = P h - Lambda dJdq."""
         self.group = "bias_force"
-        bb = [self.S(f"b_{a}", G_TS, [(self.g[a], 1.0), (f"dJ_{a}", 1.0, -1)]) for a in range(6)]
-        self.hx = [self.S(f"hx_{a}", FORCE_TS, [(self.Lam[a][c], bb[c]) for c in range(6)])
+        n = self.n
+        P = [[self.S(f"P_{a}_{i}", P_TS, [(self.Lam[a][c], self.GT[i][c]) for c in range(6)])
+              for i in range(n)] for a in range(6)]
+        self.hx = [self.S(f"hx_{a}", FORCE_TS, [(P[a][i], f"h_{i}") for i in range(n)]
+                          + [(self.Lam[a][c], f"dJ_{c}", -1) for c in range(6)])
                    for a in range(6)]
 
     def control_law(self):
         """e_p = p_d - p, e_o = 1/2 sum_i R[:,i] x R_d[:,i], de = dx_d - dx,
         u = ddx_d + kp e + kv de (per task axis), F = Lambda u + hx."""
         self.group = "control_law"
-        Re, Rd = _m("Re", 3, 3), _m("Rd", 3, 3)
-        e = [self.S(f"e_{k}", POS, [(f"pd_{k}", 1.0), (f"pe_{k}", 1.0, -1)]) for k in range(3)]
+        Re, Rd = self.Re, _m("Rd", 3, 3)
+        e = [self.S(f"e_{k}", POS, [(f"pd_{k}", 1.0), (self.pe[k], 1.0, -1)]) for k in range(3)]
         col = [[[Re[r][i] for r in range(3)], [Rd[r][i] for r in range(3)]] for i in range(3)]
         e += [self.S(f"e_{3 + k}", ORI_ERR,
                      [pr for i in range(3) for pr in cross(*col[i])[k]], halve=1)
@@ -358,8 +387,19 @@ class _Chain(_Builder):
         self.control_law()
         self.torque()
         self.outputs = exposed(self)
-        self.program = self.b.program([x for names in self.outputs.values() for x in names
-                                       if x in self.b.fmt])
+        whole = self.b.program([x for names in self.outputs.values() for x in names
+                                if x in self.b.fmt])
+        # Program 0 needs the link poses only; program 1 is whatever reads (transitively) an
+        # input that arrives later (dataflow results, targets, gains).
+        late = set(input_formats(self.n)) - set(pose_inputs(self.n))
+        parts = ([], [])
+        for st in whole.stmts:
+            reads = {x for t in st.terms for x in (t.a, t.b) if x is not None}
+            tail = bool(reads & late)
+            if tail:
+                late.add(st.dst)
+            parts[tail].append(st)
+        self.programs = [Program(stmts=p, known=whole.known) for p in parts]
         return self
 
 
@@ -383,16 +423,19 @@ def exposed(chain) -> dict:
 
 @dataclass
 class TaskSpaceProgram:
-    """The task-space chain of one robot: the program, its register formats, aliases (J's
-    angular rows and axis-aligned z are columns of the link rotations), the group of every
-    statement, the exposed outputs and the input fields in stream order."""
+    """The task-space chain of one robot: two programs run one after the other on the same
+    registers (0: from the link poses alone; 1: the tail, once the dataflow results and the
+    targets are in), their register formats, aliases (J's angular rows and axis-aligned z are
+    columns of the link rotations), the group of every statement, the exposed outputs and the
+    input fields in stream order with the part each program takes."""
     robot: object
-    program: Program
+    programs: list           # [Program 0, Program 1]
     formats: dict            # register -> QFormat (inputs and results)
     aliases: dict            # symbol -> ((+-1, register),)
     group_of: dict           # dst -> group name (GROUPS)
     outputs: dict            # output name -> register or alias names
     inputs: list             # input register names in stream order
+    program_inputs: list     # [set of inputs written by item 0, ... by item 1]
 
     def resolve(self, name):
         """(register, sign) of an output name (an alias is a signed register)."""
@@ -404,7 +447,7 @@ class TaskSpaceProgram:
     def mults(self) -> dict:
         """(group, width a, width b) -> multiplies per step, counted from the program."""
         out = {}
-        for s in self.program.stmts:
+        for s in (st for p in self.programs for st in p.stmts):
             for t in s.terms:
                 if t.kind == "vv":
                     w = (self.formats[t.a].width, self.formats[t.b].width)
@@ -436,7 +479,8 @@ def unit_spec(tsp) -> UnitSpec:
     outs = output_registers(tsp)
     return UnitSpec(name="taskspace", inputs={x: tsp.formats[x] for x in tsp.inputs},
                     outputs={x: tsp.formats[x] for x in outs if x not in tsp.inputs},
-                    carry={}, carry_fmt={}, programs=[tsp.program], link_order=[0])
+                    carry={}, carry_fmt={}, programs=list(tsp.programs), link_order=[0, 1],
+                    program_inputs=[set(x) for x in tsp.program_inputs])
 
 
 _CACHE = {}
@@ -449,9 +493,11 @@ def build_program(robot) -> TaskSpaceProgram:
     if key not in _CACHE:
         ch = _Chain(robot).build()
         _CACHE[key] = (robot, TaskSpaceProgram(
-            robot=robot, program=ch.program, formats=dict(ch.b.fmt),
+            robot=robot, programs=ch.programs, formats=dict(ch.b.fmt),
             aliases={k: v for k, v in ch.b.aliases.items()}, group_of=ch.group_of,
-            outputs=ch.outputs, inputs=list(input_formats(robot.n))))
+            outputs=ch.outputs, inputs=list(input_formats(robot.n)),
+            program_inputs=[list(pose_inputs(robot.n)),
+                            [x for x in input_formats(robot.n) if x not in pose_inputs(robot.n)]]))
     return _CACHE[key][1]
 
 
@@ -465,7 +511,6 @@ class TaskSpaceOut:
     M: np.ndarray
     A: np.ndarray
     Lambda: np.ndarray
-    g: np.ndarray
     hx: np.ndarray
     e: np.ndarray
     de: np.ndarray
@@ -602,7 +647,10 @@ def run_program(tsp: TaskSpaceProgram, words: dict, in_flags):
     regs = dict(words)
     events = {}
     stats = _Stats(tsp, batch)
-    regs, sat = execute(tsp.program, regs, batch, events=events, on_result=stats)
+    sat = np.zeros(batch, dtype=bool)
+    for prog in tsp.programs:
+        regs, s = execute(prog, regs, batch, events=events, on_result=stats)
+        sat |= s
     raw, tau, clamped, near = output_stage(tsp, regs, batch)
     flags = np.asarray(in_flags, dtype=np.int64).copy()
     flags |= np.where(sat, FLAG_OVERFLOW, 0)
@@ -657,7 +705,7 @@ def run_taskspace_fixed(robot, df: dict, pd, Rd, dxd, ddxd, kp, kv, damping) -> 
         A=_matrix(tsp, regs, [f"A_{min(a, c)}_{max(a, c)}" for a in range(6) for c in range(6)],
                   (6, 6)),
         Lambda=_matrix(tsp, regs, tsp.outputs["Lambda"], (6, 6)),
-        g=vec("g", 6), hx=vec("hx", 6), e=vec("e", 6), de=vec("de", 6), u=vec("u", 6),
+        hx=vec("hx", 6), e=vec("e", 6), de=vec("de", 6), u=vec("u", 6),
         F=vec("F", 6), tau_raw=raw, tau=tau, flags=flags, mults=tsp.mults(),
         sat_by={k: np.asarray(v, bool).reshape(B, -1).any(-1) if np.ndim(v) else
                 np.full(B, bool(v)) for k, v in st.sat_by.items()},
