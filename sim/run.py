@@ -203,6 +203,8 @@ def cmd_summary(args):
           f"+ pipelining: a further {100 * (1 - full / reuse):.1f} % (paper "
           f"-{PAPER['pipelining']} %); total {100 * (1 - full / base):.1f} % (paper "
           f"-{PAPER['total']} %)")
+    from sim.step import summary as step_summary
+    status |= step_summary(args.seed, sims, _table, bound_checks, check_cell, verdict)
     return status
 
 

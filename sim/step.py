@@ -215,3 +215,60 @@ def cli_tsctc(args) -> int:
           f"cycles per step {int(rtl['cycles'].min())}..{int(rtl['cycles'].max())}; "
           f"wrote {args.out}")
     return 1 if bad or res["fails"] else 0
+
+
+# ---- make sim: the whole-step table --------------------------------------------------------
+
+STEP_LATENCY_TARGET = 400            # cycles, Panda full step (issue target; stretch 300)
+SUMMARY_STEPS = {"verilator": 200, "icarus": 10}    # Icarus: ~4 s a step (docs/RESULTS.md)
+
+
+def summary(seed, sims, table, bound_checks, check_cell, verdict) -> int:
+    """Print the whole-step table of `make sim` on each simulator; returns 0 if every row
+    passes (cocotb, bit-exact, tau vs the float golden within SPEC §4 on regular steps). The
+    latency target is printed beside the measurement (MET / MISSED), not as a check."""
+    from golden import numerics as nm
+    from golden.tsctc import clamp_torque, control, terms
+    from golden.fixed.formats import TORQUE
+    robot = load_robot("panda")
+    head = ("simulator", "steps", "mismatches", "tau rms err", "tau max err", "latency",
+            "II", "status")
+    rows, status = [], 0
+    for sim in sims:
+        import time
+        t0 = time.time()
+        rng = np.random.default_rng(seed)
+        B = SUMMARY_STEPS.get(sim, 10)
+        q, dq = robot.random_states(B, rng)
+        t = terms(robot, q, dq)
+        p_d, R_d, dx_d, ddx_d = nm.make_targets(robot, t, rng)
+        words, _ = step_words(robot, q, dq, p_d, R_d, dx_d, ddx_d, nm.KP, nm.KV,
+                              ts.DEFAULT_DAMPING)
+        res = run_step("panda", words, sim=sim, seed=seed, robot=robot,
+                       tests="timing,steps,reset_mid_step")
+        bad = mismatches(res)
+        errs = {}
+        if "rtl" in res and len(res["rtl"]["tau"]) == B:
+            sig = np.linalg.svd(t.J, compute_uv=False)[:, -1]
+            ok = sig >= nm.SIGMA_OK
+            ref = clamp_torque(robot, control(robot, q, dq, p_d, R_d, dx_d, ddx_d, nm.KP, nm.KV,
+                                              damping=ts.DEFAULT_DAMPING))[0]
+            e = np.abs(TORQUE.to_float(res["rtl"]["tau"]) - ref)[ok]
+            errs = {"rms": float(np.sqrt((e ** 2).mean())), "max": float(e.max())}
+        checks = bound_checks(errs, {"rms": nm.RMS_BOUND, "max": nm.MAX_BOUND})
+        good = verdict(res["tests"], res["fails"], bad, checks)
+        status |= not good
+        tm = res.get("timing", {})
+        lat = tm.get("latency", float("nan"))
+        rows.append((sim, str(B), str(bad), *(check_cell(c) for c in checks),
+                     f"{lat:.0f} (target {STEP_LATENCY_TARGET}: "
+                     f"{'MET' if lat <= STEP_LATENCY_TARGET else 'MISSED'})",
+                     f"{tm.get('ii', float('nan')):.0f}",
+                     f"{'PASS' if good else 'FAIL'} ({res['tests'] - res['fails']}/"
+                     f"{res['tests']} cocotb tests, {time.time() - t0:.0f} s)"))
+    print(f"\nWhole control step (hw.taskspace.ControlStep), {robot.name}, seed {seed}: random "
+          "states within limits, targets near them (golden.numerics.make_targets), random "
+          "gaps / stalls 30 %; tau vs golden.tsctc.control (clamped) where sigma_min(J) >= "
+          f"{nm.SIGMA_OK} (SPEC §4 bounds); gate: not built yet (no gated-step row)")
+    table(head, rows)
+    return status

@@ -63,6 +63,18 @@ def test_summary_exit_code_follows_the_si_bounds(monkeypatch, capsys, offset, ex
         return {"tests": 3, "fails": 0, "model": model, "rtl": rtl,
                 "timing": {"latency": 197.0, "ii": 84.0}}
 
+    def fake_run_step(spec, words, robot=None, **_):
+        """The whole-step table's run, with the fixed model as the RTL (bit-exact)."""
+        import sim.step as st
+        _, out = st.model_step(robot, words)
+        _, tsu = st.payload_maps(robot)
+        rtl = {k[4:]: v for k, v in st.expected_fields(tsu, out).items()}
+        rtl["cycles"] = np.full((len(words["q"]), 1), 553)
+        return {"tests": 3, "fails": 0, "model": out, "rtl": rtl, "tsu": tsu,
+                "timing": {"latency": 553.0, "ii": 553.0}}
+
+    import sim.step
+    monkeypatch.setattr(sim.step, "run_step", fake_run_step)
     monkeypatch.setattr(sim.chain, "run_chain", fake_run_chain)
     monkeypatch.setattr(sim.runner, "available_simulators", lambda: ["icarus"])
     monkeypatch.setattr(sim.runner, "simulator_version", lambda s: "fake")
@@ -70,4 +82,6 @@ def test_summary_exit_code_follows_the_si_bounds(monkeypatch, capsys, offset, ex
     out = capsys.readouterr().out
     print(out)
     assert ("> 0.0002 FAIL" in out) == bool(offset)
-    assert ("PASS (3/3" in out) == (not offset)
+    dataflow, step = out.split("Whole control step")
+    assert ("PASS (3/3" in dataflow) == (not offset)
+    assert "(target 400: MISSED)" in step and "PASS (3/3" in step   # model == RTL: passes
