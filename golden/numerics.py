@@ -343,7 +343,7 @@ def dsp_tables(st: Study, consts) -> str:
         lines.append(f"| {unit} | {k} | {c} | {k} | {st.acc_bits.get(unit, '-')} |")
         total_dsp += c
         total_cyc += k
-    from hw.reciprocal import LATENCY
+    LATENCY = recip.LATENCY
     piv = 13                                  # 7 pivots of M, 6 of A
     rcyc = piv * LATENCY                      # each pivot's reciprocal gates its column
     lines += [f"| reciprocal ({piv} pivots, {LATENCY}-cycle latency each on the "

@@ -25,7 +25,7 @@ from amaranth.lib import data, fifo, memory, stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from golden.fixed.formats import FLAG_BITS, WORD
-from hw import fields
+from hw import fields, registry
 from hw.acceleration import AccelerationUnit
 from hw.end_effector import EndEffectorUnit
 from hw.engine import payload_layout
@@ -38,9 +38,8 @@ from hw.stream_fork import StreamFork
 from hw.torque import TorqueUnit
 from hw.velocity import VelocityUnit
 
-# (full lanes, constant lanes) per unit: 4 + 2 DSP48E1 each (hw.mac); 60 DSP48E1 in all.
-DEFAULT_LANES = {"pose": (2, 1), "velocity": (1, 1), "acceleration": (2, 2), "force": (4, 0),
-                 "torque": (3, 0), "end_effector": (1, 0)}
+# (full lanes, constant lanes) per unit, from hw.registry: 4 + 2 DSP48E1 each (hw.mac).
+DEFAULT_LANES = registry.default_lanes("dataflow")
 POSE_WORDS = fields.R + fields.P
 
 

@@ -6,6 +6,7 @@ A link's relative rotation travels as golden.fixed.pose.rotation_words(robot): s
 axis-aligned robot (Panda, UR), the nine entries Rr otherwise; hence `streams(robot)`.
 """
 from golden.fixed import pose
+from hw import registry
 from golden.fixed.symbols import flat, mat, vec
 
 R, P = flat(mat("R")), vec("p")
@@ -31,12 +32,8 @@ def streams(robot) -> dict:
     }
 
 
-# (input stream, output stream) of each unit
-UNIT_STREAMS = {"sincos": ("sincos_in", "pose_in"), "pose": ("pose_in", "pose_out"),
-                "velocity": ("pose_out", "velocity_out"),
-                "acceleration": ("velocity_out", "acceleration_out"),
-                "force": ("acceleration_out", "force_out"), "torque": ("force_out", "torque_out"),
-                "end_effector": ("acceleration_out", "end_effector_out")}
+# (input stream, output stream) of each unit: hw.registry
+UNIT_STREAMS = {n: u.streams for n, u in registry.UNITS.items() if u.streams}
 
 
 def unit_fields(robot, unit) -> tuple:

@@ -17,12 +17,13 @@ from amaranth.lib.wiring import In, Out
 
 from golden.fixed import taskspace as model
 from golden.fixed.formats import FLAG_BITS, FLAG_NEAR_SINGULAR, FLAG_TAU_CLAMPED, WORD
+from hw import registry
 from hw.dataflow import POSE_WORDS, Dataflow
 from hw.engine import DataflowUnit
 
-# (full lanes, constant lanes) of the task-space unit: 6 x 6 + 2 x 3 DSP48E1 (48-bit lanes,
-# hw.mac), plus 2 reciprocal lanes of 9: 60 DSP48E1 beside the dataflow part's 60.
-DEFAULT_LANES = (6, 2)
+# (full lanes, constant lanes) of the task-space unit, from hw.registry: 6 x 6 + 2 x 3
+# DSP48E1 (48-bit lanes, hw.mac), plus 2 reciprocal lanes of 9.
+DEFAULT_LANES = registry.UNITS["taskspace"].lanes
 TARGET_WORDS = {"p_d": 3, "R_d": 9, "dx_d": 6, "ddx_d": 6}
 
 

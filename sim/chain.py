@@ -16,7 +16,7 @@ import numpy as np
 
 from golden.fixed.dataflow import fixed_constants, run_dataflow
 from golden.robot import load_robot
-from sim.build import BUILD, verilog
+from hw.build import BUILD, verilog
 from sim.runner import run_cocotb
 
 SAVED = ("p", "R", "dx", "dJdq", "h", "flags", "link_R", "link_p")

@@ -18,7 +18,7 @@ import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
-from sim.build import BUILD, ROOT
+from hw.build import BUILD, ROOT
 
 
 def verilator_root():

@@ -20,7 +20,7 @@ import numpy as np
 from golden.fixed import taskspace as ts
 from golden.fixed.dataflow import fixed_constants, quantize_states, run_dataflow
 from golden.robot import load_robot
-from sim.build import BUILD, verilog
+from hw.build import BUILD, verilog
 from sim.runner import run_cocotb
 
 

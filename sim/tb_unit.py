@@ -1,6 +1,6 @@
 """cocotb testbench of one dataflow unit (or the sin/cos unit) against the fixed model.
 
-Environment (set by sim/units.py): CORKI_UNIT (the unit's port prefix in the sim/unit_wrapper.py
+Environment (set by sim/units.py): CORKI_UNIT (the unit's port prefix in the hw/unit_wrapper.py
 top), CORKI_UNIT_VECTORS npz with in_fields, out_fields (names),
 links (K,), ins (K, len(in_fields)), exp (K, len(out_fields)) int64 from the model's unit trace,
 exp_links (K,), mask, flags (K,) meta driven in, exp_flags (K,) the meta flags the model gives

@@ -13,12 +13,12 @@ from golden.fixed.dataflow import fixed_constants, quantize_states, run_dataflow
 from golden.fixed.formats import FLAG_OVERFLOW
 from golden.fixed.program import execute
 from golden.robot import load_robot
-from hw import fields
-from sim.build import BUILD, verilog
+from hw import fields, registry
+from hw.build import BUILD, verilog
 from sim.runner import run_cocotb
 from sim.vectors import unit_items
 
-UNIT_NAMES = ("sincos", "pose", "velocity", "acceleration", "force", "torque", "end_effector")
+UNIT_NAMES = registry.names("datapath", "dataflow")
 
 
 def item_saturation(spec, ins, batch):

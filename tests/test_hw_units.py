@@ -6,17 +6,11 @@ from amaranth.sim import Simulator
 
 from golden.fixed.dataflow import fixed_constants, quantize_states, run_dataflow
 from golden.robot import load_robot
-from hw.acceleration import AccelerationUnit
-from hw.end_effector import EndEffectorUnit
-from hw.force import ForceUnit
-from hw.pose import PoseUnit
-from hw.torque import TorqueUnit
-from hw.velocity import VelocityUnit
+from hw import registry
 from sim.vectors import unit_items
 
 SEED = 4401
-UNITS = [("pose", PoseUnit), ("velocity", VelocityUnit), ("acceleration", AccelerationUnit),
-         ("force", ForceUnit), ("torque", TorqueUnit), ("end_effector", EndEffectorUnit)]
+UNITS = [(n, registry.UNITS[n].rtl_class()) for n in registry.names("dataflow")]
 
 
 @pytest.fixture(scope="module")
@@ -103,7 +97,7 @@ def test_saturation_inside_a_unit_sets_the_overflow_flag_like_the_model(panda_mo
     from golden.fixed.formats import FLAG_OVERFLOW, WORD_MAX
     from golden.fixed.program import execute
     robot, _ = panda_model
-    dut = ForceUnit(robot, lanes=2)
+    dut = registry.UNITS["force"].rtl_class()(robot, lanes=2)
     spec = dut.spec
     ins = [{f: np.array([WORD_MAX]) for f in spec.inputs}] * robot.n
     outs, _ = spec.run(ins, 1)

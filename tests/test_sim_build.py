@@ -1,9 +1,9 @@
-"""sim/build.py's Verilog cache key: derived from what the generator imports, so a change to
+"""hw/build.py's Verilog cache key: derived from what the generator imports, so a change to
 any of those files (also one imported only transitively) regenerates the design."""
 from pathlib import Path
 
-from sim import build
-from sim.build import ROOT, design_key, generator_files
+from hw import build
+from hw.build import ROOT, design_key, generator_files
 
 TSCTC = ROOT / "golden/tsctc.py"
 
@@ -21,9 +21,9 @@ def edited(monkeypatch, target):
 def test_key_files_are_walked_from_imports_and_include_transitive_golden_tsctc():
     files = generator_files()
     assert TSCTC in files
-    # Transitive: neither sim/build.py nor the top it builds names golden.tsctc; the pose
+    # Transitive: neither hw/build.py nor the top it builds names golden.tsctc; the pose
     # model (golden/fixed/pose.py) does, and the walk reaches it through hw/ and golden/fixed/.
-    assert "tsctc" not in (ROOT / "sim/build.py").read_text()
+    assert "tsctc" not in (ROOT / "hw/build.py").read_text()
     assert "tsctc" not in (ROOT / "hw/dataflow.py").read_text()
     assert "golden.tsctc" in (ROOT / "golden/fixed/pose.py").read_text()
     assert ROOT / "golden/fixed/pose.py" in files and ROOT / "hw/engine.py" in files

@@ -5,7 +5,7 @@ cases (joint limits, zero / maximum velocity) + states beyond the limits: every 
 in the testbench and again here), SI outputs against Pinocchio within SI_TOLERANCE, the II of
 a burst equal to the pacer's cycles per step (sim.timeline.pacer_ii), random gaps
 and back-pressure (nothing lost, duplicated, reordered), reset mid-step then a clean restart,
-per-link poses in the scratchpad. Each design is built once per session (sim/build.py cache).
+per-link poses in the scratchpad. Each design is built once per session (hw/build.py cache).
 """
 import numpy as np
 import pytest

@@ -55,6 +55,11 @@ MULTIPLIERS = (("m1 * y0", M1_FRAC + 2, SEED_FRAC + 1),
                ("m * y1", M_FRAC + 2, Y1_FRAC + 2),
                ("y1 * d", Y1_FRAC + 2, D_BITS))
 
+# Pipeline depth of the RTL (hw/reciprocal.py mirrors the steps above in this many register
+# stages, from the cycle an input is accepted to the cycle its result is presented): the one
+# place the latency is written, read by the RTL, the scheduler and the numerics study.
+LATENCY = 14
+
 NONPOSITIVE = 1    # flag bits
 SATURATED = 2
 

@@ -92,6 +92,7 @@ def make_design(robot, top="dataflow", **options):
     """The Amaranth component for `top`: "dataflow", "step" (one whole control step), "units"
     or a unit name."""
     from golden.fixed.dataflow import fixed_constants
+    from hw import registry
     if top == "dataflow":
         from hw.dataflow import Dataflow
         return Dataflow(fixed_constants(robot), **options)
@@ -99,17 +100,12 @@ def make_design(robot, top="dataflow", **options):
         from hw.taskspace import ControlStep
         return ControlStep(fixed_constants(robot), **options)
     if top == "units":
-        from sim.unit_wrapper import UnitWrapper
-        return UnitWrapper({name: make_design(robot, name) for name in
-                            ("sincos", "pose", "velocity", "acceleration", "force", "torque",
-                             "end_effector")})
+        from hw.unit_wrapper import UnitWrapper
+        return UnitWrapper({name: make_design(robot, name)
+                            for name in registry.names("datapath", "dataflow")})
+    cls = registry.UNITS[top].rtl_class()
     if top == "sincos":
-        from hw.sincos import SinCosUnit
-        return SinCosUnit()
-    from hw import acceleration, end_effector, force, pose, torque, velocity
-    cls = {"pose": pose.PoseUnit, "velocity": velocity.VelocityUnit,
-           "acceleration": acceleration.AccelerationUnit, "force": force.ForceUnit,
-           "torque": torque.TorqueUnit, "end_effector": end_effector.EndEffectorUnit}[top]
+        return cls(**options)
     return cls(robot, **options)
 
 

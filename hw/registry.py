@@ -1,0 +1,64 @@
+"""Every unit of the accelerator, named once: its block in the paper's figure, its RTL class,
+its bit-accurate model, its streams and its default lanes. hw/, sim/ and tests/ read the unit
+lists and lanes from here (nothing else spells them out).
+
+    block "dataflow"   the blue blocks (paper Sec. 4.2): link by link, hw/dataflow.py joins them
+    block "taskspace"  the yellow blocks, the gate and the sequencer: hw/taskspace.py
+    block "datapath"   shared arithmetic used inside the others (CORDIC sin/cos)
+
+Lanes: (full, constant) multiply-accumulate lanes (hw/mac.py): a full 32-bit lane is 4
+DSP48E1, a constant one 2; the task-space unit's 48-bit lanes 6 and 3, plus 9 per reciprocal
+lane (hw/reciprocal.py). The dataflow defaults total 60 DSP48E1, the task space's 60.
+"""
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class UnitEntry:
+    """One unit: name, block, RTL class ("module:Class"), model module, (input stream,
+    output stream) names of hw.fields.streams (None for the task-space unit, whose payload is
+    golden.fixed.taskspace.input_formats), default lanes (None: no MAC lanes)."""
+    name: str
+    block: str
+    rtl: str
+    model: str
+    streams: tuple | None
+    lanes: tuple | None
+
+    def rtl_class(self):
+        """The Amaranth component class (imported on demand)."""
+        module, cls = self.rtl.split(":")
+        return getattr(importlib.import_module(module), cls)
+
+
+UNITS = {u.name: u for u in (
+    UnitEntry("sincos", "datapath", "hw.sincos:SinCosUnit", "golden.fixed.sincos",
+              ("sincos_in", "pose_in"), None),
+    UnitEntry("pose", "dataflow", "hw.pose:PoseUnit", "golden.fixed.pose",
+              ("pose_in", "pose_out"), (2, 1)),
+    UnitEntry("velocity", "dataflow", "hw.velocity:VelocityUnit", "golden.fixed.velocity",
+              ("pose_out", "velocity_out"), (1, 1)),
+    UnitEntry("acceleration", "dataflow", "hw.acceleration:AccelerationUnit",
+              "golden.fixed.acceleration", ("velocity_out", "acceleration_out"), (2, 2)),
+    UnitEntry("force", "dataflow", "hw.force:ForceUnit", "golden.fixed.force",
+              ("acceleration_out", "force_out"), (4, 0)),
+    UnitEntry("torque", "dataflow", "hw.torque:TorqueUnit", "golden.fixed.torque",
+              ("force_out", "torque_out"), (3, 0)),
+    UnitEntry("end_effector", "dataflow", "hw.end_effector:EndEffectorUnit",
+              "golden.fixed.end_effector", ("acceleration_out", "end_effector_out"), (1, 0)),
+    UnitEntry("taskspace", "taskspace", "hw.taskspace:TaskSpaceUnit", "golden.fixed.taskspace",
+              None, (6, 2)),
+)}
+
+
+def names(*blocks) -> tuple:
+    """Unit names of the given blocks (all if none), in pipeline order."""
+    return tuple(n for n, u in UNITS.items() if not blocks or u.block in blocks)
+
+
+def default_lanes(*blocks) -> dict:
+    """{unit: default lanes} of the units with MAC lanes in the given blocks."""
+    return {n: UNITS[n].lanes for n in names(*blocks) if UNITS[n].lanes is not None}
