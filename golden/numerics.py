@@ -118,7 +118,8 @@ def make_targets(robot, t, rng):
 def rounded_dataflow(robot, q, dq, t) -> dict:
     """The float golden's dataflow outputs rounded to the dataflow formats: what the chain would
     see from a dataflow part with no internal rounding (isolates the task-space error)."""
-    from golden.fixed.formats import ANG_ACC, ANG_VEL, LIN_ACC, LIN_VEL, POS, ROT, TORQUE
+    from golden.fixed.formats import (ANG_ACC, ANG_VEL, JOINT_VEL, LIN_ACC, LIN_VEL, POS, ROT,
+                                      TORQUE)
     from golden.tsctc import link_pass
     lp = link_pass(robot, q, dq)
 
@@ -127,7 +128,8 @@ def rounded_dataflow(robot, q, dq, t) -> dict:
     return {"p": POS.to_fixed(t.p)[0], "R": ROT.to_fixed(t.R)[0],
             "dx": tw(t.dx, LIN_VEL, ANG_VEL), "dJdq": tw(t.dJdq, LIN_ACC, ANG_ACC),
             "h": TORQUE.to_fixed(t.h)[0], "link_R": ROT.to_fixed(lp.R)[0],
-            "link_p": POS.to_fixed(lp.p)[0], "flags": np.zeros(len(q), dtype=np.int64)}
+            "link_p": POS.to_fixed(lp.p)[0], "flags": np.zeros(len(q), dtype=np.int64),
+            "dq_clamped": JOINT_VEL.to_fixed(dq)[0]}
 
 
 def run_study(robot, states: int, seed: int, damping: float = ts.DEFAULT_DAMPING,

@@ -237,8 +237,19 @@ def _gain(k, B):
     return np.broadcast_to(k, (B, 6)) if k.ndim <= 1 else k
 
 
-def control(robot: Robot, q, dq, p_d, R_d, dx_d, ddx_d, kp, kv, damping=0.0, kn=0.0):
-    """TS-CTC torque (SPEC §2), unclamped. kp, kv: scalar, (6,) or (B, 6) gains."""
+LAWS = ("paper", "joint-bias")
+
+
+def control(robot: Robot, q, dq, p_d, R_d, dx_d, ddx_d, kp, kv, damping=0.0, kn=0.0,
+            law="paper"):
+    """TS-CTC torque (SPEC §2), unclamped. kp, kv: scalar, (6,) or (B, 6) gains.
+
+    law "paper" (default): F = Lambda a* + hx, tau = J^T F; "joint-bias": tau = J^T Lambda
+    (a* - dJdq) + h (the same in task space; in the null space of a redundant arm it keeps the
+    gravity compensation the paper's law leaves out). kn: null-space joint damping
+    (I - J^T Jbar^T)(-kn dq), Jbar = M^-1 J^T Lambda, with either law."""
+    if law not in LAWS:
+        raise ValueError(f"law must be one of {LAWS}, got {law!r}")
     q, dq, single = _batched(q, dq)
     B = q.shape[0]
     t = _terms_batched(robot, q, dq, damping)
@@ -248,8 +259,11 @@ def control(robot: Robot, q, dq, p_d, R_d, dx_d, ddx_d, kp, kv, damping=0.0, kn=
     ddx_d = np.broadcast_to(np.asarray(ddx_d, float), (B, 6))
     e = np.concatenate([p_d - t.p, orientation_error(t.R, R_d)], axis=-1)
     de = dx_d - t.dx
-    F = _mv(t.Lambda, ddx_d + _gain(kp, B) * e + _gain(kv, B) * de) + t.hx
-    tau = _mtv(t.J, F)
+    a_star = ddx_d + _gain(kp, B) * e + _gain(kv, B) * de
+    if law == "paper":
+        tau = _mtv(t.J, _mv(t.Lambda, a_star) + t.hx)
+    else:
+        tau = _mtv(t.J, _mv(t.Lambda, a_star - t.dJdq)) + t.h
     if np.any(np.asarray(kn) != 0):
         tau0 = -np.asarray(kn, float) * dq
         JbarT = t.Lambda @ t.J @ t.Minv                              # (B, 6, n)

@@ -24,6 +24,13 @@ from hw import fields
 from hw.engine import payload_layout
 
 
+def clamp(value, lo, hi):
+    """value clamped to [lo, hi] -> (clamped, below, above): the input stage's limit check,
+    shared with the task-space side's copy of dq (hw/taskspace.py)."""
+    low, high = value < lo, value > hi
+    return Mux(low, lo, Mux(high, hi, value)), low, high
+
+
 def states_layout(n):
     return data.StructLayout({"q": data.ArrayLayout(signed(WORD), n),
                               "dq": data.ArrayLayout(signed(WORD), n)})
@@ -68,14 +75,13 @@ class Sequencer(wiring.Component):
         forward = (self.states.valid & self.states.ready) if self.pipelined else Const(0)
         qi = Mux(forward, self.states.payload.q[0], Array(q)[link])
         dqi = Mux(forward, self.states.payload.dq[0], Array(dq)[link])
-        lo, hi = qmin[link], qmax[link]
         vmax = dqmax[link]
-        q_low, q_high = qi < lo, qi > hi
-        v_low, v_high = dqi < -vmax, dqi > vmax
+        q_c, q_low, q_high = clamp(qi, qmin[link], qmax[link])
+        dq_c, v_low, v_high = clamp(dqi, -vmax, vmax)
         out = self.links.payload
         m.d.comb += [
-            out.q.eq(Mux(q_low, lo, Mux(q_high, hi, qi))),
-            out.dq.eq(Mux(v_low, -vmax, Mux(v_high, vmax, dqi))),
+            out.q.eq(q_c),
+            out.dq.eq(dq_c),
             out.meta.link.eq(link), out.meta.mask.eq(Mux(forward, masks[0], masks[pas])),
             out.meta.flags.eq(Mux(q_low | q_high, FLAG_Q_CLAMPED, 0)
                               | Mux(v_low | v_high, FLAG_DQ_CLAMPED, 0)),

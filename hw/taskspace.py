@@ -16,10 +16,12 @@ from amaranth.lib import data, fifo, stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from golden.fixed import taskspace as model
-from golden.fixed.formats import FLAG_BITS, FLAG_NEAR_SINGULAR, FLAG_TAU_CLAMPED, WORD
+from golden.fixed.formats import (FLAG_BITS, FLAG_NEAR_SINGULAR, FLAG_RATE_LIMITED,
+                                  FLAG_TAU_CLAMPED, TORQUE, WORD)
 from hw import registry
 from hw.dataflow import POSE_WORDS, Dataflow
 from hw.engine import DataflowUnit
+from hw.sequencer import clamp
 
 # (full lanes, constant lanes) of the task-space unit, from hw.registry: 6 x 6 + 2 x 3
 # DSP48E1 (48-bit lanes, hw.mac), plus 2 reciprocal lanes of 9.
@@ -34,15 +36,17 @@ class TaskSpaceUnit(DataflowUnit):
     input_formats order, 32-bit words)}; o {meta, `self.out_fields`: the registers behind tau,
     J, M, Lambda, hx, F (golden.fixed.taskspace.output_registers), each as wide as its
     format}. Two items a step: meta.link 0 runs program 0 (inputs: link poses, damping),
-    meta.link 1 program 1 (the rest), on the registers program 0 left; each item writes only
-    its program's inputs and yields an output item (program 1's carries the step's results).
+    meta.link 1 + law index (golden.fixed.taskspace.LAWS) the law's tail (the rest), on the
+    registers program 0 left; each item writes only its program's inputs and yields an
+    output item (the tail's carries the step's results).
     Latency of item k: sched.lengths[k] + LAT_SLOTS + 1 cycles from accept to o.valid; one
     item at a time. meta.flags gains FLAG_OVERFLOW (a statement saturated) and FLAG_PIVOT."""
 
     def __init__(self, robot, lanes=DEFAULT_LANES):
         self.program = model.build_program(robot)
         spec = model.unit_spec(self.program)
-        super().__init__(spec, 2, self.program.inputs, model.output_registers(self.program),
+        super().__init__(spec, len(spec.programs), self.program.inputs,
+                         model.output_registers(self.program),
                          lanes=lanes, overlap=False, allocate=True)
 
 
@@ -58,22 +62,30 @@ def step_result_layout(tsu: TaskSpaceUnit):
 
 
 class OutputStage(wiring.Component):
-    """tau clamp and flags, one register stage.
+    """Torque output stage, one register stage.
 
     Ports: i  In  stream = the task-space unit's output payload
            o  Out stream step_result_layout (cycles and updated are filled by the top)
-    Clamp: each tau_i to [-tau_max_i, tau_max_i] (golden.fixed.taskspace.tau_limit, from the
-    URDF) with FLAG_TAU_CLAMPED; FLAG_NEAR_SINGULAR when some Lambda_kk exceeds
-    LAMBDA_SINGULAR. Latency 1 cycle; i.ready = o.ready | ~o.valid (nothing lost)."""
+           gravity_free In: output tau - g(q) (exact, saturating to the word)
+           rate     In  torque-rate limit per step (TORQUE word, 0: off)
+    Then each tau_i is clamped to [-tau_max_i, tau_max_i] (golden.fixed.taskspace.tau_limit,
+    from the URDF) with FLAG_TAU_CLAMPED, and limited to the previous output +- rate with
+    FLAG_RATE_LIMITED (the previous output is 0 after reset: a Franka's first command must be
+    0); FLAG_NEAR_SINGULAR when some Lambda_kk exceeds LAMBDA_SINGULAR. Model:
+    golden.fixed.taskspace.output_stage. Latency 1 cycle; i.ready = o.ready | ~o.valid."""
 
     def __init__(self, tsu: TaskSpaceUnit):
         self.tsu = tsu
-        self.tau_regs = [tsu.program.resolve(x)[0] for x in tsu.program.outputs["tau"]]
-        lam = tsu.program.outputs["Lambda"]
-        self.diag_regs = [tsu.program.resolve(lam[7 * k])[0] for k in range(6)]
+        prog = tsu.program
+        self.tau_regs = [prog.resolve(x)[0] for x in prog.outputs["tau"]]
+        self.grav_regs = [prog.resolve(x)[0] for x in prog.outputs["gravity"]]
+        lam = prog.outputs["Lambda"]
+        self.diag_regs = [prog.resolve(lam[7 * k])[0] for k in range(6)]
         super().__init__({
             "i": In(stream.Signature(tsu.o.payload.shape())),
             "o": Out(stream.Signature(step_result_layout(tsu))),
+            "gravity_free": In(1),
+            "rate": In(signed(WORD)),
         })
 
     def elaborate(self, platform):
@@ -85,27 +97,37 @@ class OutputStage(wiring.Component):
         m.d.comb += self.i.ready.eq(self.o.ready | ~self.o.valid)
         with m.If(self.o.ready):
             m.d.sync += self.o.valid.eq(0)
-        clamped, near = [], []
+        prev = [Signal(signed(WORD), name=f"prev{i}") for i in range(len(lim))]
+        clamped, limited = [], []
         out = self.o.payload
         with m.If(take):
             m.d.sync += self.o.valid.eq(1)
-            for i, reg in enumerate(self.tau_regs):
-                raw = getattr(src, reg)
-                hi, lo = raw > int(lim[i]), raw < -int(lim[i])
-                clamped.append(hi | lo)
-                m.d.sync += out.tau[i].eq(Mux(hi, int(lim[i]), Mux(lo, -int(lim[i]), raw)))
+            for i, (reg, grav) in enumerate(zip(self.tau_regs, self.grav_regs)):
+                diff = getattr(src, reg) - getattr(src, grav)
+                nog = Mux(diff > TORQUE.max_int, TORQUE.max_int,
+                          Mux(diff < TORQUE.min_int, TORQUE.min_int, diff))
+                raw = Mux(self.gravity_free, nog, getattr(src, reg))
+                lim_i = int(lim[i])
+                within, lo, hi = clamp(raw, -lim_i, lim_i)
+                stepped, down, up = clamp(within, prev[i] - self.rate, prev[i] + self.rate)
+                final = Mux(self.rate != 0, stepped, within)
+                clamped.append(lo | hi)
+                limited.append((self.rate != 0) & (down | up))
+                m.d.sync += [out.tau[i].eq(final), prev[i].eq(final)]
             near = [getattr(src, r) > thr for r in self.diag_regs]
-            any_clamp = clamped[0]
-            for c in clamped[1:]:
-                any_clamp = any_clamp | c
-            any_near = near[0]
-            for c in near[1:]:
-                any_near = any_near | c
-            m.d.sync += out.flags.eq(src.meta.flags | Mux(any_clamp, FLAG_TAU_CLAMPED, 0)
-                                     | Mux(any_near, FLAG_NEAR_SINGULAR, 0))
+            m.d.sync += out.flags.eq(src.meta.flags | Mux(_any(clamped), FLAG_TAU_CLAMPED, 0)
+                                     | Mux(_any(limited), FLAG_RATE_LIMITED, 0)
+                                     | Mux(_any(near), FLAG_NEAR_SINGULAR, 0))
             for f in self.tsu.out_fields:
                 m.d.sync += getattr(out.regs, f).eq(getattr(src, f))
         return m
+
+
+def _any(bits):
+    out = bits[0]
+    for b in bits[1:]:
+        out = out | b
+    return out
 
 
 def step_layout(n):
@@ -123,8 +145,10 @@ class ControlStep(wiring.Component):
     Ports:
         steps    In  stream step_layout(n)
         result   Out stream step_result_layout
-        kp, kv   In  6 GAIN words each (per task axis), damping In DAMPING word: sampled
-                     when a step enters the task-space unit
+        kp, kv   In  6 GAIN words each (per task axis), damping In DAMPING word, law In
+                     (golden.fixed.taskspace.LAWS index), kn In GAIN word (null-space
+                     damping): sampled when a step's items enter the task-space unit;
+        gravity_free In, rate_limit In TORQUE word (0: off): the output stage's options
         busy     Out work in flight
     Flow (the sequencer): a step enters the dataflow part (hw/dataflow.py) while no earlier
     step is still in it; its targets wait in a FIFO. As soon as its link poses are in the
@@ -147,6 +171,10 @@ class ControlStep(wiring.Component):
             "kp": In(data.ArrayLayout(signed(WORD), model.TASK_AXES)),
             "kv": In(data.ArrayLayout(signed(WORD), model.TASK_AXES)),
             "damping": In(signed(WORD)),
+            "law": In(range(len(model.LAWS))),
+            "kn": In(signed(WORD)),
+            "gravity_free": In(1),
+            "rate_limit": In(signed(WORD)),
             "busy": Out(1),
         })
 
@@ -156,8 +184,10 @@ class ControlStep(wiring.Component):
         m.submodules.dataflow = dfl = self.dataflow
         m.submodules.taskspace = tsu = self.tsu
         m.submodules.output = ost = OutputStage(tsu)
-        tlay = data.StructLayout({k: data.ArrayLayout(signed(WORD), w)
-                                  for k, w in TARGET_WORDS.items()})
+        m.d.comb += [ost.gravity_free.eq(self.gravity_free), ost.rate.eq(self.rate_limit)]
+        tlay = data.StructLayout({**{k: data.ArrayLayout(signed(WORD), w)
+                                     for k, w in TARGET_WORDS.items()},
+                                  "dq": data.ArrayLayout(signed(WORD), n)})
         m.submodules.targets = tq = fifo.SyncFIFO(width=tlay.size, depth=2)
         m.submodules.stamps = sq = fifo.SyncFIFO(width=32, depth=4)
 
@@ -176,6 +206,7 @@ class ControlStep(wiring.Component):
         tin = tlay(tq.w_data)
         for k in TARGET_WORDS:
             m.d.comb += getattr(tin, k).eq(getattr(st, k))
+        m.d.comb += tin.dq.eq(st.dq)
         accepted = self.steps.valid & ok
 
         # Gather: as soon as the step's link poses are in the scratchpad (poses_done), read
@@ -223,11 +254,13 @@ class ControlStep(wiring.Component):
             words[f"kp_{k}"], words[f"kv_{k}"] = self.kp[k], self.kv[k]
         for i in range(n):
             words[f"h_{i}"] = res.h[i]
-        words["damping"] = self.damping
+            vmax = int(self.consts.dq_max[i])         # the dq the dataflow used (clamped)
+            words[f"dq_{i}"] = clamp(tout.dq[i], -vmax, vmax)[0]
+        words["damping"], words["kn"] = self.damping, self.kn
         for f in tsu.in_fields:
             m.d.comb += getattr(ip, f).eq(words[f])
         item1 = item1_due & dfl.result.valid
-        m.d.comb += [ip.meta.link.eq(Mux(item0, 0, 1)),
+        m.d.comb += [ip.meta.link.eq(Mux(item0, 0, 1 + self.law)),
                      ip.meta.flags.eq(Mux(item0, 0, res.flags)),
                      tsu.i.valid.eq(item0 | item1)]
         taken = tsu.i.valid & tsu.i.ready
@@ -240,7 +273,7 @@ class ControlStep(wiring.Component):
         # Task-space result (program 1's; program 0's output item is dropped) -> output stage
         # -> result stream (cycles, updated added here).
         # Program 0's flags (a saturation, a pivot) are kept for the step's result.
-        tail_out = tsu.o.payload.meta.link == 1
+        tail_out = tsu.o.payload.meta.link != 0
         flags0 = Signal(FLAG_BITS)
         m.d.comb += [ost.i.payload.eq(tsu.o.payload),
                      ost.i.payload.meta.flags.eq(tsu.o.payload.meta.flags | flags0),

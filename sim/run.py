@@ -17,9 +17,10 @@
         (6,); damping (scalar). OUT.npz: tau (B, n) N m (clamped to the URDF limits), flags
         (B,), cycles (B,) (step accepted -> tau valid), updated (B, 3) (J, M, Lambda groups
         recomputed), and the SI values of J (B, 6, n), M (B, n, n), Lambda (B, 6, 6), hx, F
-        (B, 6). Checked bit for bit against the fixed model (exit 1 on a mismatch). Not in
-        the RTL yet, refused with a clear error: --gate on, --threshold, --law joint-bias,
-        --rate-limit, --no-gravity, --kn.
+        (B, 6). Checked bit for bit against the fixed model (exit 1 on a mismatch). Options:
+        --law paper|joint-bias, --kn KN (null-space damping), --no-gravity (tau - g(q)),
+        --rate-limit NM_PER_STEP. Not in the RTL yet, refused with a clear error: --gate on,
+        --threshold.
 
     python -m sim.run summary [--states N] [--seed S]      (= make sim)
         Builds the RTL, runs the chain testbench on a seeded batch on each available simulator

@@ -24,8 +24,10 @@ from hw.build import BUILD, verilog
 from sim.runner import run_cocotb
 
 
-def step_words(robot, q, dq, p_d, R_d, dx_d, ddx_d, kp, kv, damping):
-    """Float steps -> (fixed words dict, host flags (B,)) as the host would send them."""
+def step_words(robot, q, dq, p_d, R_d, dx_d, ddx_d, kp, kv, damping, law="paper", kn=0.0,
+               gravity_free=False, rate_limit=None):
+    """Float steps -> (fixed words dict, host flags (B,)) as the host would send them; the
+    options (golden.fixed.taskspace.Options) travel as words["opts"]."""
     qf, dqf, host_flags = quantize_states(q, dq)
     B = len(qf)
     pd, Rd, dxd, ddxd, sat = ts.targets_fixed(p_d, R_d, dx_d, ddx_d, B)
@@ -34,7 +36,8 @@ def step_words(robot, q, dq, p_d, R_d, dx_d, ddx_d, kp, kv, damping):
     host_flags = host_flags | np.where(sat, FLAG_OVERFLOW, 0)
     return {"q": qf, "dq": dqf, "p_d": pd, "R_d": Rd.reshape(B, 9), "dx_d": dxd,
             "ddx_d": ddxd, "kp": kpf[0], "kv": kvf[0],
-            "damping": int(ts.damping_fixed(damping, 1)[0])}, host_flags
+            "damping": int(ts.damping_fixed(damping, 1)[0]),
+            "opts": ts.options_fixed(law, kn, gravity_free, rate_limit)}, host_flags
 
 
 def model_step(robot, words):
@@ -43,7 +46,7 @@ def model_step(robot, words):
     B = len(words["q"])
     out = ts.run_taskspace_fixed(robot, df, words["p_d"], words["R_d"].reshape(B, 3, 3),
                                  words["dx_d"], words["ddx_d"], words["kp"], words["kv"],
-                                 words["damping"])
+                                 words["damping"], words.get("opts", ts.Options()))
     return df, out
 
 
@@ -90,6 +93,10 @@ def run_step(robot_spec, words, sim="icarus", seed=1, tests="steps", ee_frame=No
     """spaced: offer each step only after the previous result (so `cycles` is each step's own
     latency, as in a control loop), else back to back."""
     robot = robot or load_robot(robot_spec, ee_frame)
+    opts = words.get("opts", ts.Options())
+    if opts.rate and set(tests.split(",")) - {"steps"}:
+        raise ValueError("with a rate limit the result depends on the step before: run the "
+                         "'steps' test alone (the others restart mid-sequence)")
     df, out = model_step(robot, words)
     maps, tsu = payload_maps(robot, **options)
     path = verilog(robot_spec, ee_frame, "step", **options)
@@ -101,7 +108,9 @@ def run_step(robot_spec, words, sim="icarus", seed=1, tests="steps", ee_frame=No
            for k in ("q", "dq", "p_d", "R_d", "dx_d", "ddx_d")}
     np.savez(vec, **ins, **maps, **expected_fields(tsu, out),
              kp=np.asarray(words["kp"], np.int64), kv=np.asarray(words["kv"], np.int64),
-             damping=np.int64(words["damping"]))
+             damping=np.int64(words["damping"]), law=np.int64(ts.LAWS.index(opts.law)),
+             kn=np.int64(opts.kn), gravity_free=np.int64(opts.gravity_free),
+             rate_limit=np.int64(opts.rate))
     env = {"CORKI_VECTORS": str(vec), "CORKI_OUT": str(work / "rtl.npz"),
            "CORKI_TIMING_OUT": str(work / "timing.npz"), "CORKI_SEED": str(seed),
            "CORKI_STALL_IN": str(stall_in), "CORKI_STALL_OUT": str(stall_out),
@@ -175,14 +184,11 @@ def cli_tsctc(args) -> int:
     import time
     from golden.fixed.formats import TORQUE
     from sim.runner import available_simulators
-    unsupported = [f"--{k.replace('_', '-')} {v}" for k, v in
-                   (("gate", args.gate), ("law", args.law)) if v not in ("off", "paper")]
-    unsupported += [f"--{k.replace('_', '-')}" for k in ("rate_limit", "no_gravity", "kn",
-                                                         "threshold")
-                    if getattr(args, k) not in (None, False)]
+    unsupported = (["--gate on"] if args.gate != "off" else []) + (
+        ["--threshold"] if args.threshold is not None else [])
     if unsupported:
-        raise SystemExit(f"error: {', '.join(unsupported)}: not in the RTL yet (only the "
-                         "paper law, gate off, no rate limit, gravity included, Kn 0)")
+        raise SystemExit(f"error: {', '.join(unsupported)}: the approximation gate is not in "
+                         "the RTL yet (every group is recomputed each step)")
     try:
         robot = load_robot(args.robot, args.ee_frame)
     except ValueError as exc:
@@ -193,7 +199,9 @@ def cli_tsctc(args) -> int:
                          f"(found {available_simulators()})")
     try:
         words, host_flags = step_words(robot, d["q"], d["dq"], d["p_d"], d["R_d"], d["dx_d"],
-                                       d["ddx_d"], d["kp"], d["kv"], float(d["damping"]))
+                                       d["ddx_d"], d["kp"], d["kv"], float(d["damping"]),
+                                       law=args.law, kn=args.kn or 0.0,
+                                       gravity_free=args.no_gravity, rate_limit=args.rate_limit)
     except ValueError as exc:
         raise SystemExit(f"error: {exc}")
     t0 = time.time()

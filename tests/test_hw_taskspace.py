@@ -20,8 +20,9 @@ from sim.vectors import general_arm_urdf
 SEED = 8080
 
 
-def run_control_step(robot, words, cycles=4000):
+def run_control_step(robot, words, cycles=4000, options=None):
     """Drive ControlStep in amaranth.sim with every step back to back -> results (dicts)."""
+    opts = options or ts.Options()
     dut = ControlStep(fixed_constants(robot))
     B = len(words["q"])
     got = []
@@ -31,6 +32,10 @@ def run_control_step(robot, words, cycles=4000):
             ctx.set(dut.kp[k], int(words["kp"][k]))
             ctx.set(dut.kv[k], int(words["kv"][k]))
         ctx.set(dut.damping, words["damping"])
+        ctx.set(dut.law, ts.LAWS.index(opts.law))
+        ctx.set(dut.kn, opts.kn)
+        ctx.set(dut.gravity_free, int(opts.gravity_free))
+        ctx.set(dut.rate_limit, opts.rate)
         ctx.set(dut.result.ready, 1)
         pl = dut.steps.payload
         for b in range(B):
@@ -40,6 +45,9 @@ def run_control_step(robot, words, cycles=4000):
             ctx.set(dut.steps.valid, 1)
             await ctx.tick().until(dut.steps.ready)
             ctx.set(dut.steps.valid, 0)
+
+    async def collect(ctx):
+        """Takes every result (result.ready is held high) while steps are still being sent."""
         for _ in range(cycles * B):
             await ctx.tick()
             if ctx.get(dut.result.valid):
@@ -52,6 +60,7 @@ def run_control_step(robot, words, cycles=4000):
     sim = Simulator(dut)
     sim.add_clock(1e-8)
     sim.add_testbench(bench)
+    sim.add_testbench(collect)
     sim.run()
     return got, dut
 
@@ -201,3 +210,23 @@ def test_flags_of_the_poses_program_reach_the_steps_result():
     assert out1.flags[0] & FLAG_OVERFLOW
     got, _ = run_control_step(robot, one)
     assert got[0]["flags"] == int(out1.flags[0])
+
+
+@pytest.mark.parametrize("law,kn,gravity_free,rate", [("joint-bias", 10.0, False, None),
+                                                     ("paper", 10.0, True, 0.05)])
+def test_laws_null_space_damping_gravity_free_and_rate_limit_are_bit_exact(law, kn,
+                                                                        gravity_free, rate):
+    from golden.fixed.formats import FLAG_RATE_LIMITED
+    robot = load_robot("panda")
+    rng = np.random.default_rng(SEED + 6)
+    q, dq = robot.random_states(3, rng)
+    t = terms(robot, q, dq)
+    words, _ = step_words(robot, q, dq, t.p + 0.01, t.R, t.dx * 0.5, rng.normal(size=(3, 6)),
+                          400.0, 40.0, ts.DEFAULT_DAMPING, law=law, kn=kn,
+                          gravity_free=gravity_free, rate_limit=rate)
+    _, out = model_step(robot, words)
+    got, dut = run_control_step(robot, words, options=words["opts"])
+    assert [r["tau"] for r in got] == [[int(x) for x in row] for row in out.tau]
+    assert [r["flags"] for r in got] == [int(f) for f in out.flags]
+    if rate:       # from 0 after reset, 0.05 N m a step: every step is limited
+        assert all(f & FLAG_RATE_LIMITED for f in out.flags)

@@ -149,7 +149,8 @@ FLAG_INPUT_SAT = 1 << 3      # host conversion float -> fixed saturated (set by 
 FLAG_PIVOT = 1 << 4          # an LDL^T pivot <= 0 (indefinite / singular matrix)
 FLAG_NEAR_SINGULAR = 1 << 5  # max_k Lambda_kk > taskspace.LAMBDA_SINGULAR
 FLAG_TAU_CLAMPED = 1 << 6    # some |tau_i| > tau_max_i: clamped to the URDF effort limit
-FLAG_BITS = 7                # width of every status word (meta.flags, result flags)
+FLAG_RATE_LIMITED = 1 << 7   # some |tau_i - previous tau_i| > the torque-rate limit: limited
+FLAG_BITS = 8                # width of every status word (meta.flags, result flags)
 
 
 def format_table_markdown() -> str:

@@ -42,8 +42,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from golden.fixed.formats import (ANG_ACC, ANG_VEL, FLAG_NEAR_SINGULAR, FLAG_OVERFLOW,
-                                  FLAG_PIVOT, FLAG_TAU_CLAMPED, IMM_BITS, JACOBIAN, LIN_ACC,
-                                  LIN_VEL, POS, ROT, TORQUE, QFormat)
+                                  FLAG_PIVOT, FLAG_RATE_LIMITED, FLAG_TAU_CLAMPED, IMM_BITS,
+                                  JACOBIAN, JOINT_VEL, LIN_ACC, LIN_VEL, POS, ROT, TORQUE,
+                                  QFormat)
 from golden.fixed.program import Program, UnitBuilder, UnitSpec, cross, execute
 
 # ---- task-space formats (signed; `width` bits, `frac` fraction bits) ------------------------
@@ -81,13 +82,16 @@ P_TS = _f("ts_lambda_jminv", 48, 32, "1/m or 1",
 ORI_ERR = _f("ts_ori_err", 32, 30, "rad", "orientation error e_o = 1/2 sum R_i x R_d,i")
 GAIN = _f("ts_gain", 32, 19, "1/s^2 or 1/s", "gains kp, kv per task axis (<= 4096)")
 U_TS = _f("ts_u", 35, 24, "m/s^2", "u = ddx_d + kp e + kv de (commanded acceleration)")
+PDQ_TS = _f("ts_jbar_dq", 48, 32, "m/s or rad/s",
+            "Jbar^T dq = P dq (null-space damping; P = Lambda J M^-1)")
+JPDQ_TS = _f("ts_null_dq", 48, 32, "rad/s", "J^T Jbar^T dq (null-space damping)")
 FORCE_TS = _f("ts_force", 48, 24, "N or N m",
               "hx and F = Lambda u + hx (<= 1/damping^2 * |u|)")
 DAMPING = _f("ts_damping", 32, 30, "", "damping (register); damping^2 is added in A_TS")
 
 TS_FORMATS = {f.name: f for f in (MOMENT1, IWORLD, COMP_INERTIA, MOMENTUM, MASS_TS, L_M,
                                   Y_J, Z_J, A_TS, L_A, LINV, W_TS, LAMBDA, G_M, P_TS,
-                                  ORI_ERR, GAIN, U_TS, FORCE_TS, DAMPING)}
+                                  ORI_ERR, GAIN, U_TS, PDQ_TS, JPDQ_TS, FORCE_TS, DAMPING)}
 # Inputs of the control law taken in the dataflow's formats: p_d POS, R_d ROT, dx_d
 # LIN_VEL;ANG_VEL, ddx_d LIN_ACC;ANG_ACC (what the trajectory unit produces). tau: TORQUE.
 
@@ -97,8 +101,9 @@ LAMBDA_SINGULAR = 100.0        # max_k Lambda_kk above this: FLAG_NEAR_SINGULAR 
                                # poses, sigma_min(J) >= 0.05, stay below 80; docs/NUMERICS.md)
 # (FLAG_PIVOT, FLAG_NEAR_SINGULAR, FLAG_TAU_CLAMPED live with the other flags in formats.py.)
 
-GROUPS = ("jacobian", "mass_matrix", "ldlt_m", "project", "ldlt_a", "lambda", "bias_force",
-          "control_law", "torque")
+GROUPS = ("jacobian", "mass_matrix", "gravity", "ldlt_m", "project", "ldlt_a", "lambda",
+          "bias_force", "control_law", "torque")
+LAWS = ("paper", "joint-bias")    # program 1 + index: the tail of each control law
 
 
 # ---- register names (shared with the RTL's stream fields) ----------------------------------
@@ -145,6 +150,8 @@ def input_formats(n) -> dict:
     f.update(dict(zip(_v("dxd", 6), TWIST)))
     f.update(dict(zip(_v("ddxd", 6), ACCEL)))
     f.update({x: GAIN for x in _v("kp", 6) + _v("kv", 6)})
+    f.update({x: JOINT_VEL for x in _v("dq", n)})
+    f["kn"] = GAIN
     return f
 
 
@@ -197,10 +204,13 @@ class _Builder:
 class _Chain(_Builder):
     """Builds the task-space program; each method is one group (the table above)."""
 
-    def __init__(self, robot):
+    def __init__(self, robot, law="paper"):
         super().__init__(input_formats(robot.n))
+        if law not in LAWS:
+            raise ValueError(f"law must be one of {LAWS}, got {law!r}")
         self.robot = robot
         self.n = robot.n
+        self.law = law
 
     def jacobian(self):
         """z_i = R_i axis_i (alias of a signed column when axis_i = +-e_k); J_lin,i = z_i x
@@ -251,6 +261,7 @@ class _Chain(_Builder):
         self.group = "mass_matrix"
         rb, n = self.robot, self.n
         sig = C = None
+        sigma_of = [None] * n
         mc_next = 0.0
         self.Lk, self.Hk = [None] * n, [None] * n
         for k in reversed(range(n)):
@@ -279,12 +290,14 @@ class _Chain(_Builder):
                         prods += [(md[a], d[bb], -1), (sig[a], d[bb], -1), (d[a], sig[bb], -1)]
                     new_C[a, bb] = new_C[bb, a] = self.S(f"C{k}_{a}{bb}", COMP_INERTIA, prods)
             sig, C = new_sig, new_C
+            sigma_of[k] = sig
             mc_next += m
             self.Lk[k] = [self.S(f"L{k}_{a}", MOMENTUM, pr)
                           for a, pr in enumerate(cross(self.z[k], sig))]
             self.Hk[k] = [self.S(f"H{k}_{a}", MOMENTUM,
                                  [(C[a, e], self.z[k][e]) for e in range(3)]) for a in range(3)]
         self.M = [[None] * n for _ in range(n)]
+        self.sigma = sigma_of
         for k in range(n):
             for j in range(k + 1):
                 if j == k:
@@ -297,6 +310,21 @@ class _Chain(_Builder):
                          for a in range(3)]
                 self.M[j][k] = self.M[k][j] = self.S(
                     f"M_{j}_{k}", MASS_TS, [(self.z[j][a], v[a]) for a in range(3)])
+
+    def gravity(self):
+        """g(q), the joint torques that hold the arm against gravity: g_k = z_k . (sigma_k x
+        -g_world), sigma_k the composite first moment about p_k (mass_matrix's), for the
+        gravity-free torque output (a Franka adds its own gravity)."""
+        self.group = "gravity"
+        gw = -np.asarray(self.robot.gravity, float)
+        self.grav = []
+        for k in range(self.n):
+            sk = self.sigma[k]
+            w = [self.S(f"gw{k}_{a}", MOMENTUM, [(x, float(c), sgn) for x, c, sgn in
+                                                 cross(sk, list(gw))[a] if c != 0.0])
+                 for a in range(3)]
+            self.grav.append(self.S(f"grav_{k}", TORQUE,
+                                    [(self.z[k][a], w[a]) for a in range(3)]))
 
     def project(self):
         """Y = L^-1 J^T (forward substitution), Z = D^-1 Y, A = Z^T Y + d^2 I (upper triangle,
@@ -347,7 +375,7 @@ class _Chain(_Builder):
         """P = Lambda G (poses only), then hx = Lambda (G h - dJdq) = P h - Lambda dJdq."""
         self.group = "bias_force"
         n = self.n
-        P = [[self.S(f"P_{a}_{i}", P_TS, [(self.Lam[a][c], self.GT[i][c]) for c in range(6)])
+        self.P = P = [[self.S(f"P_{a}_{i}", P_TS, [(self.Lam[a][c], self.GT[i][c]) for c in range(6)])
               for i in range(n)] for a in range(6)]
         self.hx = [self.S(f"hx_{a}", FORCE_TS, [(P[a][i], f"h_{i}") for i in range(n)]
                           + [(self.Lam[a][c], f"dJ_{c}", -1) for c in range(6)])
@@ -367,18 +395,32 @@ class _Chain(_Builder):
               for k in range(6)]
         u = [self.S(f"u_{k}", U_TS, [(f"kp_{k}", e[k]), (f"kv_{k}", de[k]),
                                      (f"ddxd_{k}", 1.0)]) for k in range(6)]
-        self.F = [self.S(f"F_{a}", FORCE_TS, [(self.Lam[a][c], u[c]) for c in range(6)]
-                         + [(self.hx[a], 1.0)]) for a in range(6)]
+        if self.law == "paper":             # F = Lambda u + hx
+            self.F = [self.S(f"F_{a}", FORCE_TS, [(self.Lam[a][c], u[c]) for c in range(6)]
+                             + [(self.hx[a], 1.0)]) for a in range(6)]
+        else:                               # joint-bias: F = Lambda (u - dJdq); tau adds h
+            self.F = [self.S(f"F_{a}", FORCE_TS, [(self.Lam[a][c], u[c]) for c in range(6)]
+                             + [(self.Lam[a][c], f"dJ_{c}", -1) for c in range(6)])
+                      for a in range(6)]
 
     def torque(self):
-        """tau = J^T F (before the output stage's clamp)."""
+        """tau = J^T F (+ h for joint-bias) + Kn (J^T Jbar^T dq - dq): null-space joint
+        damping (I - J^T Jbar^T)(-Kn dq), Jbar^T = P = Lambda J M^-1; Kn 0 adds nothing."""
         self.group = "torque"
-        self.tau = [self.S(f"tau_{i}", TORQUE, [(self.J[a][i], self.F[a]) for a in range(6)])
-                    for i in range(self.n)]
+        n = self.n
+        y = [self.S(f"pdq_{a}", PDQ_TS, [(self.P[a][i], f"dq_{i}") for i in range(n)])
+             for a in range(6)]
+        t = [self.S(f"jpdq_{i}", JPDQ_TS, [(self.J[a][i], y[a]) for a in range(6)])
+             for i in range(n)]
+        bias = (lambda i: [(f"h_{i}", 1.0)]) if self.law == "joint-bias" else (lambda i: [])
+        self.tau = [self.S(f"tau_{i}", TORQUE, [(self.J[a][i], self.F[a]) for a in range(6)]
+                           + [("kn", t[i]), ("kn", f"dq_{i}", -1)] + bias(i))
+                    for i in range(n)]
 
     def build(self):
         self.jacobian()
         self.mass_matrix()
+        self.gravity()
         self.LM, self.rM = self.ldlt("m", self.M, self.n, MASS_TS, L_M)
         self.project()
         self.LA, self.rA = self.ldlt("a", self.A, 6, A_TS, L_A)
@@ -418,7 +460,7 @@ def exposed(chain) -> dict:
     return {"tau": chain.tau, "J": [chain.J[a][i] for a in range(6) for i in range(n)],
             "M": [chain.M[j][k] for j in range(n) for k in range(n)],
             "Lambda": [chain.Lam[a][c] for a in range(6) for c in range(6)],
-            "hx": chain.hx, "F": chain.F}
+            "hx": chain.hx, "F": chain.F, "gravity": chain.grav}
 
 
 @dataclass
@@ -429,13 +471,13 @@ class TaskSpaceProgram:
     columns of the link rotations), the group of every statement, the exposed outputs and the
     input fields in stream order with the part each program takes."""
     robot: object
-    programs: list           # [Program 0, Program 1]
+    programs: list           # [poses program, tail of the paper law, tail of joint-bias]
     formats: dict            # register -> QFormat (inputs and results)
     aliases: dict            # symbol -> ((+-1, register),)
     group_of: dict           # dst -> group name (GROUPS)
     outputs: dict            # output name -> register or alias names
     inputs: list             # input register names in stream order
-    program_inputs: list     # [set of inputs written by item 0, ... by item 1]
+    program_inputs: list     # per program, the inputs its item writes
 
     def resolve(self, name):
         """(register, sign) of an output name (an alias is a signed register)."""
@@ -479,7 +521,7 @@ def unit_spec(tsp) -> UnitSpec:
     outs = output_registers(tsp)
     return UnitSpec(name="taskspace", inputs={x: tsp.formats[x] for x in tsp.inputs},
                     outputs={x: tsp.formats[x] for x in outs if x not in tsp.inputs},
-                    carry={}, carry_fmt={}, programs=list(tsp.programs), link_order=[0, 1],
+                    carry={}, carry_fmt={}, programs=list(tsp.programs), link_order=[0, 1, 2],
                     program_inputs=[set(x) for x in tsp.program_inputs])
 
 
@@ -491,13 +533,17 @@ def build_program(robot) -> TaskSpaceProgram:
     key = (id(robot), tuple(sorted((k, v) for k, v in globals().items()
                                    if isinstance(v, QFormat))))
     if key not in _CACHE:
-        ch = _Chain(robot).build()
+        ch = _Chain(robot, "paper").build()
+        jb = _Chain(robot, "joint-bias").build()
+        if ch.programs[0].stmts != jb.programs[0].stmts:
+            raise AssertionError("the two laws' poses programs differ")
         _CACHE[key] = (robot, TaskSpaceProgram(
-            robot=robot, programs=ch.programs, formats=dict(ch.b.fmt),
+            robot=robot, programs=[ch.programs[0], ch.programs[1], jb.programs[1]],
+            formats={**ch.b.fmt, **jb.b.fmt},
             aliases={k: v for k, v in ch.b.aliases.items()}, group_of=ch.group_of,
             outputs=ch.outputs, inputs=list(input_formats(robot.n)),
-            program_inputs=[list(pose_inputs(robot.n)),
-                            [x for x in input_formats(robot.n) if x not in pose_inputs(robot.n)]]))
+            program_inputs=[list(pose_inputs(robot.n))] + [
+                [x for x in input_formats(robot.n) if x not in pose_inputs(robot.n)]] * 2))
     return _CACHE[key][1]
 
 
@@ -572,8 +618,10 @@ def targets_fixed(p_d, R_d, dx_d, ddx_d, batch):
     return pd, Rd, np.concatenate([vl, va], -1), np.concatenate([al, aa], -1), sat
 
 
-def input_words(tsp: TaskSpaceProgram, df: dict, pd, Rd, dxd, ddxd, kp, kv, damping) -> dict:
-    """{input register: (B,) ints} from the dataflow outputs and the fixed targets / gains."""
+def input_words(tsp: TaskSpaceProgram, df: dict, pd, Rd, dxd, ddxd, kp, kv, damping,
+                kn=0) -> dict:
+    """{input register: (B,) ints} from the dataflow outputs (incl. the clamped dq) and the
+    fixed targets, gains, damping and null-space gain kn (GAIN)."""
     n = tsp.robot.n
     w = {}
     for i in range(n):
@@ -593,7 +641,9 @@ def input_words(tsp: TaskSpaceProgram, df: dict, pd, Rd, dxd, ddxd, kp, kv, damp
         w[f"kp_{k}"], w[f"kv_{k}"] = kp[:, k], kv[:, k]
     for i in range(n):
         w[f"h_{i}"] = df["h"][:, i]
+        w[f"dq_{i}"] = df["dq_clamped"][:, i]
     w["damping"] = np.asarray(damping, dtype=np.int64)
+    w["kn"] = np.broadcast_to(np.asarray(kn, dtype=np.int64), (len(w["damping"]),))
     missing = set(tsp.inputs) - set(w)
     if missing:
         raise KeyError(f"task-space inputs not supplied: {sorted(missing)[:5]}")
@@ -631,32 +681,77 @@ class _Stats:
             self.sat_by[f.name] = self.sat_by.get(f.name, False) | bad
 
 
-def output_stage(tsp, regs, batch):
-    """The RTL's output stage: (tau_raw, tau clamped, clamped (B,), near-singular (B,))."""
+@dataclass(frozen=True)
+class Options:
+    """Run-time registers of the task-space part (hw/taskspace.py ControlStep ports):
+    law (LAWS), kn (null-space damping gain, GAIN int), gravity_free (output tau - g(q): a
+    Franka adds its own gravity), rate (torque-rate limit per step, TORQUE int; 0 = off)."""
+    law: str = "paper"
+    kn: int = 0
+    gravity_free: bool = False
+    rate: int = 0
+
+    def __post_init__(self):
+        if self.law not in LAWS:
+            raise ValueError(f"law must be one of {LAWS}, got {self.law!r}")
+        if not 0 <= self.kn <= GAIN.max_int or not 0 <= self.rate <= TORQUE.max_int:
+            raise ValueError("kn and the rate limit must be non-negative and fit their words")
+
+
+def options_fixed(law="paper", kn=0.0, gravity_free=False, rate_limit=None) -> Options:
+    """Float options (kn in N m s/rad, rate_limit in N m per step or None) -> Options."""
+    for name, v in (("kn", kn), ("rate limit", 0.0 if rate_limit is None else rate_limit)):
+        if not np.isfinite(v) or v < 0:
+            raise ValueError(f"{name} must be finite and >= 0, got {v}")
+    kni, s1 = GAIN.to_fixed(kn)
+    rate = 0 if rate_limit is None else int(np.floor(rate_limit * 2.0 ** TORQUE.frac))
+    if s1 or rate > TORQUE.max_int or (rate_limit is not None and rate == 0):
+        raise ValueError("kn or the rate limit is out of range of its word")
+    return Options(law=law, kn=int(kni), gravity_free=bool(gravity_free), rate=rate)
+
+
+def output_stage(tsp, regs, batch, opts: Options = Options(), prev=None):
+    """The RTL's output stage, steps in order: tau (minus g(q) if gravity_free; exact,
+    saturating) clamped to +-tau_max (FLAG_TAU_CLAMPED), then limited to prev +- rate
+    (FLAG_RATE_LIMITED; rate 0: off; prev: the previous step's output, zeros after reset)
+    -> (tau_raw, tau out (B, n), clamped (B,), rate-limited (B,), near-singular (B,))."""
     raw = np.stack([regs[x] for x in tsp.outputs["tau"]], -1).astype(np.int64)
+    if opts.gravity_free:
+        grav = np.stack([regs[x] for x in tsp.outputs["gravity"]], -1).astype(np.int64)
+        raw = np.clip(raw - grav, TORQUE.min_int, TORQUE.max_int)
     lim = tau_limit(tsp.robot)
     tau = np.clip(raw, -lim, lim)
+    clamped = np.any(tau != raw, axis=-1)
+    limited = np.zeros(batch, dtype=bool)
+    if opts.rate:
+        last = np.zeros(raw.shape[1], dtype=np.int64) if prev is None else np.asarray(prev)
+        for b in range(batch):                  # a sequence: each step against the last
+            step = np.clip(tau[b], last - opts.rate, last + opts.rate)
+            limited[b] = np.any(step != tau[b])
+            tau[b] = last = step
     diag = np.stack([regs[tsp.outputs["Lambda"][7 * k]] for k in range(6)], -1)
     near = np.any(diag.astype(object) > lambda_singular_word(), axis=-1)
-    return raw, tau, np.any(tau != raw, axis=-1), np.asarray(near, dtype=bool)
+    return raw, tau, clamped, limited, np.asarray(near, dtype=bool)
 
 
-def run_program(tsp: TaskSpaceProgram, words: dict, in_flags):
-    """Execute the program on input words -> (regs, flags (B,), stats)."""
+def run_program(tsp: TaskSpaceProgram, words: dict, in_flags, opts: Options = Options()):
+    """Execute the poses program and the law's tail on input words -> (regs, tau_raw, tau,
+    flags (B,), stats)."""
     batch = len(next(iter(words.values())))
     regs = dict(words)
     events = {}
     stats = _Stats(tsp, batch)
     sat = np.zeros(batch, dtype=bool)
-    for prog in tsp.programs:
+    for prog in (tsp.programs[0], tsp.programs[1 + LAWS.index(opts.law)]):
         regs, s = execute(prog, regs, batch, events=events, on_result=stats)
         sat |= s
-    raw, tau, clamped, near = output_stage(tsp, regs, batch)
+    raw, tau, clamped, limited, near = output_stage(tsp, regs, batch, opts)
     flags = np.asarray(in_flags, dtype=np.int64).copy()
     flags |= np.where(sat, FLAG_OVERFLOW, 0)
     flags |= np.where(np.asarray(events.get("pivot", False)), FLAG_PIVOT, 0)
     flags |= np.where(near, FLAG_NEAR_SINGULAR, 0)
     flags |= np.where(clamped, FLAG_TAU_CLAMPED, 0)
+    flags |= np.where(limited, FLAG_RATE_LIMITED, 0)
     return regs, raw, tau, flags, stats
 
 
@@ -670,7 +765,8 @@ def _matrix(tsp, regs, names, shape):
 
 
 def run_taskspace(robot, df: dict, p_d, R_d, dx_d, ddx_d, kp, kv,
-                  damping: float = DEFAULT_DAMPING) -> TaskSpaceOut:
+                  damping: float = DEFAULT_DAMPING, law="paper", kn=0.0, gravity_free=False,
+                  rate_limit=None) -> TaskSpaceOut:
     """The task-space chain on the outputs `df` of golden.fixed.dataflow.run_dataflow (or any
     dict with the same keys and formats: p, R, dx, dJdq, h, link_R, link_p, flags).
     Targets and gains are floats (converted as the host / trajectory unit would)."""
@@ -681,10 +777,12 @@ def run_taskspace(robot, df: dict, p_d, R_d, dx_d, ddx_d, kp, kv,
     df["flags"] = (np.asarray(df.get("flags", np.zeros(B, dtype=np.int64)), dtype=np.int64)
                    | np.where(in_sat, FLAG_OVERFLOW, 0))
     return run_taskspace_fixed(robot, df, pd, Rd, dxd, ddxd, kpf, kvf,
-                               damping_fixed(damping, B))
+                               damping_fixed(damping, B),
+                               options_fixed(law, kn, gravity_free, rate_limit))
 
 
-def run_taskspace_fixed(robot, df: dict, pd, Rd, dxd, ddxd, kp, kv, damping) -> TaskSpaceOut:
+def run_taskspace_fixed(robot, df: dict, pd, Rd, dxd, ddxd, kp, kv, damping,
+                        opts: Options = Options()) -> TaskSpaceOut:
     """The task-space chain on fixed-point words, exactly what the RTL's task-space unit is
     given: pd (B,3) POS, Rd (B,3,3) ROT, dxd, ddxd (B,6), kp, kv (B,6) GAIN, damping (B,)
     DAMPING ints; df as in run_taskspace (its flags are carried into the result's)."""
@@ -692,9 +790,10 @@ def run_taskspace_fixed(robot, df: dict, pd, Rd, dxd, ddxd, kp, kv, damping) -> 
     tsp = build_program(robot)
     words = input_words(tsp, df, np.asarray(pd), np.asarray(Rd), np.asarray(dxd),
                         np.asarray(ddxd), np.broadcast_to(kp, (B, TASK_AXES)),
-                        np.broadcast_to(kv, (B, TASK_AXES)), np.broadcast_to(damping, (B,)))
+                        np.broadcast_to(kv, (B, TASK_AXES)), np.broadcast_to(damping, (B,)),
+                        opts.kn)
     flags0 = np.asarray(df.get("flags", np.zeros(B, dtype=np.int64)), dtype=np.int64)
-    regs, raw, tau, flags, st = run_program(tsp, words, flags0)
+    regs, raw, tau, flags, st = run_program(tsp, words, flags0, opts)
     n = robot.n
 
     def vec(prefix, k):
