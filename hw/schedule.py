@@ -236,10 +236,15 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
             return length, lane_slots, finish
         length, lane_slots, finish = min(
             (place(key_of) for key_of in _PRIORITIES), key=lambda r: r[0])
-        late = [stmts[k].dst for k, f in finish.items()
-                if read[k] > READ_SLOTS and f + read[k] > length + READ_SLOTS]
-        if late:
-            raise ValueError(f"{spec.name}: reciprocal results {late} land after the drain")
+        # A reciprocal result nobody reads later (an output, or a pivot kept for its flag) must
+        # be written by the last MAC write-back, cycle length + READ_SLOTS (the capture reads
+        # the registers, and the pivot flag, the cycle after): pad the program with idle slots.
+        need = max([f + read[k] - READ_SLOTS + 1 for k, f in finish.items()
+                    if read[k] > READ_SLOTS], default=0)
+        if need > length:
+            for sl in lane_slots:
+                sl.extend([None] * (need - length))
+            length = need
         all_slots.append(lane_slots)
         lengths.append(length)
         finish_of.append({stmts[k].dst: f for k, f in finish.items()})
