@@ -80,3 +80,27 @@ def test_reciprocal_finishing_eleven_slots_before_the_end_lands_before_capture()
     got, dut = run_rtl(spec, items, 1, True)
     assert [g[1] for g in got] == [w[1] for w in want], "pivot flags of the wrong item"
     assert got == want
+
+
+def test_reciprocal_product_rounding_shift_beyond_the_shift_field_is_refused_or_exact():
+    # y = a * (1/x): the lane rounds by shift - exp, written into the SHIFT_BITS (7-bit) shift
+    # field; the scheduler only checks shift itself (81 here) against the field, not
+    # shift - exp_min (81 + 47 = 128 for a 48-bit pivot at binary point 0), so the lane
+    # truncates the effective shift to 0 and saturates where the model rounds to ~0.
+    I = QFormat("in", frac=28)
+    big = QFormat("big", frac=0, width=48)
+    y = QFormat("y", frac=-20, width=32)
+    ins = {"x": QFormat("xin", frac=0), "a": I}
+    b = UnitBuilder(ins)
+    b.stmt("big", big, [("x", float(1 << 16))])
+    b.recip("r", "big")
+    b.stmt("y", y, [("a", "r")])
+    spec = one_program_spec(b, ins, ["y"])
+    items = [dict(x=(1 << 31) - 1, a=(1 << 31) - 1), dict(x=1 << 30, a=-(1 << 31)),
+             dict(x=12345, a=1 << 28)]
+    want = model(spec, items)
+    try:
+        got, _ = run_rtl(spec, items, 1, False)
+    except ValueError:
+        return                                  # refused: fine
+    assert got == want
