@@ -154,6 +154,11 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
         for name, v, bits in (("shl", t.shl, SHL_BITS), ("shift", st.shift, SHIFT_BITS)):
             if not 0 <= v < 1 << bits:
                 raise ValueError(f"{spec.name}: {st.dst}: {name} {v} out of range")
+        if t.kind == "vr":          # the lane rounds by shift - exp (left when negative)
+            lo, hi = recip_exp_range(recip_src[t.b])
+            if st.shift - lo >= 1 << SHIFT_BITS or hi - st.shift >= 1 << SHL_BITS:
+                raise ValueError(f"{spec.name}: {st.dst}: reciprocal shift {st.shift} - "
+                                 f"exponent [{lo}, {hi}] out of range")
         return Instr(
             a=addr(t.a, kp) if t.a is not None and t.kind != "c" else 0,
             a_imm=int(t.kind == "c" or (t.kind == "vr" and t.a is None)),
@@ -318,6 +323,12 @@ def recip_exp_max(src) -> int:
     """Largest exponent of a reciprocal of an operand in format src."""
     from golden.fixed.reciprocal import exp_range
     return exp_range(src.width, src.frac)[1]
+
+
+def recip_exp_range(src) -> tuple:
+    """Exponent range of a reciprocal of an operand in format src."""
+    from golden.fixed.reciprocal import exp_range
+    return exp_range(src.width, src.frac)
 
 
 def recip_mant_bits() -> int:
