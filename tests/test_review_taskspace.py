@@ -104,3 +104,18 @@ def test_reciprocal_product_rounding_shift_beyond_the_shift_field_is_refused_or_
     except ValueError:
         return                                  # refused: fine
     assert got == want
+
+
+def test_rounding_shift_as_wide_as_the_accumulator_keeps_its_half():
+    # x * x at binary point 62 rounded to a format at point -3: shift 65. The accumulator is
+    # sized from the products only (_acc_width: 2*32 - 2 + 1 + 2 = 65 bits), so the rounding
+    # half 2^64 does not fit it (it wraps to -2^64) and every result is -1 instead of 0.
+    x = QFormat("x", frac=31)
+    y = QFormat("y", frac=-3)
+    b = UnitBuilder({"x": x})
+    b.stmt("y", y, [("x", "x")])
+    spec = one_program_spec(b, {"x": x}, ["y"])
+    items = [dict(x=v) for v in (0, 1, -(1 << 31), (1 << 31) - 1, 123456789)]
+    want = model(spec, items)
+    got, dut = run_rtl(spec, items, 1, False)
+    assert got == want
