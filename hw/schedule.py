@@ -83,7 +83,8 @@ def _acc_width(programs, width=WORD):
     for prog in programs:
         for s in prog.stmts:
             nbits = max(1, len(s.terms)).bit_length()
-            acc = max(acc, base + max(t.shl for t in s.terms) + nbits + 2)
+            acc = max(acc, base + max(t.shl for t in s.terms) + nbits + 2,
+                      s.shift + 2)      # the rounding half 2^(shift-1) starts the sum
     return acc
 
 
@@ -262,8 +263,9 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
         for st in prog.stmts:
             for t in st.terms:
                 if t.kind == "vr":
-                    left = max(0, recip_exp_max(recip_src[t.b]) - st.shift)
-                    acc = max(acc, width + recip_mant_bits() + left + 2)
+                    lo, hi = recip_exp_range(recip_src[t.b])
+                    left = max(0, hi - st.shift)
+                    acc = max(acc, width + recip_mant_bits() + left + 2, st.shift - lo + 2)
     return Schedule(registers=regs, slots=all_slots, lengths=lengths, acc_width=acc,
                     banked=banked, width=width, sat_widths=sat_widths,
                     recip_formats=recip_formats,
