@@ -1,6 +1,7 @@
 """Review tests of the one-program units (engine, scheduler, reciprocal lanes) in amaranth.sim:
 targeted cases the bit-exact tests on random robot states do not reach."""
 import numpy as np
+import pytest
 from amaranth.sim import Simulator
 
 from golden.fixed.formats import FLAG_OVERFLOW, FLAG_PIVOT, QFormat
@@ -119,3 +120,208 @@ def test_rounding_shift_as_wide_as_the_accumulator_keeps_its_half():
     want = model(spec, items)
     got, dut = run_rtl(spec, items, 1, False)
     assert got == want
+
+
+def test_control_step_under_back_pressure_keeps_every_step_and_its_own_flags():
+    # Steps queued back to back, result.ready held low for random stretches: every step comes
+    # out once, in order, bit-exact, with its own flags (saturating steps between clean ones:
+    # FLAG_OVERFLOW / FLAG_TAU_CLAMPED must not leak into the neighbours).
+    from golden.fixed import taskspace as ts
+    from golden.fixed.dataflow import fixed_constants
+    from golden.fixed.formats import FLAG_TAU_CLAMPED
+    from golden.robot import load_robot
+    from golden.tsctc import terms
+    from hw.taskspace import ControlStep
+    from sim.step import model_step, step_words
+    robot = load_robot("panda")
+    rng = np.random.default_rng(SEED + 10)
+    B = 6
+    q, dq = robot.random_states(B, rng)
+    t = terms(robot, q, dq)
+    p_d, ddx_d = t.p + 0.01, rng.normal(size=(B, 6))
+    p_d[1] += 0.6                               # saturate: u past its format
+    ddx_d[1] = 1000.0
+    p_d[3] += 0.6                               # clamp tau
+    words = step_words(robot, q, dq, p_d, t.R, t.dx * 0.5, ddx_d, 400.0, 40.0,
+                       ts.DEFAULT_DAMPING)[0]
+    _, out = model_step(robot, words)
+    assert out.flags[1] & FLAG_OVERFLOW and not out.flags[2] & FLAG_OVERFLOW
+    assert out.flags[3] & FLAG_TAU_CLAMPED and not out.flags[4] & FLAG_TAU_CLAMPED
+    dut = ControlStep(fixed_constants(robot))
+    got = []
+
+    async def bench(ctx):
+        for k in range(ts.TASK_AXES):
+            ctx.set(dut.kp[k], int(words["kp"][k]))
+            ctx.set(dut.kv[k], int(words["kv"][k]))
+        ctx.set(dut.damping, words["damping"])
+        pl = dut.steps.payload
+        k, ready, hold = 0, 0, 0
+        for _ in range(40000):
+            if hold == 0:
+                ready, hold = int(rng.random() < 0.4), int(rng.integers(1, 400))
+            hold -= 1
+            ctx.set(dut.result.ready, ready)
+            v = k < B and rng.random() < 0.8
+            if k < B:
+                for f in ("q", "dq", "p_d", "R_d", "dx_d", "ddx_d"):
+                    for j, x in enumerate(words[f][k]):
+                        ctx.set(getattr(pl, f)[j], int(x))
+            ctx.set(dut.steps.valid, int(v))
+            if v and ctx.get(dut.steps.ready):
+                k += 1
+            if ready and ctx.get(dut.result.valid):
+                r = dut.result.payload
+                got.append(([int(x) for x in ctx.get(r.tau)], ctx.get(r.flags)))
+            await ctx.tick()
+            if len(got) == B:
+                break
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    sim.add_testbench(bench)
+    sim.run()
+    assert [g[1] for g in got] == [int(f) for f in out.flags]
+    assert [g[0] for g in got] == [[int(x) for x in out.tau[b]] for b in range(B)]
+
+
+def test_control_step_after_a_reset_mid_step_gathers_the_right_bank():
+    # Step 0 is abandoned by a reset in the middle of its dataflow pass (after some of its
+    # poses reached the scratchpad) and again in the middle of its gather / task-space pass;
+    # the steps after each reset are bit-exact (poses from the bank the dataflow wrote).
+    from golden.fixed import taskspace as ts
+    from golden.fixed.dataflow import fixed_constants
+    from golden.robot import load_robot
+    from golden.tsctc import terms
+    from amaranth.hdl import ResetInserter, Signal
+    from hw.taskspace import ControlStep
+    from sim.step import model_step, step_words
+    robot = load_robot("panda")
+    rng = np.random.default_rng(SEED + 11)
+    B = 5
+    q, dq = robot.random_states(B, rng)
+    t = terms(robot, q, dq)
+    words = step_words(robot, q, dq, t.p + 0.01, t.R, t.dx * 0.5, rng.normal(size=(B, 6)),
+                       400.0, 40.0, ts.DEFAULT_DAMPING)[0]
+    _, out = model_step(robot, words)
+    dut = ControlStep(fixed_constants(robot))
+    rst = Signal()
+    top = ResetInserter(rst)(dut)
+    got = []
+    # (step, reset after this many cycles or None)
+    plan = [(0, 150), (1, None), (2, 450), (3, None), (4, 580), (0, None), (4, None)]
+
+    async def bench(ctx):
+        for k in range(ts.TASK_AXES):
+            ctx.set(dut.kp[k], int(words["kp"][k]))
+            ctx.set(dut.kv[k], int(words["kv"][k]))
+        ctx.set(dut.damping, words["damping"])
+        ctx.set(dut.result.ready, 1)
+        pl = dut.steps.payload
+        for b, reset_after in plan:
+            for f in ("q", "dq", "p_d", "R_d", "dx_d", "ddx_d"):
+                for j, x in enumerate(words[f][b]):
+                    ctx.set(getattr(pl, f)[j], int(x))
+            ctx.set(dut.steps.valid, 1)
+            await ctx.tick().until(dut.steps.ready)
+            ctx.set(dut.steps.valid, 0)
+            for c in range(4000):
+                if reset_after is not None and c == reset_after:
+                    ctx.set(rst, 1)
+                    await ctx.tick()
+                    ctx.set(rst, 0)
+                    break
+                if ctx.get(dut.result.valid):
+                    got.append((b, [int(x) for x in ctx.get(dut.result.payload.tau)],
+                                ctx.get(dut.result.payload.flags)))
+                    await ctx.tick()
+                    break
+                await ctx.tick()
+    sim = Simulator(top)
+    sim.add_clock(1e-8)
+    sim.add_testbench(bench)
+    sim.run()
+    assert [g[0] for g in got] == [b for b, r in plan if r is None]
+    for b, tau, flags in got:
+        assert tau == [int(x) for x in out.tau[b]] and flags == int(out.flags[b]), b
+
+
+def random_program(rng):
+    """A seeded random one-program unit: 32-bit inputs at random binary points; statements in
+    formats of 32..48 bits (some at negative binary points), vv / vc / c terms of both signs,
+    reciprocals of any register (operands often <= 0), register or constant times reciprocal;
+    about half of the results are outputs (so some reciprocals are outputs)."""
+    ins = {f"i{k}": QFormat(f"in{k}", frac=int(rng.integers(0, 31))) for k in range(4)}
+    b = UnitBuilder(ins)
+    plain, recs, names = list(ins), [], []
+    for s in range(10):
+        w = int(rng.integers(32, 49))
+        fmt = QFormat(f"f{s}", frac=int(rng.integers(-6, w - 2)), width=w)
+        dst, kind = f"s{s}", rng.random()
+        if kind < 0.15:
+            b.recip(dst, str(rng.choice(plain)))
+            recs.append(dst)
+        elif kind < 0.35 and recs:
+            r = str(rng.choice(recs))
+            a = (str(rng.choice(plain)) if rng.random() < 0.7
+                 else float(rng.normal() * 2.0 ** rng.integers(-8, 8)))
+            b.stmt(dst, fmt, [(a, r)] if rng.random() < 0.5 else [(r, a)])
+            plain.append(dst)
+        else:
+            prods = []
+            for _ in range(int(rng.integers(1, 5))):
+                t, x = rng.random(), str(rng.choice(plain))
+                if t < 0.5:
+                    y = str(rng.choice(plain))
+                elif t < 0.85:
+                    y = float(rng.normal() * 2.0 ** rng.integers(-12, 12))
+                else:
+                    x, y = float(rng.normal() * 4), float(rng.normal())
+                prods.append((x, y, int(rng.choice([1, -1]))))
+            b.stmt(dst, fmt, prods, halve=int(rng.integers(0, 2)))
+            plain.append(dst)
+        names.append(dst)
+    outs = [x for x in names if rng.random() < 0.5] or [names[-1]]
+    return one_program_spec(b, ins, outs)
+
+
+def random_items(rng, spec, n):
+    items = []
+    for _ in range(n):
+        it = {}
+        for x in spec.inputs:
+            c = rng.random()
+            if c < 0.1:
+                v = -(1 << 31)
+            elif c < 0.15:
+                v = (1 << 31) - 1
+            elif c < 0.25:
+                v = int(rng.integers(-3, 4))
+            elif c < 0.6:
+                v = int(rng.integers(-(1 << 31), 1 << 31))
+            else:
+                bits = int(rng.integers(1, 31))
+                v = int(rng.integers(-(1 << bits), 1 << bits))
+            it[x] = v
+        it["_flags"] = int(rng.integers(0, 2))
+        items.append(it)
+    return items
+
+
+@pytest.mark.parametrize("lanes,allocate", [(1, False), (1, True), ((2, 1), True), ((4, 2), False)])
+def test_random_programs_are_bit_exact_with_their_flags_under_back_pressure(lanes, allocate):
+    # 25 seeded random programs per configuration, 6 items each, random valid / ready (seed
+    # 142 has an output reciprocal landing in the capture cycle before the schedule fix).
+    from hw.schedule import schedule
+    full, total = (lanes, lanes) if isinstance(lanes, int) else (lanes[0], sum(lanes))
+    for seed in range(140, 165):
+        rng = np.random.default_rng(seed)
+        while True:
+            spec = random_program(rng)
+            try:
+                schedule(spec, total, full=full, allocate=allocate)
+                break
+            except ValueError:
+                continue                        # a shift out of the lane's fields: refused
+        items = random_items(rng, spec, 6)
+        got, _ = run_rtl(spec, items, lanes, allocate, rng, p_valid=0.7, p_ready=0.6)
+        assert got == model(spec, items), f"seed {seed}"
