@@ -325,3 +325,42 @@ def test_random_programs_are_bit_exact_with_their_flags_under_back_pressure(lane
         items = random_items(rng, spec, 6)
         got, _ = run_rtl(spec, items, lanes, allocate, rng, p_valid=0.7, p_ready=0.6)
         assert got == model(spec, items), f"seed {seed}"
+
+
+def test_saturation_of_the_next_item_in_the_capture_cycle_stays_with_the_next_item():
+    # Overlapped items 6 slots apart on 2 lanes: the next item's saturating 1-term statement
+    # (lane 1, slot 0) is written back in the very cycle the current item is captured (and
+    # `saturated` cleared): its FLAG_OVERFLOW must go to the next item only.
+    I = QFormat("in", frac=0)
+    b = UnitBuilder({"x": I, "a": I})
+    b.stmt("s", QFormat("s", frac=0), [("x", "x")])       # saturates for |x| > 46340
+    b.stmt("y", QFormat("y", frac=0, width=40),
+           [("a", "a"), ("a", 3.0), ("a", "a", -1), ("a", 5.0), ("a", 1.0), ("a", 2.0)])
+    spec = one_program_spec(b, {"x": I, "a": I}, ["s", "y"])
+    items = [dict(x=(1 << 20) if k % 2 else 3, a=k) for k in range(8)]
+    want = model(spec, items)
+    ins, outs = list(spec.inputs), list(spec.outputs)
+    dut = DataflowUnit(spec, 1, ins, outs, lanes=2, overlap=True)
+    assert dut.overlap and dut.sched.lengths == [6] and dut.sched.slots[0][1][0].dst == \
+        dut.sched.registers.index("s")
+    got = []
+
+    async def bench(ctx):
+        ctx.set(dut.o.ready, 1)
+        k = 0
+        for _ in range(200):
+            ctx.set(dut.i.valid, int(k < len(items)))
+            if k < len(items):
+                for x in ins:
+                    ctx.set(getattr(dut.i.payload, x), items[k][x])
+            if k < len(items) and ctx.get(dut.i.ready):
+                k += 1
+            if ctx.get(dut.o.valid):
+                got.append(({o: ctx.get(getattr(dut.o.payload, o)) for o in outs},
+                            ctx.get(dut.o.payload.meta.flags)))
+            await ctx.tick()
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    sim.add_testbench(bench)
+    sim.run()
+    assert got == want
