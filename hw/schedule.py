@@ -83,7 +83,8 @@ def _acc_width(programs, width=WORD):
     for prog in programs:
         for s in prog.stmts:
             nbits = max(1, len(s.terms)).bit_length()
-            acc = max(acc, base + max(t.shl for t in s.terms) + nbits + 2)
+            acc = max(acc, base + max(t.shl for t in s.terms) + nbits + 2,
+                      s.shift + 2)      # the rounding half 2^(shift-1) starts the sum
     return acc
 
 
@@ -154,6 +155,11 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
         for name, v, bits in (("shl", t.shl, SHL_BITS), ("shift", st.shift, SHIFT_BITS)):
             if not 0 <= v < 1 << bits:
                 raise ValueError(f"{spec.name}: {st.dst}: {name} {v} out of range")
+        if t.kind == "vr":          # the lane rounds by shift - exp (left when negative)
+            lo, hi = recip_exp_range(recip_src[t.b])
+            if st.shift - lo >= 1 << SHIFT_BITS or hi - st.shift >= 1 << SHL_BITS:
+                raise ValueError(f"{spec.name}: {st.dst}: reciprocal shift {st.shift} - "
+                                 f"exponent [{lo}, {hi}] out of range")
         return Instr(
             a=addr(t.a, kp) if t.a is not None and t.kind != "c" else 0,
             a_imm=int(t.kind == "c" or (t.kind == "vr" and t.a is None)),
@@ -236,10 +242,15 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
             return length, lane_slots, finish
         length, lane_slots, finish = min(
             (place(key_of) for key_of in _PRIORITIES), key=lambda r: r[0])
-        late = [stmts[k].dst for k, f in finish.items()
-                if read[k] > READ_SLOTS and f + read[k] > length + READ_SLOTS]
-        if late:
-            raise ValueError(f"{spec.name}: reciprocal results {late} land after the drain")
+        # A reciprocal result nobody reads later (an output, or a pivot kept for its flag) must
+        # be written by the last MAC write-back, cycle length + READ_SLOTS (the capture reads
+        # the registers, and the pivot flag, the cycle after): pad the program with idle slots.
+        need = max([f + read[k] - READ_SLOTS + 1 for k, f in finish.items()
+                    if read[k] > READ_SLOTS], default=0)
+        if need > length:
+            for sl in lane_slots:
+                sl.extend([None] * (need - length))
+            length = need
         all_slots.append(lane_slots)
         lengths.append(length)
         finish_of.append({stmts[k].dst: f for k, f in finish.items()})
@@ -252,8 +263,9 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
         for st in prog.stmts:
             for t in st.terms:
                 if t.kind == "vr":
-                    left = max(0, recip_exp_max(recip_src[t.b]) - st.shift)
-                    acc = max(acc, width + recip_mant_bits() + left + 2)
+                    lo, hi = recip_exp_range(recip_src[t.b])
+                    left = max(0, hi - st.shift)
+                    acc = max(acc, width + recip_mant_bits() + left + 2, st.shift - lo + 2)
     return Schedule(registers=regs, slots=all_slots, lengths=lengths, acc_width=acc,
                     banked=banked, width=width, sat_widths=sat_widths,
                     recip_formats=recip_formats,
@@ -319,6 +331,12 @@ def recip_exp_max(src) -> int:
     """Largest exponent of a reciprocal of an operand in format src."""
     from golden.fixed.reciprocal import exp_range
     return exp_range(src.width, src.frac)[1]
+
+
+def recip_exp_range(src) -> tuple:
+    """Exponent range of a reciprocal of an operand in format src."""
+    from golden.fixed.reciprocal import exp_range
+    return exp_range(src.width, src.frac)
 
 
 def recip_mant_bits() -> int:
