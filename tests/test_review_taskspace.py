@@ -208,7 +208,7 @@ def test_control_step_after_a_reset_mid_step_gathers_the_right_bank():
     top = ResetInserter(rst)(dut)
     got = []
     # (step, reset after this many cycles or None)
-    plan = [(0, 150), (1, None), (2, 450), (3, None), (4, 580), (0, None), (4, None)]
+    plan = [(0, 150), (1, None), (2, 450), (3, None), (4, 540), (0, None), (4, None)]
 
     async def bench(ctx):
         for k in range(ts.TASK_AXES):
