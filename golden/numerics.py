@@ -381,6 +381,11 @@ def render(st: Study, robot, consts, damping, ablation=None, others=(), sens=(),
          + ", ".join(f"{k} {v:g}" for k, v in dfm.SI_TOLERANCE.items()) + " (max abs).", "",
          "### Formats: task-space part (golden/fixed/taskspace.py)", "",
          ts_format_table(st.peak), "",
+         f"Sized for `{robot.name}` from its URDF (golden.fixed.taskspace.robot_formats: "
+         f"peaks over {ts.SIZING_STATES} seeded states x {ts.SIZING_MARGIN:g}; a word only "
+         "gains integer bits): " + (", ".join(
+             f"{k} Q{f.width - 1 - f.frac}.{f.frac}" for k, f in
+             sorted(ts.build_program(robot).sized.items())) or "the table as it is") + ".", "",
          "'peak in study' is the largest magnitude of the quantity over all states of the "
          "study below (before any saturation); the 'what' column quotes maxima measured on "
          "the Panda and the UR10 (the widest ranges of the supported arms).", "",

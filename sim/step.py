@@ -191,6 +191,7 @@ def cli_tsctc(args) -> int:
                          "the RTL yet (every group is recomputed each step)")
     try:
         robot = load_robot(args.robot, args.ee_frame)
+        ts.build_program(robot)               # sizes the words; refuses an arm none can hold
     except ValueError as exc:
         raise SystemExit(f"error: {exc}")
     d = _load_steps(args.states, robot.n)

@@ -90,3 +90,28 @@ def general_arm_urdf(directory) -> Path:
     path = Path(directory) / "general_arm.urdf"
     path.write_text(text)
     return path
+
+
+def light_wrist_urdf(directory, scale=0.02) -> Path:
+    """Write a Panda variant with a light wrist (links 5 .. 7 and the hand: mass and inertia
+    times `scale`) to directory/light_wrist.urdf; ee frame panda_hand_tcp. It loads like any
+    arm, but its mass matrix's smallest eigenvalue is about 1e-4 kg m^2 and J M^-1 J^T reaches
+    thousands: the task-space words must be sized from the robot, not from the Panda."""
+    from golden.robot import load_robot
+    text = load_robot("panda").urdf.read_text()
+
+    def light(m):
+        body = m.group(0)
+        body = re.sub(r'(<mass value=")([^"]+)(")',
+                      lambda g: f"{g.group(1)}{float(g.group(2)) * scale:.9g}{g.group(3)}", body)
+        return re.sub(r'(i[xyz]{2}=")([^"]+)(")',
+                      lambda g: f"{g.group(1)}{float(g.group(2)) * scale:.9g}{g.group(3)}", body)
+    count = 0
+    for name in ("panda_link5", "panda_link6", "panda_link7", "panda_hand"):
+        text, k = re.subn(rf'<link name="{name}">.*?</link>', light, text, flags=re.S)
+        count += k
+    if count != 4:
+        raise RuntimeError("panda URDF layout changed: cannot derive the light-wrist arm")
+    path = Path(directory) / "light_wrist.urdf"
+    path.write_text(text)
+    return path

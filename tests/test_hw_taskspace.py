@@ -15,7 +15,7 @@ from hw.engine import DataflowUnit
 from hw.reciprocal import LATENCY, ReciprocalLane
 from hw.taskspace import ControlStep
 from sim.step import model_step, step_words
-from sim.vectors import general_arm_urdf
+from sim.vectors import general_arm_urdf, light_wrist_urdf
 
 SEED = 8080
 
@@ -73,9 +73,10 @@ def steps_for(robot, count, rng, far=False):
                       400.0, 40.0, ts.DEFAULT_DAMPING)[0]
 
 
-@pytest.mark.parametrize("arm", ["panda", "ur5", "general"])
+@pytest.mark.parametrize("arm", ["panda", "ur5", "general", "light_wrist"])
 def test_control_step_is_bit_exact_in_amaranth_sim(arm, tmp_path):
-    robot = (load_robot(general_arm_urdf(tmp_path), ee_frame="panda_hand_tcp") if arm == "general"
+    urdf = {"general": general_arm_urdf, "light_wrist": light_wrist_urdf}.get(arm)
+    robot = (load_robot(urdf(tmp_path), ee_frame="panda_hand_tcp") if urdf
              else load_robot(arm))
     rng = np.random.default_rng(SEED)
     print(f"seed {SEED}")

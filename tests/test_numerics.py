@@ -178,3 +178,28 @@ def test_study_command_runs_and_reports_the_spec_verdict(capsys):
     assert f"seed {SEED}" in out and "SPEC §4 (sigma_min(J) >= 0.05)" in out
     assert "N m (bound 0.01): MET." in out
     assert "| ts_lambda |" in out and "| rot |" in out          # both format tables rendered
+
+
+def test_a_light_wrist_arm_gets_its_own_formats_and_meets_spec(tmp_path):
+    # min eigenvalue of M about 1e-4 kg m^2, J M^-1 J^T up to ~7e3 (the Panda's: 151): with
+    # the table's words it saturates everywhere; sized from its own URDF it meets SPEC §4
+    from sim.vectors import light_wrist_urdf
+    robot = load_robot(light_wrist_urdf(tmp_path), ee_frame="panda_hand_tcp")
+    sized = ts.build_program(robot).sized
+    assert sized["ts_lambda_inv"].frac < ts.A_TS.frac          # more integer bits for A
+    st = nm.run_study(robot, 400, SEED)
+    spec = next(r for r in nm.bin_rows(st) if r["spec"])
+    assert spec["n"] > 100 and spec["rms"] <= nm.RMS_BOUND and spec["max"] <= nm.MAX_BOUND
+    assert not st.sat_by
+
+
+def test_an_arm_no_word_can_hold_is_refused_with_the_word_named(tmp_path):
+    from sim.vectors import light_wrist_urdf
+    robot = load_robot(light_wrist_urdf(tmp_path, scale=1e-6), ee_frame="panda_hand_tcp")
+    with pytest.raises(ValueError, match=r"task-space word ts_\w+ would need \d+ more integer"):
+        ts.build_program(robot)
+
+
+def test_the_panda_keeps_the_table_but_for_a_few_integer_bits(panda):
+    sized = ts.build_program(panda).sized
+    assert all(ts.TS_FORMATS[k].frac - f.frac <= 2 for k, f in sized.items())

@@ -37,6 +37,7 @@ Lambda <= 1/damping^2 stays inside LAMBDA's range; reciprocals are in floating f
 """
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -478,6 +479,7 @@ class TaskSpaceProgram:
     outputs: dict            # output name -> register or alias names
     inputs: list             # input register names in stream order
     program_inputs: list     # per program, the inputs its item writes
+    sized: dict = None       # format name -> this robot's format where it differs (sizing)
 
     def resolve(self, name):
         """(register, sign) of an output name (an alias is a signed register)."""
@@ -527,14 +529,89 @@ def unit_spec(tsp) -> UnitSpec:
 
 _CACHE = {}
 
+# Per-robot sizing (`robot_formats`): the robot-dependent words (those program 0 computes from
+# the poses) get the integer bits the arm needs: peaks over SIZING_STATES seeded random states
+# within the limits, times SIZING_MARGIN; a word's binary point only ever moves left of the
+# table's (an arm like the Panda keeps the table), by at most MAX_EXTRA_BITS (beyond that the
+# precision SPEC §4 needs is gone: the arm is refused with a clear error).
+SIZING_STATES = 400
+SIZING_SEED = 0
+SIZING_MARGIN = 4.0
+MAX_EXTRA_BITS = 10
+SIZED = ("ts_first_moment", "ts_inertia", "ts_comp_inertia", "ts_momentum", "ts_mass",
+         "ts_ldl_m", "ts_y", "ts_z", "ts_lambda_inv", "ts_ldl_a", "ts_linv", "ts_dlinv",
+         "ts_lambda", "ts_jminv", "ts_lambda_jminv", "ts_jbar_dq", "ts_null_dq")
+
+
+@contextmanager
+def formats_replaced(mapping: dict):
+    """Temporarily replace task-space formats by name ({name: QFormat}); restored on exit."""
+    saved = {k: v for k, v in globals().items() if isinstance(v, QFormat)
+             and v.name in mapping}
+    try:
+        for k, f in saved.items():
+            globals()[k] = mapping[f.name]
+        yield
+    finally:
+        globals().update(saved)
+
+
+def _peaks(robot, batch=SIZING_STATES, seed=SIZING_SEED) -> dict:
+    """{format name: largest magnitude (SI)} of the program's words over sampled states, run
+    with every sized word 24 integer bits wider (nothing saturates)."""
+    from golden.fixed.dataflow import fixed_constants, quantize_states, run_dataflow
+    wide = {f.name: QFormat(name=f.name, frac=f.frac, unit=f.unit, why=f.why,
+                            width=f.width + 24) for f in TS_FORMATS.values() if f.name in SIZED}
+    rng = np.random.default_rng(seed)
+    q, dq = robot.random_states(batch, rng)
+    df = run_dataflow(fixed_constants(robot), *quantize_states(q, dq)[:2])
+    with formats_replaced(wide):
+        ch = _Chain(robot, "paper").build()
+        tsp = TaskSpaceProgram(robot=robot, programs=ch.programs, formats=dict(ch.b.fmt),
+                               aliases=dict(ch.b.aliases), group_of=ch.group_of,
+                               outputs=ch.outputs, inputs=list(input_formats(robot.n)),
+                               program_inputs=[])
+        p, R = df["p"], df["R"]
+        dxd = np.zeros((batch, 6), dtype=np.int64)
+        kp, kv = gains_fixed(0.0, 0.0, batch)
+        words = input_words(tsp, df, p, R, dxd, dxd, kp, kv,
+                            damping_fixed(DEFAULT_DAMPING, batch))
+        _, _, _, _, st = run_program(tsp, words, np.zeros(batch, dtype=np.int64))
+        return {k: v * wide[k].lsb for k, v in st.peak.items() if k in wide}
+
+
+def robot_formats(robot) -> dict:
+    """{format name: QFormat} of `robot`'s task-space words: the table's, with integer bits
+    added where the arm's sampled peaks (x SIZING_MARGIN) need them. Raises ValueError when a
+    word would need more than MAX_EXTRA_BITS extra integer bits."""
+    out = {}
+    for name, peak in _peaks(robot).items():
+        f = TS_FORMATS[name]
+        need = int(np.ceil(np.log2(max(peak * SIZING_MARGIN, 2.0 ** -60))))
+        frac = min(f.frac, f.width - 1 - need)
+        if f.frac - frac > MAX_EXTRA_BITS:
+            raise ValueError(
+                f"{robot.name}: the task-space word {name} would need {f.frac - frac} more "
+                f"integer bits than the table's {f.width - 1 - f.frac} (peak {peak:.3g} "
+                f"{f.unit} over {SIZING_STATES} states), more than {MAX_EXTRA_BITS}: no "
+                f"{f.width}-bit format holds it at the precision SPEC §4 needs")
+        if frac != f.frac:
+            out[name] = QFormat(name=name, frac=frac, unit=f.unit, width=f.width,
+                                why=f"{f.why}; {robot.name}: peak {peak:.3g}, "
+                                    f"{f.frac - frac} integer bits more than the table")
+    return out
+
 
 def build_program(robot) -> TaskSpaceProgram:
-    """The task-space program of `robot` (cached per robot and per format table)."""
+    """The task-space programs of `robot` with its sized formats (robot_formats), cached per
+    robot and per format table."""
     key = (id(robot), tuple(sorted((k, v) for k, v in globals().items()
                                    if isinstance(v, QFormat))))
     if key not in _CACHE:
-        ch = _Chain(robot, "paper").build()
-        jb = _Chain(robot, "joint-bias").build()
+        sized = robot_formats(robot)
+        with formats_replaced(sized):
+            ch = _Chain(robot, "paper").build()
+            jb = _Chain(robot, "joint-bias").build()
         if ch.programs[0].stmts != jb.programs[0].stmts:
             raise AssertionError("the two laws' poses programs differ")
         _CACHE[key] = (robot, TaskSpaceProgram(
@@ -543,7 +620,8 @@ def build_program(robot) -> TaskSpaceProgram:
             aliases={k: v for k, v in ch.b.aliases.items()}, group_of=ch.group_of,
             outputs=ch.outputs, inputs=list(input_formats(robot.n)),
             program_inputs=[list(pose_inputs(robot.n))] + [
-                [x for x in input_formats(robot.n) if x not in pose_inputs(robot.n)]] * 2))
+                [x for x in input_formats(robot.n) if x not in pose_inputs(robot.n)]] * 2,
+            sized=sized))
     return _CACHE[key][1]
 
 
