@@ -57,6 +57,7 @@ def payload_maps(robot, **options):
     top = ControlStep(fixed_constants(robot), **options)
     top._MustUse__silence = True            # built for its layouts only, never elaborated
     top.tsu._MustUse__silence = True
+    top.dataflow._MustUse__silence = True
 
     def walk(layout, prefix=""):
         for name, f in layout:
