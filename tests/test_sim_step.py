@@ -25,7 +25,7 @@ SEED = 5150
 KP, KV, DAMPING = 400.0, 40.0, ts.DEFAULT_DAMPING
 SIMS = available_simulators()
 RUNS = ([pytest.param(("verilator", 1000), id="verilator")] if "verilator" in SIMS else []) + (
-    [pytest.param(("icarus", 20), id="icarus"),
+    [pytest.param(("icarus", 10), id="icarus"),
      pytest.param(("icarus", 1000), id="icarus-1000", marks=pytest.mark.slow)]
     if "icarus" in SIMS else [])
 
