@@ -361,3 +361,17 @@ def _check_programs(spec, carried):
             if missing:
                 raise ValueError(f"{spec.name}: program {k + 1} reads {missing}, which program "
                                  f"{k} does not write")
+
+
+def critical_path(program) -> int:
+    """Issue slots of `program` with unlimited lanes: every statement as early as its operands
+    allow (terms in operand-ready order, MAC results READ_SLOTS and reciprocals
+    RECIP_READ_SLOTS after their last term), the lower bound any lane count can reach."""
+    finish, lat = {}, {}
+    for st in program.stmts:
+        ready = sorted(max([0] + [finish[x] + lat[x] for x in (t.a, t.b) if x in finish])
+                       for t in st.terms)
+        start = max([0] + [r - k for k, r in enumerate(ready)])
+        finish[st.dst] = start + len(st.terms) - 1
+        lat[st.dst] = RECIP_READ_SLOTS if st.op == "recip" else READ_SLOTS
+    return max(finish.values(), default=-1) + 1

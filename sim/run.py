@@ -245,6 +245,9 @@ def main(argv=None):
     c.add_argument("--rate-limit", type=float, default=None, metavar="NM_PER_STEP")
     c.add_argument("--no-gravity", action="store_true")
     c.add_argument("--kn", type=float, default=None)
+    p = sub.add_parser("taskspace", help="the task-space programs: slots, critical path, lanes")
+    p.add_argument("--robot", default="panda")
+    p.add_argument("--ee-frame", default=None)
     t = sub.add_parser("timeline", help="per-unit cycle timeline of one state (amaranth.sim)")
     t.add_argument("--robot", default="panda")
     t.add_argument("--unlimited-lanes", action="store_true",
@@ -255,6 +258,10 @@ def main(argv=None):
         from golden.robot import load_robot
         from sim.timeline import report
         return report(load_robot(args.robot), args.unlimited_lanes, args.seed)
+    if args.cmd == "taskspace":
+        from golden.robot import load_robot
+        from sim.step import report_programs
+        return report_programs(load_robot(args.robot, args.ee_frame))
     if args.cmd == "tsctc":
         from sim.step import cli_tsctc
         return cli_tsctc(args)

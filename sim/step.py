@@ -282,3 +282,32 @@ def summary(seed, sims, table, bound_checks, check_cell, verdict) -> int:
           f"{nm.SIGMA_OK} (SPEC §4 bounds); gate: not built yet (no gated-step row)")
     table(head, rows)
     return status
+
+
+def report_programs(robot) -> int:
+    """python -m sim.run taskspace: the task-space programs of `robot` (statements,
+    multiplies, issue slots with the default lanes, critical path with unlimited lanes),
+    registers after allocation, DSP48E1 by lane count, and the sized words."""
+    from hw.schedule import critical_path
+    from hw.taskspace import TaskSpaceUnit
+    tsu = TaskSpaceUnit(robot)
+    tsu._MustUse__silence = True
+    tsp, sch = tsu.program, tsu.sched
+    names = ["poses (program 0)"] + [f"tail, law {law}" for law in ts.LAWS]
+    print(f"{robot.name}: task-space unit, lanes {tsu.full_lanes} full + {tsu.const_lanes} "
+          f"constant ({sch.width}-bit) + {len(sch.recip_formats)} reciprocal")
+    print(f"{'program':24s} {'statements':>10s} {'multiplies':>10s} {'slots':>6s} "
+          f"{'critical path':>14s}")
+    for name, prog, length in zip(names, tsp.programs, sch.lengths):
+        print(f"{name:24s} {len(prog.stmts):10d} {prog.macs:10d} {length:6d} "
+              f"{critical_path(prog):14d}")
+    print(f"registers after allocation: {len(sch.registers)} for "
+          f"{len({s.dst for p in tsp.programs for s in p.stmts}) + len(tsp.inputs)} values")
+    from golden.numerics import dsp_cost, reciprocal_dsp
+    dsp = (tsu.full_lanes * dsp_cost(sch.width, sch.width)
+           + tsu.const_lanes * dsp_cost(sch.width, 25) + len(sch.recip_formats) * reciprocal_dsp())
+    print(f"DSP48E1 by lane count (golden.numerics.dsp_cost): {dsp}")
+    print("words sized for this robot: " + (", ".join(
+        f"{k} Q{f.width - 1 - f.frac}.{f.frac}" for k, f in sorted(tsp.sized.items()))
+        or "the table as it is"))
+    return 0
