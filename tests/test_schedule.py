@@ -189,3 +189,23 @@ def test_seeded_random_programs_replay():
         for lanes, alloc in (((1, 0), True), ((3, 0), True), ((2, 0), False)):
             sch = schedule(spec, sum(lanes), full=lanes[0], allocate=alloc)
             assert _check(spec, sch, lanes) == [], (trial, lanes, alloc)
+
+
+def test_no_schedule_beats_the_critical_path_and_unlimited_lanes_reach_it(panda):
+    from hw.schedule import critical_path
+    tsp = ts.build_program(panda)
+    spec = ts.unit_spec(tsp)
+    sch = schedule(spec, 8, full=6)
+    wide = schedule(spec, 64, full=64)
+    for prog, length, unlimited in zip(spec.programs, sch.lengths, wide.lengths):
+        cp = critical_path(prog)
+        assert cp <= unlimited <= length
+        assert unlimited <= cp + 12          # the list scheduler gets close with ample lanes
+
+
+def test_taskspace_report_prints_each_program(panda, capsys):
+    from sim.step import report_programs
+    assert report_programs(panda) == 0
+    out = capsys.readouterr().out
+    assert "poses (program 0)" in out and "tail, law joint-bias" in out
+    assert "registers after allocation" in out and "DSP48E1 by lane count" in out
