@@ -84,6 +84,8 @@ def dataflow_mults(consts) -> dict:
 
 @dataclass
 class Study:
+    """Result of run_study: per-state errors of the fixed chain against the float golden,
+    flags, and the statistics of the formats (peaks, saturations, multiplies)."""
     seed: int
     states: int
     sigma: np.ndarray

@@ -55,6 +55,8 @@ def robots_dir() -> Path:
 
 @dataclass(frozen=True, eq=False)
 class Robot:
+    """A serial revolute arm as the golden models and the RTL generators see it: every
+    constant from its URDF (load_robot), n joints from the base to ee_frame."""
     name: str
     urdf: Path
     ee_frame: str

@@ -35,6 +35,7 @@ WIDTH = sum(int(np.prod(s)) for _, s in LAYOUT)
 
 @dataclass(frozen=True)
 class Setpoint:
+    """Targets at K control ticks, evaluated from segments (docs/TRAJECTORY.md)."""
     p: np.ndarray       # (K, 3) m
     R: np.ndarray       # (K, 3, 3)
     dx: np.ndarray      # (K, 6) (v; w) m/s, rad/s, world
@@ -44,6 +45,9 @@ class Setpoint:
 
 @dataclass(frozen=True)
 class Segment:
+    """One trajectory segment in the docs/TRAJECTORY.md format: start time and duration,
+    start pose, normalised-time cubic coefficients of position and of one angle about a fixed
+    axis."""
     t0: float
     duration: float
     p0: np.ndarray

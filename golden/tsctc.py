@@ -124,6 +124,8 @@ def link_pass(robot: Robot, q, dq) -> LinkPass:
 
 @dataclass
 class Terms:
+    """The TS-CTC terms of a batch of states (SPEC §2; golden.tsctc.terms): p, R, J, dx, dJdq,
+    M, h, Lambda, hx (and the helpers the control law uses), world axes."""
     p: np.ndarray
     R: np.ndarray
     J: np.ndarray

@@ -10,6 +10,10 @@ from hw.engine import DataflowUnit
 
 
 class AccelerationUnit(DataflowUnit):
+    """Acceleration unit: per link, dw, a at ddq = 0 without gravity and the momenta L, H_c
+    (golden/fixed/acceleration.py). Ports (hw/engine.py): i {meta, velocity_out}, o {meta,
+    acceleration_out}; one item per link, 0 .. n-1; lanes, overlap as for every engine unit."""
+
     def __init__(self, robot, lanes=1, overlap=True):
         super().__init__(model.unit(robot), robot.n, *fields.unit_fields(robot, "acceleration"),
                          lanes=lanes, overlap=overlap)

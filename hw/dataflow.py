@@ -51,6 +51,10 @@ def result_layout(n):
 
 
 class Dataflow(wiring.Component):
+    """The dataflow part (module docstring: ports, formats, cycles). consts:
+    golden.fixed.dataflow.FixedConstants; lanes: {unit: (full, constant)} over hw.registry's
+    defaults; pipelined / reuse: the ablation switches; fifo_depth: the three FIFOs' depth."""
+
     def __init__(self, consts, lanes=None, pipelined=True, reuse=True, fifo_depth=2):
         self.consts = consts
         self.n = consts.n

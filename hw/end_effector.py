@@ -10,6 +10,10 @@ from hw.engine import DataflowUnit
 
 
 class EndEffectorUnit(DataflowUnit):
+    """End-effector unit: on the last link, P, R_ee, dx and dJdq of the end-effector frame
+    (golden/fixed/end_effector.py). Ports (hw/engine.py): i {meta, acceleration_out} (the last
+    link only), o {meta, end_effector_out}; one item per step."""
+
     def __init__(self, robot, lanes=2, overlap=True):
         super().__init__(model.unit(robot), robot.n, *fields.unit_fields(robot, "end_effector"),
                          lanes=lanes, overlap=overlap)

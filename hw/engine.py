@@ -1,11 +1,15 @@
-"""Microcoded multiply-accumulate engine: the datapath shared by every dataflow unit.
+"""Microcoded multiply-accumulate engine: the datapath of every program unit.
 
-A unit (pose, velocity, ...) is described once in golden/fixed/<unit>.py as one program of
-rounded sums of products per link (golden.fixed.program). Here those very programs are
-list-scheduled onto the unit's MacLane multipliers (`lanes` = full lanes, or (full, constant):
-a constant lane multiplies only by an immediate, hw/mac.py, and takes only statements without a
-register x register product) and stored as microcode in a ROM per lane, with the robot's
-constants as immediates: the robot-specific part of the RTL is generated data.
+A unit (pose, velocity, ..., the task space) is described once in golden/fixed/<unit>.py as
+programs of rounded sums of products (golden.fixed.program): one per link for the dataflow
+units, one per item kind for the task-space unit (meta.link is the program index). Here those
+very programs are scheduled (hw/schedule.py) onto the unit's MacLane multipliers (`lanes` =
+full lanes, or (full, constant): a constant lane multiplies only by an immediate, hw/mac.py,
+and takes only statements without a register x register product) and reciprocal lanes
+(hw.reciprocal.ReciprocalLane, for reciprocal statements), and stored as microcode in a ROM per
+lane, with the robot's constants as immediates: the robot-specific part of the RTL is
+generated data. Registers and lanes are as wide as the unit's widest format; each statement
+saturates to its own format's width.
 The scheduler issues a statement's terms in the order their operands become ready (the sum is
 exact, so the order does not change the result), each term no earlier than READ_SLOTS after
 the statement that produces its operand; the operand fetch takes a result that is being

@@ -10,6 +10,10 @@ from hw.engine import DataflowUnit
 
 
 class ForceUnit(DataflowUnit):
+    """Force unit: per link, Newton-Euler force and moment with gravity (golden/fixed/force.py).
+    Ports (hw/engine.py): i {meta, acceleration_out}, o {meta, force_out}; one item per link,
+    0 .. n-1 (the pacer of the forward pass: 12 cycles a link for the Panda on 4 lanes)."""
+
     def __init__(self, robot, lanes=3, overlap=True):
         super().__init__(model.unit(robot), robot.n, *fields.unit_fields(robot, "force"),
                          lanes=lanes, overlap=overlap)

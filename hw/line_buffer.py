@@ -21,6 +21,9 @@ from hw.engine import payload_layout
 
 
 class LineBuffer(wiring.Component):
+    """Reverses each step's links (module docstring: ports, banks, 3 cycles a link).
+    n_links: links per step; fields: the payload words (hw.fields force_out)."""
+
     def __init__(self, n_links, fields):
         self.n = n_links
         self.layout = payload_layout(fields)

@@ -10,6 +10,11 @@ from hw.engine import DataflowUnit
 
 
 class PoseUnit(DataflowUnit):
+    """Pose unit: per link, R = R_prev R_rel and p = p_prev + R_prev r (golden/fixed/pose.py).
+    Ports (hw/engine.py): i {meta, hw.fields pose_in}, o {meta, pose_out}; one item per link,
+    links 0 .. n-1; `lanes` (full, constant) MAC lanes; overlap: accept the next link while
+    this one drains (where it shortens the pass)."""
+
     def __init__(self, robot, lanes=2, overlap=True):
         super().__init__(model.unit(robot), robot.n, *fields.unit_fields(robot, "pose"),
                          lanes=lanes, overlap=overlap)

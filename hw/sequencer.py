@@ -37,6 +37,10 @@ def states_layout(n):
 
 
 class Sequencer(wiring.Component):
+    """Input stage (module docstring): accepts a state, clamps q and dq with flags, issues
+    links 0 .. n-1 once per pass in `passes` (meta.mask); pipelined=False waits for `idle`
+    before each link (the ablation's baseline)."""
+
     def __init__(self, consts, passes=fields.PASSES_REUSE, pipelined=True):
         self.consts = consts
         self.n = consts.n

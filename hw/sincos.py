@@ -27,6 +27,9 @@ STAGES = CORDIC_STAGES + 1
 
 
 class SinCosUnit(wiring.Component):
+    """CORDIC sin/cos (module docstring): one angle a cycle, fully pipelined; i {meta, q, dq},
+    o {meta, s, c, dq} in order; busy while an angle is in flight."""
+
     def __init__(self):
         super().__init__({
             "i": In(stream.Signature(payload_layout(fields.SINCOS_IN))),

@@ -11,6 +11,9 @@ from amaranth.lib.wiring import In, Out
 
 
 class StreamFork(wiring.Component):
+    """Fork (module docstring): i to a and/or b as need_a / need_b say; layout: the payload
+    shape of all three streams. Nothing lost or duplicated under back-pressure."""
+
     def __init__(self, layout):
         super().__init__({
             "i": In(stream.Signature(layout)),

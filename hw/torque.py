@@ -10,6 +10,10 @@ from hw.engine import DataflowUnit
 
 
 class TorqueUnit(DataflowUnit):
+    """Torque unit: the backward pass, h_i = axis . n_i and the parent's force and moment
+    (golden/fixed/torque.py). Ports (hw/engine.py): i {meta, force_out} links n-1 .. 0 (from the
+    line buffer), o {meta, h}; carried state: the child's accumulated force and moment."""
+
     def __init__(self, robot, lanes=1, overlap=True):
         super().__init__(model.unit(robot), robot.n, *fields.unit_fields(robot, "torque"),
                          lanes=lanes, overlap=overlap)

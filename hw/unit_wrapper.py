@@ -8,6 +8,9 @@ from amaranth.lib import wiring
 
 
 class UnitWrapper(wiring.Component):
+    """All units side by side (module docstring): units {name: component}; ports
+    `<name>_i`, `<name>_o` are the units' own i and o."""
+
     def __init__(self, units):
         self.units = dict(units)
         members = {}

@@ -10,6 +10,10 @@ from hw.engine import DataflowUnit
 
 
 class VelocityUnit(DataflowUnit):
+    """Velocity unit: per link, w = R_rel^T w_prev + axis dq, v = R_rel^T (v_prev + w_prev x r)
+    (golden/fixed/velocity.py). Ports (hw/engine.py): i {meta, pose_out}, o {meta,
+    velocity_out}; one item per link, 0 .. n-1; lanes, overlap as for every engine unit."""
+
     def __init__(self, robot, lanes=1, overlap=True):
         super().__init__(model.unit(robot), robot.n, *fields.unit_fields(robot, "velocity"),
                          lanes=lanes, overlap=overlap)

@@ -56,6 +56,8 @@ SEQUENCE_LENGTH = 5
 
 @dataclass
 class Rollout:
+    """Closed-loop rollouts of a policy on the synthetic tasks: per episode success, steps,
+    inferences and the tool path (for the trajectory metrics)."""
     completed: np.ndarray       # (B,) tasks completed in order
     success: np.ndarray         # (B,) first task done
     steps: np.ndarray           # (B,) steps of the first task

@@ -67,6 +67,7 @@ def normalisation_std(std) -> torch.Tensor:
 
 @dataclass(frozen=True)
 class PolicyConfig:
+    """Hyper-parameters of one policy variant (baseline, Corki-T, Corki-ADAP, close-loop)."""
     variant: str = "corki"       # "corki" | "baseline"
     head: str = "per_channel"    # "per_channel" | "shared" (baseline head ablation only)
     take: int = 5                # steps executed per inference (Corki-T); baseline: 1
@@ -185,6 +186,9 @@ def _mlp(inp, hidden, out, depth=2):
 
 
 class TrajectoryPolicy(nn.Module):
+    """The policy head (paper Sec. 3): encoder, LSTM, per-channel trajectory heads (cubic
+    coefficients) or the baseline's one-action heads, gripper head; observations normalised
+    with the training statistics (constant dimensions get std 1)."""
     def __init__(self, cfg: PolicyConfig, obs_mean=None, obs_std=None):
         super().__init__()
         self.cfg = cfg

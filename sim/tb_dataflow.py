@@ -60,6 +60,8 @@ def unpack_result(n, word):
 
 
 class Harness:
+    """Drives the DUT's input stream with random gaps and its output with random stalls (seeded),
+    one loop turn a clock cycle, recording acceptances and results with their cycles."""
     def __init__(self, dut, n, seed, stall_in=0.0, stall_out=0.0):
         self.dut, self.n = dut, n
         self.rng = random.Random(seed)

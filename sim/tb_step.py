@@ -62,6 +62,8 @@ def unpack(vec, raw):
 
 
 class Harness:
+    """Drives the DUT's input stream with random gaps and its output with random stalls (seeded),
+    one loop turn a clock cycle, recording acceptances and results with their cycles."""
     def __init__(self, dut, vec, seed, stall_in=0.0, stall_out=0.0, spaced=False):
         self.dut, self.vec = dut, vec
         self.spaced = spaced
