@@ -22,19 +22,10 @@ from cocotb.triggers import ReadOnly, RisingEdge
 
 from hw.dataflow import POSE_WORDS, result_layout
 from hw.sequencer import states_layout
+from sim.tb_common import expect_no_result, seed_from_env, signed, vectors
 
 MASK32 = (1 << 32) - 1
 OUTPUTS = ("p", "R", "dx", "dJdq", "h")
-
-
-def _vectors():
-    v = np.load(os.environ["CORKI_VECTORS"])
-    return {k: v[k] for k in v.files}
-
-
-def _signed(x, bits=32):
-    x &= (1 << bits) - 1
-    return x - (1 << bits) if x >> (bits - 1) else x
 
 
 def pack_state(n, q, dq):
@@ -55,7 +46,7 @@ def unpack_result(n, word):
             out[name] = bits
         else:
             k = field.width // 32
-            out[name] = [_signed(bits >> (32 * j)) for j in range(k)]
+            out[name] = [signed(bits >> (32 * j)) for j in range(k)]
     return out
 
 
@@ -119,7 +110,7 @@ class Harness:
             await RisingEdge(self.dut.clk)
             await ReadOnly()
             raw = self.dut.pose_data.value.to_unsigned()
-            words.append([_signed(raw >> (32 * j)) for j in range(len(POSE_WORDS))])
+            words.append([signed(raw >> (32 * j)) for j in range(len(POSE_WORDS))])
             await RisingEdge(self.dut.clk)
         return words
 
@@ -138,34 +129,18 @@ def compare(got, vec, first=0):
     return bad
 
 
-async def expect_no_result(dut, cycles, why):
-    """Hold result ready for `cycles` cycles and fail (`why`) if any result appears."""
-    for _ in range(cycles):
-        dut.result__ready.value = 1
-        await ReadOnly()
-        extra = int(dut.result__valid.value)
-        await RisingEdge(dut.clk)
-        assert not extra, why
-
-
-def _seed():
-    seed = int(os.environ.get("CORKI_SEED", "1"))
-    print(f"CORKI_SEED={seed}")
-    return seed
-
-
 @cocotb.test()
 async def timing(dut):
     """Latency of one state alone (input accepted -> result), II of a back-to-back burst."""
-    vec = _vectors()
+    vec = vectors()
     n = int(vec["n"])
-    h = Harness(dut, n, _seed())
+    h = Harness(dut, n, seed_from_env())
     await h.start()
     await h.run(vec["qf"][:1], vec["dqf"][:1], 1, 20000)
     assert len(h.results) == 1, "no result for a single state"
     latency = h.results[0][0] - h.accepted[0]
     burst = min(8, len(vec["qf"]))
-    h2 = Harness(dut, n, _seed())
+    h2 = Harness(dut, n, seed_from_env())
     h2.cycle = 0
     await h2.run(vec["qf"][:burst], vec["dqf"][:burst], burst, 20000 * burst)
     assert len(h2.results) == burst
@@ -183,9 +158,9 @@ async def timing(dut):
 @cocotb.test()
 async def chain(dut):
     """Every state, random gaps and back-pressure: outputs == model, in order, none lost."""
-    vec = _vectors()
+    vec = vectors()
     n, B = int(vec["n"]), len(vec["qf"])
-    h = Harness(dut, n, _seed(), float(os.environ.get("CORKI_STALL_IN", "0.3")),
+    h = Harness(dut, n, seed_from_env(), float(os.environ.get("CORKI_STALL_IN", "0.3")),
                 float(os.environ.get("CORKI_STALL_OUT", "0.3")))
     await h.start()
     await h.run(vec["qf"], vec["dqf"], B, 3000 * (B + 2))
@@ -217,9 +192,9 @@ async def chain(dut):
 @cocotb.test()
 async def reset_mid_step(dut):
     """Reset while states are in flight, then restart: exact results, nothing stale."""
-    vec = _vectors()
+    vec = vectors()
     n = int(vec["n"])
-    seed = _seed()
+    seed = seed_from_env()
     h = Harness(dut, n, seed)
     await h.start()
     k = min(3, len(vec["qf"]))

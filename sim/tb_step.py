@@ -22,17 +22,9 @@ import numpy as np
 from cocotb.clock import Clock
 from cocotb.triggers import ReadOnly, RisingEdge
 
+from sim.tb_common import expect_no_result, seed_from_env, signed, vectors
+
 MAX_STEP_CYCLES = 5000          # generous bound per step: a step takes < 1,000 cycles
-
-
-def _vectors():
-    v = np.load(os.environ["CORKI_VECTORS"])
-    return {k: v[k] for k in v.files}
-
-
-def _signed(x, bits):
-    x &= (1 << bits) - 1
-    return x - (1 << bits) if x >> (bits - 1) else x
 
 
 def _fields(vec, side):
@@ -56,7 +48,7 @@ def unpack(vec, raw):
     for name, off, width in _fields(vec, "out"):
         field, k = name.rsplit(".", 1)
         bits = (raw >> off) & ((1 << width) - 1)
-        value = bits if field in ("flags", "cycles", "updated") else _signed(bits, width)
+        value = bits if field in ("flags", "cycles", "updated") else signed(bits, width)
         out.setdefault(field, []).append(value)
     return out
 
@@ -136,27 +128,11 @@ def compare(got, vec, steps):
     return bad
 
 
-async def expect_no_result(dut, cycles, why):
-    """Hold result ready for `cycles` cycles and fail (`why`) if any result appears."""
-    for _ in range(cycles):
-        dut.result__ready.value = 1
-        await ReadOnly()
-        extra = int(dut.result__valid.value)
-        await RisingEdge(dut.clk)
-        assert not extra, why
-
-
-def _seed():
-    seed = int(os.environ.get("CORKI_SEED", "1"))
-    print(f"CORKI_SEED={seed}")
-    return seed
-
-
 @cocotb.test()
 async def timing(dut):
     """Latency of one step alone (accepted -> result valid), II of a back-to-back burst."""
-    vec = _vectors()
-    h = Harness(dut, vec, _seed())
+    vec = vectors()
+    h = Harness(dut, vec, seed_from_env())
     await h.start()
     await h.run([0], 1, MAX_STEP_CYCLES)
     assert len(h.results) == 1, "no result for a single step"
@@ -164,7 +140,7 @@ async def timing(dut):
     hw_cycles = h.results[0][1]["cycles"][0]
     assert hw_cycles == latency, f"cycles field {hw_cycles} != measured latency {latency}"
     burst = min(4, len(vec["in_q"]))
-    h2 = Harness(dut, vec, _seed())
+    h2 = Harness(dut, vec, seed_from_env())
     await h2.run(list(range(burst)), burst, MAX_STEP_CYCLES * burst)
     assert len(h2.results) == burst
     times = [c for c, _ in h2.results]
@@ -181,9 +157,9 @@ async def timing(dut):
 @cocotb.test()
 async def steps(dut):
     """Every step, random gaps and back-pressure: results == model, in order, none lost."""
-    vec = _vectors()
+    vec = vectors()
     B = len(vec["in_q"])
-    h = Harness(dut, vec, _seed(), float(os.environ.get("CORKI_STALL_IN", "0.3")),
+    h = Harness(dut, vec, seed_from_env(), float(os.environ.get("CORKI_STALL_IN", "0.3")),
                 float(os.environ.get("CORKI_STALL_OUT", "0.3")),
                 os.environ.get("CORKI_SPACED", "0") == "1")
     await h.start()
@@ -203,9 +179,9 @@ async def steps(dut):
 @cocotb.test()
 async def reset_mid_step(dut):
     """Reset while a step is in flight (asserted), then restart: exact results, none stale."""
-    vec = _vectors()
+    vec = vectors()
     B = len(vec["in_q"])
-    seed = _seed()
+    seed = seed_from_env()
     h = Harness(dut, vec, seed)
     await h.start()
     k = min(2, B)

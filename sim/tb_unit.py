@@ -18,13 +18,9 @@ from cocotb.clock import Clock
 from cocotb.triggers import ReadOnly, RisingEdge
 
 from hw.engine import payload_layout
+from sim.tb_common import signed
 
 EXTRA_CYCLES = 400        # > any unit's cycles for one item (the end effector's 73 + drain)
-
-
-def _signed(x):
-    x &= (1 << 32) - 1
-    return x - (1 << 32) if x >> 31 else x
 
 
 @cocotb.test()
@@ -77,7 +73,7 @@ async def unit_stream(dut):
             m = word >> lout["meta"].offset
             got.append(({f: (m >> meta[f].offset) & ((1 << meta[f].width) - 1)
                          for f in ("link", "mask", "flags")},
-                        [_signed(word >> lout[f].offset) for f in out_fields]))
+                        [signed(word >> lout[f].offset) for f in out_fields]))
         await RisingEdge(dut.clk)
         if len(got) == len(links):
             break
