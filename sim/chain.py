@@ -9,15 +9,13 @@ bit-accurate model's outputs for the states, runs sim/tb_dataflow.py under cocot
 """
 from __future__ import annotations
 
-import tempfile
-from pathlib import Path
 
 import numpy as np
 
 from golden.fixed.dataflow import fixed_constants, run_dataflow
 from golden.robot import load_robot
-from hw.build import BUILD, verilog
-from sim.runner import run_cocotb
+from hw.build import verilog
+from sim.runner import run_testbench
 
 SAVED = ("p", "R", "dx", "dJdq", "h", "flags", "link_R", "link_p")
 
@@ -27,21 +25,10 @@ def run_chain(robot_spec, qf, dqf, sim="icarus", seed=1, tests="chain", ee_frame
     robot = robot or load_robot(robot_spec, ee_frame)
     model = run_dataflow(fixed_constants(robot), qf, dqf)
     path = verilog(robot_spec, ee_frame, "dataflow", **options)
-    (BUILD / "vectors").mkdir(parents=True, exist_ok=True)
-    work = Path(tempfile.mkdtemp(prefix="chain-", dir=BUILD / "vectors"))
-    vec = work / "vectors.npz"
-    np.savez(vec, n=robot.n, qf=np.asarray(qf, np.int64), dqf=np.asarray(dqf, np.int64),
-             **{k: model[k] for k in SAVED})
-    env = {"CORKI_VECTORS": str(vec), "CORKI_OUT": str(work / "rtl.npz"),
-           "CORKI_TIMING_OUT": str(work / "timing.npz"), "CORKI_SEED": str(seed),
-           "CORKI_STALL_IN": str(stall_in), "CORKI_STALL_OUT": str(stall_out)}
-    ntests, fails, results = run_cocotb(sim, path, "dataflow", "sim.tb_dataflow", env,
-                                        testcase=tests)
-    out = {"tests": ntests, "fails": fails, "results": results, "model": model}
-    if (work / "rtl.npz").exists():
-        z = np.load(work / "rtl.npz")
-        out["rtl"] = {k: z[k] for k in z.files}
-    if (work / "timing.npz").exists():
-        z = np.load(work / "timing.npz")
-        out["timing"] = {k: float(z[k]) for k in z.files}
+    vec = dict(n=robot.n, qf=np.asarray(qf, np.int64), dqf=np.asarray(dqf, np.int64),
+               **{k: model[k] for k in SAVED})
+    env = {"CORKI_SEED": str(seed), "CORKI_STALL_IN": str(stall_in),
+           "CORKI_STALL_OUT": str(stall_out)}
+    out = run_testbench(sim, path, "dataflow", "sim.tb_dataflow", vec, env, tests, "chain")
+    out["model"] = model
     return out

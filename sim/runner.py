@@ -131,3 +131,27 @@ def run_cocotb(sim, verilog_path, toplevel, test_module, env=None, testcase=None
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+def run_testbench(sim, verilog_path, toplevel, test_module, vectors, env=None, tests=None,
+                  prefix="tb"):
+    """One cocotb run with vectors: writes `vectors` ({key: array}) to a fresh folder under
+    build/vectors (CORKI_VECTORS), runs the tests with CORKI_OUT / CORKI_TIMING_OUT pointing
+    there, and returns {"tests", "fails", "results", "rtl" (CORKI_OUT's arrays, if written),
+    "timing" (CORKI_TIMING_OUT's numbers, if written)}."""
+    import numpy as np
+    (BUILD / "vectors").mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix=f"{prefix}-", dir=BUILD / "vectors"))
+    np.savez(work / "vectors.npz", **vectors)
+    full_env = {"CORKI_VECTORS": str(work / "vectors.npz"), "CORKI_OUT": str(work / "rtl.npz"),
+                "CORKI_TIMING_OUT": str(work / "timing.npz"), **(env or {})}
+    ntests, fails, results = run_cocotb(sim, verilog_path, toplevel, test_module, full_env,
+                                        testcase=tests)
+    out = {"tests": ntests, "fails": fails, "results": results}
+    if (work / "rtl.npz").exists():
+        z = np.load(work / "rtl.npz")
+        out["rtl"] = {k: z[k] for k in z.files}
+    if (work / "timing.npz").exists():
+        z = np.load(work / "timing.npz")
+        out["timing"] = {k: float(z[k]) for k in z.files}
+    return out

@@ -12,16 +12,13 @@ ii} when the timing test ran}.
 """
 from __future__ import annotations
 
-import tempfile
-from pathlib import Path
-
 import numpy as np
 
 from golden.fixed import taskspace as ts
 from golden.fixed.dataflow import fixed_constants, quantize_states, run_dataflow
 from golden.robot import load_robot
-from hw.build import BUILD, verilog
-from sim.runner import run_cocotb
+from hw.build import verilog
+from sim.runner import run_testbench
 
 
 def step_words(robot, q, dq, p_d, R_d, dx_d, ddx_d, kp, kv, damping, law="paper", kn=0.0,
@@ -101,30 +98,18 @@ def run_step(robot_spec, words, sim="icarus", seed=1, tests="steps", ee_frame=No
     df, out = model_step(robot, words)
     maps, tsu = payload_maps(robot, **options)
     path = verilog(robot_spec, ee_frame, "step", **options)
-    (BUILD / "vectors").mkdir(parents=True, exist_ok=True)
-    work = Path(tempfile.mkdtemp(prefix="step-", dir=BUILD / "vectors"))
-    vec = work / "vectors.npz"
     B = len(words["q"])
     ins = {f"in_{k}": np.asarray(words[k], np.int64).reshape(B, -1)
            for k in ("q", "dq", "p_d", "R_d", "dx_d", "ddx_d")}
-    np.savez(vec, **ins, **maps, **expected_fields(tsu, out),
-             kp=np.asarray(words["kp"], np.int64), kv=np.asarray(words["kv"], np.int64),
-             damping=np.int64(words["damping"]), law=np.int64(ts.LAWS.index(opts.law)),
-             kn=np.int64(opts.kn), gravity_free=np.int64(opts.gravity_free),
-             rate_limit=np.int64(opts.rate))
-    env = {"CORKI_VECTORS": str(vec), "CORKI_OUT": str(work / "rtl.npz"),
-           "CORKI_TIMING_OUT": str(work / "timing.npz"), "CORKI_SEED": str(seed),
-           "CORKI_STALL_IN": str(stall_in), "CORKI_STALL_OUT": str(stall_out),
-           "CORKI_SPACED": str(int(spaced))}
-    ntests, fails, results = run_cocotb(sim, path, "step", "sim.tb_step", env, testcase=tests)
-    res = {"tests": ntests, "fails": fails, "results": results, "model": out, "dataflow": df,
-           "tsu": tsu}
-    if (work / "rtl.npz").exists():
-        z = np.load(work / "rtl.npz")
-        res["rtl"] = {k: z[k] for k in z.files}
-    if (work / "timing.npz").exists():
-        z = np.load(work / "timing.npz")
-        res["timing"] = {k: float(z[k]) for k in z.files}
+    vec = dict(**ins, **maps, **expected_fields(tsu, out),
+               kp=np.asarray(words["kp"], np.int64), kv=np.asarray(words["kv"], np.int64),
+               damping=np.int64(words["damping"]), law=np.int64(ts.LAWS.index(opts.law)),
+               kn=np.int64(opts.kn), gravity_free=np.int64(opts.gravity_free),
+               rate_limit=np.int64(opts.rate))
+    env = {"CORKI_SEED": str(seed), "CORKI_STALL_IN": str(stall_in),
+           "CORKI_STALL_OUT": str(stall_out), "CORKI_SPACED": str(int(spaced))}
+    res = run_testbench(sim, path, "step", "sim.tb_step", vec, env, tests, "step")
+    res.update(model=out, dataflow=df, tsu=tsu)
     return res
 
 
@@ -311,3 +296,31 @@ def report_programs(robot) -> int:
         f"{k} Q{f.width - 1 - f.frac}.{f.frac}" for k, f in sorted(tsp.sized.items()))
         or "the table as it is"))
     return 0
+
+
+# ---- amaranth.sim helpers (tests drive ControlStep directly) -------------------------------
+
+STEP_FIELDS = ("q", "dq", "p_d", "R_d", "dx_d", "ddx_d")
+
+
+def sim_configure(ctx, dut, words):
+    """Set ControlStep's configuration ports from `words` (step_words) in an amaranth.sim
+    testbench; the result stream is held ready."""
+    opts = words.get("opts", ts.Options())
+    for k in range(ts.TASK_AXES):
+        ctx.set(dut.kp[k], int(words["kp"][k]))
+        ctx.set(dut.kv[k], int(words["kv"][k]))
+    ctx.set(dut.damping, words["damping"])
+    ctx.set(dut.law, ts.LAWS.index(opts.law))
+    ctx.set(dut.kn, opts.kn)
+    ctx.set(dut.gravity_free, int(opts.gravity_free))
+    ctx.set(dut.rate_limit, opts.rate)
+    ctx.set(dut.result.ready, 1)
+
+
+def sim_offer(ctx, dut, words, b):
+    """Put step b of `words` on ControlStep's steps payload (valid is the caller's)."""
+    pl = dut.steps.payload
+    for f in STEP_FIELDS:
+        for k, v in enumerate(np.asarray(words[f][b]).ravel()):
+            ctx.set(getattr(pl, f)[k], int(v))

@@ -14,7 +14,7 @@ from golden.tsctc import terms
 from hw.engine import DataflowUnit
 from hw.reciprocal import LATENCY, ReciprocalLane
 from hw.taskspace import ControlStep
-from sim.step import model_step, step_words
+from sim.step import model_step, sim_configure, sim_offer, step_words
 from sim.vectors import general_arm_urdf, light_wrist_urdf
 
 SEED = 8080
@@ -28,20 +28,9 @@ def run_control_step(robot, words, cycles=4000, options=None):
     got = []
 
     async def bench(ctx):
-        for k in range(ts.TASK_AXES):
-            ctx.set(dut.kp[k], int(words["kp"][k]))
-            ctx.set(dut.kv[k], int(words["kv"][k]))
-        ctx.set(dut.damping, words["damping"])
-        ctx.set(dut.law, ts.LAWS.index(opts.law))
-        ctx.set(dut.kn, opts.kn)
-        ctx.set(dut.gravity_free, int(opts.gravity_free))
-        ctx.set(dut.rate_limit, opts.rate)
-        ctx.set(dut.result.ready, 1)
-        pl = dut.steps.payload
+        sim_configure(ctx, dut, {**words, "opts": opts})
         for b in range(B):
-            for f in ("q", "dq", "p_d", "R_d", "dx_d", "ddx_d"):
-                for k, v in enumerate(words[f][b]):
-                    ctx.set(getattr(pl, f)[k], int(v))
+            sim_offer(ctx, dut, words, b)
             ctx.set(dut.steps.valid, 1)
             await ctx.tick().until(dut.steps.ready)
             ctx.set(dut.steps.valid, 0)

@@ -132,7 +132,7 @@ def test_control_step_under_back_pressure_keeps_every_step_and_its_own_flags():
     from golden.robot import load_robot
     from golden.tsctc import terms
     from hw.taskspace import ControlStep
-    from sim.step import model_step, step_words
+    from sim.step import model_step, sim_configure, sim_offer, step_words
     robot = load_robot("panda")
     rng = np.random.default_rng(SEED + 10)
     B = 6
@@ -151,11 +151,7 @@ def test_control_step_under_back_pressure_keeps_every_step_and_its_own_flags():
     got = []
 
     async def bench(ctx):
-        for k in range(ts.TASK_AXES):
-            ctx.set(dut.kp[k], int(words["kp"][k]))
-            ctx.set(dut.kv[k], int(words["kv"][k]))
-        ctx.set(dut.damping, words["damping"])
-        pl = dut.steps.payload
+        sim_configure(ctx, dut, words)          # (result.ready is driven below)
         k, ready, hold = 0, 0, 0
         for _ in range(40000):
             if hold == 0:
@@ -164,9 +160,7 @@ def test_control_step_under_back_pressure_keeps_every_step_and_its_own_flags():
             ctx.set(dut.result.ready, ready)
             v = k < B and rng.random() < 0.8
             if k < B:
-                for f in ("q", "dq", "p_d", "R_d", "dx_d", "ddx_d"):
-                    for j, x in enumerate(words[f][k]):
-                        ctx.set(getattr(pl, f)[j], int(x))
+                sim_offer(ctx, dut, words, k)
             ctx.set(dut.steps.valid, int(v))
             if v and ctx.get(dut.steps.ready):
                 k += 1
@@ -194,7 +188,7 @@ def test_control_step_after_a_reset_mid_step_gathers_the_right_bank():
     from golden.tsctc import terms
     from amaranth.hdl import ResetInserter, Signal
     from hw.taskspace import ControlStep
-    from sim.step import model_step, step_words
+    from sim.step import model_step, sim_configure, sim_offer, step_words
     robot = load_robot("panda")
     rng = np.random.default_rng(SEED + 11)
     B = 5
@@ -211,16 +205,9 @@ def test_control_step_after_a_reset_mid_step_gathers_the_right_bank():
     plan = [(0, 150), (1, None), (2, 450), (3, None), (4, 540), (0, None), (4, None)]
 
     async def bench(ctx):
-        for k in range(ts.TASK_AXES):
-            ctx.set(dut.kp[k], int(words["kp"][k]))
-            ctx.set(dut.kv[k], int(words["kv"][k]))
-        ctx.set(dut.damping, words["damping"])
-        ctx.set(dut.result.ready, 1)
-        pl = dut.steps.payload
+        sim_configure(ctx, dut, words)
         for b, reset_after in plan:
-            for f in ("q", "dq", "p_d", "R_d", "dx_d", "ddx_d"):
-                for j, x in enumerate(words[f][b]):
-                    ctx.set(getattr(pl, f)[j], int(x))
+            sim_offer(ctx, dut, words, b)
             ctx.set(dut.steps.valid, 1)
             await ctx.tick().until(dut.steps.ready)
             ctx.set(dut.steps.valid, 0)
