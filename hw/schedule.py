@@ -65,6 +65,7 @@ class Schedule:
     sat_widths: tuple = (WORD,)     # saturation widths, index = Instr.sat
     recip_formats: tuple = ()       # source format of each reciprocal lane
     reg_widths: dict = None         # register -> bits of its format
+    finish: list = None             # per program: statement dst -> slot of its last term
 
 
 def formats_of(spec) -> dict:
@@ -270,7 +271,8 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
                     banked=banked, width=width, sat_widths=sat_widths,
                     recip_formats=recip_formats,
                     reg_widths={r: fmt[r.split("@")[0]].width if r.split("@")[0] in fmt
-                                else width for r in regs})
+                                else width for r in regs},
+                    finish=finish_of)
 
 
 def _allocate(spec, names, all_slots, finish_of, read_of, mac_lanes):
@@ -284,12 +286,14 @@ def _allocate(spec, names, all_slots, finish_of, read_of, mac_lanes):
     same in every program. -> (register names, microcode with physical addresses)."""
     import heapq
     pinned = list(spec.inputs) + [x for x in spec.outputs if x not in spec.inputs]
-    # values one program leaves for another (read after the item boundary) keep theirs too
+    # values one program leaves for another (read by a program that does not make them)
+    # keep theirs too
     made = [{st.dst for st in p.stmts} for p in spec.programs]
     used = [{x for st in p.stmts for t in st.terms for x in (t.a, t.b) if x} for p in
             spec.programs]
-    pinned += sorted({x for k, mk in enumerate(made) for x in mk
-                      for j, uj in enumerate(used) if j != k and x in uj} - set(pinned))
+    everything = set().union(*made)
+    pinned += sorted({x for mj, uj in zip(made, used) for x in uj - mj if x in everything}
+                     - set(pinned))
     phys_names = list(pinned)
     old_index = {r: k for k, r in enumerate(names)}
     new_slots = []

@@ -11,22 +11,25 @@
 Bit-accurate model: golden.fixed.taskspace.run_taskspace on golden.fixed.dataflow's outputs
 (the same program: a mismatch is a hardware bug, never a drift between two copies).
 """
-from amaranth.hdl import Module, Mux, Signal, signed, unsigned
+from amaranth.hdl import Cat, Module, Mux, Signal, signed, unsigned
 from amaranth.lib import data, fifo, stream, wiring
 from amaranth.lib.wiring import In, Out
 
+from golden.fixed import gate as gate_model
 from golden.fixed import taskspace as model
 from golden.fixed.formats import (FLAG_BITS, FLAG_NEAR_SINGULAR, FLAG_RATE_LIMITED,
                                   FLAG_TAU_CLAMPED, TORQUE, WORD)
 from hw import registry
 from hw.dataflow import POSE_WORDS, Dataflow
 from hw.engine import DataflowUnit
+from hw.gate import COUNTER_BITS, GateUnit
 from hw.sequencer import clamp
 
 # (full lanes, constant lanes) of the task-space unit, from hw.registry: 6 x 6 + 2 x 3
 # DSP48E1 (48-bit lanes, hw.mac), plus 2 reciprocal lanes of 9.
 DEFAULT_LANES = registry.UNITS["taskspace"].lanes
 TARGET_WORDS = {"p_d": 3, "R_d": 9, "dx_d": 6, "ddx_d": 6}
+GROUP_BITS = gate_model.GROUP_NAMES        # bit g of `updated`: group g recomputed
 
 
 class TaskSpaceUnit(DataflowUnit):
@@ -58,7 +61,7 @@ def step_result_layout(tsu: TaskSpaceUnit):
     regs = {f: signed(tsu.out_widths.get(f, WORD)) for f in tsu.out_fields}
     return data.StructLayout({"tau": data.ArrayLayout(signed(WORD), n),
                               "flags": unsigned(FLAG_BITS), "cycles": unsigned(32),
-                              "updated": unsigned(3), "regs": data.StructLayout(regs)})
+                              "updated": unsigned(len(GROUP_BITS)), "regs": data.StructLayout(regs)})
 
 
 class OutputStage(wiring.Component):
@@ -175,6 +178,10 @@ class ControlStep(wiring.Component):
             "kn": In(signed(WORD)),
             "gravity_free": In(1),
             "rate_limit": In(signed(WORD)),
+            "gate": In(1),
+            "threshold": In(unsigned(gate_model.THRESHOLD.width)),
+            "updates": Out(data.ArrayLayout(unsigned(COUNTER_BITS), len(GROUP_BITS))),
+            "skips": Out(data.ArrayLayout(unsigned(COUNTER_BITS), len(GROUP_BITS))),
             "busy": Out(1),
         })
 
@@ -183,13 +190,18 @@ class ControlStep(wiring.Component):
         n = self.n
         m.submodules.dataflow = dfl = self.dataflow
         m.submodules.taskspace = tsu = self.tsu
+        m.submodules.gate = gate = GateUnit(self.consts.robot)
+        m.d.comb += [gate.enable.eq(self.gate), gate.threshold.eq(self.threshold),
+                     gate.damping.eq(self.damping), self.updates.eq(gate.updates),
+                     self.skips.eq(gate.skips)]
         m.submodules.output = ost = OutputStage(tsu)
         m.d.comb += [ost.gravity_free.eq(self.gravity_free), ost.rate.eq(self.rate_limit)]
         tlay = data.StructLayout({**{k: data.ArrayLayout(signed(WORD), w)
                                      for k, w in TARGET_WORDS.items()},
                                   "dq": data.ArrayLayout(signed(WORD), n)})
         m.submodules.targets = tq = fifo.SyncFIFO(width=tlay.size, depth=2)
-        m.submodules.stamps = sq = fifo.SyncFIFO(width=32, depth=4)
+        G = len(GROUP_BITS)
+        m.submodules.stamps = sq = fifo.SyncFIFO(width=32 + G, depth=4)   # {updated, time}
 
         now = Signal(32)
         m.d.sync += now.eq(now + 1)
@@ -197,12 +209,13 @@ class ControlStep(wiring.Component):
         # Admission: at most one step waits for its poses (scratchpad banks) at a time.
         waiting = Signal()                  # a step is in the dataflow part, not yet gathered
         st = self.steps.payload
-        ok = dfl.states.ready & tq.w_rdy & sq.w_rdy & ~waiting
+        ok = dfl.states.ready & tq.w_rdy & sq.w_rdy & ~waiting & gate.q.ready
         m.d.comb += [self.steps.ready.eq(ok), dfl.states.valid.eq(self.steps.valid & ok),
-                     tq.w_en.eq(self.steps.valid & ok), sq.w_en.eq(self.steps.valid & ok),
-                     sq.w_data.eq(now)]
+                     tq.w_en.eq(self.steps.valid & ok), gate.q.valid.eq(self.steps.valid & ok)]
         for i in range(n):
-            m.d.comb += [dfl.states.payload.q[i].eq(st.q[i]), dfl.states.payload.dq[i].eq(st.dq[i])]
+            m.d.comb += [dfl.states.payload.q[i].eq(st.q[i]), dfl.states.payload.dq[i].eq(st.dq[i]),
+                         gate.q.payload[i].eq(clamp(st.q[i], int(self.consts.q_min[i]),
+                                                    int(self.consts.q_max[i]))[0])]
         tin = tlay(tq.w_data)
         for k in TARGET_WORDS:
             m.d.comb += getattr(tin, k).eq(getattr(st, k))
@@ -218,11 +231,13 @@ class ControlStep(wiring.Component):
         got = Signal(range(n + 1))
         poses = [[Signal(signed(WORD), name=f"pose{i}_{w}") for w in POSE_WORDS]
                  for i in range(n)]
-        item0 = Signal()                    # program 0's item offered
-        item1_due = Signal()                # program 0 accepted: the tail item is next
+        item0 = Signal()                    # poses gathered: the step's first item is due
+        segments = Signal(len(model.SEGMENTS))   # programs 1 + k still to run (bit k)
+        item1_due = Signal()                # every poses-time item accepted: the tail is next
+        accepted_at = Signal(32)
         m.d.comb += dfl.pose_addr.eq(bank * n + link)
         with m.If(accepted):                # (only while ~waiting: one step in the dataflow)
-            m.d.sync += waiting.eq(1)
+            m.d.sync += [waiting.eq(1), accepted_at.eq(now)]
         with m.If(dfl.poses_done):
             m.d.sync += pending.eq(1)
         with m.If(pending & ~reading):
@@ -259,36 +274,59 @@ class ControlStep(wiring.Component):
         words["damping"], words["kn"] = self.damping, self.kn
         for f in tsu.in_fields:
             m.d.comb += getattr(ip, f).eq(words[f])
+        # Items: the gate's decision picks FULL (every group) or "always", the updated groups'
+        # segments and "post" (golden.fixed.taskspace.step_programs); then the law's tail.
+        decision = gate.decision.payload
+        first_seg = Signal(len(model.SEGMENTS))
+        seg = {name: k for k, name in enumerate(model.SEGMENTS)}
+        m.d.comb += first_seg.eq((1 << seg["post"]) | sum(
+            decision[g] << seg[name] for g, name in enumerate(GROUP_BITS)))
+        full = decision == gate_model.ALL_UPDATED
+        next_seg = Signal(range(len(model.SEGMENTS)))
+        for k in reversed(range(len(model.SEGMENTS))):     # the lowest pending segment
+            with m.If(segments[k]):
+                m.d.comb += next_seg.eq(k)
+        first = item0 & gate.decision.valid
         item1 = item1_due & dfl.result.valid
-        m.d.comb += [ip.meta.link.eq(Mux(item0, 0, 1 + self.law)),
-                     ip.meta.flags.eq(Mux(item0, 0, res.flags)),
-                     tsu.i.valid.eq(item0 | item1)]
+        m.d.comb += [ip.meta.link.eq(Mux(first, Mux(full, model.FULL, 1 + seg["always"]),
+                                         Mux(segments.any(), 1 + next_seg,
+                                             model.TAIL + self.law))),
+                     ip.meta.flags.eq(Mux(item1, res.flags, 0)),
+                     tsu.i.valid.eq(first | segments.any() | item1)]
         taken = tsu.i.valid & tsu.i.ready
-        with m.If(taken & item0):
-            m.d.sync += [item0.eq(0), item1_due.eq(1)]
-        with m.If(taken & ~item0):
+        with m.If(taken & first):
+            m.d.comb += [gate.decision.ready.eq(1), sq.w_en.eq(1),
+                         sq.w_data.eq(Cat(accepted_at, decision))]
+            m.d.sync += [item0.eq(0), segments.eq(Mux(full, 0, first_seg)),
+                         item1_due.eq(full)]
+        with m.If(taken & ~first & segments.any()):
+            rest = segments & ~(1 << next_seg)
+            m.d.sync += [segments.eq(rest), item1_due.eq(~rest.any())]
+        with m.If(taken & item1):
             m.d.comb += [dfl.result.ready.eq(1), tq.r_en.eq(1)]
             m.d.sync += [item1_due.eq(0), bank.eq(~bank), waiting.eq(0)]
 
         # Task-space result (program 1's; program 0's output item is dropped) -> output stage
         # -> result stream (cycles, updated added here).
         # Program 0's flags (a saturation, a pivot) are kept for the step's result.
-        tail_out = tsu.o.payload.meta.link != 0
+        tail_out = tsu.o.payload.meta.link >= model.TAIL
         flags0 = Signal(FLAG_BITS)
         m.d.comb += [ost.i.payload.eq(tsu.o.payload),
                      ost.i.payload.meta.flags.eq(tsu.o.payload.meta.flags | flags0),
                      ost.i.valid.eq(tsu.o.valid & tail_out),
                      tsu.o.ready.eq(ost.i.ready | ~tail_out)]
         with m.If(tsu.o.valid & tsu.o.ready):
-            m.d.sync += flags0.eq(Mux(tail_out, 0, tsu.o.payload.meta.flags))
+            m.d.sync += flags0.eq(Mux(tail_out, 0, flags0 | tsu.o.payload.meta.flags))
         out = self.result.payload
-        m.d.comb += [out.eq(ost.o.payload), out.cycles.eq(now - sq.r_data),
-                     out.updated.eq(0b111), self.result.valid.eq(ost.o.valid & sq.r_rdy),
+        stamp = sq.r_data[:32]
+        m.d.comb += [out.eq(ost.o.payload), out.cycles.eq(now - stamp),
+                     out.updated.eq(sq.r_data[32:]), self.result.valid.eq(ost.o.valid & sq.r_rdy),
                      ost.o.ready.eq(self.result.ready & sq.r_rdy)]
         with m.If(self.result.valid & self.result.ready):
             m.d.comb += sq.r_en.eq(1)
         m.d.comb += self.busy.eq(dfl.busy | waiting | tsu.busy | ost.o.valid | pending
-                                 | reading | item0 | item1_due)
+                                 | reading | item0 | segments.any() | item1_due
+                                 | gate.q.valid | ~gate.q.ready)
         return m
 
     @staticmethod

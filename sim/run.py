@@ -19,8 +19,9 @@
         recomputed), and the SI values of J (B, 6, n), M (B, n, n), Lambda (B, 6, 6), hx, F
         (B, 6). Checked bit for bit against the fixed model (exit 1 on a mismatch). Options:
         --law paper|joint-bias, --kn KN (null-space damping), --no-gravity (tau - g(q)),
-        --rate-limit NM_PER_STEP. Not in the RTL yet, refused with a clear error: --gate on,
-        --threshold.
+        --rate-limit NM_PER_STEP, --gate on with --threshold T (a relative change, default 0:
+        golden/fixed/gate.py): the rows are consecutive steps from reset, each group reused
+        while its score stays at or below T.
 
     python -m sim.run summary [--states N] [--seed S]      (= make sim)
         Builds the RTL, runs the chain testbench on a seeded batch on each available simulator

@@ -22,7 +22,7 @@ from sim.runner import run_testbench
 
 
 def step_words(robot, q, dq, p_d, R_d, dx_d, ddx_d, kp, kv, damping, law="paper", kn=0.0,
-               gravity_free=False, rate_limit=None):
+               gravity_free=False, rate_limit=None, gate_on=False, threshold=0.0):
     """Float steps -> (fixed words dict, host flags (B,)) as the host would send them; the
     options (golden.fixed.taskspace.Options) travel as words["opts"]."""
     qf, dqf, host_flags = quantize_states(q, dq)
@@ -34,7 +34,8 @@ def step_words(robot, q, dq, p_d, R_d, dx_d, ddx_d, kp, kv, damping, law="paper"
     return {"q": qf, "dq": dqf, "p_d": pd, "R_d": Rd.reshape(B, 9), "dx_d": dxd,
             "ddx_d": ddxd, "kp": kpf[0], "kv": kvf[0],
             "damping": int(ts.damping_fixed(damping, 1)[0]),
-            "opts": ts.options_fixed(law, kn, gravity_free, rate_limit)}, host_flags
+            "opts": ts.options_fixed(law, kn, gravity_free, rate_limit, gate_on, threshold)
+            }, host_flags
 
 
 def model_step(robot, words):
@@ -80,7 +81,8 @@ def payload_maps(robot, **options):
 
 def expected_fields(tsu, out) -> dict:
     """The model's result fields as the RTL names them: tau, flags and every register."""
-    exp = {"exp_tau": np.asarray(out.tau, np.int64), "exp_flags": out.flags[:, None]}
+    exp = {"exp_tau": np.asarray(out.tau, np.int64), "exp_flags": out.flags[:, None],
+           "exp_updated": np.asarray(out.updated, np.int64)[:, None]}
     for f in tsu.out_fields:
         exp[f"exp_{f}"] = np.asarray(out.regs[f], np.int64)[:, None]
     return exp
@@ -92,9 +94,9 @@ def run_step(robot_spec, words, sim="icarus", seed=1, tests="steps", ee_frame=No
     latency, as in a control loop), else back to back."""
     robot = robot or load_robot(robot_spec, ee_frame)
     opts = words.get("opts", ts.Options())
-    if opts.rate and set(tests.split(",")) - {"steps"}:
-        raise ValueError("with a rate limit the result depends on the step before: run the "
-                         "'steps' test alone (the others restart mid-sequence)")
+    if (opts.rate or opts.gate) and set(tests.split(",")) - {"steps"}:
+        raise ValueError("with a rate limit or the gate the result depends on the step before: "
+                         "run the 'steps' test alone (the others restart mid-sequence)")
     df, out = model_step(robot, words)
     maps, tsu = payload_maps(robot, **options)
     path = verilog(robot_spec, ee_frame, "step", **options)
@@ -105,7 +107,8 @@ def run_step(robot_spec, words, sim="icarus", seed=1, tests="steps", ee_frame=No
                kp=np.asarray(words["kp"], np.int64), kv=np.asarray(words["kv"], np.int64),
                damping=np.int64(words["damping"]), law=np.int64(ts.LAWS.index(opts.law)),
                kn=np.int64(opts.kn), gravity_free=np.int64(opts.gravity_free),
-               rate_limit=np.int64(opts.rate))
+               rate_limit=np.int64(opts.rate), gate=np.int64(opts.gate),
+               threshold=np.int64(opts.threshold))
     env = {"CORKI_SEED": str(seed), "CORKI_STALL_IN": str(stall_in),
            "CORKI_STALL_OUT": str(stall_out), "CORKI_SPACED": str(int(spaced))}
     res = run_testbench(sim, path, "step", "sim.tb_step", vec, env, tests, "step")
@@ -170,11 +173,8 @@ def cli_tsctc(args) -> int:
     import time
     from golden.fixed.formats import TORQUE
     from sim.runner import available_simulators
-    unsupported = (["--gate on"] if args.gate != "off" else []) + (
-        ["--threshold"] if args.threshold is not None else [])
-    if unsupported:
-        raise SystemExit(f"error: {', '.join(unsupported)}: the approximation gate is not in "
-                         "the RTL yet (every group is recomputed each step)")
+    if args.threshold is not None and args.gate != "on":
+        raise SystemExit("error: --threshold needs --gate on")
     try:
         robot = load_robot(args.robot, args.ee_frame)
         ts.build_program(robot)               # sizes the words; refuses an arm none can hold
@@ -188,7 +188,9 @@ def cli_tsctc(args) -> int:
         words, host_flags = step_words(robot, d["q"], d["dq"], d["p_d"], d["R_d"], d["dx_d"],
                                        d["ddx_d"], d["kp"], d["kv"], float(d["damping"]),
                                        law=args.law, kn=args.kn or 0.0,
-                                       gravity_free=args.no_gravity, rate_limit=args.rate_limit)
+                                       gravity_free=args.no_gravity, rate_limit=args.rate_limit,
+                                       gate_on=args.gate == "on",
+                                       threshold=args.threshold or 0.0)
     except ValueError as exc:
         raise SystemExit(f"error: {exc}")
     t0 = time.time()
@@ -203,13 +205,22 @@ def cli_tsctc(args) -> int:
     si = si_outputs(res["tsu"], rtl)
     np.savez(args.out, tau=TORQUE.to_float(rtl["tau"]), flags=flags,
              cycles=rtl["cycles"].reshape(B).astype(np.int64),
-             updated=np.ones((B, 3), dtype=bool), **si)
+             updated=updated_bits(rtl["updated"].reshape(B)), **si)
     bad = mismatches(res)
+    skipped = 1.0 - updated_bits(rtl["updated"].reshape(B)).mean(axis=0)
     print(f"{robot.name}: {B} steps on {args.sim} in {time.time() - t0:.1f} s, bit-exact "
           f"mismatches vs fixed model: {bad}, flagged steps: {int(np.count_nonzero(flags))}, "
+          f"skipped J/M/Lambda {', '.join(f'{100 * x:.1f} %' for x in skipped)}, "
           f"cycles per step {int(rtl['cycles'].min())}..{int(rtl['cycles'].max())}; "
           f"wrote {args.out}")
     return 1 if bad or res["fails"] else 0
+
+
+def updated_bits(words) -> np.ndarray:
+    """`updated` words (B,) -> (B, groups) bool, columns in golden.fixed.gate.GROUP_NAMES."""
+    from golden.fixed.gate import GROUP_NAMES
+    w = np.asarray(words, dtype=np.int64)
+    return np.stack([(w >> g) & 1 for g in range(len(GROUP_NAMES))], -1).astype(bool)
 
 
 # ---- make sim: the whole-step table --------------------------------------------------------
@@ -278,7 +289,8 @@ def report_programs(robot) -> int:
     tsu = TaskSpaceUnit(robot)
     tsu._MustUse__silence = True
     tsp, sch = tsu.program, tsu.sched
-    names = ["poses (program 0)"] + [f"tail, law {law}" for law in ts.LAWS]
+    names = (["poses, every group (FULL)"] + [f"poses, segment {k}" for k in ts.SEGMENTS]
+             + [f"tail, law {law}" for law in ts.LAWS])
     print(f"{robot.name}: task-space unit, lanes {tsu.full_lanes} full + {tsu.const_lanes} "
           f"constant ({sch.width}-bit) + {len(sch.recip_formats)} reciprocal")
     print(f"{'program':24s} {'statements':>10s} {'multiplies':>10s} {'slots':>6s} "
@@ -315,6 +327,8 @@ def sim_configure(ctx, dut, words):
     ctx.set(dut.kn, opts.kn)
     ctx.set(dut.gravity_free, int(opts.gravity_free))
     ctx.set(dut.rate_limit, opts.rate)
+    ctx.set(dut.gate, int(opts.gate))
+    ctx.set(dut.threshold, opts.threshold)
     ctx.set(dut.result.ready, 1)
 
 

@@ -2,7 +2,7 @@
 
 Driven by environment variables (set by sim/step.py, which computes the model's answers):
     CORKI_VECTORS  npz: the step words `in_<field>` (B, k) int64, the configuration kp, kv
-                   (6,), damping, law, kn, gravity_free, rate_limit, the payload maps (in_names / in_offsets / in_widths of the
+                   (6,), damping, law, kn, gravity_free, rate_limit, gate, threshold, the payload maps (in_names / in_offsets / in_widths of the
                    steps stream, out_names / out_offsets / out_widths of the result stream),
                    and the expected result fields `exp_<field>` (B, k) int64
     CORKI_OUT      npz written with what the RTL produced (`<field>` (B, k), tb_cycles)
@@ -77,6 +77,8 @@ class Harness:
         dut.kn.value = int(vec["kn"]) & 0xFFFFFFFF
         dut.gravity_free.value = int(vec["gravity_free"])
         dut.rate_limit.value = int(vec["rate_limit"]) & 0xFFFFFFFF
+        dut.gate.value = int(vec["gate"])
+        dut.threshold.value = int(vec["threshold"]) & 0xFFFFFFFF
         await self.reset()
 
     async def reset(self, cycles=3):

@@ -20,8 +20,9 @@ from sim.vectors import general_arm_urdf, light_wrist_urdf
 SEED = 8080
 
 
-def run_control_step(robot, words, cycles=4000, options=None):
-    """Drive ControlStep in amaranth.sim with every step back to back -> results (dicts)."""
+def run_control_step(robot, words, cycles=4000, options=None, counters=False):
+    """Drive ControlStep in amaranth.sim with every step back to back -> results (dicts;
+    counters: with the gate's update / skip counters as they are when the result is out)."""
     opts = options or ts.Options()
     dut = ControlStep(fixed_constants(robot))
     B = len(words["q"])
@@ -43,7 +44,11 @@ def run_control_step(robot, words, cycles=4000, options=None):
                 r = dut.result.payload
                 got.append({"tau": [int(x) for x in ctx.get(r.tau)],
                             "flags": ctx.get(r.flags), "cycles": ctx.get(r.cycles),
+                            "updated": ctx.get(r.updated),
                             **{f: ctx.get(getattr(r.regs, f)) for f in dut.tsu.out_fields}})
+                if counters:
+                    got[-1]["updates"] = [int(x) for x in ctx.get(dut.updates)]
+                    got[-1]["skips"] = [int(x) for x in ctx.get(dut.skips)]
                 if len(got) == B:
                     break
     sim = Simulator(dut)
@@ -190,7 +195,7 @@ def test_flags_of_the_poses_program_reach_the_steps_result():
                           words["dx_d"], words["ddx_d"], np.broadcast_to(words["kp"], (40, 6)),
                           np.broadcast_to(words["kv"], (40, 6)), np.zeros(40, dtype=np.int64))
     regs, sat0 = execute(tsp.programs[0], dict(regs), 40)
-    _, sat1 = execute(tsp.programs[1], regs, 40)
+    _, sat1 = execute(tsp.programs[ts.TAIL], regs, 40)
     only0 = np.flatnonzero(sat0 & ~sat1)
     assert len(only0), "no state saturates in program 0 alone"
     b = int(only0[0])

@@ -16,7 +16,7 @@ from golden.fixed.dataflow import fixed_constants
 from golden.fixed.formats import ROT, TORQUE
 from golden.fixed.program import UnitBuilder, UnitSpec
 from golden.robot import load_robot
-from hw.schedule import (B_REG, READ_SLOTS, RECIP_READ_SLOTS, schedule)
+from hw.schedule import (B_IMM, B_REG, READ_SLOTS, RECIP_READ_SLOTS, schedule)
 
 
 @pytest.fixture(scope="module")
@@ -51,36 +51,53 @@ def check_reads(stmts, slots, initial, n_mac):
         writes.setdefault(run[-1][0] + lat + 1, []).append((lane, run))
         for t, _ in run:
             reads.setdefault(t + 1, []).append((lane, t))
-    value = dict(initial)
+    value = {r: frozenset([x]) for r, x in initial.items()}   # register -> names it holds
     seen = {}                                   # (lane, slot) -> register file at its fetch
-    problems, named = [], set()
+    problems = []
     for c in range(max(list(writes) + list(reads)) + 1):
         for lane, run in writes.get(c, []):
             got = [_operands(seen[(lane, t)], ins, lane, n_mac) for t, ins in run]
-            ok = [st for st in stmts if st.dst not in named and len(st.terms) == len(run)
-                  and _same_operands(st, got)]
+            shift = run[-1][1].shift
+            ok = [st for st in stmts if len(st.terms) == len(run)
+                  and (st.op == "recip" or st.shift == shift) and _same_operands(st, got)]
             if not ok:
                 problems.append(f"cycle {c}: lane {lane} wrote r{run[-1][1].dst} from "
                                 f"{got[:3]}: no statement reads that")
                 continue
-            named.add(ok[0].dst)
-            value[run[-1][1].dst] = ok[0].dst
+            # statements with the same operands, products and rounding (e.g. a copy of a
+            # rotation entry as R_ee and as a row of Y) are the same value: the register
+            # holds all of their names
+            # (they differ only in their saturation width, which no such copy reaches)
+            value[run[-1][1].dst] = frozenset(st.dst for st in ok)
         for lane, t in reads.get(c, []):
             seen[(lane, t)] = dict(value)
     return problems
 
 
 def _operands(regs, ins, lane, n_mac):
-    a = None if ins.a_imm else regs.get(ins.a, f"?r{ins.a}")
-    b = regs.get(ins.b, f"?r{ins.b}") if (lane < n_mac and ins.b_mode == B_REG) else None
-    return a, b
+    """(names a may be, names b may be, immediate, neg, shl) of one microcode word: two
+    statements with the same operand names (t = md + sigma, q = md + 2 sigma) differ in
+    their immediates."""
+    a = frozenset([None]) if ins.a_imm else regs.get(ins.a, frozenset([f"?r{ins.a}"]))
+    b = (regs.get(ins.b, frozenset([f"?r{ins.b}"])) if (lane < n_mac and ins.b_mode == B_REG)
+         else frozenset([None]))
+    imm = ins.imm if (ins.a_imm or ins.b_mode == B_IMM) else None
+    return a, b, imm, ins.neg, ins.shl
 
 
-def _same_operands(stmt, read_names):
-    want = sorted((str(t.a) if t.kind != "c" and t.a is not None else "None",
-                   str(t.b) if t.kind in ("vv", "vr") else "None") for t in stmt.terms)
-    got = sorted((str(a), str(b)) for a, b in read_names)
-    return want == got
+def _same_operands(stmt, reads):
+    """Each term of stmt matched to its own read (greedy: names are rarely ambiguous)."""
+    left = list(reads)
+    for t in stmt.terms:
+        a = t.a if t.kind != "c" else None
+        b = t.b if t.kind in ("vv", "vr") else None
+        imm = t.imm if t.kind in ("vc", "c") or (t.kind == "vr" and t.a is None) else None
+        hit = next((r for r in left if a in r[0] and b in r[1] and r[2] == imm
+                    and r[3] == int(t.neg) and r[4] == t.shl), None)
+        if hit is None:
+            return False
+        left.remove(hit)
+    return True
 
 
 def test_taskspace_schedule_reads_every_operand_at_the_right_value(panda):

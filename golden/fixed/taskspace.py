@@ -46,6 +46,7 @@ from golden.fixed.formats import (ANG_ACC, ANG_VEL, FLAG_NEAR_SINGULAR, FLAG_OVE
                                   FLAG_PIVOT, FLAG_RATE_LIMITED, FLAG_TAU_CLAMPED, IMM_BITS,
                                   JACOBIAN, JOINT_VEL, LIN_ACC, LIN_VEL, POS, ROT, TORQUE,
                                   QFormat)
+from golden.fixed import gate
 from golden.fixed.program import Program, UnitBuilder, UnitSpec, cross, execute
 
 # ---- task-space formats (signed; `width` bits, `frac` fraction bits) ------------------------
@@ -78,8 +79,10 @@ W_TS = _f("ts_dlinv", 48, 24, "kg", "D_A^-1 L_A^-1 (<= 1/damping^2 * max L_A^-1)
 LAMBDA = _f("ts_lambda", 48, 32, "kg or kg m", "Lambda = A^-1 (<= 1/damping^2)")
 G_M = _f("ts_jminv", 48, 34, "1/(kg m)",
          "G = J M^-1 (poses only; the tail's g = G h; Panda 155, UR10 1.9e3)")
-P_TS = _f("ts_lambda_jminv", 48, 32, "1/m or 1",
-          "P = Lambda J M^-1 (hx = P h - Lambda dJdq); bounded by the damping")
+GDQ_TS = _f("ts_jminv_dq", 48, 32, "1/(kg m s)",
+            "G dq (null-space damping: Jbar^T dq = Lambda G dq)")
+BIAS_ACC = _f("ts_bias_acc", 48, 24, "m/s^2 or rad/s^2",
+              "v = G h - dJdq (hx = Lambda v) and w = u + v (F = Lambda w)")
 ORI_ERR = _f("ts_ori_err", 32, 30, "rad", "orientation error e_o = 1/2 sum R_i x R_d,i")
 GAIN = _f("ts_gain", 32, 19, "1/s^2 or 1/s", "gains kp, kv per task axis (<= 4096)")
 U_TS = _f("ts_u", 35, 24, "m/s^2", "u = ddx_d + kp e + kv de (commanded acceleration)")
@@ -91,7 +94,7 @@ FORCE_TS = _f("ts_force", 48, 24, "N or N m",
 DAMPING = _f("ts_damping", 32, 30, "", "damping (register); damping^2 is added in A_TS")
 
 TS_FORMATS = {f.name: f for f in (MOMENT1, IWORLD, COMP_INERTIA, MOMENTUM, MASS_TS, L_M,
-                                  Y_J, Z_J, A_TS, L_A, LINV, W_TS, LAMBDA, G_M, P_TS,
+                                  Y_J, Z_J, A_TS, L_A, LINV, W_TS, LAMBDA, G_M, GDQ_TS, BIAS_ACC,
                                   ORI_ERR, GAIN, U_TS, PDQ_TS, JPDQ_TS, FORCE_TS, DAMPING)}
 # Inputs of the control law taken in the dataflow's formats: p_d POS, R_d ROT, dx_d
 # LIN_VEL;ANG_VEL, ddx_d LIN_ACC;ANG_ACC (what the trajectory unit produces). tau: TORQUE.
@@ -102,9 +105,20 @@ LAMBDA_SINGULAR = 100.0        # max_k Lambda_kk above this: FLAG_NEAR_SINGULAR 
                                # poses, sigma_min(J) >= 0.05, stay below 80; docs/NUMERICS.md)
 # (FLAG_PIVOT, FLAG_NEAR_SINGULAR, FLAG_TAU_CLAMPED live with the other flags in formats.py.)
 
-GROUPS = ("jacobian", "mass_matrix", "gravity", "ldlt_m", "project", "ldlt_a", "lambda",
-          "bias_force", "control_law", "torque")
-LAWS = ("paper", "joint-bias")    # program 1 + index: the tail of each control law
+GROUPS = ("axes", "jacobian", "moments", "mass_matrix", "gravity", "ldlt_m", "project",
+          "ldlt_a", "lambda", "bias_force", "control_law", "torque")
+LAWS = ("paper", "joint-bias")    # program TAIL + index: the tail of each control law
+# The approximation gate's matrix groups (paper Sec. 4.3) and the statement groups each one
+# recomputes; a skipped group leaves its registers as the last update wrote them. J's angular
+# rows are columns of the link rotations (or "axes" statements): current every step.
+GATED = dict(zip(gate.GROUP_NAMES, (("jacobian",), ("mass_matrix", "ldlt_m"),
+                                     ("project", "ldlt_a", "lambda"))))
+# Programs of the unit, in meta.link order: program 0 is the whole poses-time chain in one
+# schedule (a step that updates every group); a gated step runs "always", the updated
+# groups' segments and "post" (what reads a gated group but must follow dq) instead; then
+# the law's tail.
+SEGMENTS = ("always", *GATED, "post")
+FULL, TAIL = 0, 1 + len(SEGMENTS)
 
 
 # ---- register names (shared with the RTL's stream fields) ----------------------------------
@@ -130,7 +144,7 @@ ACCEL = (LIN_ACC,) * 3 + (ANG_ACC,) * 3
 
 
 def pose_inputs(n) -> dict:
-    """{register: QFormat} of program 0's inputs (item 0): the link poses and the damping."""
+    """{register: QFormat} of the link poses and the damping."""
     f = {}
     for i in range(n):
         f.update({x: ROT for row in link_R(i) for x in row})
@@ -139,13 +153,19 @@ def pose_inputs(n) -> dict:
     return f
 
 
-def input_formats(n) -> dict:
-    """{register: QFormat} of the program's inputs, in stream order: program 0's (link poses,
-    damping), then program 1's: the dataflow results dx, dJdq, h, the targets and gains."""
-    f = pose_inputs(n)
-    f.update(dict(zip(_v("dx", 6), TWIST)))
+def late_inputs(n) -> dict:
+    """{register: QFormat} of the inputs that arrive with the dataflow's result (item 1): dx,
+    dJdq, h. Everything else is known when the link poses are (item 0)."""
+    f = dict(zip(_v("dx", 6), TWIST))
     f.update(dict(zip(_v("dJ", 6), ACCEL)))
     f.update({x: TORQUE for x in _v("h", n)})
+    return f
+
+
+def early_inputs(n) -> dict:
+    """{register: QFormat} of program 0's inputs (item 0): the link poses, the damping, and
+    what came with the state (targets, the clamped dq) or sits in registers (gains, kn)."""
+    f = pose_inputs(n)
     f.update({x: POS for x in _v("pd", 3)})
     f.update({x: ROT for row in _m("Rd", 3, 3) for x in row})
     f.update(dict(zip(_v("dxd", 6), TWIST)))
@@ -154,6 +174,12 @@ def input_formats(n) -> dict:
     f.update({x: JOINT_VEL for x in _v("dq", n)})
     f["kn"] = GAIN
     return f
+
+
+def input_formats(n) -> dict:
+    """{register: QFormat} of the program's inputs, in stream order: program 0's
+    (early_inputs), then the tail's (late_inputs)."""
+    return {**early_inputs(n), **late_inputs(n)}
 
 
 def _axis_kind(axis):
@@ -216,7 +242,7 @@ class _Chain(_Builder):
     def jacobian(self):
         """z_i = R_i axis_i (alias of a signed column when axis_i = +-e_k); J_lin,i = z_i x
         (p_ee - p_i); J_ang,i = z_i."""
-        self.group = "jacobian"
+        self.group = "axes"
         n = self.n
         pe, Re = self.end_effector_pose()
         self.pe, self.Re = pe, Re
@@ -229,6 +255,7 @@ class _Chain(_Builder):
                 else:
                     self.S(self.z[i][r], ROT,
                            [(R[r][c], float(self.robot.axis[i][c])) for c in range(3)])
+        self.group = "jacobian"
         self.J = [[None] * n for _ in range(6)]
         for i in range(n):
             d = [self.S(f"d{i}_{k}", POS, [(pe[k], 1.0), (link_p(i)[k], 1.0, -1)])
@@ -254,11 +281,12 @@ class _Chain(_Builder):
         """Composite rigid bodies about the joint origins, tip to base (no world-origin moments:
         every lever is a short difference). For body k = links k..n-1 about p_k:
             RI_k    = R_k I_k^o            (I_k^o: link inertia about its joint origin)
-            sigma_k = R_k (m c)_k + sigma_{k+1} + md_k,   md_k = mc_{k+1} d_k, d_k = p_{k+1}-p_k
-            C_k     = RI_k R_k^T + C_{k+1} + (md_k.d_k + 2 sigma_{k+1}.d_k) I
-                      - (md_k + sigma_{k+1}) d_k^T - d_k sigma_{k+1}^T
+            sigma_k = R_k (m c)_k + t_k,   t_k = mc_{k+1} d_k + sigma_{k+1}, d_k = p_{k+1} - p_k
+            C_k     = RI_k R_k^T + C_{k+1} + (q_k . d_k) I - t_k d_k^T - d_k sigma_{k+1}^T,
+                      q_k = mc_{k+1} d_k + 2 sigma_{k+1}  (the diagonal: sum_{e != a} q_e d_e)
             L_k = z_k x sigma_k,  H_k = C_k z_k
-            M_jk = z_j . (H_k + (p_k - p_j) x L_k), j <= k (M_kk = z_k . H_k), mirrored."""
+            M_jk = z_j . (H_k + (p_k - p_j) x L_k) = z_j . N_k + w_j . L_k, j < k, with
+            N_k = H_k + p_k x L_k, w_j = p_j x z_j (M_kk = z_k . H_k), mirrored."""
         self.group = "mass_matrix"
         rb, n = self.robot, self.n
         sig = C = None
@@ -266,19 +294,28 @@ class _Chain(_Builder):
         mc_next = 0.0
         self.Lk, self.Hk = [None] * n, [None] * n
         for k in reversed(range(n)):
+            self.group = "mass_matrix"
             R, m, c = link_R(k), float(rb.mass[k]), np.asarray(rb.com[k], float)
             Io = np.asarray(rb.inertia[k], float) + m * (c @ c * np.eye(3) - np.outer(c, c))
             RI = [[self.S(f"RI{k}_{a}{e}", IWORLD, [(R[a][j], float(Io[j, e])) for j in range(3)])
                    for e in range(3)] for a in range(3)]
             own = [[(R[a][j], float(m * c[j])) for j in range(3)] for a in range(3)]
+            self.group = "moments"          # sigma (and what it needs): g(q) reads it too
             if k < n - 1:
                 d = [self.S(f"dk{k}_{a}", POS, [(link_p(k + 1)[a], 1.0), (link_p(k)[a], 1.0, -1)])
                      for a in range(3)]
-                md = [self.S(f"md{k}_{a}", MOMENT1, [(d[a], mc_next)]) for a in range(3)]
-                new_sig = [self.S(f"sig{k}_{a}", MOMENT1,
-                                  own[a] + [(sig[a], 1.0), (md[a], 1.0)]) for a in range(3)]
+                # t = md + sigma_{k+1}, q = md + 2 sigma_{k+1} (md = mc_{k+1} d): the shift
+                # of C_{k+1} from p_{k+1} to p_k is then 2 products an entry.
+                t = [self.S(f"t{k}_{a}", MOMENT1, [(d[a], mc_next), (sig[a], 1.0)])
+                     for a in range(3)]
+                new_sig = [self.S(f"sig{k}_{a}", MOMENT1, own[a] + [(t[a], 1.0)])
+                           for a in range(3)]
+                self.group = "mass_matrix"
+                q = [self.S(f"q{k}_{a}", MOMENT1, [(d[a], mc_next), (sig[a], 2.0)])
+                     for a in range(3)]
             else:
                 new_sig = [self.S(f"sig{k}_{a}", MOMENT1, own[a]) for a in range(3)]
+                self.group = "mass_matrix"
             new_C = {}
             for a in range(3):
                 for bb in range(a, 3):
@@ -286,9 +323,9 @@ class _Chain(_Builder):
                     if k < n - 1:
                         prods.append((C[a, bb], 1.0))
                         if a == bb:
-                            prods += [(md[e], d[e]) for e in range(3)]
-                            prods += [(sig[e], d[e]) for e in range(3)] * 2
-                        prods += [(md[a], d[bb], -1), (sig[a], d[bb], -1), (d[a], sig[bb], -1)]
+                            prods += [(q[e], d[e]) for e in range(3) if e != a]
+                        else:
+                            prods += [(t[a], d[bb], -1), (d[a], sig[bb], -1)]
                     new_C[a, bb] = new_C[bb, a] = self.S(f"C{k}_{a}{bb}", COMP_INERTIA, prods)
             sig, C = new_sig, new_C
             sigma_of[k] = sig
@@ -299,18 +336,20 @@ class _Chain(_Builder):
                                  [(C[a, e], self.z[k][e]) for e in range(3)]) for a in range(3)]
         self.M = [[None] * n for _ in range(n)]
         self.sigma = sigma_of
+        # Moments about the world origin make every entry a 6-term dot product: with
+        # N_k = H_k + p_k x L_k and w_j = p_j x z_j,
+        #   z_j . (H_k + (p_k - p_j) x L_k) = z_j . N_k + w_j . L_k.
+        w = [[self.S(f"w{j}_{a}", MOMENTUM, pr) for a, pr in
+              enumerate(cross(link_p(j), self.z[j]))] for j in range(n)]
+        N = [[self.S(f"N{k}_{a}", MOMENTUM, [(self.Hk[k][a], 1.0)] + pr) for a, pr in
+              enumerate(cross(link_p(k), self.Lk[k]))] if k else None for k in range(n)]
         for k in range(n):
             for j in range(k + 1):
-                if j == k:
-                    v = self.Hk[k]
-                else:
-                    pk, pj = link_p(k), link_p(j)
-                    v = [self.S(f"v{j}_{k}_{a}", MOMENTUM,
-                                [(self.Hk[k][a], 1.0)] + cross(pk, self.Lk[k])[a]
-                                + [(x, y, -s) for x, y, s in cross(pj, self.Lk[k])[a]])
-                         for a in range(3)]
-                self.M[j][k] = self.M[k][j] = self.S(
-                    f"M_{j}_{k}", MASS_TS, [(self.z[j][a], v[a]) for a in range(3)])
+                prods = [(self.z[j][a], self.Hk[k][a]) for a in range(3)]
+                if j < k:
+                    prods = ([(self.z[j][a], N[k][a]) for a in range(3)]
+                             + [(w[j][a], self.Lk[k][a]) for a in range(3)])
+                self.M[j][k] = self.M[k][j] = self.S(f"M_{j}_{k}", MASS_TS, prods)
 
     def gravity(self):
         """g(q), the joint torques that hold the arm against gravity: g_k = z_k . (sigma_k x
@@ -328,15 +367,19 @@ class _Chain(_Builder):
                                     [(self.z[k][a], w[a]) for a in range(3)]))
 
     def project(self):
-        """Y = L^-1 J^T (forward substitution), Z = D^-1 Y, A = Z^T Y + d^2 I (upper triangle,
-        mirrored), and G = Z^T L^-1 = J M^-1 (as G^T = L^-T Z, back substitution), so the
-        tail needs only g = G h once h arrives."""
+        """Y = L^-1 J'^T (forward substitution), Z = D^-1 Y, A = Z^T Y + d^2 I (upper triangle,
+        mirrored), and G = J M^-1 (as G'^T = L^-T Z, back substitution), so the tail needs
+        only P = Lambda G. The factors are of M' = Q M Q, the joints in reverse order (Q the
+        reversal, J' = J Q): M's tip-end entries are the first the composite-body recursion
+        finishes, so the factorisation runs beside it. A does not depend on the order; G's
+        row i' is joint n-1-i'."""
         self.group = "project"
         n, L, r = self.n, self.LM, self.rM
+        joint = [n - 1 - i for i in range(n)]
         Y = [[None] * 6 for _ in range(n)]
         for i in range(n):
             for a in range(6):
-                Y[i][a] = self.S(f"Y_{i}_{a}", Y_J, [(self.J[a][i], 1.0)]
+                Y[i][a] = self.S(f"Y_{i}_{a}", Y_J, [(self.J[a][joint[i]], 1.0)]
                                  + [(L[i][k], Y[k][a], -1) for k in range(i)])
         Z = [[self.S(f"Z_{i}_{a}", Z_J, [(Y[i][a], r[i])]) for a in range(6)] for i in range(n)]
         d2 = self.S("damping_sq", A_TS, [("damping", "damping")])
@@ -345,12 +388,12 @@ class _Chain(_Builder):
             for c in range(a, 6):
                 prods = [(Z[i][a], Y[i][c]) for i in range(n)] + ([(d2, 1.0)] if a == c else [])
                 self.A[a][c] = self.A[c][a] = self.S(f"A_{a}_{c}", A_TS, prods)
-        self.GT = [[None] * 6 for _ in range(n)]
+        GT = [[None] * 6 for _ in range(n)]
         for i in reversed(range(n)):
             for a in range(6):
-                self.GT[i][a] = self.S(f"GT_{i}_{a}", G_M, [(Z[i][a], 1.0)]
-                                       + [(L[k][i], self.GT[k][a], -1)
-                                          for k in range(i + 1, n)])
+                GT[i][a] = self.S(f"GT_{joint[i]}_{a}", G_M, [(Z[i][a], 1.0)]
+                                  + [(L[k][i], GT[k][a], -1) for k in range(i + 1, n)])
+        self.GT = [GT[joint[j]] for j in range(n)]     # by joint
 
     def lambda_matrix(self):
         """Linv = L_A^-1 (Linv_ij = -sum_{j<=k<i} L_ik Linv_kj, unit diagonal), W = D^-1 Linv,
@@ -373,18 +416,21 @@ class _Chain(_Builder):
                     f"Lam_{a}_{c}", LAMBDA, [(W[k][a], Li[k][c]) for k in range(c, 6)])
 
     def bias_force(self):
-        """P = Lambda G (poses only), then hx = Lambda (G h - dJdq) = P h - Lambda dJdq."""
+        """v = G h - dJdq, hx = Lambda v (G = J M^-1 from project); and G dq for the
+        null-space damping (dq comes with the state: program 0)."""
         self.group = "bias_force"
-        n = self.n
-        self.P = P = [[self.S(f"P_{a}_{i}", P_TS, [(self.Lam[a][c], self.GT[i][c]) for c in range(6)])
-              for i in range(n)] for a in range(6)]
-        self.hx = [self.S(f"hx_{a}", FORCE_TS, [(P[a][i], f"h_{i}") for i in range(n)]
-                          + [(self.Lam[a][c], f"dJ_{c}", -1) for c in range(6)])
+        n, G = self.n, self.GT
+        self.Gdq = [self.S(f"Gdq_{a}", GDQ_TS, [(G[i][a], f"dq_{i}") for i in range(n)])
+                    for a in range(6)]
+        self.v = [self.S(f"v_{a}", BIAS_ACC, [(G[i][a], f"h_{i}") for i in range(n)]
+                         + [(f"dJ_{a}", 1.0, -1)]) for a in range(6)]
+        self.hx = [self.S(f"hx_{a}", FORCE_TS, [(self.Lam[a][c], self.v[c]) for c in range(6)])
                    for a in range(6)]
 
     def control_law(self):
         """e_p = p_d - p, e_o = 1/2 sum_i R[:,i] x R_d[:,i], de = dx_d - dx,
-        u = ddx_d + kp e + kv de (per task axis), F = Lambda u + hx."""
+        u = ddx_d + kp e + kv de (per task axis); paper: F = Lambda (u + v) = Lambda u + hx
+        (one product with Lambda after h, not two); joint-bias: F = Lambda (u - dJdq)."""
         self.group = "control_law"
         Re, Rd = self.Re, _m("Rd", 3, 3)
         e = [self.S(f"e_{k}", POS, [(f"pd_{k}", 1.0), (self.pe[k], 1.0, -1)]) for k in range(3)]
@@ -396,20 +442,20 @@ class _Chain(_Builder):
               for k in range(6)]
         u = [self.S(f"u_{k}", U_TS, [(f"kp_{k}", e[k]), (f"kv_{k}", de[k]),
                                      (f"ddxd_{k}", 1.0)]) for k in range(6)]
-        if self.law == "paper":             # F = Lambda u + hx
-            self.F = [self.S(f"F_{a}", FORCE_TS, [(self.Lam[a][c], u[c]) for c in range(6)]
-                             + [(self.hx[a], 1.0)]) for a in range(6)]
-        else:                               # joint-bias: F = Lambda (u - dJdq); tau adds h
-            self.F = [self.S(f"F_{a}", FORCE_TS, [(self.Lam[a][c], u[c]) for c in range(6)]
-                             + [(self.Lam[a][c], f"dJ_{c}", -1) for c in range(6)])
-                      for a in range(6)]
+        if self.law == "paper":
+            w = [self.S(f"w_{k}", BIAS_ACC, [(u[k], 1.0), (self.v[k], 1.0)]) for k in range(6)]
+        else:
+            w = [self.S(f"w_{k}", BIAS_ACC, [(u[k], 1.0), (f"dJ_{k}", 1.0, -1)])
+                 for k in range(6)]
+        self.F = [self.S(f"F_{a}", FORCE_TS, [(self.Lam[a][c], w[c]) for c in range(6)])
+                  for a in range(6)]
 
     def torque(self):
         """tau = J^T F (+ h for joint-bias) + Kn (J^T Jbar^T dq - dq): null-space joint
-        damping (I - J^T Jbar^T)(-Kn dq), Jbar^T = P = Lambda J M^-1; Kn 0 adds nothing."""
+        damping (I - J^T Jbar^T)(-Kn dq), Jbar^T dq = Lambda G dq; Kn 0 adds nothing."""
         self.group = "torque"
         n = self.n
-        y = [self.S(f"pdq_{a}", PDQ_TS, [(self.P[a][i], f"dq_{i}") for i in range(n)])
+        y = [self.S(f"pdq_{a}", PDQ_TS, [(self.Lam[a][c], self.Gdq[c]) for c in range(6)])
              for a in range(6)]
         t = [self.S(f"jpdq_{i}", JPDQ_TS, [(self.J[a][i], y[a]) for a in range(6)])
              for i in range(n)]
@@ -422,7 +468,9 @@ class _Chain(_Builder):
         self.jacobian()
         self.mass_matrix()
         self.gravity()
-        self.LM, self.rM = self.ldlt("m", self.M, self.n, MASS_TS, L_M)
+        rev = list(reversed(range(self.n)))              # tip first: see project()
+        self.LM, self.rM = self.ldlt("m", [[self.M[i][j] for j in rev] for i in rev], self.n,
+                                     MASS_TS, L_M)
         self.project()
         self.LA, self.rA = self.ldlt("a", self.A, 6, A_TS, L_A)
         self.lambda_matrix()
@@ -432,18 +480,35 @@ class _Chain(_Builder):
         self.outputs = exposed(self)
         whole = self.b.program([x for names in self.outputs.values() for x in names
                                 if x in self.b.fmt])
-        # Program 0 needs the link poses only; program 1 is whatever reads (transitively) an
-        # input that arrives later (dataflow results, targets, gains).
-        late = set(input_formats(self.n)) - set(pose_inputs(self.n))
-        parts = ([], [])
+        # Program 0 is everything computable before the dataflow's result (poses, targets,
+        # dq, gains); the tail is whatever reads (transitively) dx, dJdq or h.
+        late = set(late_inputs(self.n))
+        early, tail = [], []
         for st in whole.stmts:
             reads = {x for t in st.terms for x in (t.a, t.b) if x is not None}
-            tail = bool(reads & late)
-            if tail:
+            if reads & late:
                 late.add(st.dst)
-            parts[tail].append(st)
-        self.programs = [Program(stmts=p, known=whole.known) for p in parts]
+            (tail if st.dst in late else early).append(st)
+        self.programs = [Program(stmts=p, known=whole.known)
+                         for p in (early, *self.segments(early), tail)]
         return self
+
+    def segments(self, early):
+        """program 0's statements by SEGMENTS: a gated group's own, "post" for the rest that
+        read one (transitively), "always" for the others."""
+        seg_of_group = {g: name for name, groups in GATED.items() for g in groups}
+        seg, after = {}, set()
+        for st in early:
+            reads = {x for t in st.terms for x in (t.a, t.b) if x is not None}
+            name = seg_of_group.get(self.group_of[st.dst])
+            if name is None:
+                name = "post" if reads & after else "always"
+            elif reads & {x for x, s_ in seg.items() if s_ == "post"}:
+                raise AssertionError(f"{st.dst} (a gated group) reads a post statement")
+            if name != "always":
+                after.add(st.dst)
+            seg[st.dst] = name
+        return [[st for st in early if seg[st.dst] == name] for name in SEGMENTS]
 
 
 def ldlt_program(size, fmt_a, fmt_l):
@@ -523,7 +588,8 @@ def unit_spec(tsp) -> UnitSpec:
     outs = output_registers(tsp)
     return UnitSpec(name="taskspace", inputs={x: tsp.formats[x] for x in tsp.inputs},
                     outputs={x: tsp.formats[x] for x in outs if x not in tsp.inputs},
-                    carry={}, carry_fmt={}, programs=list(tsp.programs), link_order=[0, 1, 2],
+                    carry={}, carry_fmt={}, programs=list(tsp.programs),
+                    link_order=list(range(len(tsp.programs))),
                     program_inputs=[set(x) for x in tsp.program_inputs])
 
 
@@ -540,7 +606,7 @@ SIZING_MARGIN = 4.0
 MAX_EXTRA_BITS = 10
 SIZED = ("ts_first_moment", "ts_inertia", "ts_comp_inertia", "ts_momentum", "ts_mass",
          "ts_ldl_m", "ts_y", "ts_z", "ts_lambda_inv", "ts_ldl_a", "ts_linv", "ts_dlinv",
-         "ts_lambda", "ts_jminv", "ts_lambda_jminv", "ts_jbar_dq", "ts_null_dq")
+         "ts_lambda", "ts_jminv", "ts_jminv_dq", "ts_bias_acc", "ts_jbar_dq", "ts_null_dq")
 
 
 @contextmanager
@@ -576,7 +642,7 @@ def _peaks(robot, batch=SIZING_STATES, seed=SIZING_SEED) -> dict:
         kp, kv = gains_fixed(0.0, 0.0, batch)
         words = input_words(tsp, df, p, R, dxd, dxd, kp, kv,
                             damping_fixed(DEFAULT_DAMPING, batch))
-        _, _, _, _, st = run_program(tsp, words, np.zeros(batch, dtype=np.int64))
+        _, _, _, _, st, _ = run_program(tsp, words, np.zeros(batch, dtype=np.int64))
         return {k: v * wide[k].lsb for k, v in st.peak.items() if k in wide}
 
 
@@ -612,15 +678,15 @@ def build_program(robot) -> TaskSpaceProgram:
         with formats_replaced(sized):
             ch = _Chain(robot, "paper").build()
             jb = _Chain(robot, "joint-bias").build()
-        if ch.programs[0].stmts != jb.programs[0].stmts:
+        if [p.stmts for p in ch.programs[:TAIL]] != [p.stmts for p in jb.programs[:TAIL]]:
             raise AssertionError("the two laws' poses programs differ")
+        early, late = list(early_inputs(robot.n)), list(late_inputs(robot.n))
         _CACHE[key] = (robot, TaskSpaceProgram(
-            robot=robot, programs=[ch.programs[0], ch.programs[1], jb.programs[1]],
+            robot=robot, programs=ch.programs[:TAIL] + [ch.programs[TAIL], jb.programs[TAIL]],
             formats={**ch.b.fmt, **jb.b.fmt},
             aliases={k: v for k, v in ch.b.aliases.items()}, group_of=ch.group_of,
             outputs=ch.outputs, inputs=list(input_formats(robot.n)),
-            program_inputs=[list(pose_inputs(robot.n))] + [
-                [x for x in input_formats(robot.n) if x not in pose_inputs(robot.n)]] * 2,
+            program_inputs=[early, early] + [[]] * (TAIL - 2) + [late] * len(LAWS),
             sized=sized))
     return _CACHE[key][1]
 
@@ -643,6 +709,7 @@ class TaskSpaceOut:
     tau_raw: np.ndarray      # TORQUE ints before the clamp
     tau: np.ndarray          # TORQUE ints, clamped
     flags: np.ndarray        # FLAG_* bits (B,)
+    updated: np.ndarray      # golden.fixed.gate bits (B,): groups recomputed this step
     mults: dict              # (group, width a, width b) -> multiplies per state
     sat_by: dict             # format name -> (B,) bool, states where that format saturated
     peak: dict               # format name -> largest |integer| seen before saturation
@@ -763,21 +830,28 @@ class _Stats:
 class Options:
     """Run-time registers of the task-space part (hw/taskspace.py ControlStep ports):
     law (LAWS), kn (null-space damping gain, GAIN int), gravity_free (output tau - g(q): a
-    Franka adds its own gravity), rate (torque-rate limit per step, TORQUE int; 0 = off)."""
+    Franka adds its own gravity), rate (torque-rate limit per step, TORQUE int; 0 = off),
+    gate (the approximation gate on) and threshold (golden.fixed.gate.THRESHOLD int)."""
     law: str = "paper"
     kn: int = 0
     gravity_free: bool = False
     rate: int = 0
+    gate: bool = False
+    threshold: int = 0
 
     def __post_init__(self):
         if self.law not in LAWS:
             raise ValueError(f"law must be one of {LAWS}, got {self.law!r}")
         if not 0 <= self.kn <= GAIN.max_int or not 0 <= self.rate <= TORQUE.max_int:
             raise ValueError("kn and the rate limit must be non-negative and fit their words")
+        if not 0 <= self.threshold <= gate.THRESHOLD.max_int:
+            raise ValueError("the gate threshold must be non-negative and fit its word")
 
 
-def options_fixed(law="paper", kn=0.0, gravity_free=False, rate_limit=None) -> Options:
-    """Float options (kn in N m s/rad, rate_limit in N m per step or None) -> Options."""
+def options_fixed(law="paper", kn=0.0, gravity_free=False, rate_limit=None, gate_on=False,
+                  threshold=0.0) -> Options:
+    """Float options (kn in N m s/rad, rate_limit in N m per step or None, threshold a
+    relative change) -> Options."""
     for name, v in (("kn", kn), ("rate limit", 0.0 if rate_limit is None else rate_limit)):
         if not np.isfinite(v) or v < 0:
             raise ValueError(f"{name} must be finite and >= 0, got {v}")
@@ -785,7 +859,8 @@ def options_fixed(law="paper", kn=0.0, gravity_free=False, rate_limit=None) -> O
     rate = 0 if rate_limit is None else int(np.floor(rate_limit * 2.0 ** TORQUE.frac))
     if s1 or rate > TORQUE.max_int or (rate_limit is not None and rate == 0):
         raise ValueError("kn or the rate limit is out of range of its word")
-    return Options(law=law, kn=int(kni), gravity_free=bool(gravity_free), rate=rate)
+    return Options(law=law, kn=int(kni), gravity_free=bool(gravity_free), rate=rate,
+                   gate=bool(gate_on), threshold=gate.threshold_word(threshold))
 
 
 def output_stage(tsp, regs, batch, opts: Options = Options(), prev=None):
@@ -812,25 +887,73 @@ def output_stage(tsp, regs, batch, opts: Options = Options(), prev=None):
     return raw, tau, clamped, limited, np.asarray(near, dtype=bool)
 
 
-def run_program(tsp: TaskSpaceProgram, words: dict, in_flags, opts: Options = Options()):
-    """Execute the poses program and the law's tail on input words -> (regs, tau_raw, tau,
-    flags (B,), stats)."""
+def step_programs(updated: int) -> list:
+    """Program indices a step runs before its tail, for `updated` (golden.fixed.gate bits):
+    FULL when every group is recomputed, else "always", the updated groups, "post"."""
+    if updated == gate.ALL_UPDATED:
+        return [FULL]
+    groups = [1 + SEGMENTS.index(g) for k, g in enumerate(gate.GROUP_NAMES) if updated >> k & 1]
+    return [1 + SEGMENTS.index("always"), *groups, 1 + SEGMENTS.index("post")]
+
+
+def run_program(tsp: TaskSpaceProgram, words: dict, in_flags, opts: Options = Options(),
+                q=None):
+    """Execute a step's programs on input words -> (regs, tau_raw, tau, flags (B,), stats,
+    updated (B,)). Gate off: every state on its own (FULL and the tail, vectorised). Gate on:
+    the states are consecutive steps from reset (q: their clamped ANGLE ints (B, n)), each
+    reusing the registers of the groups the gate skips."""
     batch = len(next(iter(words.values())))
+    tail = TAIL + LAWS.index(opts.law)
+    if opts.gate:
+        return _run_gated(tsp, words, in_flags, opts, q, tail)
     regs = dict(words)
     events = {}
     stats = _Stats(tsp, batch)
     sat = np.zeros(batch, dtype=bool)
-    for prog in (tsp.programs[0], tsp.programs[1 + LAWS.index(opts.law)]):
+    for prog in (tsp.programs[FULL], tsp.programs[tail]):
         regs, s = execute(prog, regs, batch, events=events, on_result=stats)
         sat |= s
+    updated = np.full(batch, gate.ALL_UPDATED, dtype=np.int64)
+    return (regs, *_finish_step(tsp, regs, batch, opts, in_flags, sat, events.get("pivot", False)),
+            stats, updated)
+
+
+def _finish_step(tsp, regs, batch, opts, in_flags, sat, pivot):
+    """Output stage and flags of executed steps -> (tau_raw, tau, flags)."""
     raw, tau, clamped, limited, near = output_stage(tsp, regs, batch, opts)
     flags = np.asarray(in_flags, dtype=np.int64).copy()
     flags |= np.where(sat, FLAG_OVERFLOW, 0)
-    flags |= np.where(np.asarray(events.get("pivot", False)), FLAG_PIVOT, 0)
+    flags |= np.where(np.asarray(pivot), FLAG_PIVOT, 0)
     flags |= np.where(near, FLAG_NEAR_SINGULAR, 0)
     flags |= np.where(clamped, FLAG_TAU_CLAMPED, 0)
     flags |= np.where(limited, FLAG_RATE_LIMITED, 0)
-    return regs, raw, tau, flags, stats
+    return raw, tau, flags
+
+
+def _run_gated(tsp, words, in_flags, opts, q, tail):
+    """run_program with the gate on: one state after the other on persistent registers."""
+    batch = len(next(iter(words.values())))
+    if q is None or len(q) != batch:
+        raise ValueError("the gate needs the clamped q of every step")
+    state = gate.GateState(tsp.robot.n)
+    regs, snaps = {}, []
+    stats = _Stats(tsp, batch)
+    sat = np.zeros(batch, dtype=bool)
+    pivot = np.zeros(batch, dtype=bool)
+    updated = np.zeros(batch, dtype=np.int64)
+    for b in range(batch):
+        updated[b] = gate.decide(tsp.robot, state, q[b], int(words["damping"][b]),
+                                 opts.threshold, True)
+        regs.update({k: v[b:b + 1] for k, v in words.items()})
+        events = {}
+        for p in step_programs(int(updated[b])) + [tail]:
+            regs, s = execute(tsp.programs[p], regs, 1, events=events, on_result=stats)
+            sat[b] |= bool(s[0])
+        pivot[b] = bool(np.any(events.get("pivot", False)))
+        snaps.append(dict(regs))
+    regs = {k: np.concatenate([np.asarray(sn[k]) for sn in snaps]) for k in snaps[-1]}
+    stats.sat_by = {}                      # per state, not per batch, on this path
+    return (regs, *_finish_step(tsp, regs, batch, opts, in_flags, sat, pivot), stats, updated)
 
 
 def _matrix(tsp, regs, names, shape):
@@ -844,7 +967,7 @@ def _matrix(tsp, regs, names, shape):
 
 def run_taskspace(robot, df: dict, p_d, R_d, dx_d, ddx_d, kp, kv,
                   damping: float = DEFAULT_DAMPING, law="paper", kn=0.0, gravity_free=False,
-                  rate_limit=None) -> TaskSpaceOut:
+                  rate_limit=None, gate_on=False, threshold=0.0) -> TaskSpaceOut:
     """The task-space chain on the outputs `df` of golden.fixed.dataflow.run_dataflow (or any
     dict with the same keys and formats: p, R, dx, dJdq, h, link_R, link_p, flags).
     Targets and gains are floats (converted as the host / trajectory unit would)."""
@@ -856,7 +979,8 @@ def run_taskspace(robot, df: dict, p_d, R_d, dx_d, ddx_d, kp, kv,
                    | np.where(in_sat, FLAG_OVERFLOW, 0))
     return run_taskspace_fixed(robot, df, pd, Rd, dxd, ddxd, kpf, kvf,
                                damping_fixed(damping, B),
-                               options_fixed(law, kn, gravity_free, rate_limit))
+                               options_fixed(law, kn, gravity_free, rate_limit, gate_on,
+                                             threshold))
 
 
 def run_taskspace_fixed(robot, df: dict, pd, Rd, dxd, ddxd, kp, kv, damping,
@@ -871,7 +995,8 @@ def run_taskspace_fixed(robot, df: dict, pd, Rd, dxd, ddxd, kp, kv, damping,
                         np.broadcast_to(kv, (B, TASK_AXES)), np.broadcast_to(damping, (B,)),
                         opts.kn)
     flags0 = np.asarray(df.get("flags", np.zeros(B, dtype=np.int64)), dtype=np.int64)
-    regs, raw, tau, flags, st = run_program(tsp, words, flags0, opts)
+    q = df.get("q_clamped")
+    regs, raw, tau, flags, st, updated = run_program(tsp, words, flags0, opts, q)
     n = robot.n
 
     def vec(prefix, k):
@@ -883,7 +1008,7 @@ def run_taskspace_fixed(robot, df: dict, pd, Rd, dxd, ddxd, kp, kv, damping,
                   (6, 6)),
         Lambda=_matrix(tsp, regs, tsp.outputs["Lambda"], (6, 6)),
         hx=vec("hx", 6), e=vec("e", 6), de=vec("de", 6), u=vec("u", 6),
-        F=vec("F", 6), tau_raw=raw, tau=tau, flags=flags, mults=tsp.mults(),
+        F=vec("F", 6), tau_raw=raw, tau=tau, flags=flags, updated=updated, mults=tsp.mults(),
         sat_by={k: np.asarray(v, bool).reshape(B, -1).any(-1) if np.ndim(v) else
                 np.full(B, bool(v)) for k, v in st.sat_by.items()},
         peak=st.peak, acc_bits=st.acc_bits, regs=regs)
