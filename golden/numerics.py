@@ -403,8 +403,9 @@ def render(st: Study, robot, consts, damping, ablation=None, others=(), sens=(),
          f"- sin/cos (CORDIC, golden/fixed/sincos.py): measured max |error| over +-2 pi: "
          f"{sc:.2e} (TRIG lsb {TRIG.lsb:.1e}).",
          f"- reciprocal (golden/fixed/reciprocal.py): normalised 1.{recip.M_FRAC} input "
-         f"mantissa, seed table 2^{recip.SEED_INDEX} x {recip.SEED_FRAC} bits, two "
-         f"Newton-Raphson steps; the LDL^T units use its floating form (mantissa "
+         f"mantissa, linearly interpolated seed (table 2^{recip.SEED_INDEX} x {recip.SEED_BITS} "
+         f"bits: offset and slope), one Newton-Raphson step in residual form, "
+         f"{recip.LATENCY} cycles; the LDL^T units use its floating form (mantissa "
          f"1.{recip.MANT_FRAC} in [1, 2) and an exponent, `{reciprocal_format(ts.MASS_TS).name}`, `{reciprocal_format(ts.A_TS).name}`: one register each, golden.fixed.program.pack_reciprocal), so a reciprocal "
          "keeps its relative precision whatever the pivot's size. Measured on 20,000 "
          f"log-uniform inputs each in {ts.MASS_TS.name} and {ts.A_TS.name}: max relative "

@@ -1,4 +1,5 @@
 """Reciprocal unit: RTL == bit-accurate model (amaranth.sim), and model vs exact 1/x error bound."""
+import math
 from fractions import Fraction
 
 import numpy as np
@@ -20,7 +21,7 @@ FORMATS = [(ts.MASS_TS.width, ts.MASS_TS.frac, 48, 36), (ts.A_TS.width, ts.A_TS.
 def edge_inputs(w_in):
     top = (1 << (w_in - 1)) - 1
     return [0, -1, -(1 << (w_in - 1)), 1, 2, 3, top, top - 1, 1 << (w_in - 2),
-            (1 << (w_in - 2)) - 1, 1 << (w_in // 2), 5, 1000]
+            (1 << (w_in - 2)) - 1, 1 << (w_in // 2), 5, 1000] + [1 << j for j in range(w_in - 1)]
 
 
 def stimuli(w_in, count, rng):
@@ -134,20 +135,81 @@ def test_zero_and_negative_saturate_with_flag():
         assert all(f == model.NONPOSITIVE | model.SATURATED for f in flags)
 
 
-def test_internal_widths_hold_for_every_seed_interval():
-    # the worst cases of the Newton-Raphson steps sit at the ends of the seed intervals
-    MF = model.M_FRAC
+def _interval_points():
+    """Mantissas 1.M_FRAC at and next to both ends and the middle of every seed interval (the
+    seed's line is exact at neither end: its worst errors sit there), plus seeded random ones."""
+    MF, SI = model.M_FRAC, model.SEED_INDEX
+    w = 1 << (MF - SI)
+    rng = np.random.default_rng(SEED + 3)
     ms = []
-    for i in range(1 << model.SEED_INDEX):
-        a = (1 << MF) + (i << (MF - model.SEED_INDEX))
-        b = a + (1 << (MF - model.SEED_INDEX)) - 1
-        ms += [a, a + 1, (a + b) // 2, b - 1, b]
+    for i in range(1 << SI):
+        a = (1 << MF) + i * w
+        ms += [a, a + 1, a + 2, a + w // 2 - 1, a + w // 2, a + w - 2, a + w - 1]
+        ms += [a + int(v) for v in rng.integers(0, w, 40)]
+    return ms
+
+
+def test_internal_widths_hold_for_every_seed_interval():
+    MF = model.M_FRAC
+    ms = _interval_points()
     st = model.stages(np.array(ms, dtype=object), MF + 2, MF, 40, 30)
+    assert [int(v) for v in st["m"]] == ms
     assert max(abs(int(v)) for v in st["d"]) < 1 << (model.D_BITS - 1)
-    assert max(int(v) for v in st["y1"]) < 1 << (model.Y1_FRAC + 1)
+    assert all(-(1 << (model.YQ_BITS - 1)) <= int(v) < 1 << (model.YQ_BITS - 1) for v in st["yq"])
+    assert all(-(1 << (model.DH_BITS - 1)) <= int(v) < 1 << (model.DH_BITS - 1) for v in st["dh"])
+    assert all(1 << (model.Y0_FRAC - 1) <= int(v) < 1 << model.Y0_FRAC for v in st["y0"])
     assert max(int(v) for v in st["y2"]) < 1 << (model.Y2_FRAC + 1)
-    rel = max(abs(Fraction(int(y2) * int(m), 1 << (2 * MF)) - 1) for y2, m in zip(st["y2"], ms))
+    seed = max(abs(Fraction(int(y0) * m, 1 << (MF + model.Y0_FRAC)) - 1)
+               for y0, m in zip(st["y0"], ms))
+    assert seed < Fraction(1, 1 << 18)                # |d| < 2^-18: one Newton step suffices
+    rel = max(abs(Fraction(int(y2) * m, 1 << (MF + model.Y2_FRAC)) - 1)
+              for y2, m in zip(st["y2"], ms))
+    print(f"seed relative error 2^{math.log2(seed):.2f}, y2 2^{math.log2(rel):.2f}")
     assert rel < model.relative_error_bound()
+
+
+def test_seed_table_fits_its_fields():
+    words = model.seed_table()
+    assert len(words) == 1 << model.SEED_INDEX
+    assert all(0 <= w < 1 << model.SEED_BITS for w in words)
+    for (c0, c1), w in zip(model.seed_entries(), words):
+        assert w >> model.C0_BITS == c1
+        assert (w & ((1 << model.C0_BITS) - 1)) == c0 & ((1 << model.C0_BITS) - 1)
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_powers_of_two_are_exact(fmt):
+    w_in, f_in, w_out, f_out = fmt
+    xs = [1 << j for j in range(w_in - 1)]
+    st = model.stages(np.array(xs, dtype=object), *fmt)
+    ymax = (1 << (w_out - 1)) - 1
+    for j, v, f, mt, e in zip(range(w_in - 1), st["y"], st["flags"], st["mant"], st["exp"]):
+        assert mt == 1 << model.MANT_FRAC and e == f_in - j          # 1/x = 2^(f_in - j)
+        exact = Fraction(2) ** (f_in + f_out - j)
+        if exact > ymax:
+            assert v == ymax and f == model.SATURATED
+        elif exact >= 1:
+            assert v == exact and f == 0
+
+
+@pytest.mark.parametrize("fmt", FORMATS[:2])
+def test_rtl_equals_model_at_every_seed_interval(fmt):
+    # inputs whose mantissas sit at the ends of every seed interval, at several exponents
+    w_in = fmt[0]
+    MF = model.M_FRAC
+    rng = np.random.default_rng(SEED + 5)
+    xs = []
+    for mm in _interval_points()[::3]:
+        b = int(rng.integers(0, w_in - 1))           # x = mm * 2^(b - MF), truncated
+        x = mm >> (MF - b) if b <= MF else mm << (b - MF)
+        if 0 < x < 1 << (w_in - 1):
+            xs.append(x)
+    got = run_rtl(fmt, xs, rng)
+    st = model.stages(np.array(xs, dtype=object), *fmt)
+    want = [(int(v), int(f & model.NONPOSITIVE != 0), int(f & model.SATURATED != 0), int(mt),
+             int(e)) for v, f, mt, e in zip(st["y"], st["flags"], st["mant"], st["exp"])]
+    mism = [(x, g, w) for x, g, w in zip(xs, got, want) if g != w]
+    assert len(got) == len(xs) and not mism, f"{len(mism)} mismatches, first {mism[:3]}"
 
 
 def test_reset_mid_stream_then_clean_restart():

@@ -7,72 +7,128 @@ Contract (the RTL mirrors every step, stage by stage):
             flags: NONPOSITIVE (x <= 0), SATURATED (1/x above the output range, or x <= 0);
             in both cases y = 2^(w_out-1) - 1, the largest positive output.
 
-Algorithm (one stage per line, see hw/reciprocal.py for the pipeline registers):
+Algorithm (the stage numbers are the RTL's register ranks, LATENCY = 6):
 
-    1. b  = index of x's leading one (x > 0), i.e. x = m * 2^b with m in [1, 2)
-    2. m  = x normalised to 1.M_FRAC bits (left shift; bits below are truncated if x is wider)
-    3. y0 = SEED[top SEED_INDEX bits of m's fraction]   0.SEED_FRAC, midpoint reciprocal
-    4. t1 = m1 * y0            m1 = m truncated to 1.M1_FRAC (25-bit DSP port)
-    5. y1 = y0 * (2 - t1)      Newton-Raphson step, (2 - t1) truncated to 1.E1_FRAC;
-                               y1 rounded to 1.Y1_FRAC
-    6. d  = 1 - m * y1         residual, truncated to D_FRAC fraction bits, |d| < 2^-18
-    7. y2 = y1 + y1 * d        second Newton-Raphson step in residual form (narrow multiply),
-                               rounded to 1.Y2_FRAC
-    8. y  = y2 * 2^(f_in + f_out - b - Y2_FRAC), rounded half up, saturated
-    8'. in parallel, the floating form: mant = y2 normalised to [1, 2) as 1.MANT_FRAC (rounded
-       half up), exp = f_in - b - (1 if y2 < 1 else 0) (+1 if the rounding carried to 2), so
+    1. input register
+    2. b = index of x's leading one (x > 0), i.e. x = m * 2^b with m in [1, 2), and
+       m = x normalised to 1.M_FRAC bits (left shift; bits below are truncated if x is wider)
+    3. linearly interpolated seed: i = top SEED_INDEX bits of m's fraction, dc = the bits below,
+       centred on the interval's midpoint (signed), dh = dc truncated to DH_BITS bits;
+       (C0, C1) = SEED[i] (minimax line of 1/m on the interval: C0 the offset from 3/4 with
+       C0_FRAC bits, pre-biased by half an LSB of yq; C1 the slope magnitude, 0.C1_FRAC);
+       yq = floor((C0 * 2^(P - C0_FRAC) - C1 * dh) * 2^-(P - Y0_FRAC)), P = C1_FRAC + DH_LSB;
+       y0 = 3/4 + yq: 0.Y0_FRAC in [1/2, 1), yq fits YQ_BITS signed (an 18-bit DSP port)
+    4. d = 1 - m * y0: the residual, floored to D_FRAC fraction bits, |d| < 2^-18
+       (m * y0 = 3/4 m + m * yq: the 3/4 m term is an adder in stage 3, so the multiply is
+       37 x 18 bits)
+    5. y2 = y0 + y0 * d (+ one LSB of bias), rounded to 1.Y2_FRAC: one Newton-Raphson step in
+       residual form, relative error ~ d^2
+    6. y  = y2 * 2^(f_in + f_out - b - Y2_FRAC), rounded half up, saturated, and in parallel
+       the floating form: mant = y2 normalised to [1, 2) as 1.MANT_FRAC (rounded half up),
+       exp = f_in - b - (1 if y2 < 1 else 0) (+1 if the rounding carried to 2), so
        1/x = mant * 2^(exp - MANT_FRAC) over the whole input range, never saturating. The
        LDL^T units use this form: a product a * (1/x) is a * mant followed by a variable
        rounding shift (see golden/fixed/taskspace.py, times_reciprocal).
 
-A pivot x <= 0 is replaced by one LSB (x = 1) before step 1, so both output forms are defined
+A pivot x <= 0 is replaced by one LSB (x = 1) before step 2, so both output forms are defined
 (the largest reciprocal) and flagged NONPOSITIVE.
 
 Rounding everywhere is "add half an LSB, arithmetic shift right" (round half up); truncation
-(plain shift) where stated. Relative error of y2 against 1/m: below 2^-34 (seed error <= 2^-9,
-quadratic convergence: 2^-18 after step 5, ~2^-36 after step 7, plus roundings); the output is
-within 0.5 LSB + 2^-33 * |y| of the exact reciprocal (tests/test_reciprocal.py checks this).
+(plain shift) where stated; y2 adds one LSB of bias to its half (Y2_ROUND). Error: the seed's
+relative error |d| = |1 - m y0| is below 2^-18.4 (the line's error, at most 2^-19 at m = 1,
+plus y0's 2^-20 quantisation; measured 2^-18.42 at the ends and inside of every interval, so
+|d| < 2^-18 and D_BITS hold); the Newton step leaves -d^2/m (below 2^-36.8, one-sided, which
+the bias of 2^-38 centres), d's floor adds 2^-40 and y2's rounding 2^-39: relative error of y2
+against 1/m below 2^-34 (measured 2^-36.5 over every seed interval; the previous two-step unit
+measured 2^-35.5; tests/test_reciprocal.py checks the bound). 1/1 is exact (y0 = 1 - 2^-19
+there), so every power of two is. The fixed output is within 0.5 LSB + 2^-33 * |y| of the
+exact reciprocal, the floating form within 2^-33 relative.
+
+Cost: three multiplies (MULTIPLIERS, 5 DSP48E1 by the limb count) and a 2^SEED_INDEX x
+SEED_BITS table (256 x 36: one RAMB18E1, or LUTs).
 """
 from __future__ import annotations
+
+from fractions import Fraction
+import math
 
 import numpy as np
 
 M_FRAC = 36        # normalised mantissa 1.36 (37 bits unsigned)
-SEED_INDEX = 8     # seed table: 256 entries
-SEED_FRAC = 17     # seed 0.17 (17 bits unsigned: fits the 18-bit DSP port)
-M1_FRAC = 23       # m for the first step: 1.23 (24 bits unsigned: fits the 25-bit port)
-E1_FRAC = 23       # 2 - t1 as 1.23
-Y1_FRAC = 23       # y1 as 1.23 (24 bits unsigned)
+SEED_INDEX = 8     # seed table: 256 entries of SEED_BITS (36: C0 22 + C1 14)
+DH_BITS = 18       # dh: the centred bits below the index, truncated to 18 bits signed
+DH_LSB = SEED_INDEX + DH_BITS   # dh's LSB is 2^-DH_LSB (2^-26)
+C0_FRAC = 23       # C0 = (c0 - 3/4) * 2^23 + bias: 22 bits signed (|c0 - 3/4| < 1/4)
+C0_BITS = 22
+C1_FRAC = 14       # C1 = c1 * 2^14: 14 bits unsigned (c1 in (1/4, 1))
+C1_BITS = 14
+SEED_BITS = C0_BITS + C1_BITS
+Y0_FRAC = 19       # y0 = 3/4 + yq * 2^-19 in [1/2, 1): 0.19 (19 bits unsigned)
+YQ_BITS = 18       # yq: 18 bits signed (the DSP's 18-bit port)
 D_FRAC = 40        # residual d with 40 fraction bits, |d| < 2^-18: 24 bits signed
-Y2_FRAC = 36       # y2 as 1.36 (37 bits unsigned)
-D_BITS = 24        # residual register width (signed): |d| < 2^22 over every seed interval
+D_BITS = 24
+Y2_FRAC = 38       # y2 as 1.38 (39 bits unsigned)
 MANT_FRAC = 33     # floating output: mantissa 1.33 in [1, 2) (34 bits unsigned: two 18-bit limbs)
 
+_P = C1_FRAC + DH_LSB      # binary point of the seed's product C1 * dh (2^-40)
+# y2's rounding constant, in units of y0 * d (2^-(Y0_FRAC + D_FRAC)): half an LSB of y2 plus one
+# LSB of bias (the Newton step's error -d^2/m is one-sided; the bias centres it and makes
+# 1/1 exact: y0 = 1 - 2^-19, d = 2^-19 there)
+Y2_ROUND = 3 << (Y0_FRAC + D_FRAC - Y2_FRAC - 1)
+
 # The unit's multipliers as signed operand widths (an unsigned operand needs one bit more):
-# used by the DSP48E1 count in golden/numerics.py (1 + 2 + 3 + 2 = 8 slices).
-MULTIPLIERS = (("m1 * y0", M1_FRAC + 2, SEED_FRAC + 1),
-               ("y0 * (2 - t1)", SEED_FRAC + 1, E1_FRAC + 3),
-               ("m * y1", M_FRAC + 2, Y1_FRAC + 2),
-               ("y1 * d", Y1_FRAC + 2, D_BITS))
+# used by the DSP48E1 count in golden/numerics.py (1 + 2 + 2 = 5 slices).
+MULTIPLIERS = (("C1 * dh", C1_BITS + 1, DH_BITS),
+               ("m * yq", M_FRAC + 2, YQ_BITS),
+               ("y0 * d", Y0_FRAC + 1, D_BITS))
 
 # Pipeline depth of the RTL (hw/reciprocal.py mirrors the steps above in this many register
 # stages, from the cycle an input is accepted to the cycle its result is presented): the one
 # place the latency is written, read by the RTL, the scheduler and the numerics study.
-LATENCY = 14
+LATENCY = 6
 
 NONPOSITIVE = 1    # flag bits
 SATURATED = 2
 
 
-def seed_table() -> list[int]:
-    """SEED[i] = round(2^SEED_FRAC / (1 + (i + 1/2) / 2^SEED_INDEX)): midpoint reciprocals."""
+def _seed_yq(c0: int, c1: int, dh: int) -> int:
+    """Step 3 on one table entry: yq from C0, C1 and dh (Python ints)."""
+    return ((c0 << (_P - C0_FRAC)) - c1 * dh) >> (_P - Y0_FRAC)
+
+
+def seed_entries() -> list[tuple[int, int]]:
+    """(C0, C1) per interval: the minimax line of 1/m on [a, b) = [1 + i/n, 1 + (i+1)/n),
+    slope -1/(ab) and offset (chord minus half its largest deviation) at the midpoint, rounded;
+    C0 carries the rounding bias of yq (half an LSB of 2^-Y0_FRAC), and is pulled in where an
+    end of the interval would leave yq's range (the first and the last interval)."""
     n = 1 << SEED_INDEX
-    # exact integer rounding: 2^(SEED_FRAC+SEED_INDEX+1) / (2n + 2i + 1), half up
-    return [(2 * (1 << (SEED_FRAC + SEED_INDEX + 1)) + (2 * n + 2 * i + 1))
-            // (2 * (2 * n + 2 * i + 1)) for i in range(n)]
+    lo, hi = -(1 << (YQ_BITS - 1)), (1 << (YQ_BITS - 1)) - 1
+    dh_lo, dh_hi = -(1 << (DH_BITS - 1)), (1 << (DH_BITS - 1)) - 1
+    out = []
+    for i in range(n):
+        a, b = 1 + Fraction(i, n), 1 + Fraction(i + 1, n)
+        mid = (a + b) / 2
+        dev = (math.sqrt(b) - math.sqrt(a)) ** 2 / float(a * b)   # chord - curve, at sqrt(ab)
+        c0 = float(mid / (a * b)) - dev / 2
+        c1 = round(Fraction(1 << C1_FRAC) / (a * b))
+        c0i = round((c0 - 0.75) * (1 << C0_FRAC)) + (1 << (C0_FRAC - Y0_FRAC - 1))
+        while _seed_yq(c0i, c1, dh_lo) > hi:           # yq falls with dh: ends are extremes
+            c0i -= 1
+        while _seed_yq(c0i, c1, dh_hi) < lo:
+            c0i += 1
+        assert -(1 << (C0_BITS - 1)) <= c0i < (1 << (C0_BITS - 1)) and 0 < c1 < (1 << C1_BITS)
+        out.append((c0i, c1))
+    return out
 
 
-_SEED = np.array(seed_table(), dtype=object)
+def seed_table() -> list[int]:
+    """The seed ROM's words: C1 in the top C1_BITS, C0 (two's complement) below."""
+    return [(c1 << C0_BITS) | (c0 & ((1 << C0_BITS) - 1)) for c0, c1 in seed_entries()]
+
+
+_ENTRIES = seed_entries()
+_C0 = np.array([c0 for c0, _ in _ENTRIES], dtype=object)
+_C1 = np.array([c1 for _, c1 in _ENTRIES], dtype=object)
 
 
 def _rshift_round(v, s):
@@ -116,27 +172,27 @@ def stages(x, w_in: int, f_in: int, w_out: int, f_out: int) -> dict:
         raise ValueError(f"reciprocal input does not fit {w_in} signed bits")
     nonpos = np.asarray(x <= 0, dtype=bool)
     xs = np.where(nonpos, 1, x).astype(object)          # any value: the result is overridden
-    # 1-2. leading one and normalisation to 1.M_FRAC (truncating the bits below)
+    # 2. leading one and normalisation to 1.M_FRAC (truncating the bits below)
     b = np.frompyfunc(lambda v: int(v).bit_length() - 1, 1, 1)(xs).astype(object)
     wide = xs << (w_in - 2 - b)                          # leading one at bit w_in-2
     if w_in - 2 >= M_FRAC:
         m = wide >> (w_in - 2 - M_FRAC)
     else:
         m = wide << (M_FRAC - (w_in - 2))
-    # 3. seed from the SEED_INDEX bits below the leading one
-    idx = (m >> (M_FRAC - SEED_INDEX)) & ((1 << SEED_INDEX) - 1)
-    y0 = _SEED[idx.astype(np.int64)] if m.ndim else _SEED[int(idx)]
-    # 4-5. first Newton-Raphson step on a 25 x 18 multiplier
-    m1 = m >> (M_FRAC - M1_FRAC)
-    t1 = m1 * y0                                          # frac M1_FRAC + SEED_FRAC
-    e1 = (2 << E1_FRAC) - (t1 >> (M1_FRAC + SEED_FRAC - E1_FRAC))
-    y1 = _rshift_round(y0 * e1, SEED_FRAC + E1_FRAC - Y1_FRAC)
-    # 6. residual d = 1 - m * y1, truncated (floor) to D_FRAC bits
-    t2 = m * y1                                           # frac M_FRAC + Y1_FRAC
-    d = ((1 << (M_FRAC + Y1_FRAC)) - t2) >> (M_FRAC + Y1_FRAC - D_FRAC)
-    # 7. y2 = y1 + y1 * d
-    y2 = (y1 << (Y2_FRAC - Y1_FRAC)) + _rshift_round(y1 * d, Y1_FRAC + D_FRAC - Y2_FRAC)
-    # 8. denormalise: y = y2 * 2^-(s), s = Y2_FRAC + b - f_in - f_out; round, saturate
+    # 3. linearly interpolated seed y0 = 3/4 + yq * 2^-Y0_FRAC
+    low = M_FRAC - SEED_INDEX                             # bits below the index
+    idx = ((m >> low) & ((1 << SEED_INDEX) - 1)).astype(np.int64)
+    dc = (m & ((1 << low) - 1)) - (1 << (low - 1))        # centred on the interval's midpoint
+    dh = dc >> (low - DH_BITS)
+    c0, c1 = _C0[idx], _C1[idx]
+    yq = ((c0 << (_P - C0_FRAC)) - c1 * dh) >> (_P - Y0_FRAC)
+    y0 = yq + (3 << (Y0_FRAC - 2))
+    # 4. residual d = 1 - m * y0, floored to D_FRAC bits
+    d = ((1 << (M_FRAC + Y0_FRAC)) - m * y0) >> (M_FRAC + Y0_FRAC - D_FRAC)
+    # 5. y2 = y0 + y0 * d + one LSB, rounded to 1.Y2_FRAC
+    sh = Y0_FRAC + D_FRAC - Y2_FRAC
+    y2 = ((y0 << D_FRAC) + y0 * d + Y2_ROUND) >> sh
+    # 6. denormalise: y = y2 * 2^-(s), s = Y2_FRAC + b - f_in - f_out; round, saturate
     s = Y2_FRAC + b - f_in - f_out
     s_lo, _ = shift_range(w_in, f_in, f_out)
     k = max(0, 1 - s_lo)                                  # pre-shift so the right shift is >= 1
@@ -147,14 +203,14 @@ def stages(x, w_in: int, f_in: int, w_out: int, f_out: int) -> dict:
     sat = nonpos | np.asarray(y > ymax, dtype=bool)
     y = np.where(sat, ymax, y).astype(object)
     flags = np.where(nonpos, NONPOSITIVE, 0) | np.where(sat, SATURATED, 0)
-    # 8'. floating form
+    # 6'. floating form
     below_one = np.asarray(y2 < (1 << Y2_FRAC), dtype=bool)
     k1 = np.where(below_one, Y2_FRAC - MANT_FRAC - 1, Y2_FRAC - MANT_FRAC).astype(object)
     mant = (y2 + (np.ones_like(k1) << (k1 - 1))) >> k1
     carried = np.asarray(mant >= (2 << MANT_FRAC), dtype=bool)      # rounded up to 2.0
     mant = np.where(carried, 1 << MANT_FRAC, mant).astype(object)
     exp = (f_in - b - np.where(below_one, 1, 0) + np.where(carried, 1, 0)).astype(object)
-    return dict(b=b, m=m, y0=y0, t1=t1, e1=e1, y1=y1, t2=t2, d=d, y2=y2, y=y, mant=mant, exp=exp,
+    return dict(b=b, m=m, idx=idx, dh=dh, yq=yq, y0=y0, d=d, y2=y2, y=y, mant=mant, exp=exp,
                 flags=flags.astype(np.int64))
 
 
