@@ -7,8 +7,8 @@ lists and lanes from here (nothing else spells them out).
     block "datapath"   shared arithmetic used inside the others (CORDIC sin/cos)
 
 Lanes: (full, constant) multiply-accumulate lanes (hw/mac.py): a full 32-bit lane is 4
-DSP48E1, a constant one 2; the task-space unit's 48-bit lanes 6 and 3, plus 8-9 per reciprocal
-lane (hw/reciprocal.py). The dataflow defaults total 60 DSP48E1, the task space's 60.
+DSP48E1, a constant one 2; the task-space unit's 48-bit lanes 6 and 3, plus 5 per reciprocal
+lane (hw/reciprocal.py). The dataflow defaults total 60 DSP48E1, the task space's 52.
 """
 from __future__ import annotations
 

@@ -201,8 +201,11 @@ def test_control_step_after_a_reset_mid_step_gathers_the_right_bank():
     rst = Signal()
     top = ResetInserter(rst)(dut)
     got = []
-    # (step, reset after this many cycles or None)
-    plan = [(0, 150), (1, None), (2, 450), (3, None), (4, 540), (0, None), (4, None)]
+    # (step, reset after this fraction of a step's latency or None): in the dataflow part,
+    # in program 0, in the tail; the first step measures the latency
+    plan = [(1, None), (0, 0.3), (1, None), (2, 0.8), (3, None), (4, 0.95), (0, None),
+            (4, None)]
+    latency = []
 
     async def bench(ctx):
         sim_configure(ctx, dut, words)
@@ -212,7 +215,7 @@ def test_control_step_after_a_reset_mid_step_gathers_the_right_bank():
             await ctx.tick().until(dut.steps.ready)
             ctx.set(dut.steps.valid, 0)
             for c in range(4000):
-                if reset_after is not None and c == reset_after:
+                if reset_after is not None and c == int(reset_after * latency[0]):
                     ctx.set(rst, 1)
                     await ctx.tick()
                     ctx.set(rst, 0)
@@ -220,6 +223,7 @@ def test_control_step_after_a_reset_mid_step_gathers_the_right_bank():
                 if ctx.get(dut.result.valid):
                     got.append((b, [int(x) for x in ctx.get(dut.result.payload.tau)],
                                 ctx.get(dut.result.payload.flags)))
+                    latency.append(ctx.get(dut.result.payload.cycles))
                     await ctx.tick()
                     break
                 await ctx.tick()
