@@ -300,7 +300,8 @@ class DataflowUnit(wiring.Component):
                     op.recip.eq(ins.recip),
                 ]
             else:
-                m.d.comb += op.a.eq(operand(ins.a))
+                # the operand onto the lane's binary point (its format holds every source)
+                m.d.comb += op.a.eq(operand(ins.a) << ins.shl)
                 with m.If(mac.result.valid & mac.result.payload.pivot):
                     m.d.sync += pivot.eq(1)
             with m.If(mac.result.valid & mac.result.payload.saturated):

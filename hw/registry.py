@@ -7,8 +7,10 @@ lists and lanes from here (nothing else spells them out).
     block "datapath"   shared arithmetic used inside the others (CORDIC sin/cos)
 
 Lanes: (full, constant) multiply-accumulate lanes (hw/mac.py): a full 32-bit lane is 4
-DSP48E1, a constant one 2; the task-space unit's 48-bit lanes 6 and 3, plus 5 per reciprocal
-lane (hw/reciprocal.py). The dataflow defaults total 60 DSP48E1, the task space's 52.
+DSP48E1, a constant one 2; the task-space unit's 48-bit lanes 6 and 3, plus 5 for its one
+reciprocal lane (hw/reciprocal.py): the dataflow defaults total 60 DSP48E1, the task space's
+7 x 6 + 3 x 3 + 5 = 56, the gate's multiplier 1 (hw/gate.py), the trajectory unit 4: 121 of
+the paper's 122.
 """
 from __future__ import annotations
 
@@ -50,7 +52,7 @@ UNITS = {u.name: u for u in (
     UnitEntry("end_effector", "dataflow", "hw.end_effector:EndEffectorUnit",
               "golden.fixed.end_effector", ("acceleration_out", "end_effector_out"), (1, 0)),
     UnitEntry("taskspace", "taskspace", "hw.taskspace:TaskSpaceUnit", "golden.fixed.taskspace",
-              None, (6, 2)),
+              None, (7, 3)),
 )}
 
 

@@ -151,8 +151,11 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
 
     def instr(st, t, n, kp):
         """The microcode word of term n of statement st (program kp)."""
-        if st.op == "recip":
-            return Instr(a=addr(t.a, kp), first=1, last=1, dst=addr(st.dst, kp))
+        if st.op == "recip":        # shl: the operand onto the lane's binary point
+            if not 0 <= t.shl < 1 << SHL_BITS:
+                raise ValueError(f"{spec.name}: {st.dst}: reciprocal alignment {t.shl} "
+                                 "out of range")
+            return Instr(a=addr(t.a, kp), shl=t.shl, first=1, last=1, dst=addr(st.dst, kp))
         for name, v, bits in (("shl", t.shl, SHL_BITS), ("shift", st.shift, SHIFT_BITS)):
             if not 0 <= v < 1 << bits:
                 raise ValueError(f"{spec.name}: {st.dst}: {name} {v} out of range")

@@ -2,11 +2,12 @@
 
     TaskSpaceUnit   the task-space program (golden/fixed/taskspace.py: Jacobian, mass matrix,
                     both LDL^T factorisations, J M^-1 J^T, Lambda, bias force, control law,
-                    J^T F) scheduled by hw/engine.py onto MAC lanes and two reciprocal lanes
+                    J^T F) scheduled by hw/engine.py onto MAC lanes and one reciprocal lane
     OutputStage     tau clamped to the URDF effort limits, FLAG_TAU_CLAMPED,
                     FLAG_NEAR_SINGULAR (max_k Lambda_kk > LAMBDA_SINGULAR); one register stage
     ControlStep     the top: Dataflow -> gather (link poses from the scratchpad) ->
-                    TaskSpaceUnit -> OutputStage, time-stamped
+                    TaskSpaceUnit -> OutputStage, time-stamped; the approximation gate
+                    (hw/gate.py) picks the programs each step runs
 
 Bit-accurate model: golden.fixed.taskspace.run_taskspace on golden.fixed.dataflow's outputs
 (the same program: a mismatch is a hardware bug, never a drift between two copies).
@@ -25,8 +26,8 @@ from hw.engine import DataflowUnit
 from hw.gate import COUNTER_BITS, GateUnit
 from hw.sequencer import clamp
 
-# (full lanes, constant lanes) of the task-space unit, from hw.registry: 6 x 6 + 2 x 3
-# DSP48E1 (48-bit lanes, hw.mac), plus 2 reciprocal lanes of 9.
+# (full lanes, constant lanes) of the task-space unit, from hw.registry (its docstring
+# counts the DSP48E1), plus one reciprocal lane (hw.reciprocal).
 DEFAULT_LANES = registry.UNITS["taskspace"].lanes
 TARGET_WORDS = {"p_d": 3, "R_d": 9, "dx_d": 6, "ddx_d": 6}
 GROUP_BITS = gate_model.GROUP_NAMES        # bit g of `updated`: group g recomputed
@@ -38,10 +39,12 @@ class TaskSpaceUnit(DataflowUnit):
     Ports (hw/engine.py contract): i {meta, the program's inputs (golden.fixed.taskspace.
     input_formats order, 32-bit words)}; o {meta, `self.out_fields`: the registers behind tau,
     J, M, Lambda, hx, F (golden.fixed.taskspace.output_registers), each as wide as its
-    format}. Two items a step: meta.link 0 runs program 0 (inputs: link poses, damping),
-    meta.link 1 + law index (golden.fixed.taskspace.LAWS) the law's tail (the rest), on the
-    registers program 0 left; each item writes only its program's inputs and yields an
-    output item (the tail's carries the step's results).
+    format}. meta.link is the program: FULL (the poses-time chain: every group; inputs:
+    link poses, damping, targets, dq, gains, kn), or a gated step's "always" (the same
+    inputs), its updated groups' segments and "post" (no inputs), then TAIL + law index
+    (golden.fixed.taskspace.LAWS; inputs dx, dJdq, h), all on the same registers (a skipped
+    group's stay as its last update left them); each item writes only its program's inputs
+    and yields an output item (the tail's carries the step's results).
     Latency of item k: sched.lengths[k] + LAT_SLOTS + 1 cycles from accept to o.valid; one
     item at a time. meta.flags gains FLAG_OVERFLOW (a statement saturated) and FLAG_PIVOT."""
 
@@ -154,14 +157,19 @@ class ControlStep(wiring.Component):
         gravity_free In, rate_limit In TORQUE word (0: off): the output stage's options
         busy     Out work in flight
     Flow (the sequencer): a step enters the dataflow part (hw/dataflow.py) while no earlier
-    step is still in it; its targets wait in a FIFO. As soon as its link poses are in the
-    scratchpad (Dataflow.poses_done, ~70 cycles before h) they are read (n + 1 cycles) and
-    item 0 {poses, damping} starts the task-space unit's program 0 (J, M, both factorisations,
-    Lambda: the long chain) beside the dataflow's velocity, force and torque passes; when the
-    dataflow result is valid and program 0 is in, item 1 {dx, dJdq, h, targets, gains} runs the
-    tail (program 1), whose result passes the OutputStage. `cycles` counts from the step's
-    acceptance to its result being valid. Nothing is dropped or reordered under
-    back-pressure (every stage is a stream; the only queues are lib.fifo FIFOs)."""
+    step is still in it; its targets and dq wait in a FIFO, and its clamped q goes to the gate
+    (decision 3 n + 3 cycles later). As soon as its link poses are in the scratchpad
+    (Dataflow.poses_done, ~70 cycles before h) they are read (n + 1 cycles) and the first
+    item {poses, damping, targets, dq, gains, kn} starts FULL (every group updated) or
+    "always", then the updated groups' segments and "post", one item after the other (the
+    long chain: J, M, both factorisations, Lambda) beside the dataflow's velocity, force and
+    torque passes; when the dataflow result is valid and those items are in, the tail item
+    {dx, dJdq, h} runs, whose result passes the OutputStage. `cycles` counts from the step's
+    acceptance to its result being valid, `updated` is the gate's decision. Nothing is
+    dropped or reordered under back-pressure (every stage is a stream; the only queues are
+    lib.fifo FIFOs). gate / threshold: the gate's enable and threshold (hw/gate.py);
+    updates / skips: its counters.
+    """
 
     def __init__(self, consts, lanes=None, ts_lanes=DEFAULT_LANES):
         self.consts = consts

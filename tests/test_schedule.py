@@ -120,7 +120,16 @@ def test_allocation_shares_registers_and_keeps_the_length(panda):
     shared = schedule(spec, 8, full=6, allocate=True)
     assert shared.lengths == plain.lengths
     pinned = len(spec.inputs) + len(spec.outputs)
-    assert pinned < len(shared.registers) < len(plain.registers) // 2
+    assert pinned < len(shared.registers) < len(plain.registers)
+    # the intermediates that stay inside one program share registers: far fewer temporaries
+    # than such values (the rest are read by another program: the gate's reuse needs them)
+    temps = [r for r in shared.registers if r.startswith("t") and r[1:].isdigit()]
+    made = [{st.dst for st in p.stmts} for p in spec.programs]
+    used = [{x for st in p.stmts for t in st.terms for x in (t.a, t.b) if x} for p in
+            spec.programs]
+    crossing = {x for mj, uj in zip(made, used) for x in uj - mj}
+    local = set().union(*made) - crossing - set(spec.outputs)
+    assert len(temps) < len(local) // 3, (len(temps), len(local))
     # inputs and outputs keep their own registers, at the same names
     for x in list(spec.inputs) + list(spec.outputs):
         assert x in shared.registers
@@ -131,7 +140,7 @@ def test_register_products_only_on_full_lanes_and_reciprocals_on_their_lane(pand
     full, const = 5, 3
     sch = schedule(spec, full + const, full=full)
     n_mac = full + const
-    assert len(sch.slots[0]) == n_mac + len(sch.recip_formats) == n_mac + 2
+    assert len(sch.slots[0]) == n_mac + len(sch.recip_formats) == n_mac + 1   # one, shared
     for lane, slots in enumerate(sch.slots[0]):
         for ins in filter(None, slots):
             if full <= lane < n_mac:
@@ -224,5 +233,5 @@ def test_taskspace_report_prints_each_program(panda, capsys):
     from sim.step import report_programs
     assert report_programs(panda) == 0
     out = capsys.readouterr().out
-    assert "poses (program 0)" in out and "tail, law joint-bias" in out
+    assert "poses, every group (FULL)" in out and "segment Lambda" in out and "tail, law joint-bias" in out
     assert "registers after allocation" in out and "DSP48E1 by lane count" in out

@@ -129,14 +129,23 @@ class UnitBuilder:
             return ("v", x)
         return ("c", float(x))
 
-    def recip(self, dst: str, src: str):
-        """dst = 1 / src (the reciprocal unit, floating form: see the module docstring)."""
+    def recip(self, dst: str, src: str, lane: QFormat | None = None):
+        """dst = 1 / src (the reciprocal unit, floating form: see the module docstring).
+        lane: the reciprocal unit's input format when one unit serves operands of several
+        formats (default: src's own); src is shifted left onto the lane's binary point, which
+        must hold it (as many integer and fraction bits), so the value is unchanged."""
         self._value(src)
         if src in self.known or src in self.aliases:
             raise ValueError(f"reciprocal of {src!r}: the operand must be a register")
-        fmt = reciprocal_format(self.fmt[src])
-        self.stmts.append(Stmt(dst, fmt, (Term("r", src, None, 0, 0),), 0, op="recip",
-                               src_fmt=self.fmt[src]))
+        have = self.fmt[src]
+        lane = lane or have
+        shl = lane.frac - have.frac
+        if shl < 0 or lane.width - lane.frac < have.width - have.frac:
+            raise ValueError(f"reciprocal of {src!r}: lane format {lane.name} cannot hold "
+                             f"{have.name}")
+        fmt = reciprocal_format(lane)
+        self.stmts.append(Stmt(dst, fmt, (Term("r", src, None, 0, shl),), 0, op="recip",
+                               src_fmt=lane))
         self.fmt[dst] = fmt
         self.recips.add(dst)
         self.known.pop(dst, None)
@@ -241,7 +250,7 @@ def execute(program: Program, regs: dict, batch: int, events: dict | None = None
     sat = np.zeros(batch, dtype=bool)
     for s in program.stmts:
         if s.op == "recip":
-            x = np.asarray(regs[s.terms[0].a]).astype(object)
+            x = np.asarray(regs[s.terms[0].a]).astype(object) << s.terms[0].shl
             mant, expo, fl = recip.reciprocal_float(x, s.src_fmt.width, s.src_fmt.frac)
             if events is not None:
                 events["pivot"] = events.get("pivot", False) | ((fl & recip.NONPOSITIVE) != 0)

@@ -206,8 +206,10 @@ class _Builder:
         self.group_of[dst] = self.group
         return dst
 
+    lane = None                 # the reciprocal unit's input format (None: the operand's)
+
     def R(self, dst, src):
-        self.b.recip(dst, src)
+        self.b.recip(dst, src, self.lane)
         self.group_of[dst] = self.group
         return dst
 
@@ -465,6 +467,8 @@ class _Chain(_Builder):
                     for i in range(n)]
 
     def build(self):
+        # One reciprocal unit for both factorisations: a format that holds M's and A's pivots.
+        self.lane = recip_lane_format(MASS_TS, A_TS)
         self.jacobian()
         self.mass_matrix()
         self.gravity()
@@ -509,6 +513,15 @@ class _Chain(_Builder):
                 after.add(st.dst)
             seg[st.dst] = name
         return [[st for st in early if seg[st.dst] == name] for name in SEGMENTS]
+
+
+def recip_lane_format(*formats) -> QFormat:
+    """The narrowest format holding each of `formats` exactly on a common binary point."""
+    frac = max(f.frac for f in formats)
+    ints = max(f.width - f.frac for f in formats)
+    return QFormat(name="ts_pivot", width=ints + frac, frac=frac, unit="",
+                   why="the reciprocal unit's input: "
+                       + ", ".join(f.name for f in formats) + " aligned")
 
 
 def ldlt_program(size, fmt_a, fmt_l):
