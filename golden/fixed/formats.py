@@ -160,3 +160,47 @@ def format_table_markdown() -> str:
         rows.append(f"| {f.name} | Q{f.width - 1 - f.frac}.{f.frac} | +-{f.max_value:.4g} | "
                     f"{f.lsb:.2g} | {f.unit} | {f.why} |")
     return "\n".join(rows)
+
+
+# ---- trajectory unit (golden/fixed/trajectory.py, hw/trajectory.py) -------------------------
+# Its own table: the tick words are not Q-format datapath words of the dataflow (frac 0 ..
+# 62), so they are kept out of FORMATS. The outputs p_d, R_d, dx_d, ddx_d are in POS, ROT,
+# LIN_VEL;ANG_VEL, LIN_ACC;ANG_ACC (what hw.taskspace.step_layout takes), the segment's p0 and
+# position coefficients in POS, R0 and the axis in ROT, the angle coefficients and theta in
+# ANGLE (the sin/cos unit's input). Durations are limited to [TRAJ_MIN_DURATION, 2047 ticks].
+TRAJ_MIN_DURATION = 1.0 / 64    # s: the shortest segment INV_T / INV_T2 hold (policy: >= 1/30 s)
+TRAJ_TICK = _q("traj_tick", 0, "tick",
+               "control tick index (t = tick * control period) and t0's whole ticks: "
+               "+-2^31 ticks, 24.8 days at 1 ms")
+TRAJ_ELAPSED = _q("traj_elapsed", 20, "tick",
+                  "time since the segment start, the duration and t0's fraction, in ticks: "
+                  "+-2048 ticks (2.05 s at 1 ms >= 9 policy steps at 30 Hz), lsb 1 ns at 1 ms")
+TRAJ_RATE_HI = _q("traj_rate_hi", 31, "1/tick",
+                  "tau per tick (control period / T), high word: [0, 1), T > one tick")
+TRAJ_RATE_LO = _q("traj_rate_lo", 62, "1/tick",
+                  "tau per tick, the 31 bits below rate_hi's lsb: 62 bits in all, so tau is "
+                  "within 1 lsb at the end of a 2048-tick segment")
+TRAJ_TAU = _q("traj_tau", 30, "",
+              "normalised time tau, tau^2, tau^3 in [0, 1] and the 0/1 derivative gate")
+TRAJ_TAU_SCALED = _q("traj_tau_scaled", 28, "",
+                     "derivative factors 2 tau, 3 tau^2, 6 tau: [0, 6] in +-8")
+TRAJ_INV_T = _q("traj_inv_t", 25, "1/s",
+                "1/T: <= 64 (T >= TRAJ_MIN_DURATION), lsb 3e-8 (relative 9e-9 at T = 0.3 s)")
+TRAJ_INV_T2 = _q("traj_inv_t2", 19, "1/s^2",
+                 "1/T^2: <= 4096 (T >= TRAJ_MIN_DURATION), lsb 1.9e-6")
+TRAJ_DPOS = _q("traj_dpos", 28, "m",
+               "dp/dtau, d2p/dtau2 (= v T, a T^2): +-8 m, checked when the segment is packed")
+TRAJ_DANGLE = _q("traj_dangle", 28, "rad",
+                 "dtheta/dtau, d2theta/dtau2: +-8 rad, checked when the segment is packed")
+TRAJ_FORMATS = {f.name: f for f in (TRAJ_TICK, TRAJ_ELAPSED, TRAJ_RATE_HI, TRAJ_RATE_LO,
+                                    TRAJ_TAU, TRAJ_TAU_SCALED, TRAJ_INV_T, TRAJ_INV_T2,
+                                    TRAJ_DPOS, TRAJ_DANGLE)}
+
+
+def traj_format_table_markdown() -> str:
+    """TRAJ_FORMATS as Markdown (for docs/NUMERICS.md)."""
+    rows = ["| quantity | Q format | range | lsb | unit | why |", "|---|---|---|---|---|---|"]
+    for f in TRAJ_FORMATS.values():
+        rows.append(f"| {f.name} | Q{f.width - 1 - f.frac}.{f.frac} | +-{f.max_value:.4g} | "
+                    f"{f.lsb:.2g} | {f.unit} | {f.why} |")
+    return "\n".join(rows)
