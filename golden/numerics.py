@@ -299,6 +299,71 @@ def reciprocal_error(fmt_in, count: int = 20000, seed: int = 0) -> float:
     return float(worst)
 
 
+# ---- trajectory unit (golden/fixed/trajectory.py) ---------------------------------------------
+
+TRAJ_SEGMENTS = 300              # policy-like segments of the trajectory study
+
+
+def trajectory_segment(rng):
+    """A policy-like segment: T in [1/30, 0.3] s (1 to 9 policy steps at 30 Hz), speeds up to
+    ~1 m/s and ~2 rad/s, a random start pose and axis."""
+    from golden.trajectory import Segment
+    T = rng.uniform(1 / 30, 0.3)
+    axis, u = rng.normal(size=3), rng.normal(size=3)
+    return Segment(t0=rng.uniform(0, 100), duration=T, p0=rng.uniform(-0.8, 0.8, size=3),
+                   R0=axis_rotation(u / np.linalg.norm(u), np.array([rng.uniform(0, 3)]))[0],
+                   pos=rng.normal(scale=0.3 * T, size=(3, 4)), axis=axis / np.linalg.norm(axis),
+                   angle=rng.normal(scale=0.6 * T, size=4) + [rng.uniform(-2, 2), 0, 0, 0])
+
+
+def trajectory_error(segments: int = TRAJ_SEGMENTS, seed: int = 0) -> dict:
+    """Error of the fixed trajectory model against golden.trajectory.Segment.evaluate, SI,
+    every control tick of each segment and a few after its end: {quantity: (max abs, rms)}
+    for p (m), R, v (m/s), w (rad/s), dv (m/s^2), dw (rad/s^2); "ticks" the count."""
+    from golden.fixed import trajectory as tr
+    rng = np.random.default_rng(seed)
+    diffs = {k: [] for k in ("p", "R", "v", "w", "dv", "dw")}
+    for _ in range(segments):
+        seg = trajectory_segment(rng)
+        k = np.arange(int(np.ceil(seg.t0 / tr.CONTROL_PERIOD - 1e-9)),
+                      int(seg.t_end / tr.CONTROL_PERIOD) + 5)
+        k = k[np.abs(k * tr.CONTROL_PERIOD - seg.t_end) > 1e-9]
+        f, g = tr.evaluate_fixed(tr.pack_segment(seg), k).si(), seg.evaluate(k * tr.CONTROL_PERIOD)
+        for name, a, b in (("p", f.p, g.p), ("R", f.R, g.R), ("v", f.dx[:, :3], g.dx[:, :3]),
+                           ("w", f.dx[:, 3:], g.dx[:, 3:]), ("dv", f.ddx[:, :3], g.ddx[:, :3]),
+                           ("dw", f.ddx[:, 3:], g.ddx[:, 3:])):
+            diffs[name].append((a - b).reshape(len(k), -1))
+    out = {k: (float(np.abs(np.concatenate(v)).max()), float(np.sqrt(np.mean(np.concatenate(v)
+                                                                              ** 2))))
+           for k, v in diffs.items()}
+    out["ticks"] = sum(len(v) for v in diffs["p"])
+    return out
+
+
+def trajectory_section(segments: int = TRAJ_SEGMENTS, seed: int = 0) -> str:
+    """Markdown: the trajectory unit's formats, multiplies, DSP48E1 and evaluation error."""
+    from golden.fixed.formats import traj_format_table_markdown
+    from golden.fixed import trajectory as tr
+    from hw.trajectory import DEFAULT_LANES
+    err = trajectory_error(segments, seed)
+    mults = tr.build_program().mults()
+    full, const = DEFAULT_LANES
+    dsp = full * dsp_cost(WORD, WORD) + const * dsp_cost(WORD, IMM_BITS)
+    units = {"p": "m", "R": "", "v": "m/s", "w": "rad/s", "dv": "m/s^2", "dw": "rad/s^2"}
+    L = ["### Trajectory unit (golden/fixed/trajectory.py, hw/trajectory.py)", "",
+         traj_format_table_markdown(), "",
+         "Multiplies (register x register / register x constant): per segment "
+         f"{mults[0][0]} / {mults[0][1]}, per tick {mults[1][0] + mults[2][0]} / "
+         f"{mults[1][1] + mults[2][1]}; lanes (full, constant) {DEFAULT_LANES}: {dsp} DSP48E1.",
+         "", f"Error against golden.trajectory.Segment.evaluate (SI), {segments} policy-like "
+         f"segments (golden.numerics.trajectory_segment, seed {seed}), every 1 ms tick and "
+         f"a few after the end ({err['ticks']} ticks):", "",
+         "| quantity | max abs error | rms error |", "|---|---|---|"]
+    for k, u in units.items():
+        L.append(f"| {k} ({u or '1'}) | {err[k][0]:.2e} | {err[k][1]:.2e} |")
+    return "\n".join(L)
+
+
 # ---- report -------------------------------------------------------------------------------
 
 def ts_format_table(peak: dict) -> str:
@@ -364,7 +429,7 @@ def dsp_tables(st: Study, consts) -> str:
 
 
 def render(st: Study, robot, consts, damping, ablation=None, others=(), sens=(),
-           undamped=None, budget=()) -> str:
+           undamped=None, budget=(), traj: str | None = None) -> str:
     rows = bin_rows(st)
     spec = next(r for r in rows if r["spec"])
     ok = spec["rms"] <= RMS_BOUND and spec["max"] <= MAX_BOUND
@@ -483,6 +548,8 @@ def render(st: Study, robot, consts, damping, ablation=None, others=(), sens=(),
         for name, row, sat, _ in others:
             L.append(f"| {name} | {row['n']} | {row['rms']:.2e} | {row['max']:.2e} | "
                      f"{100 * row['near']:.1f} % | {sat} |")
+    if traj:
+        L += ["", traj]
     L += ["", "Dataflow outputs (bit-accurate dataflow model, golden.fixed.dataflow) against "
           "the float golden, max abs error over all states:", "",
           "| output | max abs error |", "|---|---|"]
@@ -539,8 +606,9 @@ def main(argv=None):
     nb = min(args.states, 1000)
     budget = () if args.no_ablation else [
         (label, row, nb) for label, row in error_budget(robot, nb, args.seed, args.damping)]
+    traj = None if args.no_ablation else trajectory_section(seed=args.seed)
     text, ok = render(st, robot, dfm.fixed_constants(robot), args.damping, abl, others, sens,
-                      undamped, budget)
+                      undamped, budget, traj)
     body = text.replace(BEGIN, "").replace(END, "").strip()
     print(body)
     print(f"\nmain study: {st.seconds:.1f} s")

@@ -127,3 +127,11 @@ def test_segment_words_follow_the_layout():
     assert names[7:10] == ["p0_0", "p0_1", "p0_2"] and names[-4:] == [f"angle_{k}"
                                                                      for k in range(4)]
     assert len(names) == 7 + 3 + 9 + 12 + 3 + 4
+
+
+def test_numerics_section_lists_the_trajectory_formats_dsp_and_errors():
+    from golden.fixed.formats import TRAJ_FORMATS
+    from golden.numerics import trajectory_section
+    text = trajectory_section(segments=5, seed=SEED)
+    assert all(f"| {name} |" in text for name in TRAJ_FORMATS)
+    assert "4 DSP48E1" in text and "| dw (rad/s^2) |" in text
