@@ -130,3 +130,9 @@ def test_latency_is_the_documented_one_and_ticks_wait_for_a_segment():
     sim.run()
     assert not any(waited)
     assert lat == [dut.latency] * 3
+
+
+def test_targets_are_the_words_the_control_step_takes():
+    from hw.taskspace import TARGET_WORDS
+    from hw.trajectory import TARGET_WORDS as ours
+    assert ours == TARGET_WORDS
