@@ -25,6 +25,7 @@ from hw.dataflow import POSE_WORDS, Dataflow
 from hw.engine import DataflowUnit
 from hw.gate import COUNTER_BITS, GateUnit
 from hw.sequencer import clamp
+from hw.trajectory import TrajectoryUnit, segment_layout
 
 # (full lanes, constant lanes) of the task-space unit, from hw.registry (its docstring
 # counts the DSP48E1), plus one reciprocal lane (hw.reciprocal).
@@ -58,13 +59,15 @@ class TaskSpaceUnit(DataflowUnit):
 
 def step_result_layout(tsu: TaskSpaceUnit):
     """Result of one control step: tau (TORQUE words), flags, cycles (state accepted -> tau
-    valid), updated (J, M, Lambda groups recomputed: all three until the gate exists), and
+    valid), updated (bit g: group g of golden.fixed.gate.GROUP_NAMES recomputed), expired /
+    early (targets from the trajectory unit: the tick was past / before its segment), and
     the exposed registers of the task-space unit (their own widths)."""
     n = tsu.program.robot.n
     regs = {f: signed(tsu.out_widths.get(f, WORD)) for f in tsu.out_fields}
     return data.StructLayout({"tau": data.ArrayLayout(signed(WORD), n),
                               "flags": unsigned(FLAG_BITS), "cycles": unsigned(32),
-                              "updated": unsigned(len(GROUP_BITS)), "regs": data.StructLayout(regs)})
+                              "updated": unsigned(len(GROUP_BITS)),
+                              "expired": 1, "early": 1, "regs": data.StructLayout(regs)})
 
 
 class OutputStage(wiring.Component):
@@ -138,11 +141,14 @@ def _any(bits):
 
 def step_layout(n):
     """One control step in: q[n] (ANGLE), dq[n] (JOINT_VEL), targets p_d[3] (POS), R_d[9]
-    (ROT, row-major), dx_d[6] (LIN_VEL; ANG_VEL), ddx_d[6] (LIN_ACC; ANG_ACC)."""
+    (ROT, row-major), dx_d[6] (LIN_VEL; ANG_VEL), ddx_d[6] (LIN_ACC; ANG_ACC) (used when
+    the targets come from the host), tick (the control tick at which the trajectory unit
+    evaluates its segment, when they come from it)."""
     return data.StructLayout({"q": data.ArrayLayout(signed(WORD), n),
                               "dq": data.ArrayLayout(signed(WORD), n),
                               **{k: data.ArrayLayout(signed(WORD), w)
-                                 for k, w in TARGET_WORDS.items()}})
+                                 for k, w in TARGET_WORDS.items()},
+                              "tick": data.ArrayLayout(signed(WORD), 1)})
 
 
 class ControlStep(wiring.Component):
@@ -155,6 +161,9 @@ class ControlStep(wiring.Component):
                      (golden.fixed.taskspace.LAWS index), kn In GAIN word (null-space
                      damping): sampled when a step's items enter the task-space unit;
         gravity_free In, rate_limit In TORQUE word (0: off): the output stage's options
+        segment  In  stream hw.trajectory.segment_layout(): loads the trajectory unit
+        targets_from In  0: a step's targets are its own words; 1: the trajectory unit's at
+                     the step's tick (sampled at acceptance; the first item waits for them)
         busy     Out work in flight
     Flow (the sequencer): a step enters the dataflow part (hw/dataflow.py) while no earlier
     step is still in it; its targets and dq wait in a FIFO, and its clamped q goes to the gate
@@ -188,6 +197,8 @@ class ControlStep(wiring.Component):
             "rate_limit": In(signed(WORD)),
             "gate": In(1),
             "threshold": In(unsigned(gate_model.THRESHOLD.width)),
+            "segment": In(stream.Signature(segment_layout())),
+            "targets_from": In(1),
             "updates": Out(data.ArrayLayout(unsigned(COUNTER_BITS), len(GROUP_BITS))),
             "skips": Out(data.ArrayLayout(unsigned(COUNTER_BITS), len(GROUP_BITS))),
             "busy": Out(1),
@@ -199,6 +210,8 @@ class ControlStep(wiring.Component):
         m.submodules.dataflow = dfl = self.dataflow
         m.submodules.taskspace = tsu = self.tsu
         m.submodules.gate = gate = GateUnit(self.consts.robot)
+        m.submodules.trajectory = traj = TrajectoryUnit()
+        wiring.connect(m, wiring.flipped(self.segment), traj.segment)
         m.d.comb += [gate.enable.eq(self.gate), gate.threshold.eq(self.threshold),
                      gate.damping.eq(self.damping), self.updates.eq(gate.updates),
                      self.skips.eq(gate.skips)]
@@ -209,7 +222,8 @@ class ControlStep(wiring.Component):
                                   "dq": data.ArrayLayout(signed(WORD), n)})
         m.submodules.targets = tq = fifo.SyncFIFO(width=tlay.size, depth=2)
         G = len(GROUP_BITS)
-        m.submodules.stamps = sq = fifo.SyncFIFO(width=32 + G, depth=4)   # {updated, time}
+        # {time, updated, expired, early}, written when the step's first item starts
+        m.submodules.stamps = sq = fifo.SyncFIFO(width=32 + G + 2, depth=4)
 
         now = Signal(32)
         m.d.sync += now.eq(now + 1)
@@ -217,9 +231,13 @@ class ControlStep(wiring.Component):
         # Admission: at most one step waits for its poses (scratchpad banks) at a time.
         waiting = Signal()                  # a step is in the dataflow part, not yet gathered
         st = self.steps.payload
-        ok = dfl.states.ready & tq.w_rdy & sq.w_rdy & ~waiting & gate.q.ready
+        from_traj = self.targets_from
+        ok = (dfl.states.ready & tq.w_rdy & sq.w_rdy & ~waiting & gate.q.ready
+              & (~from_traj | traj.tick.ready))
         m.d.comb += [self.steps.ready.eq(ok), dfl.states.valid.eq(self.steps.valid & ok),
-                     tq.w_en.eq(self.steps.valid & ok), gate.q.valid.eq(self.steps.valid & ok)]
+                     tq.w_en.eq(self.steps.valid & ok), gate.q.valid.eq(self.steps.valid & ok),
+                     traj.tick.valid.eq(self.steps.valid & ok & from_traj),
+                     traj.tick.payload.tick.eq(st.tick[0])]
         for i in range(n):
             m.d.comb += [dfl.states.payload.q[i].eq(st.q[i]), dfl.states.payload.dq[i].eq(st.dq[i]),
                          gate.q.payload[i].eq(clamp(st.q[i], int(self.consts.q_min[i]),
@@ -244,8 +262,14 @@ class ControlStep(wiring.Component):
         item1_due = Signal()                # every poses-time item accepted: the tail is next
         accepted_at = Signal(32)
         m.d.comb += dfl.pose_addr.eq(bank * n + link)
+        use_traj = Signal()                 # this step's targets come from the trajectory unit
+        held = Signal(traj.targets.payload.shape())     # ... they are here when have_traj
+        have_traj = Signal()
+        m.d.comb += traj.targets.ready.eq(~have_traj)
+        with m.If(traj.targets.valid & traj.targets.ready):
+            m.d.sync += [held.eq(traj.targets.payload), have_traj.eq(1)]
         with m.If(accepted):                # (only while ~waiting: one step in the dataflow)
-            m.d.sync += [waiting.eq(1), accepted_at.eq(now)]
+            m.d.sync += [waiting.eq(1), accepted_at.eq(now), use_traj.eq(from_traj)]
         with m.If(dfl.poses_done):
             m.d.sync += pending.eq(1)
         with m.If(pending & ~reading):
@@ -267,13 +291,15 @@ class ControlStep(wiring.Component):
         for i in range(n):
             for k, w in enumerate(POSE_WORDS):
                 words[self._pose_field(i, w)] = poses[i][k]
+        def target(field, k):
+            return Mux(use_traj, getattr(held, field)[k], getattr(tout, field)[k])
         for k in range(3):
-            words[f"pd_{k}"] = tout.p_d[k]
+            words[f"pd_{k}"] = target("p_d", k)
             for c in range(3):
-                words[f"Rd_{k}_{c}"] = tout.R_d[3 * k + c]
+                words[f"Rd_{k}_{c}"] = target("R_d", 3 * k + c)
         for k in range(6):
             words[f"dx_{k}"], words[f"dJ_{k}"] = res.dx[k], res.dJdq[k]
-            words[f"dxd_{k}"], words[f"ddxd_{k}"] = tout.dx_d[k], tout.ddx_d[k]
+            words[f"dxd_{k}"], words[f"ddxd_{k}"] = target("dx_d", k), target("ddx_d", k)
             words[f"kp_{k}"], words[f"kv_{k}"] = self.kp[k], self.kv[k]
         for i in range(n):
             words[f"h_{i}"] = res.h[i]
@@ -294,17 +320,18 @@ class ControlStep(wiring.Component):
         for k in reversed(range(len(model.SEGMENTS))):     # the lowest pending segment
             with m.If(segments[k]):
                 m.d.comb += next_seg.eq(k)
-        first = item0 & gate.decision.valid
+        first = item0 & gate.decision.valid & (~use_traj | have_traj)
         item1 = item1_due & dfl.result.valid
         m.d.comb += [ip.meta.link.eq(Mux(first, Mux(full, model.FULL, 1 + seg["always"]),
                                          Mux(segments.any(), 1 + next_seg,
                                              model.TAIL + self.law))),
-                     ip.meta.flags.eq(Mux(item1, res.flags, 0)),
+                     ip.meta.flags.eq(Mux(item1, res.flags, Mux(first & use_traj, held.flags, 0))),
                      tsu.i.valid.eq(first | segments.any() | item1)]
         taken = tsu.i.valid & tsu.i.ready
         with m.If(taken & first):
             m.d.comb += [gate.decision.ready.eq(1), sq.w_en.eq(1),
-                         sq.w_data.eq(Cat(accepted_at, decision))]
+                         sq.w_data.eq(Cat(accepted_at, decision, use_traj & held.expired,
+                                          use_traj & held.early))]
             m.d.sync += [item0.eq(0), segments.eq(Mux(full, 0, first_seg)),
                          item1_due.eq(full)]
         with m.If(taken & ~first & segments.any()):
@@ -313,6 +340,8 @@ class ControlStep(wiring.Component):
         with m.If(taken & item1):
             m.d.comb += [dfl.result.ready.eq(1), tq.r_en.eq(1)]
             m.d.sync += [item1_due.eq(0), bank.eq(~bank), waiting.eq(0)]
+            with m.If(use_traj):
+                m.d.sync += have_traj.eq(0)
 
         # Task-space result (program 1's; program 0's output item is dropped) -> output stage
         # -> result stream (cycles, updated added here).
@@ -328,13 +357,15 @@ class ControlStep(wiring.Component):
         out = self.result.payload
         stamp = sq.r_data[:32]
         m.d.comb += [out.eq(ost.o.payload), out.cycles.eq(now - stamp),
-                     out.updated.eq(sq.r_data[32:]), self.result.valid.eq(ost.o.valid & sq.r_rdy),
+                     out.updated.eq(sq.r_data[32:32 + G]), out.expired.eq(sq.r_data[32 + G]),
+                     out.early.eq(sq.r_data[33 + G]),
+                     self.result.valid.eq(ost.o.valid & sq.r_rdy),
                      ost.o.ready.eq(self.result.ready & sq.r_rdy)]
         with m.If(self.result.valid & self.result.ready):
             m.d.comb += sq.r_en.eq(1)
         m.d.comb += self.busy.eq(dfl.busy | waiting | tsu.busy | ost.o.valid | pending
                                  | reading | item0 | segments.any() | item1_due
-                                 | gate.q.valid | ~gate.q.ready)
+                                 | gate.q.valid | ~gate.q.ready | traj.busy | have_traj)
         return m
 
     @staticmethod

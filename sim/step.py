@@ -31,20 +31,47 @@ def step_words(robot, q, dq, p_d, R_d, dx_d, ddx_d, kp, kv, damping, law="paper"
     kpf, kvf = ts.gains_fixed(kp, kv, 1)
     from golden.fixed.formats import FLAG_OVERFLOW
     host_flags = host_flags | np.where(sat, FLAG_OVERFLOW, 0)
-    return {"q": qf, "dq": dqf, "p_d": pd, "R_d": Rd.reshape(B, 9), "dx_d": dxd,
+    return {"q": qf, "dq": dqf, "tick": np.zeros((B, 1), dtype=np.int64),
+            "p_d": pd, "R_d": Rd.reshape(B, 9), "dx_d": dxd,
             "ddx_d": ddxd, "kp": kpf[0], "kv": kvf[0],
             "damping": int(ts.damping_fixed(damping, 1)[0]),
             "opts": ts.options_fixed(law, kn, gravity_free, rate_limit, gate_on, threshold)
             }, host_flags
 
 
+def with_trajectory(words, segment, ticks):
+    """`words` (step_words) with their targets from the trajectory unit: `segment` packed
+    (golden.fixed.trajectory.pack_segment), one tick per step."""
+    ticks = np.asarray(ticks, dtype=np.int64).reshape(-1)
+    if len(ticks) != len(words["q"]):
+        raise ValueError("one tick per step")
+    return {**words, "segment": dict(segment), "tick": ticks.reshape(-1, 1), "targets_from": 1}
+
+
+def trajectory_targets(words):
+    """The targets ControlStep uses for `words`: its own, or (targets_from 1) the fixed
+    trajectory model's at each tick -> (words with those targets, expired, early, flags)."""
+    from golden.fixed.formats import FLAG_OVERFLOW
+    from golden.fixed.trajectory import evaluate_fixed
+    B = len(words["q"])
+    if not words.get("targets_from"):
+        z = np.zeros(B, dtype=bool)
+        return words, z, z, np.zeros(B, dtype=np.int64)
+    ft = evaluate_fixed(words["segment"], words["tick"].reshape(-1))
+    new = {**words, "p_d": ft.p_d, "R_d": ft.R_d, "dx_d": ft.dx_d, "ddx_d": ft.ddx_d}
+    return new, ft.expired, ft.early, np.where(ft.saturated, FLAG_OVERFLOW, 0)
+
+
 def model_step(robot, words):
     """Bit-accurate model of ControlStep on `words` -> (dataflow dict, TaskSpaceOut)."""
+    words, expired, early, tflags = trajectory_targets(words)
     df = run_dataflow(fixed_constants(robot), words["q"], words["dq"])
+    df["flags"] = np.asarray(df["flags"], dtype=np.int64) | tflags
     B = len(words["q"])
     out = ts.run_taskspace_fixed(robot, df, words["p_d"], words["R_d"].reshape(B, 3, 3),
                                  words["dx_d"], words["ddx_d"], words["kp"], words["kv"],
                                  words["damping"], words.get("opts", ts.Options()))
+    out.expired, out.early = expired, early
     return df, out
 
 
@@ -94,6 +121,9 @@ def run_step(robot_spec, words, sim="icarus", seed=1, tests="steps", ee_frame=No
     latency, as in a control loop), else back to back."""
     robot = robot or load_robot(robot_spec, ee_frame)
     opts = words.get("opts", ts.Options())
+    if words.get("targets_from"):
+        raise ValueError("the cocotb step testbench takes host targets; the trajectory mode "
+                         "is tested in amaranth.sim (tests/test_hw_taskspace.py)")
     if (opts.rate or opts.gate) and set(tests.split(",")) - {"steps"}:
         raise ValueError("with a rate limit or the gate the result depends on the step before: "
                          "run the 'steps' test alone (the others restart mid-sequence)")
@@ -102,7 +132,7 @@ def run_step(robot_spec, words, sim="icarus", seed=1, tests="steps", ee_frame=No
     path = verilog(robot_spec, ee_frame, "step", **options)
     B = len(words["q"])
     ins = {f"in_{k}": np.asarray(words[k], np.int64).reshape(B, -1)
-           for k in ("q", "dq", "p_d", "R_d", "dx_d", "ddx_d")}
+           for k in STEP_FIELDS}
     vec = dict(**ins, **maps, **expected_fields(tsu, out),
                kp=np.asarray(words["kp"], np.int64), kv=np.asarray(words["kv"], np.int64),
                damping=np.int64(words["damping"]), law=np.int64(ts.LAWS.index(opts.law)),
@@ -312,7 +342,7 @@ def report_programs(robot) -> int:
 
 # ---- amaranth.sim helpers (tests drive ControlStep directly) -------------------------------
 
-STEP_FIELDS = ("q", "dq", "p_d", "R_d", "dx_d", "ddx_d")
+STEP_FIELDS = ("q", "dq", "p_d", "R_d", "dx_d", "ddx_d", "tick")
 
 
 def sim_configure(ctx, dut, words):

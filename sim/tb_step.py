@@ -43,12 +43,14 @@ def pack(vec, b):
 
 
 def unpack(vec, raw):
-    """Result payload integer -> {field: [ints]} (flags, cycles, updated unsigned)."""
+    """Result payload integer -> {field: [ints]} (flags, cycles, updated, expired, early
+    unsigned)."""
     out = {}
     for name, off, width in _fields(vec, "out"):
         field, k = name.rsplit(".", 1)
         bits = (raw >> off) & ((1 << width) - 1)
-        value = bits if field in ("flags", "cycles", "updated") else signed(bits, width)
+        value = (bits if field in ("flags", "cycles", "updated", "expired", "early")
+                 else signed(bits, width))
         out.setdefault(field, []).append(value)
     return out
 

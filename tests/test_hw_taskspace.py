@@ -22,7 +22,8 @@ SEED = 8080
 
 def run_control_step(robot, words, cycles=4000, options=None, counters=False):
     """Drive ControlStep in amaranth.sim with every step back to back -> results (dicts;
-    counters: with the gate's update / skip counters as they are when the result is out)."""
+    counters: with the gate's update / skip counters as they are when the result is out).
+    words["targets_from"] 1: words["segment"] is loaded first and the ticks select targets."""
     opts = options or ts.Options()
     dut = ControlStep(fixed_constants(robot))
     B = len(words["q"])
@@ -30,6 +31,13 @@ def run_control_step(robot, words, cycles=4000, options=None, counters=False):
 
     async def bench(ctx):
         sim_configure(ctx, dut, {**words, "opts": opts})
+        if words.get("targets_from"):
+            for k, v in words["segment"].items():
+                ctx.set(getattr(dut.segment.payload, k), int(v))
+            ctx.set(dut.segment.valid, 1)
+            await ctx.tick().until(dut.segment.ready)
+            ctx.set(dut.segment.valid, 0)
+            ctx.set(dut.targets_from, 1)
         for b in range(B):
             sim_offer(ctx, dut, words, b)
             ctx.set(dut.steps.valid, 1)
@@ -44,7 +52,8 @@ def run_control_step(robot, words, cycles=4000, options=None, counters=False):
                 r = dut.result.payload
                 got.append({"tau": [int(x) for x in ctx.get(r.tau)],
                             "flags": ctx.get(r.flags), "cycles": ctx.get(r.cycles),
-                            "updated": ctx.get(r.updated),
+                            "updated": ctx.get(r.updated), "expired": ctx.get(r.expired),
+                            "early": ctx.get(r.early),
                             **{f: ctx.get(getattr(r.regs, f)) for f in dut.tsu.out_fields}})
                 if counters:
                     got[-1]["updates"] = [int(x) for x in ctx.get(dut.updates)]
@@ -225,3 +234,28 @@ def test_laws_null_space_damping_gravity_free_and_rate_limit_are_bit_exact(law, 
     assert [r["flags"] for r in got] == [int(f) for f in out.flags]
     if rate:       # from 0 after reset, 0.05 N m a step: every step is limited
         assert all(f & FLAG_RATE_LIMITED for f in out.flags)
+
+
+def test_targets_from_the_trajectory_unit_are_bit_exact():
+    """targets_from 1: the step's targets are the trajectory unit's at its tick (before,
+    inside and after the segment: early / expired in the result), bit-exact."""
+    from golden.fixed.trajectory import pack_segment
+    from sim.step import with_trajectory
+    from tests.test_trajectory_fixed import random_segment
+    robot = load_robot("panda")
+    rng = np.random.default_rng(SEED + 9)
+    seg = random_segment(rng, duration=0.05)
+    packed = pack_segment(seg)
+    t0 = int(packed["t0_tick"])
+    ticks = [t0 - 3, t0 + 10, t0 + 40, t0 + 80]
+    words = with_trajectory(steps_for(robot, len(ticks), rng), packed, ticks)
+    _, out = model_step(robot, words)
+    assert list(out.early) == [True, False, False, False]
+    assert list(out.expired) == [False, False, False, True]
+    got, dut = run_control_step(robot, words)
+    assert [r["tau"] for r in got] == [[int(x) for x in row] for row in out.tau]
+    assert [r["flags"] for r in got] == [int(f) for f in out.flags]
+    assert [r["early"] for r in got] == [int(x) for x in out.early]
+    assert [r["expired"] for r in got] == [int(x) for x in out.expired]
+    for f in dut.tsu.out_fields:
+        assert [r[f] for r in got] == [int(v) for v in out.regs[f]], f

@@ -728,6 +728,8 @@ class TaskSpaceOut:
     peak: dict               # format name -> largest |integer| seen before saturation
     acc_bits: dict           # group -> widest exact accumulator seen (signed bits)
     regs: dict               # every register of the program (B,) ints
+    expired: np.ndarray = None   # (B,) bool: targets from the trajectory unit, tick past it
+    early: np.ndarray = None     # (B,) bool: ... tick before it (None: host targets)
 
     def si(self) -> dict:
         """Float views of the main outputs in SI units."""
