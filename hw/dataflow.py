@@ -18,18 +18,21 @@ Formats: golden/fixed/formats.py. Bit-accurate model: golden.fixed.dataflow.run_
 
 Build options (the paper's ablation): pipelined=False issues one link only when the whole
 datapath is idle; reuse=False runs one link pass per consumer (hw.fields.PASSES_NO_REUSE).
-`lanes` = {unit name: (full lanes, constant lanes)} of multiply-accumulate lanes (hw.mac).
+`lanes` = {unit name: (full lanes, constant lanes)} of multiply-accumulate lanes (hw.mac): by
+default hw.lanes.choose_lanes(robot), chosen per robot within the DSP budget (hw/lanes.py);
+units given in `lanes` override it.
 """
 from amaranth.hdl import Module, Mux, Signal, signed, unsigned
 from amaranth.lib import data, fifo, memory, stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from golden.fixed.formats import FLAG_BITS, WORD
-from hw import fields, registry
+from hw import fields
 from hw.acceleration import AccelerationUnit
 from hw.end_effector import EndEffectorUnit
 from hw.engine import payload_layout
 from hw.force import ForceUnit
+from hw.lanes import dataflow_lanes
 from hw.line_buffer import LineBuffer
 from hw.pose import PoseUnit
 from hw.sequencer import Sequencer, states_layout
@@ -38,8 +41,6 @@ from hw.stream_fork import StreamFork
 from hw.torque import TorqueUnit
 from hw.velocity import VelocityUnit
 
-# (full lanes, constant lanes) per unit, from hw.registry: 4 + 2 DSP48E1 each (hw.mac).
-DEFAULT_LANES = registry.default_lanes("dataflow")
 POSE_WORDS = fields.R + fields.P
 
 
@@ -52,13 +53,14 @@ def result_layout(n):
 
 class Dataflow(wiring.Component):
     """The dataflow part (module docstring: ports, formats, cycles). consts:
-    golden.fixed.dataflow.FixedConstants; lanes: {unit: (full, constant)} over hw.registry's
-    defaults; pipelined / reuse: the ablation switches; fifo_depth: the three FIFOs' depth."""
+    golden.fixed.dataflow.FixedConstants; lanes: {unit: (full, constant)} over the lanes
+    hw.lanes.choose_lanes picks for consts.robot; pipelined / reuse: the ablation switches;
+    fifo_depth: the three FIFOs' depth."""
 
     def __init__(self, consts, lanes=None, pipelined=True, reuse=True, fifo_depth=2):
         self.consts = consts
         self.n = consts.n
-        self.lanes = {**DEFAULT_LANES, **(lanes or {})}
+        self.lanes = dataflow_lanes(consts.robot, lanes)
         self.pipelined = pipelined
         self.reuse = reuse
         self.fifo_depth = fifo_depth

@@ -37,7 +37,7 @@ from golden.numerics import dsp_cost
 from hw import fields, registry
 
 UNITS = registry.names("dataflow")          # pose velocity acceleration force torque end_eff.
-REFERENCE_LANES = registry.default_lanes("dataflow")
+REFERENCE_LANES = registry.reference_lanes("dataflow")
 FULL_DSP = dsp_cost(WORD, WORD)             # a full lane: register x register
 CONST_DSP = dsp_cost(WORD, IMM_BITS)        # a constant lane: register x immediate
 
@@ -394,3 +394,52 @@ def predict(robot, lanes=None) -> dict:
     used = dataflow_lanes(robot, lanes)
     lat, ii, dsp = _evaluate(_Units(robot), used)
     return {"lanes": used, "latency": lat, "ii": ii, "dsp": dsp}
+
+
+# ---- the task-space unit (a proposal: hw/taskspace.py keeps registry's lanes) -----------------
+
+def taskspace_dsp(spec, lanes) -> int:
+    """DSP48E1 of the task-space unit with `lanes` (full, constant) on `spec`
+    (golden.fixed.taskspace.unit_spec): its lanes are as wide as its widest format, plus one
+    reciprocal lane per reciprocal operand format (golden.numerics.reciprocal_dsp)."""
+    from golden.numerics import reciprocal_dsp
+    from hw.schedule import formats_of
+    width = max(f.width for f in formats_of(spec).values())
+    recips = {s.src_fmt for p in spec.programs for s in p.stmts if s.op == "recip"}
+    return (lanes_dsp(lanes, dsp_cost(width, width), dsp_cost(width, IMM_BITS))
+            + len(recips) * reciprocal_dsp())
+
+
+def choose_taskspace_lanes(robot, budget_dsp: int | None = None) -> dict:
+    """(full, constant) lanes of the task-space unit for `robot` that give the shortest step
+    part it owns, program 0 plus the longest law tail (hw.schedule slots; one item at a time,
+    no overlap), within budget_dsp (default: the registry's task-space lanes' cost for this
+    robot). Only lane sets that fill the budget are tried (more lanes never lengthen these
+    programs much), one per full-lane count, ~1.5 s of scheduling each. ->
+    {"lanes", "dsp", "slots": (program 0, longest tail), "reference": the same for the
+    registry's lanes, "tried": {lanes: slots}}."""
+    from golden.fixed import taskspace as model
+    from hw.schedule import schedule
+    spec = model.unit_spec(model.build_program(robot))
+    ref = registry.UNITS["taskspace"].lanes
+    budget = taskspace_dsp(spec, ref) if budget_dsp is None else budget_dsp
+    full_dsp = taskspace_dsp(spec, (1, 0)) - taskspace_dsp(spec, (0, 0))
+    const_dsp = taskspace_dsp(spec, (0, 1)) - taskspace_dsp(spec, (0, 0))
+
+    def slots(lanes):
+        n = schedule(spec, sum(lanes), full=lanes[0]).lengths
+        return n[0], max(n[1:])
+    tried = {}
+    f = 1
+    while taskspace_dsp(spec, (f, 0)) <= budget:
+        c = (budget - taskspace_dsp(spec, (f, 0))) // const_dsp
+        tried[(f, c)] = slots((f, c))
+        f += 1
+    if not tried:
+        raise ValueError(f"{budget} DSP48E1 cannot hold the task-space unit's one full lane "
+                         f"and reciprocal lanes ({taskspace_dsp(spec, (1, 0))})")
+    best = min(tried, key=lambda x: (sum(tried[x]), taskspace_dsp(spec, x), x))
+    ref_slots = tried.get(ref) or slots(ref)
+    return {"lanes": best, "dsp": taskspace_dsp(spec, best), "slots": tried[best],
+            "reference": {"lanes": ref, "dsp": taskspace_dsp(spec, ref), "slots": ref_slots},
+            "budget": budget, "full_dsp": full_dsp, "tried": tried}

@@ -1,14 +1,22 @@
 """Every unit of the accelerator, named once: its block in the paper's figure, its RTL class,
-its bit-accurate model, its streams and its default lanes. hw/, sim/ and tests/ read the unit
-lists and lanes from here (nothing else spells them out).
+its bit-accurate model, its streams and its reference lanes. hw/, sim/ and tests/ read the
+unit lists from here (nothing else spells them out).
 
     block "dataflow"   the blue blocks (paper Sec. 4.2): link by link, hw/dataflow.py joins them
     block "taskspace"  the yellow blocks, the gate and the sequencer: hw/taskspace.py
     block "datapath"   shared arithmetic used inside the others (CORDIC sin/cos)
 
 Lanes: (full, constant) multiply-accumulate lanes (hw/mac.py): a full 32-bit lane is 4
-DSP48E1, a constant one 2; the task-space unit's 48-bit lanes 6 and 3, plus 8-9 per reciprocal
-lane (hw/reciprocal.py). The dataflow defaults total 60 DSP48E1, the task space's 60.
+DSP48E1, a constant one 2 (golden.numerics.dsp_cost); the task-space unit's 48-bit lanes 6 and
+3, plus 8-9 per reciprocal lane (hw/reciprocal.py).
+
+How lanes are chosen: hw/lanes.py, the one place. The dataflow units' lanes here are the
+Panda's hand-tuned reference design (docs/RESULTS.md), 60 DSP48E1: their cost is the dataflow
+part's DSP budget (hw.lanes.BUDGET_DSP) and they are one of the chooser's starting points, but
+hw.dataflow.Dataflow builds with hw.lanes.choose_lanes(robot) (per robot, from its programs,
+within that budget; for the Panda it returns these very lanes) unless given lanes=. The
+task-space unit's lanes here are its default (hw/taskspace.py); hw.lanes.choose_taskspace_lanes
+is a per-robot proposal that is not wired in.
 """
 from __future__ import annotations
 
@@ -20,7 +28,8 @@ from dataclasses import dataclass
 class UnitEntry:
     """One unit: name, block, RTL class ("module:Class"), model module, (input stream,
     output stream) names of hw.fields.streams (None for the task-space unit, whose payload is
-    golden.fixed.taskspace.input_formats), default lanes (None: no MAC lanes)."""
+    golden.fixed.taskspace.input_formats), reference lanes (None: no MAC lanes; module
+    docstring: how lanes are chosen)."""
     name: str
     block: str
     rtl: str
@@ -59,6 +68,7 @@ def names(*blocks) -> tuple:
     return tuple(n for n, u in UNITS.items() if not blocks or u.block in blocks)
 
 
-def default_lanes(*blocks) -> dict:
-    """{unit: default lanes} of the units with MAC lanes in the given blocks."""
+def reference_lanes(*blocks) -> dict:
+    """{unit: reference lanes} of the units with MAC lanes in the given blocks (module
+    docstring: what they are; the lanes a build uses come from hw/lanes.py)."""
     return {n: UNITS[n].lanes for n in names(*blocks) if UNITS[n].lanes is not None}

@@ -31,10 +31,12 @@
         PASSes only if its cocotb tests pass, nothing mismatches and every printed bound holds
         (`verdict`); the exit code is 1 if any row FAILs.
 
-    python -m sim.run timeline [--robot NAME] [--unlimited-lanes] [--seed S]
+    python -m sim.run timeline [--robot NAME_OR_URDF] [--ee-frame F] [--unlimited-lanes] [--seed S]
         amaranth.sim of one state: the cycle each link leaves each unit, the latency, and the
-        units' cycles per link and per step (sim/timeline.py); --unlimited-lanes with as many
-        full lanes per unit as shorten any program.
+        units' cycles per link and per step (sim/timeline.py); then a burst of three states
+        (latency, II) beside the lane chooser's pipeline model (hw/lanes.py); lanes: the
+        build's (hw.lanes.choose_lanes for the robot); --unlimited-lanes with as many full
+        lanes per unit as shorten any program.
 """
 from __future__ import annotations
 
@@ -133,7 +135,7 @@ def cmd_dataflow(args):
 def cmd_summary(args):
     from golden.fixed.dataflow import SI_TOLERANCE, quantize_states, to_si
     from golden.robot import load_robot
-    from hw.dataflow import DEFAULT_LANES
+    from hw.lanes import dataflow_lanes
     from sim.chain import run_chain
     from sim.runner import available_simulators, simulator_version
     from sim.timeline import pacer_ii
@@ -152,7 +154,7 @@ def cmd_summary(args):
     pacer, pacer_cycles = pacer_ii(robot)
     print(f"Corki-HW dataflow pipeline, {robot.name} (n={robot.n}), seed {args.seed}, "
           f"{len(q)} states ({args.states} random within limits + {len(eq)} edge cases), "
-          f"lanes {DEFAULT_LANES}; random input gaps / output stalls 30 %")
+          f"lanes {dataflow_lanes(robot)}; random input gaps / output stalls 30 %")
     print("simulators: " + "; ".join(f"{sim}: {simulator_version(sim)}" for sim in sims))
     print(f"bounds: max abs error vs Pinocchio <= golden.fixed.dataflow.SI_TOLERANCE; latency <= "
           f"{LATENCY_TARGET} cycles; II <= {pacer_cycles} cycles ({pacer} unit's cycles per "
@@ -250,6 +252,7 @@ def main(argv=None):
     p.add_argument("--ee-frame", default=None)
     t = sub.add_parser("timeline", help="per-unit cycle timeline of one state (amaranth.sim)")
     t.add_argument("--robot", default="panda")
+    t.add_argument("--ee-frame", default=None)
     t.add_argument("--unlimited-lanes", action="store_true",
                    help="as many full lanes per unit as shorten any of its programs")
     t.add_argument("--seed", type=int, default=1)
@@ -257,7 +260,7 @@ def main(argv=None):
     if args.cmd == "timeline":
         from golden.robot import load_robot
         from sim.timeline import report
-        return report(load_robot(args.robot), args.unlimited_lanes, args.seed)
+        return report(load_robot(args.robot, args.ee_frame), args.unlimited_lanes, args.seed)
     if args.cmd == "taskspace":
         from golden.robot import load_robot
         from sim.step import report_programs

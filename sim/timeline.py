@@ -2,6 +2,8 @@
 
     python -m sim.run timeline [--robot panda] [--unlimited-lanes] [--seed S]
 
+Lanes: the build's (hw.lanes.dataflow_lanes: chosen per robot, then any given unit's).
+
 `unit_pacing(robot, lanes)` (no simulation): per unit the cycles between accepting one link's
 item and the next back to back (DataflowUnit.cycles_per_link, from hw.schedule.schedule of the
 unit's programs), their sum over a step, and the pacer, the unit with the largest sum. No
@@ -20,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hw.dataflow import DEFAULT_LANES
+from hw.lanes import dataflow_lanes
 
 UNITS = ("pose", "velocity", "acceleration", "force", "torque", "end_effector")
 TRACED = ("sincos",) + UNITS[:5] + ("line_buffer", "end_effector")
@@ -38,7 +40,7 @@ def _unit(robot, name, lanes, overlap=True):
 
 def unit_pacing(robot, lanes=None, pipelined=True) -> dict:
     """{unit: (cycles_per_link list in program order, cycles per step)} of the dataflow units."""
-    lanes = {**DEFAULT_LANES, **(lanes or {})}
+    lanes = dataflow_lanes(robot, lanes)
     out = {}
     for name in UNITS:
         cpl = list(_unit(robot, name, lanes[name], pipelined).cycles_per_link)
@@ -122,7 +124,7 @@ def report(robot, unlimited=False, seed=1):
         lanes = {k: (v, 0) for k, v in full.items()}
         print(f"unlimited lanes: full lanes per unit beyond which no program gets shorter "
               f"{full}")
-    used = {**DEFAULT_LANES, **(lanes or {})}
+    used = dataflow_lanes(robot, lanes)
     print(f"{robot.name} (n={robot.n}), lanes {used}, one state (seed {seed}), amaranth.sim")
     t = timeline(robot, lanes, seed)
     print("unit          cycle each link's item leaves it (link: cycle, from the state's acceptance)")
@@ -138,4 +140,66 @@ def report(robot, unlimited=False, seed=1):
         print(f"  {name:13s} {min(cpl)}-{max(cpl)} {cpl} = {total} per step")
     name, ii = pacer_ii(robot, lanes)
     print(f"pacer: {name}, {ii} cycles per step (least possible II)")
-    return 0 if t["bit_exact"] and t["result"] == t["hw_cycles"] else 1
+    from hw.lanes import lanes_dsp, predict
+    b = burst(robot, lanes, seed=seed)
+    model = predict(robot, lanes)
+    print(f"burst of 3 states: latency {b['latency']}, II {b['ii']} (lane chooser's pipeline "
+          f"model: {model['latency']}, {model['ii']}), bit-exact {b['bit_exact']}; "
+          f"{lanes_dsp(used)} DSP48E1 in MAC lanes")
+    return 0 if (t["bit_exact"] and t["result"] == t["hw_cycles"] and b["bit_exact"]
+                 and (b["latency"], b["ii"]) == (model["latency"], model["ii"])) else 1
+
+
+def burst(robot, lanes=None, states=3, seed=1) -> dict:
+    """amaranth.sim of hw.dataflow.Dataflow(lanes=lanes) on `states` seeded states offered
+    back to back (result always ready): {"latency": the first result's hw cycle counter (a
+    state alone: the later ones queue behind it), "results": cycle of each result from the
+    first acceptance, "ii": largest interval between consecutive results, "bit_exact": every
+    output == the fixed model}."""
+    from amaranth.sim import Simulator
+
+    from golden.fixed.dataflow import fixed_constants, quantize_states, run_dataflow
+    from hw.dataflow import Dataflow
+    K = fixed_constants(robot)
+    q, dq = robot.random_states(states, np.random.default_rng(seed))
+    qf, dqf, _ = quantize_states(q, dq)
+    dut = Dataflow(K, lanes=lanes)
+    got, cycles = [], []
+
+    async def bench(ctx):
+        ctx.set(dut.result.ready, 1)
+        b, first = 0, None
+        for cycle in range(5000 * states):
+            if b < states:
+                for i in range(K.n):
+                    ctx.set(dut.states.payload.q[i], int(qf[b, i]))
+                    ctx.set(dut.states.payload.dq[i], int(dqf[b, i]))
+                ctx.set(dut.states.valid, 1)
+                if ctx.get(dut.states.ready):
+                    first = cycle if first is None else first
+                    b += 1
+            else:
+                ctx.set(dut.states.valid, 0)
+            if ctx.get(dut.result.valid):
+                p = ctx.get(dut.result.payload)
+                got.append({"p": list(p.p), "R": list(p.R), "dx": list(p.dx),
+                            "dJdq": list(p.dJdq), "h": list(p.h), "flags": p.flags,
+                            "cycles": p.cycles})
+                cycles.append(cycle - first)
+                if len(got) == states:
+                    return
+            await ctx.tick()
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    sim.add_testbench(bench)
+    sim.run()
+    model = run_dataflow(K, qf, dqf)
+    exact = len(got) == states and all(
+        r["p"] == list(model["p"][b]) and r["R"] == list(model["R"][b].ravel())
+        and r["dx"] == list(model["dx"][b]) and r["dJdq"] == list(model["dJdq"][b])
+        and r["h"] == list(model["h"][b]) and r["flags"] == model["flags"][b]
+        for b, r in enumerate(got))
+    gaps = [b - a for a, b in zip(cycles, cycles[1:])]
+    return {"latency": got[0]["cycles"] if got else None, "results": cycles,
+            "ii": max(gaps) if gaps else None, "bit_exact": exact}

@@ -74,9 +74,9 @@ def run_unit(dut, items, rng, stall_in=0.3, stall_out=0.3):
 def test_unit_rtl_matches_fixed_model_bit_exact(panda_model, name, cls, lanes):
     """1, 3 or 8 full lanes (8: one-slot programs, e.g. the velocity unit's link 0), or the
     default (full, constant) lanes; random stalls on both sides."""
-    from hw.dataflow import DEFAULT_LANES
+    from hw.lanes import dataflow_lanes
     robot, out = panda_model
-    lanes = DEFAULT_LANES[name] if lanes == "default" else lanes
+    lanes = dataflow_lanes(robot)[name] if lanes == "default" else lanes
     dut = cls(robot, lanes=lanes)
     if name == "velocity" and lanes == 8:
         assert dut.overlap and 1 in dut.sched.lengths
@@ -133,9 +133,9 @@ def test_back_to_back_items_are_accepted_cycles_per_link_apart_and_stay_bit_exac
         panda_model, name, cls):
     """Default lanes, no stalls: the unit takes a new item every cycles_per_link cycles (the
     overlapped write-back where the unit uses it), and the outputs still equal the model's."""
-    from hw.dataflow import DEFAULT_LANES
+    from hw.lanes import dataflow_lanes
     robot, out = panda_model
-    dut = cls(robot, lanes=DEFAULT_LANES[name])
+    dut = cls(robot, lanes=dataflow_lanes(robot)[name])
     ins, exp = unit_items(out, name, dut.in_fields, dut.out_fields)
     accepted, got = [], []
 

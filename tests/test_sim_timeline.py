@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 
 from golden.robot import load_robot
-from hw.dataflow import DEFAULT_LANES
 from sim.timeline import TRACED, pacer_ii, timeline, unit_pacing, unlimited_lanes
 
 
