@@ -116,3 +116,22 @@ def test_general_arm_computes_and_sends_the_relative_rotation_bit_exact(tmp_path
     got = run_top(K, qf, dqf)
     assert len(got) == len(qf)
     assert_equals_model(got, model)
+
+
+@pytest.mark.parametrize("name", ["ur5", "ur10"])
+def test_ur_arms_build_with_their_chosen_lanes_bit_exact(name):
+    """Dataflow(K) with lanes=None builds with hw.lanes.choose_lanes(robot), which for the UR
+    arms differs from the registry's Panda reference: the top still equals the model and its
+    latency is the one the chooser's pipeline model predicted."""
+    from hw.lanes import REFERENCE_LANES, choose_lanes, predict
+    robot = load_robot(name)
+    assert choose_lanes(robot) != REFERENCE_LANES
+    rng = np.random.default_rng(SEED + 2)
+    print(f"seed {SEED + 2}")
+    q, dq = robot.random_states(2, rng)
+    qf, dqf, _ = quantize_states(q, dq)
+    K = fixed_constants(robot)
+    got = run_top(K, qf, dqf)
+    assert_equals_model(got, run_dataflow(K, qf, dqf))
+    assert got[0]["cycles"] == predict(robot)["latency"] < predict(robot, REFERENCE_LANES)["latency"]
+    print(f"{name}: latency {got[0]['cycles']} cycles with {choose_lanes(robot)}")
