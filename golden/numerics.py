@@ -344,17 +344,15 @@ def trajectory_section(segments: int = TRAJ_SEGMENTS, seed: int = 0) -> str:
     """Markdown: the trajectory unit's formats, multiplies, DSP48E1 and evaluation error."""
     from golden.fixed.formats import traj_format_table_markdown
     from golden.fixed import trajectory as tr
-    from hw.trajectory import DEFAULT_LANES
     err = trajectory_error(segments, seed)
     mults = tr.build_program().mults()
-    full, const = DEFAULT_LANES
-    dsp = full * dsp_cost(WORD, WORD) + const * dsp_cost(WORD, IMM_BITS)
     units = {"p": "m", "R": "", "v": "m/s", "w": "rad/s", "dv": "m/s^2", "dw": "rad/s^2"}
     L = ["### Trajectory unit (golden/fixed/trajectory.py, hw/trajectory.py)", "",
          traj_format_table_markdown(), "",
          "Multiplies (register x register / register x constant): per segment "
          f"{mults[0][0]} / {mults[0][1]}, per tick {mults[1][0] + mults[2][0]} / "
-         f"{mults[1][1] + mults[2][1]}; lanes (full, constant) {DEFAULT_LANES}: {dsp} DSP48E1.",
+         f"{mults[1][1] + mults[2][1]}; a full 32 x 32 lane is {dsp_cost(WORD, WORD)} DSP48E1, "
+         "a constant one " f"{dsp_cost(WORD, IMM_BITS)} (the unit's lanes: hw/trajectory.py).",
          "", f"Error against golden.trajectory.Segment.evaluate (SI), {segments} policy-like "
          f"segments (golden.numerics.trajectory_segment, seed {seed}), every 1 ms tick and "
          f"a few after the end ({err['ticks']} ticks):", "",

@@ -232,11 +232,12 @@ class ControlStep(wiring.Component):
         waiting = Signal()                  # a step is in the dataflow part, not yet gathered
         st = self.steps.payload
         from_traj = self.targets_from
-        ok = (dfl.states.ready & tq.w_rdy & sq.w_rdy & ~waiting & gate.q.ready
-              & (~from_traj | traj.tick.ready))
+        room = dfl.states.ready & tq.w_rdy & sq.w_rdy & ~waiting & gate.q.ready
+        # (the trajectory unit's tick.ready follows its valid: offer the tick on `room`)
+        ok = room & (~from_traj | traj.tick.ready)
         m.d.comb += [self.steps.ready.eq(ok), dfl.states.valid.eq(self.steps.valid & ok),
                      tq.w_en.eq(self.steps.valid & ok), gate.q.valid.eq(self.steps.valid & ok),
-                     traj.tick.valid.eq(self.steps.valid & ok & from_traj),
+                     traj.tick.valid.eq(self.steps.valid & room & from_traj),
                      traj.tick.payload.tick.eq(st.tick[0])]
         for i in range(n):
             m.d.comb += [dfl.states.payload.q[i].eq(st.q[i]), dfl.states.payload.dq[i].eq(st.dq[i]),

@@ -72,8 +72,11 @@ def test_tsctc_cli_rejects_bad_input_clearly(tmp_path):
     assert r.returncode != 0 and "must be an .npz" in r.stderr
     write_steps(tmp_path / "ok.npz", robot, 2)
     r = run_cli("--states", str(tmp_path / "ok.npz"), "--out", str(tmp_path / "o.npz"),
-                "--gate", "on")
-    assert r.returncode != 0 and "gate is not in the RTL yet" in r.stderr
+                "--threshold", "0.4")
+    assert r.returncode != 0 and "--threshold needs --gate on" in r.stderr
+    r = run_cli("--states", str(tmp_path / "ok.npz"), "--out", str(tmp_path / "o.npz"),
+                "--gate", "on", "--threshold", "-1")
+    assert r.returncode != 0 and "gate threshold must be finite" in r.stderr
     write_steps(tmp_path / "gain.npz", robot, 2, kp=np.full(6, -1.0))
     r = run_cli("--states", str(tmp_path / "gain.npz"), "--out", str(tmp_path / "o.npz"))
     assert r.returncode != 0 and "gains must be" in r.stderr
