@@ -180,10 +180,11 @@ class ControlStep(wiring.Component):
     updates / skips: its counters.
     """
 
-    def __init__(self, consts, lanes=None, ts_lanes=DEFAULT_LANES):
+    def __init__(self, consts, lanes=None, ts_lanes=DEFAULT_LANES, pipelined=True, reuse=True):
         self.consts = consts
         self.n = consts.n
-        self.dataflow = Dataflow(consts, lanes=lanes)
+        # pipelined / reuse: the dataflow part's ablation switches (hw/dataflow.py)
+        self.dataflow = Dataflow(consts, lanes=lanes, pipelined=pipelined, reuse=reuse)
         self.tsu = TaskSpaceUnit(consts.robot, ts_lanes)
         super().__init__({
             "steps": In(stream.Signature(step_layout(self.n))),

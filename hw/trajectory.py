@@ -15,7 +15,7 @@ One tick is in flight at a time (from its acceptance until its targets are taken
 engine's registers hold it between items 1 and 2, so nothing else may enter meanwhile.
 """
 from amaranth.hdl import Module, Mux, Signal, signed
-from amaranth.lib import data, stream, wiring
+from amaranth.lib import data, fifo, stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from golden.fixed import trajectory as model
@@ -63,8 +63,8 @@ class TrajectoryUnit(wiring.Component):
         busy     Out a tick or a segment is being processed.
     Formats: golden.fixed.formats.TRAJ_FORMATS inside, the outputs in the task-space unit's
     input formats. Latency (tick accepted -> targets valid): `latency` cycles =
-    lengths[1] + lengths[2] + 2 (LAT_SLOTS + 1) + SinCos STAGES (115 with the default lane:
-    62 + 27 + 10 + 16); a segment occupies the engine lengths[0] + LAT_SLOTS + 1 cycles (59).
+    lengths[1] + lengths[2] + 2 (LAT_SLOTS + 1) + SinCos STAGES + 1 (116 with the default lane:
+    62 + 27 + 10 + 16 + 1, the sin/cos FIFO); a segment occupies the engine lengths[0] + LAT_SLOTS + 1 cycles (59).
     Refuses nothing at run time: what a packed segment cannot hold is refused by
     pack_segment (ValueError) on the host; a tick before t0 holds the start pose with zero
     dx_d, ddx_d and sets `early`; after t0 + T the final pose, zeros and `expired`."""
@@ -86,7 +86,7 @@ class TrajectoryUnit(wiring.Component):
     def latency(self) -> int:
         """Cycles from a tick's acceptance to its targets being valid (no stall)."""
         n = self.engine.sched.lengths
-        return n[1] + n[2] + 2 * (LAT_SLOTS + 1) + SINCOS_STAGES
+        return n[1] + n[2] + 2 * (LAT_SLOTS + 1) + SINCOS_STAGES + 1   # + 1: the FIFO
 
     def elaborate(self, platform):
         m = Module()
@@ -95,16 +95,24 @@ class TrajectoryUnit(wiring.Component):
         inflight, expired, early = Signal(), Signal(), Signal()
         e, live, is_early, is_expired, loaded = self._time_stage(m)
 
+        # The sin/cos result waits in a one-entry FIFO: the engine's input ready follows its
+        # output ready, which (item 1) is the sin/cos unit's input ready, which follows its
+        # output ready; the FIFO's registered w_rdy breaks that loop.
+        shape = sc.o.payload.shape()
+        m.submodules.trig = trig = fifo.SyncFIFO(width=shape.size, depth=1)
+        sco = shape(trig.r_data)
+        m.d.comb += [trig.w_data.eq(sc.o.payload), trig.w_en.eq(sc.o.valid),
+                     sc.o.ready.eq(trig.w_rdy)]
+
         # Engine input: the sin/cos result (item 2) of the tick in flight, else a segment
         # (item 0), else a tick (item 1).
         ep, seg, tick = eng.i.payload, self.segment, self.tick
         for w in model.ENGINE_SEGMENT_WORDS:
             m.d.comb += getattr(ep, w).eq(getattr(seg.payload, w))
-        m.d.comb += [ep.e.eq(e), ep.live.eq(live), ep.s.eq(sc.o.payload.s),
-                     ep.c.eq(sc.o.payload.c)]
-        with m.If(sc.o.valid):
-            m.d.comb += [ep.meta.eq(sc.o.payload.meta), ep.meta.link.eq(2),
-                         eng.i.valid.eq(1), sc.o.ready.eq(eng.i.ready)]
+        m.d.comb += [ep.e.eq(e), ep.live.eq(live), ep.s.eq(sco.s), ep.c.eq(sco.c)]
+        with m.If(trig.r_rdy):
+            m.d.comb += [ep.meta.eq(sco.meta), ep.meta.link.eq(2),
+                         eng.i.valid.eq(1), trig.r_en.eq(eng.i.ready)]
         with m.Elif(seg.valid & ~inflight):
             m.d.comb += [ep.meta.link.eq(0), eng.i.valid.eq(1), seg.ready.eq(eng.i.ready)]
         with m.Elif(tick.valid & loaded & ~inflight):
@@ -131,7 +139,7 @@ class TrajectoryUnit(wiring.Component):
                              eng.o.ready.eq(self.targets.ready)]
         with m.If(self.targets.valid & self.targets.ready):
             m.d.sync += inflight.eq(0)
-        m.d.comb += self.busy.eq(inflight | eng.busy | sc.busy)
+        m.d.comb += self.busy.eq(inflight | eng.busy | sc.busy | trig.r_rdy)
         return m
 
     def _time_stage(self, m):

@@ -310,6 +310,64 @@ def summary(seed, sims, table, bound_checks, check_cell, verdict) -> int:
     return status
 
 
+def run_spaced(robot, words, **design):
+    """ControlStep (hw.taskspace, `design` options: pipelined, reuse, lanes) in amaranth.sim,
+    each step offered once the previous result is out (a control loop) -> (cycles, updated)
+    per step: the latency of each step on its own."""
+    from amaranth.sim import Simulator
+    from golden.fixed.dataflow import fixed_constants
+    from hw.taskspace import ControlStep
+    dut = ControlStep(fixed_constants(robot), **design)
+    cycles, updated = [], []
+
+    async def bench(ctx):
+        sim_configure(ctx, dut, words)
+        for b in range(len(words["q"])):
+            sim_offer(ctx, dut, words, b)
+            ctx.set(dut.steps.valid, 1)
+            await ctx.tick().until(dut.steps.ready)
+            ctx.set(dut.steps.valid, 0)
+            cyc, upd = await ctx.tick().sample(
+                dut.result.payload.cycles, dut.result.payload.updated).until(dut.result.valid)
+            cycles.append(int(cyc))
+            updated.append(int(upd))
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    sim.add_testbench(bench)
+    sim.run()
+    return cycles, updated
+
+
+def whole_step_ablation(robot, seed=1) -> list:
+    """[(configuration, cycles of one step)] in amaranth.sim: the dataflow part's switches
+    (no data reuse / no pipelining), the design, and the design with the gate reusing every
+    group (a repeated state: its second step) or recomputing only Lambda (damping changed)."""
+    from golden.tsctc import terms
+    rng = np.random.default_rng(seed)
+    q, dq = robot.random_states(1, rng)
+    q, dq = np.repeat(q, 2, 0), np.repeat(dq, 2, 0)
+    t = terms(robot, q, dq)
+    args = (robot, q, dq, t.p + 0.01, t.R, t.dx, np.zeros((2, 6)), 400.0, 40.0,
+            ts.DEFAULT_DAMPING)
+    plain = step_words(*args)[0]
+    gated = step_words(*args, gate_on=True, threshold=1.0)[0]
+    rows = []
+    for name, design in (("no data reuse, not pipelined", dict(reuse=False, pipelined=False)),
+                         ("data reuse, not pipelined", dict(pipelined=False)),
+                         ("pipelined, no data reuse", dict(reuse=False)),
+                         ("data reuse and pipelined (the design)", {})):
+        rows.append((name, run_spaced(robot, plain, **design)[0][0]))
+    cyc, upd = run_spaced(robot, gated)
+    rows.append(("the design, gate on, J, M and Lambda reused", cyc[1]))
+    assert upd == [gate_all(), 0], upd
+    return rows
+
+
+def gate_all():
+    from golden.fixed.gate import ALL_UPDATED
+    return ALL_UPDATED
+
+
 def report_programs(robot) -> int:
     """python -m sim.run taskspace: the task-space programs of `robot` (statements,
     multiplies, issue slots with the default lanes, critical path with unlimited lanes),

@@ -136,3 +136,10 @@ def test_targets_are_the_words_the_control_step_takes():
     from hw.taskspace import TARGET_WORDS
     from hw.trajectory import TARGET_WORDS as ours
     assert ours == TARGET_WORDS
+
+
+def test_trajectory_unit_converts_to_verilog_without_a_combinational_cycle():
+    """amaranth.sim runs a design with a combinational loop; the Verilog back end refuses it
+    (the engine's input ready follows its output ready through the sin/cos unit)."""
+    from amaranth.back import rtlil
+    assert "module" in rtlil.convert(TrajectoryUnit(), name="trajectory")
