@@ -110,6 +110,10 @@ def expected_fields(tsu, out) -> dict:
     """The model's result fields as the RTL names them: tau, flags and every register."""
     exp = {"exp_tau": np.asarray(out.tau, np.int64), "exp_flags": out.flags[:, None],
            "exp_updated": np.asarray(out.updated, np.int64)[:, None]}
+    B = len(out.tau)
+    for k in ("expired", "early"):
+        v = getattr(out, k)
+        exp[f"exp_{k}"] = (np.zeros(B, np.int64) if v is None else np.asarray(v, np.int64))[:, None]
     for f in tsu.out_fields:
         exp[f"exp_{f}"] = np.asarray(out.regs[f], np.int64)[:, None]
     return exp

@@ -72,6 +72,8 @@ class Harness:
         cocotb.start_soon(Clock(dut.clk, 10, unit="ns").start())
         dut.steps__valid.value = 0
         dut.result__ready.value = 0
+        dut.segment__valid.value = 0        # host targets (the trajectory unit unused)
+        dut.targets_from.value = 0
         dut.kp.value = sum((int(k) & 0xFFFFFFFF) << (32 * j) for j, k in enumerate(vec["kp"]))
         dut.kv.value = sum((int(k) & 0xFFFFFFFF) << (32 * j) for j, k in enumerate(vec["kv"]))
         dut.damping.value = int(vec["damping"]) & 0xFFFFFFFF
@@ -124,7 +126,7 @@ def compare(got, vec, steps):
     bad = []
     for r, s in zip(got, steps):
         for field, values in r.items():
-            if field in ("cycles", "updated"):
+            if field == "cycles":
                 continue
             exp = [int(x) for x in np.asarray(vec[f"exp_{field}"][s]).ravel()]
             if values != exp:
