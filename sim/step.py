@@ -309,9 +309,48 @@ def summary(seed, sims, table, bound_checks, check_cell, verdict) -> int:
     print(f"\nWhole control step (hw.taskspace.ControlStep), {robot.name}, seed {seed}: random "
           "states within limits, targets near them (golden.numerics.make_targets), random "
           "gaps / stalls 30 %; tau vs golden.tsctc.control (clamped) where sigma_min(J) >= "
-          f"{nm.SIGMA_OK} (SPEC §4 bounds); gate: not built yet (no gated-step row)")
+          f"{nm.SIGMA_OK} (SPEC §4 bounds)")
     table(head, rows)
+    print(f"\nOne step's latency by configuration (amaranth.sim, {robot.name}; the paper's "
+          "ablation extended to the whole step; targets: full step "
+          f"{STEP_LATENCY_TARGET}, gated step {GATED_LATENCY_TARGET})")
+    table(("configuration", "cycles"), [(k, str(v)) for k, v in whole_step_ablation(robot)])
+    skips = gate_skips(robot)
+    print(f"\nGate on a smooth 1 kHz motion ({SMOOTH_STEPS} steps, threshold "
+          f"{SMOOTH_THRESHOLD}; amaranth.sim, bit-exact with the model): skipped "
+          + ", ".join(f"{g} {100 * x:.0f} %" for g, x in skips.items()))
     return status
+
+
+GATED_LATENCY_TARGET = 230           # cycles, a step with J, M and Lambda reused (issue target)
+SMOOTH_STEPS, SMOOTH_THRESHOLD = 20, 0.002
+
+
+def smooth_words(robot, count, **options):
+    """`count` consecutive 1 kHz steps of a smooth joint motion (joints near the base move
+    most, 0.3 rad at 0.5 Hz), targets 1 cm off -> step_words."""
+    from golden.tsctc import terms
+    t = np.arange(count) * 1e-3
+    w = 2 * np.pi * 0.5
+    shape = np.linspace(1.0, 0.3, robot.n)
+    q = robot.q_home + 0.3 * np.sin(w * t)[:, None] * shape
+    dq = 0.3 * w * np.cos(w * t)[:, None] * shape
+    tt = terms(robot, q, dq)
+    return step_words(robot, q, dq, tt.p + 0.01, tt.R, tt.dx, np.zeros((count, 6)), 400.0,
+                      40.0, ts.DEFAULT_DAMPING, **options)[0]
+
+
+def gate_skips(robot) -> dict:
+    """{group: fraction of steps that reused it} on smooth_words, RTL (amaranth.sim); raises
+    if the RTL's decisions differ from the model's."""
+    from golden.fixed.gate import GROUP_NAMES
+    words = smooth_words(robot, SMOOTH_STEPS, gate_on=True, threshold=SMOOTH_THRESHOLD)
+    _, upd = run_spaced(robot, words)
+    _, out = model_step(robot, words)
+    if upd != [int(u) for u in out.updated]:
+        raise AssertionError(f"gate decisions RTL {upd} != model {out.updated.tolist()}")
+    bits = updated_bits(upd)
+    return {g: float(1.0 - bits[:, k].mean()) for k, g in enumerate(GROUP_NAMES)}
 
 
 def run_spaced(robot, words, **design):

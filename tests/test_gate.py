@@ -6,10 +6,8 @@ import pytest
 
 from golden.fixed import gate
 from golden.fixed.formats import ANGLE
-from golden.fixed import taskspace as ts
 from golden.robot import load_robot
-from golden.tsctc import terms
-from sim.step import model_step, step_words
+from sim.step import model_step, smooth_words
 from tests.test_hw_taskspace import run_control_step
 
 SEED = 4343
@@ -18,19 +16,6 @@ SEED = 4343
 @pytest.fixture(scope="module")
 def panda():
     return load_robot("panda")
-
-
-def smooth_steps(robot, count, amplitude=0.3, **options):
-    """`count` consecutive 1 kHz steps of a smooth joint motion (joints near the base move
-    most), targets 1 cm off -> words (step_words)."""
-    t = np.arange(count) * 1e-3
-    w = 2 * np.pi * 0.5
-    shape = np.linspace(1.0, 0.3, robot.n)
-    q = robot.q_home + amplitude * np.sin(w * t)[:, None] * shape
-    dq = amplitude * w * np.cos(w * t)[:, None] * shape
-    tt = terms(robot, q, dq)
-    return step_words(robot, q, dq, tt.p + 0.01, tt.R, tt.dx, np.zeros((count, 6)), 400.0,
-                      40.0, ts.DEFAULT_DAMPING, **options)[0]
 
 
 def test_factor_words_fit_their_bits_and_come_from_the_robot(panda):
@@ -84,8 +69,8 @@ def test_bad_thresholds_are_refused():
 
 
 def test_gate_with_threshold_zero_equals_the_gate_off(panda):
-    words_off = smooth_steps(panda, 6)
-    words_on = smooth_steps(panda, 6, gate_on=True, threshold=0.0)
+    words_off = smooth_words(panda, 6)
+    words_on = smooth_words(panda, 6, gate_on=True, threshold=0.0)
     _, off = model_step(panda, words_off)
     _, on = model_step(panda, words_on)
     assert np.array_equal(off.tau, on.tau) and np.array_equal(off.flags, on.flags)
@@ -95,7 +80,7 @@ def test_gate_with_threshold_zero_equals_the_gate_off(panda):
 def test_gated_steps_reuse_the_last_update_of_each_group(panda):
     """A skipped group's outputs (J rows 0-2, M, Lambda) are bit for bit those of its last
     update; the ungated model with that step's state differs (the reuse is real)."""
-    words = smooth_steps(panda, 12, gate_on=True, threshold=0.004)
+    words = smooth_words(panda, 12, gate_on=True, threshold=0.004)
     _, on = model_step(panda, words)
     assert len(set(on.updated.tolist())) > 1, on.updated
     last = {}
@@ -109,7 +94,7 @@ def test_gated_steps_reuse_the_last_update_of_each_group(panda):
 
 
 def test_gated_steps_are_bit_exact_in_rtl_with_counters(panda):
-    words = smooth_steps(panda, 8, gate_on=True, threshold=0.004)
+    words = smooth_words(panda, 8, gate_on=True, threshold=0.004)
     _, out = model_step(panda, words)
     print(f"updated bits per step: {out.updated.tolist()}")
     assert len(set(out.updated.tolist())) > 1
