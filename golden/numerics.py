@@ -364,6 +364,48 @@ def trajectory_section(segments: int = TRAJ_SEGMENTS, seed: int = 0) -> str:
 
 # ---- report -------------------------------------------------------------------------------
 
+GATE_STEPS = 200
+GATE_THRESHOLDS = (0.0, 0.001, 0.002, 0.005, 0.01, 0.02)
+
+
+def smooth_motion(robot, count: int):
+    """`count` consecutive 1 kHz states of a smooth joint motion: q_home + 0.3 rad sin(2 pi
+    0.5 Hz t), the base joints moving most -> (q, dq) (B, n)."""
+    t = np.arange(count) * 1e-3
+    w = 2 * np.pi * 0.5
+    shape = np.linspace(1.0, 0.3, robot.n)
+    q = robot.q_home + 0.3 * np.sin(w * t)[:, None] * shape
+    dq = 0.3 * w * np.cos(w * t)[:, None] * shape
+    return q, dq
+
+
+def gate_section(robot, steps: int = GATE_STEPS, thresholds=GATE_THRESHOLDS) -> str:
+    """Markdown: the approximation gate on smooth_motion (fixed model, gate on at each
+    threshold against the gate off): skips per group and the torque difference it costs."""
+    from golden.fixed import gate
+    q, dq = smooth_motion(robot, steps)
+    t = terms(robot, q, dq)
+    targets = (t.p + 0.01, t.R, t.dx, np.zeros((steps, 6)), KP, KV)
+    qf, dqf, _ = dfm.quantize_states(q, dq)
+    df = dfm.run_dataflow(dfm.fixed_constants(robot), qf, dqf)
+    base = ts.run_taskspace(robot, df, *targets)
+    L = ["### Approximation gate (golden/fixed/gate.py)", "",
+         f"{robot.name}, {steps} consecutive 1 kHz steps of golden.numerics.smooth_motion "
+         "(targets 1 cm off), the fixed chain with the gate on against the gate off: the "
+         "share of steps that reused each group and what the reuse changes in tau (N m; an "
+         "approximation, not rounding: the closed-loop study decides the threshold).", "",
+         "| threshold | J skipped | M skipped | Lambda skipped | max abs tau change (N m) |",
+         "|---|---|---|---|---|"]
+    for thr in thresholds:
+        out = ts.run_taskspace(robot, df, *targets, gate_on=True, threshold=thr)
+        bits = np.stack([(out.updated >> g) & 1 for g in range(len(gate.GROUP_NAMES))], -1)
+        skip = 1.0 - bits.mean(axis=0)
+        diff = np.abs(ts.TORQUE.to_float(out.tau_raw) - ts.TORQUE.to_float(base.tau_raw)).max()
+        L.append(f"| {thr:g} | " + " | ".join(f"{100 * x:.0f} %" for x in skip)
+                 + f" | {diff:.2e} |")
+    return "\n".join(L)
+
+
 def ts_format_table(peak: dict) -> str:
     rows = ["| quantity | width | Q format | range | lsb | peak in study | unit | what |",
             "|---|---|---|---|---|---|---|---|"]
@@ -605,7 +647,8 @@ def main(argv=None):
     nb = min(args.states, 1000)
     budget = () if args.no_ablation else [
         (label, row, nb) for label, row in error_budget(robot, nb, args.seed, args.damping)]
-    traj = None if args.no_ablation else trajectory_section(seed=args.seed)
+    traj = None if args.no_ablation else (trajectory_section(seed=args.seed) + "\n\n"
+                                          + gate_section(robot))
     text, ok = render(st, robot, dfm.fixed_constants(robot), args.damping, abl, others, sens,
                       undamped, budget, traj)
     body = text.replace(BEGIN, "").replace(END, "").strip()

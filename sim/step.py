@@ -327,14 +327,11 @@ SMOOTH_STEPS, SMOOTH_THRESHOLD = 20, 0.002
 
 
 def smooth_words(robot, count, **options):
-    """`count` consecutive 1 kHz steps of a smooth joint motion (joints near the base move
-    most, 0.3 rad at 0.5 Hz), targets 1 cm off -> step_words."""
+    """`count` consecutive 1 kHz steps of golden.numerics.smooth_motion, targets 1 cm off ->
+    step_words."""
+    from golden.numerics import smooth_motion
     from golden.tsctc import terms
-    t = np.arange(count) * 1e-3
-    w = 2 * np.pi * 0.5
-    shape = np.linspace(1.0, 0.3, robot.n)
-    q = robot.q_home + 0.3 * np.sin(w * t)[:, None] * shape
-    dq = 0.3 * w * np.cos(w * t)[:, None] * shape
+    q, dq = smooth_motion(robot, count)
     tt = terms(robot, q, dq)
     return step_words(robot, q, dq, tt.p + 0.01, tt.R, tt.dx, np.zeros((count, 6)), 400.0,
                       40.0, ts.DEFAULT_DAMPING, **options)[0]
