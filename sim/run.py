@@ -92,7 +92,7 @@ def _mismatches(res):
 
 
 def cmd_dataflow(args):
-    from golden.fixed.dataflow import fixed_constants, input_stage, quantize_states, to_si
+    from golden.fixed.dataflow import quantize_states, to_si
     from golden.robot import load_robot
     from sim.chain import run_chain
     from sim.runner import available_simulators

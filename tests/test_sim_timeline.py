@@ -1,6 +1,5 @@
 """sim/timeline.py: the per-unit timeline of one state (amaranth.sim) and the units' pacing
 (hw.engine schedules), which docs/RESULTS.md quotes and make sim bounds the II with."""
-import numpy as np
 import pytest
 
 from golden.robot import load_robot
