@@ -3,7 +3,8 @@ its bit-accurate model, its streams and its reference lanes. hw/, sim/ and tests
 unit lists from here (nothing else spells them out).
 
     block "dataflow"   the blue blocks (paper Sec. 4.2): link by link, hw/dataflow.py joins them
-    block "taskspace"  the yellow blocks, the gate and the sequencer: hw/taskspace.py
+    block "taskspace"  the yellow blocks, the gate and the sequencer: hw/taskspace.py (the
+                       gate hw/gate.py, the trajectory unit hw/trajectory.py)
     block "datapath"   shared arithmetic used inside the others (CORDIC sin/cos)
 
 Lanes: (full, constant) multiply-accumulate lanes (hw/mac.py): a full 32-bit lane is 4
@@ -63,6 +64,9 @@ UNITS = {u.name: u for u in (
               "golden.fixed.end_effector", ("acceleration_out", "end_effector_out"), (1, 0)),
     UnitEntry("taskspace", "taskspace", "hw.taskspace:TaskSpaceUnit", "golden.fixed.taskspace",
               None, (7, 3)),
+    UnitEntry("gate", "taskspace", "hw.gate:GateUnit", "golden.fixed.gate", None, None),
+    UnitEntry("trajectory", "taskspace", "hw.trajectory:TrajectoryUnit",
+              "golden.fixed.trajectory", None, (1, 0)),
 )}
 
 

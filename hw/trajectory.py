@@ -20,12 +20,13 @@ from amaranth.lib.wiring import In, Out
 
 from golden.fixed import trajectory as model
 from golden.fixed.formats import FLAG_BITS, TRAJ_ELAPSED, WORD
+from hw import registry
 from hw.engine import DataflowUnit
 from hw.schedule import LAT_SLOTS
 from hw.sincos import STAGES as SINCOS_STAGES
 from hw.sincos import SinCosUnit
 
-DEFAULT_LANES = (1, 0)          # (full, constant) lanes: 4 DSP48E1 (hw/mac.py)
+DEFAULT_LANES = registry.UNITS["trajectory"].lanes    # (1, 0): 4 DSP48E1 (hw/mac.py)
 TARGET_WORDS = {k: len(v) for k, v in model.TARGET_REGS.items()}   # == hw.taskspace's
 
 
