@@ -84,7 +84,8 @@ class DataflowUnit(wiring.Component):
     golden.fixed.program.UnitSpec; n_links: links of the robot; in_fields / out_fields: the
     stream words in order (32 bits in; out: a spec output is as wide as its format, a
     pass-through word 32 bits); lanes: full MAC lanes, or (full, constant) lanes. Reciprocal
-    statements get one reciprocal lane per operand format. Refuses a spec whose inputs are not
+    statements get one reciprocal lane per lane format (golden.fixed.program UnitBuilder.recip:
+    operands of several formats may share one, shifted onto its binary point). Refuses a spec whose inputs are not
     all in the input stream, and (schedule) programs that break the carried-state rules."""
 
     def __init__(self, spec, n_links, in_fields, out_fields, lanes=1, overlap=True,
