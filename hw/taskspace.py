@@ -25,12 +25,12 @@ from hw.dataflow import POSE_WORDS, Dataflow
 from hw.engine import DataflowUnit
 from hw.gate import COUNTER_BITS, GateUnit
 from hw.sequencer import clamp
-from hw.trajectory import TrajectoryUnit, segment_layout
+# TARGET_WORDS: a step's target words, those of the trajectory unit's output (one list)
+from hw.trajectory import TARGET_WORDS, TrajectoryUnit, segment_layout
 
 # (full lanes, constant lanes) of the task-space unit, from hw.registry (its docstring
 # counts the DSP48E1), plus one reciprocal lane (hw.reciprocal).
 DEFAULT_LANES = registry.UNITS["taskspace"].lanes
-TARGET_WORDS = {"p_d": 3, "R_d": 9, "dx_d": 6, "ddx_d": 6}
 GROUP_BITS = gate_model.GROUP_NAMES        # bit g of `updated`: group g recomputed
 
 

@@ -27,7 +27,7 @@ from hw.sincos import STAGES as SINCOS_STAGES
 from hw.sincos import SinCosUnit
 
 DEFAULT_LANES = registry.UNITS["trajectory"].lanes    # (1, 0): 4 DSP48E1 (hw/mac.py)
-TARGET_WORDS = {k: len(v) for k, v in model.TARGET_REGS.items()}   # == hw.taskspace's
+TARGET_WORDS = {k: len(v) for k, v in model.TARGET_REGS.items()}   # p_d 3, R_d 9, dx_d 6, ddx_d 6
 
 
 def segment_layout():

@@ -399,13 +399,9 @@ def whole_step_ablation(robot, seed=1) -> list:
         rows.append((name, run_spaced(robot, plain, **design)[0][0]))
     cyc, upd = run_spaced(robot, gated)
     rows.append(("the design, gate on, J, M and Lambda reused", cyc[1]))
-    assert upd == [gate_all(), 0], upd
-    return rows
-
-
-def gate_all():
     from golden.fixed.gate import ALL_UPDATED
-    return ALL_UPDATED
+    assert upd == [ALL_UPDATED, 0], upd
+    return rows
 
 
 def report_programs(robot) -> int:
