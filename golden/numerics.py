@@ -2,8 +2,8 @@
 
     python -m golden.numerics [--robot panda] [--states 10000] [--seed 4] [--no-write]
 
-1. Formats of every quantity: the dataflow's from golden/fixed/formats.py, the task space's
-   from golden/fixed/taskspace.py (rendered here, never restated by hand).
+1. Formats of every quantity: the dataflow's from golden/fixed/datapath/formats.py, the task space's
+   from golden/fixed/taskspace/control_step.py (rendered here, never restated by hand).
 2. DSP48E1 cost of each multiply, counted from the models' own statements (dataflow programs,
    task-space units), and an estimate of the task-space DSP budget.
 3. Error of the complete chain (bit-accurate dataflow model -> task-space model) against the
@@ -26,12 +26,12 @@ from pathlib import Path
 
 import numpy as np
 
-from golden.fixed import dataflow as dfm
-from golden.fixed import reciprocal as recip
-from golden.fixed import sincos
-from golden.fixed import taskspace as ts
-from golden.fixed.program import reciprocal_format
-from golden.fixed.formats import (ANGLE, FLAG_OVERFLOW, IMM_BITS, OUTPUT_FORMATS, TRIG, WORD,
+from golden.fixed.dataflow import top as dfm
+from golden.fixed.datapath import reciprocal as recip
+from golden.fixed.datapath import sincos
+from golden.fixed.taskspace import control_step as ts
+from golden.fixed.datapath.program import reciprocal_format
+from golden.fixed.datapath.formats import (ANGLE, FLAG_OVERFLOW, IMM_BITS, OUTPUT_FORMATS, TRIG, WORD,
                                   QFormat, format_table_markdown)
 from golden.robot import load_robot
 from golden.tsctc import axis_rotation, clamp_torque, control, terms
@@ -120,7 +120,7 @@ def make_targets(robot, t, rng):
 def rounded_dataflow(robot, q, dq, t) -> dict:
     """The float golden's dataflow outputs rounded to the dataflow formats: what the chain would
     see from a dataflow part with no internal rounding (isolates the task-space error)."""
-    from golden.fixed.formats import (ANG_ACC, ANG_VEL, JOINT_VEL, LIN_ACC, LIN_VEL, POS, ROT,
+    from golden.fixed.datapath.formats import (ANG_ACC, ANG_VEL, JOINT_VEL, LIN_ACC, LIN_VEL, POS, ROT,
                                       TORQUE)
     from golden.tsctc import link_pass
     lp = link_pass(robot, q, dq)
@@ -299,7 +299,7 @@ def reciprocal_error(fmt_in, count: int = 20000, seed: int = 0) -> float:
     return float(worst)
 
 
-# ---- trajectory unit (golden/fixed/trajectory.py) ---------------------------------------------
+# ---- trajectory unit (golden/fixed/taskspace/trajectory.py) --------------------------------------
 
 TRAJ_SEGMENTS = 300              # policy-like segments of the trajectory study
 
@@ -320,7 +320,7 @@ def trajectory_error(segments: int = TRAJ_SEGMENTS, seed: int = 0) -> dict:
     """Error of the fixed trajectory model against golden.trajectory.Segment.evaluate, SI,
     every control tick of each segment and a few after its end: {quantity: (max abs, rms)}
     for p (m), R, v (m/s), w (rad/s), dv (m/s^2), dw (rad/s^2); "ticks" the count."""
-    from golden.fixed import trajectory as tr
+    from golden.fixed.taskspace import trajectory as tr
     rng = np.random.default_rng(seed)
     diffs = {k: [] for k in ("p", "R", "v", "w", "dv", "dw")}
     for _ in range(segments):
@@ -342,17 +342,17 @@ def trajectory_error(segments: int = TRAJ_SEGMENTS, seed: int = 0) -> dict:
 
 def trajectory_section(segments: int = TRAJ_SEGMENTS, seed: int = 0) -> str:
     """Markdown: the trajectory unit's formats, multiplies, DSP48E1 and evaluation error."""
-    from golden.fixed.formats import traj_format_table_markdown
-    from golden.fixed import trajectory as tr
+    from golden.fixed.datapath.formats import traj_format_table_markdown
+    from golden.fixed.taskspace import trajectory as tr
     err = trajectory_error(segments, seed)
     mults = tr.build_program().mults()
     units = {"p": "m", "R": "", "v": "m/s", "w": "rad/s", "dv": "m/s^2", "dw": "rad/s^2"}
-    L = ["### Trajectory unit (golden/fixed/trajectory.py, hw/trajectory.py)", "",
+    L = ["### Trajectory unit (golden/fixed/taskspace/trajectory.py, hw/taskspace/trajectory.py)", "",
          traj_format_table_markdown(), "",
          "Multiplies (register x register / register x constant): per segment "
          f"{mults[0][0]} / {mults[0][1]}, per tick {mults[1][0] + mults[2][0]} / "
          f"{mults[1][1] + mults[2][1]}; a full 32 x 32 lane is {dsp_cost(WORD, WORD)} DSP48E1, "
-         "a constant one " f"{dsp_cost(WORD, IMM_BITS)} (the unit's lanes: hw/trajectory.py).",
+         "a constant one " f"{dsp_cost(WORD, IMM_BITS)} (the unit's lanes: hw/taskspace/trajectory.py).",
          "", f"Error against golden.trajectory.Segment.evaluate (SI), {segments} policy-like "
          f"segments (golden.numerics.trajectory_segment, seed {seed}), every 1 ms tick and "
          f"a few after the end ({err['ticks']} ticks):", "",
@@ -382,14 +382,14 @@ def smooth_motion(robot, count: int):
 def gate_section(robot, steps: int = GATE_STEPS, thresholds=GATE_THRESHOLDS) -> str:
     """Markdown: the approximation gate on smooth_motion (fixed model, gate on at each
     threshold against the gate off): skips per group and the torque difference it costs."""
-    from golden.fixed import gate
+    from golden.fixed.taskspace import gate
     q, dq = smooth_motion(robot, steps)
     t = terms(robot, q, dq)
     targets = (t.p + 0.01, t.R, t.dx, np.zeros((steps, 6)), KP, KV)
     qf, dqf, _ = dfm.quantize_states(q, dq)
     df = dfm.run_dataflow(dfm.fixed_constants(robot), qf, dqf)
     base = ts.run_taskspace(robot, df, *targets)
-    L = ["### Approximation gate (golden/fixed/gate.py)", "",
+    L = ["### Approximation gate (golden/fixed/taskspace/gate.py)", "",
          f"{robot.name}, {steps} consecutive 1 kHz steps of golden.numerics.smooth_motion "
          "(targets 1 cm off), the fixed chain with the gate on against the gate off: the "
          "share of steps that reused each group and what the reuse changes in tau (N m; an "
@@ -423,7 +423,7 @@ def dsp_tables(st: Study, consts) -> str:
              "Dataflow part (words 32 bits, constants IMM_BITS = "
              f"{IMM_BITS}: register x register {WORD} x {WORD} = {dsp_cost(WORD, WORD)} "
              f"DSP48E1, register x constant {WORD} x {IMM_BITS} = {dsp_cost(WORD, IMM_BITS)}; "
-             "the RTL's lanes are built that way, hw/mac.py):", "",
+             "the RTL's lanes are built that way, hw/datapath/mac.py):", "",
              "| unit | register x register / step | register x constant / step |",
              "|---|---|---|"]
     for name, (vv, vc) in dataflow_mults(consts).items():
@@ -442,7 +442,7 @@ def dsp_tables(st: Study, consts) -> str:
     lines += ["", "Estimate of the task-space DSP budget with ONE pipelined multiply-accumulate "
               "lane per unit (the lane is as wide as the unit's widest multiply; a unit's cycles "
               "are then about its multiplies, all units in sequence) plus one reciprocal unit "
-              f"shared by both factorisations ({rc} DSP48E1, hw/reciprocal.py: "
+              f"shared by both factorisations ({rc} DSP48E1, hw/datapath/reciprocal.py: "
               + ", ".join(f"{nm} {wa}x{wb} {dsp_cost(wa, wb)}" for nm, wa, wb in recip.MULTIPLIERS)
               + "):", "",
               "| unit | multiplies / step | lane DSP48E1 | ~cycles | exact accumulator (bits, "
@@ -480,15 +480,15 @@ def render(st: Study, robot, consts, damping, ablation=None, others=(), sens=(),
          f"Generated by `make numerics` (`python -m golden.numerics --states {st.states} "
          f"--seed {st.seed}`), robot `{robot.name}`, {st.states} states, seed {st.seed} "
          "(deterministic: the file changes only when the numbers do).", "",
-         "### Formats: dataflow part (golden/fixed/formats.py)", "",
+         "### Formats: dataflow part (golden/fixed/datapath/formats.py)", "",
          format_table_markdown(), "",
          "Dataflow outputs: " + ", ".join(f"{k} {v.name}" for k, v in OUTPUT_FORMATS.items())
          + ". Converted to SI, the tests hold them (model and RTL alike) to "
-         "`golden.fixed.dataflow.SI_TOLERANCE` against Pinocchio: "
+         "`golden.fixed.dataflow.top.SI_TOLERANCE` against Pinocchio: "
          + ", ".join(f"{k} {v:g}" for k, v in dfm.SI_TOLERANCE.items()) + " (max abs).", "",
-         "### Formats: task-space part (golden/fixed/taskspace.py)", "",
+         "### Formats: task-space part (golden/fixed/taskspace/control_step.py)", "",
          ts_format_table(st.peak), "",
-         f"Sized for `{robot.name}` from its URDF (golden.fixed.taskspace.robot_formats: "
+         f"Sized for `{robot.name}` from its URDF (golden.fixed.taskspace.control_step.robot_formats: "
          f"peaks over {ts.SIZING_STATES} seeded states x {ts.SIZING_MARGIN:g}; a word only "
          "gains integer bits): " + (", ".join(
              f"{k} Q{f.width - 1 - f.frac}.{f.frac}" for k, f in
@@ -505,13 +505,13 @@ def render(st: Study, robot, consts, damping, ablation=None, others=(), sens=(),
          "saturated to its width with FLAG_OVERFLOW; the reciprocal unit saturates and flags "
          "(FLAG_PIVOT) a pivot <= 0 or one whose reciprocal exceeds the output range.", "",
          "### Arithmetic units", "",
-         f"- sin/cos (CORDIC, golden/fixed/sincos.py): measured max |error| over +-2 pi: "
+         f"- sin/cos (CORDIC, golden/fixed/datapath/sincos.py): measured max |error| over +-2 pi: "
          f"{sc:.2e} (TRIG lsb {TRIG.lsb:.1e}).",
-         f"- reciprocal (golden/fixed/reciprocal.py): normalised 1.{recip.M_FRAC} input "
+         f"- reciprocal (golden/fixed/datapath/reciprocal.py): normalised 1.{recip.M_FRAC} input "
          f"mantissa, linearly interpolated seed (table 2^{recip.SEED_INDEX} x {recip.SEED_BITS} "
          f"bits: offset and slope), one Newton-Raphson step in residual form, "
          f"{recip.LATENCY} cycles; the LDL^T units use its floating form (mantissa "
-         f"1.{recip.MANT_FRAC} in [1, 2) and an exponent, `{reciprocal_format(ts.MASS_TS).name}`, `{reciprocal_format(ts.A_TS).name}`: one register each, golden.fixed.program.pack_reciprocal), so a reciprocal "
+         f"1.{recip.MANT_FRAC} in [1, 2) and an exponent, `{reciprocal_format(ts.MASS_TS).name}`, `{reciprocal_format(ts.A_TS).name}`: one register each, golden.fixed.datapath.program.pack_reciprocal), so a reciprocal "
          "keeps its relative precision whatever the pivot's size. Measured on 20,000 "
          f"log-uniform inputs each in {ts.MASS_TS.name} and {ts.A_TS.name}: max relative "
          f"error {max(rm, ra):.2e} (documented bound 2^-33 = {2.0 ** -33:.2e}). A pivot <= 0 "
@@ -591,7 +591,7 @@ def render(st: Study, robot, consts, damping, ablation=None, others=(), sens=(),
                      f"{100 * row['near']:.1f} % | {sat} |")
     if traj:
         L += ["", traj]
-    L += ["", "Dataflow outputs (bit-accurate dataflow model, golden.fixed.dataflow) against "
+    L += ["", "Dataflow outputs (bit-accurate dataflow model, golden.fixed.dataflow.top) against "
           "the float golden, max abs error over all states:", "",
           "| output | max abs error |", "|---|---|"]
     for k, v in st.dataflow_err.items():

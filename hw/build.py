@@ -91,16 +91,16 @@ def design_key(robot_spec, ee_frame=None, top="dataflow", **options):
 def make_design(robot, top="dataflow", **options):
     """The Amaranth component for `top`: "dataflow", "step" (one whole control step), "units"
     or a unit name."""
-    from golden.fixed.dataflow import fixed_constants
+    from golden.fixed.dataflow.top import fixed_constants
     from hw import registry
     if top == "dataflow":
-        from hw.dataflow import Dataflow
+        from hw.dataflow.top import Dataflow
         return Dataflow(fixed_constants(robot), **options)
     if top == "step":
-        from hw.taskspace import ControlStep
+        from hw.taskspace.control_step import ControlStep
         return ControlStep(fixed_constants(robot), **options)
     if top == "units":
-        from hw.unit_wrapper import UnitWrapper
+        from hw.datapath.unit_wrapper import UnitWrapper
         return UnitWrapper({name: make_design(robot, name)
                             for name in registry.names("datapath", "dataflow")})
     cls = registry.UNITS[top].rtl_class()

@@ -1,0 +1,1 @@
+"""golden/fixed/dataflow: see golden/fixed/__init__.py; RTL: hw/dataflow/."""

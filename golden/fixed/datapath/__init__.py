@@ -1,0 +1,1 @@
+"""golden/fixed/datapath: see golden/fixed/__init__.py; RTL: hw/datapath/."""

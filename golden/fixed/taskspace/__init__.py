@@ -1,0 +1,1 @@
+"""golden/fixed/taskspace: see golden/fixed/__init__.py; RTL: hw/taskspace/."""

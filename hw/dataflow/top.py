@@ -1,0 +1,190 @@
+"""The dataflow accelerator (paper Sec. 4.2, blue blocks): one control step in, terms out.
+
+    states -> Sequencer (clamp, issue links) -> SinCosUnit -> PoseUnit =FIFO1=> VelocityUnit
+    =FIFO2=> AccelerationUnit -> fork -+=FIFO3=> ForceUnit -> LineBuffer (reverse) -> TorqueUnit
+                                       +-> EndEffectorUnit (last link) -> result FIFO
+    h collector + end-effector result + cycle count -> result
+
+Ports:
+    states   In  stream {q[n], dq[n]}                       (hw.dataflow.sequencer.states_layout)
+    result   Out stream {flags, cycles, p[3], R[9], dx[6], dJdq[6], h[n]}  (result_layout)
+    pose_addr In / pose_data Out   scratchpad read port: link poses {R[9], p[3]} kept for the
+                                   Jacobian / mass-matrix units, address bank*n + link (bank =
+                                   step parity), one cycle read latency
+    busy     Out the datapath holds work
+    poses_done Out pulse: the step's last link pose is in the scratchpad (readable this cycle)
+Formats: golden/fixed/datapath/formats.py. Bit-accurate model:
+golden.fixed.dataflow.top.run_dataflow. `cycles` = cycles from the state's acceptance to the result
+being valid.
+
+Build options (the paper's ablation): pipelined=False issues one link only when the whole
+datapath is idle; reuse=False runs one link pass per consumer (hw.datapath.fields.PASSES_NO_REUSE).
+`lanes` = {unit name: (full lanes, constant lanes)} of multiply-accumulate lanes (hw.datapath.mac):
+by default hw.datapath.lanes.choose_lanes(robot), chosen per robot within the DSP budget
+(hw/datapath/lanes.py); units given in `lanes` override it. """
+from amaranth.hdl import Module, Mux, Signal, signed, unsigned
+from amaranth.lib import data, fifo, memory, stream, wiring
+from amaranth.lib.wiring import In, Out
+
+from golden.fixed.datapath.formats import FLAG_BITS, WORD
+from hw.datapath import fields
+from hw.dataflow.acceleration import AccelerationUnit
+from hw.dataflow.end_effector import EndEffectorUnit
+from hw.datapath.engine import payload_layout
+from hw.dataflow.force import ForceUnit
+from hw.datapath.lanes import dataflow_lanes
+from hw.dataflow.line_buffer import LineBuffer
+from hw.dataflow.pose import PoseUnit
+from hw.dataflow.sequencer import Sequencer, states_layout
+from hw.datapath.sincos import SinCosUnit
+from hw.datapath.stream_fork import StreamFork
+from hw.dataflow.torque import TorqueUnit
+from hw.dataflow.velocity import VelocityUnit
+
+POSE_WORDS = fields.R + fields.P
+
+
+def result_layout(n):
+    def arr(k):
+        return data.ArrayLayout(signed(WORD), k)
+    return data.StructLayout({"flags": unsigned(FLAG_BITS), "cycles": unsigned(32), "p": arr(3),
+                              "R": arr(9), "dx": arr(6), "dJdq": arr(6), "h": arr(n)})
+
+
+class Dataflow(wiring.Component):
+    """The dataflow part (module docstring: ports, formats, cycles). consts:
+    golden.fixed.dataflow.top.FixedConstants; lanes: {unit: (full, constant)} over the lanes
+    hw.datapath.lanes.choose_lanes picks for consts.robot; pipelined / reuse: the ablation switches;
+    fifo_depth: the three FIFOs' depth."""
+
+    def __init__(self, consts, lanes=None, pipelined=True, reuse=True, fifo_depth=2):
+        self.consts = consts
+        self.n = consts.n
+        self.lanes = dataflow_lanes(consts.robot, lanes)
+        self.pipelined = pipelined
+        self.reuse = reuse
+        self.fifo_depth = fifo_depth
+        super().__init__({
+            "states": In(stream.Signature(states_layout(self.n))),
+            "result": Out(stream.Signature(result_layout(self.n))),
+            "pose_addr": In(range(2 * self.n)),
+            "pose_data": Out(data.ArrayLayout(signed(WORD), len(POSE_WORDS))),
+            "busy": Out(1),
+            "poses_done": Out(1),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        n, robot, L = self.n, self.consts.robot, self.lanes
+        passes = fields.PASSES_REUSE if self.reuse else fields.PASSES_NO_REUSE
+        m.submodules.seq = seq = Sequencer(self.consts, passes, self.pipelined)
+        m.submodules.sincos = sincos = SinCosUnit()
+        m.submodules.pose = pose = PoseUnit(robot, L["pose"], self.pipelined)
+        m.submodules.velocity = vel = VelocityUnit(robot, L["velocity"], self.pipelined)
+        m.submodules.acceleration = acc = AccelerationUnit(robot, L["acceleration"], self.pipelined)
+        m.submodules.force = frc = ForceUnit(robot, L["force"], self.pipelined)
+        m.submodules.torque = trq = TorqueUnit(robot, L["torque"], self.pipelined)
+        m.submodules.end_effector = ee = EndEffectorUnit(robot, L["end_effector"], self.pipelined)
+        st = fields.streams(robot)
+        m.submodules.line_buffer = lb = LineBuffer(n, st["force_out"])
+        m.submodules.fork = fork = StreamFork(payload_layout(st["acceleration_out"]))
+        d = self.fifo_depth
+        m.submodules.fifo1 = f1 = fifo.SyncFIFO(width=len(pose.o.payload.as_value()), depth=d)
+        m.submodules.fifo2 = f2 = fifo.SyncFIFO(width=len(vel.o.payload.as_value()), depth=d)
+        m.submodules.fifo3 = f3 = fifo.SyncFIFO(width=len(acc.o.payload.as_value()), depth=d)
+        m.submodules.ee_fifo = fe = fifo.SyncFIFO(width=len(ee.o.payload.as_value()), depth=2)
+        m.submodules.stamps = ts = fifo.SyncFIFO(width=32, depth=4)
+
+        # Cycle counter and time stamps of accepted states.
+        now = Signal(32)
+        m.d.sync += now.eq(now + 1)
+        wiring.connect(m, wiring.flipped(self.states), seq.states)
+        m.d.comb += [seq.can_accept.eq(ts.w_rdy), ts.w_en.eq(seq.accepted), ts.w_data.eq(now)]
+
+        wiring.connect(m, seq.links, sincos.i)
+        wiring.connect(m, sincos.o, pose.i)
+
+        def join_fifo(src, q, dst, bit):
+            """src => FIFO q => dst; items without `bit` in meta.mask are dropped at dst."""
+            m.d.comb += [q.w_data.eq(src.o.payload.as_value()), q.w_en.eq(src.o.valid),
+                         src.o.ready.eq(q.w_rdy),
+                         dst.i.payload.as_value().eq(q.r_data)]
+            wanted = (dst.i.payload.meta.mask & bit) != 0
+            m.d.comb += [dst.i.valid.eq(q.r_rdy & wanted),
+                         q.r_en.eq(dst.i.ready | ~wanted)]
+
+        join_fifo(pose, f1, vel, fields.MASK_VELOCITY)
+        join_fifo(vel, f2, acc, fields.MASK_ACCELERATION)
+
+        # Fork: every item with FORCE to FIFO3; the last link with END_EFFECTOR to that unit.
+        wiring.connect(m, acc.o, fork.i)
+        meta = acc.o.payload.meta
+        m.d.comb += [fork.need_a.eq((meta.mask & fields.MASK_FORCE) != 0),
+                     fork.need_b.eq(((meta.mask & fields.MASK_END_EFFECTOR) != 0)
+                                    & (meta.link == n - 1))]
+        m.d.comb += [f3.w_data.eq(fork.a.payload.as_value()), f3.w_en.eq(fork.a.valid),
+                     fork.a.ready.eq(f3.w_rdy),
+                     frc.i.payload.as_value().eq(f3.r_data), frc.i.valid.eq(f3.r_rdy),
+                     f3.r_en.eq(frc.i.ready)]
+        wiring.connect(m, fork.b, ee.i)
+        wiring.connect(m, frc.o, lb.i)
+        wiring.connect(m, lb.o, trq.i)
+
+        # Scratchpad: link poses for the Jacobian / mass-matrix units (two banks by step).
+        m.submodules.scratchpad = sp = memory.Memory(
+            shape=data.ArrayLayout(signed(WORD), len(POSE_WORDS)), depth=2 * n, init=[])
+        spw, spr = sp.write_port(), sp.read_port()
+        pbank = Signal()
+        pose_taken = pose.o.valid & pose.o.ready
+        keep = pose_taken & ((pose.o.payload.meta.mask & fields.MASK_JACOBIAN) != 0)
+        m.d.comb += [spw.addr.eq(pbank * n + pose.o.payload.meta.link), spw.en.eq(keep)]
+        for k, f in enumerate(POSE_WORDS):
+            m.d.comb += spw.data[k].eq(getattr(pose.o.payload, f))
+        with m.If(keep & (pose.o.payload.meta.link == n - 1)):
+            m.d.sync += pbank.eq(~pbank)
+        m.d.sync += self.poses_done.eq(keep & (pose.o.payload.meta.link == n - 1))
+        m.d.comb += [spr.addr.eq(self.pose_addr), spr.en.eq(1), self.pose_data.eq(spr.data)]
+
+        # End-effector results queue; h collector.
+        m.d.comb += [fe.w_data.eq(ee.o.payload.as_value()), fe.w_en.eq(ee.o.valid),
+                     ee.o.ready.eq(fe.w_rdy)]
+        ee_res = payload_layout(fields.END_EFFECTOR_OUT)(fe.r_data)
+        h = [Signal(signed(WORD), name=f"h{i}") for i in range(n)]
+        h_flags = Signal(FLAG_BITS)
+        h_done = Signal()
+        m.d.comb += trq.o.ready.eq(~h_done)
+        with m.If(trq.o.valid & ~h_done):
+            m.d.sync += h_flags.eq(h_flags | trq.o.payload.meta.flags)
+            with m.Switch(trq.o.payload.meta.link):
+                for i in range(n):
+                    with m.Case(i):
+                        m.d.sync += h[i].eq(trq.o.payload.h)
+            with m.If(trq.o.payload.meta.link == 0):
+                m.d.sync += h_done.eq(1)
+
+        # The result is valid in the cycle link 0's torque arrives (the last h), and stays
+        # valid from the registers if it is not taken then.
+        last_now = trq.o.valid & ~h_done & (trq.o.payload.meta.link == 0)
+        res = self.result.payload
+        m.d.comb += [self.result.valid.eq(fe.r_rdy & ts.r_rdy & (h_done | last_now)),
+                     res.flags.eq(h_flags | ee_res.meta.flags
+                                  | Mux(last_now, trq.o.payload.meta.flags, 0)),
+                     res.cycles.eq(now - ts.r_data)]
+        for k, f in enumerate(fields.END_EFFECTOR_OUT[:3]):
+            m.d.comb += res.p[k].eq(getattr(ee_res, f))
+        for k, f in enumerate(fields.END_EFFECTOR_OUT[3:12]):
+            m.d.comb += res.R[k].eq(getattr(ee_res, f))
+        for k, f in enumerate(fields.END_EFFECTOR_OUT[12:18]):
+            m.d.comb += res.dx[k].eq(getattr(ee_res, f))
+        for k, f in enumerate(fields.END_EFFECTOR_OUT[18:24]):
+            m.d.comb += res.dJdq[k].eq(getattr(ee_res, f))
+        for i in range(n):
+            m.d.comb += res.h[i].eq(h[i] if i else Mux(last_now, trq.o.payload.h, h[0]))
+        with m.If(self.result.valid & self.result.ready):
+            m.d.comb += [fe.r_en.eq(1), ts.r_en.eq(1)]
+            m.d.sync += [h_done.eq(0), h_flags.eq(0)]
+
+        busy = (sincos.busy | pose.busy | vel.busy | acc.busy | frc.busy | trq.busy | ee.busy
+                | lb.busy | f1.r_rdy | f2.r_rdy | f3.r_rdy)
+        m.d.comb += [seq.idle.eq(~busy), self.busy.eq(busy | seq.links.valid)]
+        return m

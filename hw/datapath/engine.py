@@ -1,0 +1,320 @@
+"""Microcoded multiply-accumulate engine: the datapath of every program unit.
+
+A unit (pose, velocity, ..., the task space) is described once in golden/fixed/<unit>.py as
+programs of rounded sums of products (golden.fixed.datapath.program): one per link for the dataflow
+units, one per item kind for the task-space unit (meta.link is the program index). Here those
+very programs are scheduled (hw/datapath/schedule.py) onto the unit's MacLane multipliers (`lanes` =
+full lanes, or (full, constant): a constant lane multiplies only by an immediate,
+hw/datapath/mac.py, and takes only statements without a register x register product) and reciprocal
+lanes (hw.datapath.reciprocal.ReciprocalLane, for reciprocal statements), and stored as microcode in
+a ROM per lane, with the robot's constants as immediates: the robot-specific part of the RTL is
+generated data. Registers and lanes are as wide as the unit's widest format; each statement
+saturates to its own format's width. The scheduler issues a statement's terms in the order their
+operands become ready (the sum is exact, so the order does not change the result), each term no
+earlier than READ_SLOTS after the statement that produces its operand; the operand fetch takes a
+result that is being written back straight from the lane (bypass).
+
+`DataflowUnit` contract (one per unit, instantiated by hw/<unit>.py):
+    i      In  stream: payload {meta, <in_fields> (signed 32 each)}
+    o      Out stream: payload {meta, <out_fields>}; fields that are not unit results are passed
+                       through from the input item unchanged
+    busy   Out       the unit holds an item (for the no-pipelining ablation's idle test)
+    meta = {link (robot link index), mask (consumer bits), flags (status bits)}; a saturation
+    inside the unit ORs FLAG_OVERFLOW into flags.
+
+Per item: `slots[link]` issue cycles, the first in the cycle the item is accepted (its ROM
+word is read then, its operands the next cycle), then LAT_SLOTS cycles until every result is
+written back, then the result is captured into the output register (the next item may be
+accepted in that same cycle). The carried state (the previous link's pose, velocity, ...) is
+never copied: its source registers have two banks, alternate links write alternate banks and
+read the other one (see `schedule`).
+
+Overlap (`overlap=True`, the pipelined build; used where it shortens the unit's pass): the
+unit accepts the next item as soon as the current one has issued its last slot, so its
+write-back overlaps the next item's issue and back-to-back items are `slots[link]` cycles
+apart (or, for a next program shorter than the drain left, when the drain has caught up).
+This is safe because a term reading carried state issues no earlier than the previous item's
+write of it reaches the operand fetch (the scheduler's per-symbol floor, from the previous
+link's schedule), the other bank is not written by the next item, the next item's first
+write-back lands no earlier than the current item's capture, the next item's drain starts no
+earlier than that capture (a one-slot program is accepted only when the drain is over and
+starts its own drain at once), which cannot stall (the next item is accepted only while the
+output register is free), and the item's meta and pass-through words move to drain registers
+when its drain starts. No stall can happen inside a run: the output register is the only place
+an item waits.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict
+
+from amaranth.hdl import Array, Const, Module, Mux, Signal, signed, unsigned
+from amaranth.lib import data, memory, stream, wiring
+from amaranth.lib.wiring import In, Out
+
+from golden.fixed.datapath.formats import FLAG_BITS, FLAG_OVERFLOW, FLAG_PIVOT, IMM_BITS, WORD
+from hw.datapath.mac import SHIFT_BITS, SHL_BITS, MacLane, sat_bits
+from hw.datapath.reciprocal import ReciprocalLane
+from hw.datapath.schedule import B_IMM, B_REG, IDLE, LAT_SLOTS, schedule
+
+LINK_BITS = 4
+MASK_BITS = 5
+META = data.StructLayout({"link": unsigned(LINK_BITS), "mask": unsigned(MASK_BITS),
+                          "flags": unsigned(FLAG_BITS)})
+
+
+def payload_layout(fields, widths=None):
+    """Stream payload {meta, one signed word per field}; widths: {field: bits} (default WORD)."""
+    widths = widths or {}
+    return data.StructLayout({"meta": META,
+                              **{f: signed(widths.get(f, WORD)) for f in fields}})
+
+
+def instr_layout(reg_bits, sat_widths=(WORD,)):
+    """Microcode word layout (one field per Instr field)."""
+    return data.StructLayout({
+        "valid": 1, "a": unsigned(reg_bits), "a_imm": 1, "b": unsigned(reg_bits),
+        "b_mode": unsigned(2), "imm": signed(IMM_BITS), "neg": 1, "shl": unsigned(SHL_BITS),
+        "first": 1, "last": 1, "shift": unsigned(SHIFT_BITS),
+        "sat": unsigned(sat_bits(sat_widths)), "recip": 1, "dst": unsigned(reg_bits)})
+
+
+class DataflowUnit(wiring.Component):
+    """A program unit (module docstring: ports, meta, timing, overlap). spec:
+    golden.fixed.datapath.program.UnitSpec; n_links: links of the robot; in_fields / out_fields: the
+    stream words in order (32 bits in; out: a spec output is as wide as its format, a
+    pass-through word 32 bits); lanes: full MAC lanes, or (full, constant) lanes. Reciprocal
+    statements get one reciprocal lane per lane format (golden.fixed.datapath.program
+    UnitBuilder.recip: operands of several formats may share one, shifted onto its binary point).
+    Refuses a spec whose inputs are not all in the input stream, and (schedule) programs that break
+    the carried-state rules."""
+
+    def __init__(self, spec, n_links, in_fields, out_fields, lanes=1, overlap=True,
+                 allocate=False):
+        self.spec = spec
+        self.n_links = n_links
+        self.in_fields = list(in_fields)
+        self.out_fields = list(out_fields)
+        # lanes: an int (full lanes) or (full lanes, constant lanes); see hw.datapath.mac.
+        self.full_lanes, self.const_lanes = (lanes, 0) if isinstance(lanes, int) else lanes
+        self.lanes = self.full_lanes + self.const_lanes
+        missing = [x for x in spec.inputs if x not in self.in_fields]
+        if missing:
+            raise ValueError(f"{spec.name}: inputs {missing} not in the input stream")
+        # Overlap (see elaborate): the next item may be accepted while this one drains, if no
+        # statement writes an input register. Used where it shortens the unit's pass.
+        dsts = {s.dst for p in spec.programs for s in p.stmts}
+        self.overlap = False
+        self.sched = schedule(spec, self.lanes, full=self.full_lanes, allocate=allocate)
+        if overlap and not set(spec.inputs) & dsts:
+            plain = sum(self.cycles_per_link)
+            self.overlap = True
+            self.sched = schedule(spec, self.lanes, overlap=True, full=self.full_lanes)
+            if sum(self.cycles_per_link) >= plain:
+                self.overlap, self.sched = False, schedule(spec, self.lanes, full=self.full_lanes)
+        self.out_widths = {f: spec.outputs[f].width for f in self.out_fields
+                           if f in spec.outputs}
+        super().__init__({
+            "i": In(stream.Signature(payload_layout(self.in_fields))),
+            "o": Out(stream.Signature(payload_layout(self.out_fields, self.out_widths))),
+            "busy": Out(1),
+        })
+
+    @property
+    def cycles_per_link(self):
+        """Cycles between accepting an item and the next one back to back, per program (the
+        next being the following link, cyclically): the issue slots, plus the write-back
+        unless the unit overlaps it with the next item, which it does only as far as the next
+        program issues for longer than the drain left (see elaborate)."""
+        n = self.sched.lengths
+        if not self.overlap:
+            return [max(1, x) + LAT_SLOTS for x in n]
+        return [max(1, x) + max(0, LAT_SLOTS + 1 - max(1, n[(k + 1) % len(n)]))
+                for k, x in enumerate(n)]
+
+    def elaborate(self, platform):
+        m = Module()
+        sch, spec = self.sched, self.spec
+        regs_n = len(sch.registers)
+        reg_bits = max(1, (regs_n - 1).bit_length())
+        ilay = instr_layout(reg_bits, sch.sat_widths)
+        n_recip = len(sch.recip_formats)
+        index = {r: k for k, r in enumerate(sch.registers)}
+
+        # Microcode: program k occupies [start[k], start[k] + lengths[k]) in every lane's ROM.
+        starts, total = [], 0
+        for n in sch.lengths:
+            starts.append(total)
+            total += n
+        prog_of_link = [0] * (1 << LINK_BITS)
+        for k, link in enumerate(spec.link_order):
+            prog_of_link[link] = k
+        zero = asdict(IDLE)
+        roms = []
+        for lane in range(self.lanes + n_recip):
+            init = [asdict(ins) if ins else zero for prog in sch.slots for ins in prog[lane]]
+            rom = memory.Memory(shape=ilay, depth=max(1, total), init=init or [zero])
+            m.submodules[f"rom{lane}"] = rom
+            roms.append(rom.read_port())
+
+        regs = [Signal(signed(sch.width), name=f"r_{name}") for name in sch.registers]
+        regs_arr = Array(regs)
+        has_vr = any(t.kind == "vr" for p in spec.programs for s in p.stmts for t in s.terms)
+        lanes = []
+        for lane in range(self.lanes):
+            mac = MacLane(acc_width=sch.acc_width, tag_bits=reg_bits,
+                          const_only=lane >= self.full_lanes, width=sch.width,
+                          sat_widths=sch.sat_widths, reciprocals=has_vr)
+            m.submodules[f"mac{lane}"] = mac
+            lanes.append(mac)
+        for k, src in enumerate(sch.recip_formats):
+            rl = ReciprocalLane(src, sch.width, reg_bits)
+            m.submodules[f"recip{k}"] = rl
+            lanes.append(rl)
+
+        # Control. An item is first issuing (`count` slots left), then draining (`drain`
+        # cycles until its last write-back has landed), then pending capture. With `overlap`
+        # the next item is accepted while the current one drains (module docstring).
+        overlap = self.overlap
+        pc = Signal(range(max(2, total + 1)))
+        run = Signal()                          # an item is issuing
+        count = Signal(range(max(sch.lengths) + 1))
+        drain = Signal(range(LAT_SLOTS + 1))
+        pending = Signal()                      # results complete, waiting for the output
+        meta = Signal(META)
+        saturated = Signal()
+        pivot = Signal()                        # a reciprocal lane saw an operand <= 0
+        held = Signal(payload_layout(self.in_fields))        # pass-through copy of the item
+        through = [f for f in self.out_fields if f not in spec.outputs]
+        if overlap:
+            d_meta = Signal(META)
+            d_held = Signal(payload_layout(through))
+        else:
+            d_meta, d_held = meta, held
+        start_of = Array(Const(starts[prog_of_link[l]], pc.shape()) for l in range(1 << LINK_BITS))
+        bank_of = Array(Const(prog_of_link[l] % 2, 1) for l in range(1 << LINK_BITS))
+        length_of = Array(Const(sch.lengths[prog_of_link[l]], count.shape())
+                          for l in range(1 << LINK_BITS))
+        issuing = Signal()
+        out_valid = Signal()
+        out_payload = Signal(payload_layout(self.out_fields, self.out_widths))
+        m.d.comb += [self.o.valid.eq(out_valid), self.o.payload.eq(out_payload)]
+        with m.If(self.o.ready):
+            m.d.sync += out_valid.eq(0)
+        out_free = ~out_valid | self.o.ready
+        can_capture = pending & out_free
+        idle = ~run & (drain == 0) & ~pending
+        accept_ok = idle | (~run & can_capture)
+        if overlap:
+            # The next item may be accepted while this one drains if it issues for longer than
+            # the drain left (so its own drain starts after this item's capture) and the output
+            # register is free now (nothing else fills it, so that capture cannot stall).
+            accept_ok = accept_ok | (~run & (drain != 0) & out_free
+                                     & (length_of[self.i.payload.meta.link] > drain))
+        m.d.comb += [self.i.ready.eq(accept_ok),
+                     self.busy.eq(run | (drain != 0) | pending | out_valid)]
+
+        # The first slot of an item is read from the ROM in the cycle it is accepted (address
+        # straight from the incoming link), so its operands are fetched the next cycle, when
+        # the item's inputs and the carried state are in the registers.
+        accepting = self.i.valid & self.i.ready
+        link_in = self.i.payload.meta.link
+        for rp in roms:
+            m.d.comb += [rp.addr.eq(Mux(accepting, start_of[link_in], pc)), rp.en.eq(1)]
+        issued = Signal()               # the ROM data this cycle belongs to an issued slot
+        m.d.sync += issued.eq(issuing)
+
+        m.d.comb += issuing.eq(run | (accepting & (length_of[link_in] != 0)))
+        with m.If(run):
+            m.d.sync += [pc.eq(pc + 1), count.eq(count - 1)]
+            with m.If(count == 1):              # last slot: drain starts
+                m.d.sync += [run.eq(0), drain.eq(LAT_SLOTS)]
+                if overlap:
+                    m.d.sync += d_meta.eq(meta)
+                    for f in through:
+                        m.d.sync += getattr(d_held, f).eq(getattr(held, f))
+        with m.If(drain != 0):
+            m.d.sync += drain.eq(drain - 1)
+            with m.If(drain == 1):              # last write-back lands this cycle
+                m.d.sync += pending.eq(1)
+
+        # Capture: results -> output register (carried state stays in its bank).
+        with m.If(can_capture):
+            m.d.sync += [out_valid.eq(1), pending.eq(0), saturated.eq(0), pivot.eq(0),
+                         out_payload.meta.eq(d_meta),
+                         out_payload.meta.flags.eq(d_meta.flags | Mux(saturated, FLAG_OVERFLOW, 0)
+                                                   | Mux(pivot, FLAG_PIVOT, 0))]
+            for f in self.out_fields:
+                if f in sch.banked:         # the bank of the captured item's program
+                    src = Mux(bank_of[d_meta.link], regs[index[f"{f}@1"]], regs[index[f"{f}@0"]])
+                elif f in spec.outputs:
+                    src = regs[index[f]]
+                else:
+                    src = getattr(d_held, f)
+                m.d.sync += getattr(out_payload, f).eq(src)
+
+        # Accept.
+        with m.If(accepting):
+            m.d.sync += [meta.eq(self.i.payload.meta), held.eq(self.i.payload),
+                         pc.eq(start_of[link_in] + 1), count.eq(length_of[link_in] - 1)]
+            if spec.program_inputs:             # each item writes its program's inputs only
+                with m.Switch(link_in):
+                    for k, link in enumerate(spec.link_order):
+                        with m.Case(link):
+                            for f in spec.inputs:
+                                if f in spec.program_inputs[k]:
+                                    m.d.sync += regs[index[f]].eq(getattr(self.i.payload, f))
+            else:
+                for f in spec.inputs:
+                    m.d.sync += regs[index[f]].eq(getattr(self.i.payload, f))
+            with m.If(length_of[link_in] > 1):
+                m.d.sync += run.eq(1)
+            with m.Else():                      # at most one slot, issued now: drain
+                m.d.sync += [run.eq(0), drain.eq(LAT_SLOTS)]
+                if overlap:                     # (the drain registers are free: drain was 0)
+                    m.d.sync += d_meta.eq(self.i.payload.meta)
+                    for f in through:
+                        m.d.sync += getattr(d_held, f).eq(getattr(self.i.payload, f))
+
+        # Operand fetch -> lanes; write-back from lanes. A register being written back this
+        # cycle is read from the lane's result (bypass), so a dependent statement issues
+        # READ_SLOTS after its producer. The path is saturation -> mux -> operand register:
+        # no multiplier on it.
+        def operand(addr):
+            value = regs_arr[addr]
+            for mac in lanes:
+                res = mac.result
+                value = Mux(res.valid & (res.payload.dst == addr), res.payload.value, value)
+            return value
+
+        writers = {k: [] for k in range(regs_n)}
+        for lane, (rp, mac) in enumerate(zip(roms, lanes)):
+            ins = rp.data
+            op = mac.op.payload
+            m.d.comb += [mac.op.valid.eq(issued & ins.valid), op.dst.eq(ins.dst)]
+            if lane < self.lanes:
+                m.d.comb += [
+                    op.a.eq(Mux(ins.a_imm, ins.imm, operand(ins.a))),
+                    op.b.eq(Mux(ins.b_mode == B_REG, operand(ins.b),
+                                Mux(ins.b_mode == B_IMM, ins.imm, 1))),
+                    op.neg.eq(ins.neg), op.shl.eq(ins.shl), op.first.eq(ins.first),
+                    op.last.eq(ins.last), op.shift.eq(ins.shift), op.sat.eq(ins.sat),
+                    op.recip.eq(ins.recip),
+                ]
+            else:
+                # the operand onto the lane's binary point (its format holds every source)
+                m.d.comb += op.a.eq(operand(ins.a) << ins.shl)
+                with m.If(mac.result.valid & mac.result.payload.pivot):
+                    m.d.sync += pivot.eq(1)
+            with m.If(mac.result.valid & mac.result.payload.saturated):
+                m.d.sync += saturated.eq(1)
+            for prog in sch.slots:
+                for ins_d in prog[lane]:
+                    if ins_d and ins_d.last:
+                        if lane not in writers[ins_d.dst]:
+                            writers[ins_d.dst].append(lane)
+        for k, ls in writers.items():
+            for lane in ls:
+                res = lanes[lane].result
+                with m.If(res.valid & (res.payload.dst == k)):
+                    m.d.sync += regs[k].eq(res.payload.value)
+        return m

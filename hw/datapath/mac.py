@@ -1,0 +1,154 @@
+"""Rounding fixed-point multiply-accumulate lane (the only multiplier of the program units).
+
+Computes, for a run of operations first .. last:
+
+    result = sat_w( round( sum_k (+-a_k * b_k) << shl_k , shift ) )
+
+exactly as golden.fixed.datapath.program.execute: exact products, exact wide accumulation, one
+round-half-up right shift, saturation to the signed width `sat_widths[op.sat]` of the
+statement's format with a `saturated` flag. The dataflow units use 32-bit registers
+(width=32, one saturation width); the task-space unit 48-bit ones and several widths.
+
+Ports (always-ready streams: the lane never stalls, its owner schedules it statically):
+    op      In   a, b (signed width), neg, shl, first, last, shift, sat, recip, dst (tag)
+    result  Out  value (signed width), saturated, dst       valid for the `last` op of a run
+
+`recip` marks a product by a reciprocal register (golden.fixed.datapath.program, "vr" terms): b
+holds a mantissa (bits 0 .. MANT_FRAC) and a signed exponent above it; the lane multiplies by the
+mantissa and rounds by shift - exponent (a left shift when negative). Such an op is alone in its
+run.
+
+A constant lane (`const_only=True`) multiplies only by an immediate or 1: b fits IMM_BITS (25)
+bits (golden.fixed.datapath.formats), so its product is 25x18 DSP48E1 multiplies of b by 17-bit
+limbs of a side by side, added: two DSP48E1 for a 32-bit a instead of four.
+
+Timing: fully pipelined, one op per cycle; `result.valid` rises LATENCY cycles after the `last`
+op was presented. Every multiplier input and output is registered (a 32x32 product maps to four
+DSP48E1 with their input/output registers): no path holds more than one multiplier.
+
+  cycle c     op presented                  -> registered (a, b; for recip: shl, shift)
+  c+1         product a*b                   -> registered
+  c+2         acc = (first ? 2^(s-1) : acc) +- (product << shl)   -> registered
+  c+3         result = sat(acc >> s)           combinational from the accumulator
+
+Round half up is floor((sum + 2^(s-1)) / 2^s): the half is the accumulator's start value, so the
+rounding costs no add and no pipeline stage of its own (the arithmetic shift is wiring plus a
+mux by s).
+"""
+from amaranth.hdl import Cat, Const, Module, Mux, Signal, signed, unsigned
+from amaranth.lib import data, stream, wiring
+from amaranth.lib.wiring import In, Out
+
+from golden.fixed.datapath.formats import IMM_BITS, WORD
+from golden.fixed.datapath.reciprocal import MANT_FRAC
+
+LATENCY = 3
+SHL_BITS = 7
+SHIFT_BITS = 7
+LIMB = 17                       # unsigned limb of a on a constant lane (DSP48E1 18-bit port)
+
+
+def sat_bits(widths) -> int:
+    """Bits of the `sat` field that selects one of `widths`."""
+    return max(1, (len(widths) - 1).bit_length())
+
+
+def op_layout(tag_bits, width=WORD, widths=(WORD,)):
+    return data.StructLayout({"a": signed(width), "b": signed(width), "neg": 1,
+                              "shl": unsigned(SHL_BITS), "first": 1, "last": 1,
+                              "shift": unsigned(SHIFT_BITS), "sat": unsigned(sat_bits(widths)),
+                              "recip": 1, "dst": unsigned(tag_bits)})
+
+
+def result_layout(tag_bits, width=WORD):
+    return data.StructLayout({"value": signed(width), "saturated": 1, "dst": unsigned(tag_bits)})
+
+
+class MacLane(wiring.Component):
+    """One multiply-accumulate lane (module docstring: ports, timing). acc_width: accumulator
+    bits (>= 2 width - 2 + max shl + log2(terms) + 2); width: operand and result bits;
+    sat_widths: the saturation widths op.sat selects (each <= width); const_only: a constant
+    lane (b is an immediate or 1, never a reciprocal); reciprocals: build the "vr" path."""
+
+    def __init__(self, acc_width=100, tag_bits=8, const_only=False, width=WORD,
+                 sat_widths=(WORD,), reciprocals=False):
+        self.acc_width = acc_width
+        self.const_only = const_only
+        self.reciprocals = reciprocals and not const_only
+        self.width = width
+        self.sat_widths = tuple(sat_widths)
+        if max(self.sat_widths) > width:
+            raise ValueError(f"saturation widths {self.sat_widths} exceed the lane's {width}")
+        super().__init__({
+            "op": In(stream.Signature(op_layout(tag_bits, width, self.sat_widths),
+                                      always_ready=True)),
+            "result": Out(stream.Signature(result_layout(tag_bits, width), always_ready=True)),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        W, WD = self.acc_width, self.width
+        op = self.op.payload
+
+        # Stage 0: operand registers (DSP A/B registers). A reciprocal operand contributes its
+        # mantissa; its exponent moves the rounding point (shift - exp, left when negative).
+        a0 = Signal(signed(WD))
+        b0 = Signal(signed(IMM_BITS if self.const_only else WD))
+        v0 = Signal()
+        c0 = Signal.like(op)
+        m.d.sync += [a0.eq(op.a), v0.eq(self.op.valid), c0.eq(op)]
+        if not self.reciprocals:
+            m.d.sync += b0.eq(op.b)
+        else:
+            mant = op.b[:MANT_FRAC + 1]
+            expo = op.b[MANT_FRAC + 1:].as_signed()
+            eff = Signal(signed(SHIFT_BITS + 2))
+            m.d.comb += eff.eq(op.shift - expo)
+            m.d.sync += b0.eq(Mux(op.recip, Cat(mant, Const(0, 1)).as_signed(), op.b))
+            with m.If(op.recip):
+                m.d.sync += [c0.shift.eq(Mux(eff > 0, eff, 0)),
+                             c0.shl.eq(Mux(eff < 0, -eff, 0))]
+        # Stage 1: the product (DSP M/P registers).
+        prod = Signal(signed(WD + b0.shape().width))
+        v1, c1 = Signal(), Signal.like(op)
+        if self.const_only:     # b by a's 17-bit limbs (the top limb signed), shifted, added
+            limbs = [(k, a0[k:k + LIMB]) for k in range(0, WD - LIMB, LIMB)]
+            top = (WD - 1) // LIMB * LIMB
+            total = a0[top:].as_signed() * b0 << top
+            for k, limb in limbs:
+                total = total + ((limb * b0) << k)
+            m.d.sync += prod.eq(total)
+        else:
+            m.d.sync += prod.eq(a0 * b0)
+        m.d.sync += [v1.eq(v0), c1.eq(c0)]
+        # Stage 2: align the product to the statement's binary point and accumulate; a run
+        # starts from the rounding half 2^(shift-1).
+        acc = Signal(signed(W))
+        v2, c2 = Signal(), Signal.like(op)
+        aligned = (prod << c1.shl)[:W].as_signed()
+        half = Mux(c1.shift == 0, 0, Const(1, signed(W)) << (c1.shift - 1)[:SHIFT_BITS])
+        base = Mux(c1.first, half, acc)
+        with m.If(v1):
+            m.d.sync += acc.eq(Mux(c1.neg, base - aligned, base + aligned))
+        m.d.sync += [v2.eq(v1 & c1.last), c2.eq(c1)]
+        # Output: drop the fraction (floor) and saturate to the statement's width.
+        rounded = Signal(signed(W))
+        m.d.comb += rounded.eq(acc >> c2.shift)
+        value, saturated = Signal(signed(WD)), Signal()
+        with m.Switch(c2.sat):
+            for k, w in enumerate(self.sat_widths):
+                with m.Case(k):
+                    hi = rounded > (1 << (w - 1)) - 1
+                    lo = rounded < -(1 << (w - 1))
+                    m.d.comb += [
+                        value.eq(Mux(hi, Const((1 << (w - 1)) - 1, signed(WD)),
+                                     Mux(lo, Const(-(1 << (w - 1)), signed(WD)),
+                                         rounded[:w].as_signed()))),
+                        saturated.eq(hi | lo)]
+        m.d.comb += [
+            self.result.valid.eq(v2),
+            self.result.payload.value.eq(value),
+            self.result.payload.saturated.eq(saturated),
+            self.result.payload.dst.eq(c2.dst),
+        ]
+        return m

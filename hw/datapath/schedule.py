@@ -1,0 +1,383 @@
+"""Scheduler of the program units: statements -> microcode per lane and slot (pure Python).
+
+`schedule(spec, lanes, ...)` list-schedules each program of a unit (golden.fixed.datapath.program.
+UnitSpec) onto its lanes and returns a `Schedule`: the registers, one `Instr` per lane and
+slot, the programs' lengths. hw/datapath/engine.py turns it into ROMs and a datapath; nothing here
+touches Amaranth, so the scheduler's rules (hazards, register banks, lane fit, register
+lifetimes) are tested in plain Python (tests/test_schedule.py).
+
+Timing the rules rely on (hw/datapath/engine.py, hw/datapath/mac.py, hw/datapath/reciprocal.py): the
+microcode of slot t is read from the ROMs in cycle t and its operands fetched in cycle t + 1; a MAC
+lane's result is written in cycle f + READ_SLOTS + 1 for a statement whose last term is in slot f, a
+reciprocal lane's in cycle f + RECIP_READ_SLOTS + 1; the operand fetch takes a result being written
+in the same cycle straight from the lane (bypass). """
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+from golden.fixed.datapath.formats import WORD
+from hw.datapath.mac import LATENCY as MAC_LATENCY, SHIFT_BITS, SHL_BITS
+from hw.datapath.reciprocal import LATENCY as RECIP_LATENCY
+
+LAT_SLOTS = MAC_LATENCY + 1       # ROM read (1) + lane latency: slots from last term to readable
+READ_SLOTS = LAT_SLOTS - 1        # ... by a later statement's operand fetch, which takes the lane
+                                  # result straight off the write-back (bypass)
+RECIP_READ_SLOTS = RECIP_LATENCY  # the same for a reciprocal lane's result
+B_REG, B_IMM, B_ONE = 0, 1, 2     # Instr.b_mode: b is a register, the immediate, or 1
+
+
+@dataclass(frozen=True)
+class Instr:
+    """One microcode word of one lane and slot (a term of a statement, or a reciprocal).
+    MAC lanes: a (register or, a_imm, the immediate), b (register, immediate or 1 by b_mode;
+    recip: b is a reciprocal register), neg, shl, first / last term of the statement, the
+    rounding shift, the saturation width index sat, the destination register. Reciprocal
+    lanes use valid, a and dst only."""
+    valid: int = 1
+    a: int = 0
+    a_imm: int = 0
+    b: int = 0
+    b_mode: int = B_REG
+    imm: int = 0
+    neg: int = 0
+    shl: int = 0
+    first: int = 0
+    last: int = 0
+    shift: int = 0
+    sat: int = 0
+    recip: int = 0
+    dst: int = 0
+
+
+IDLE = Instr(valid=0)
+
+
+@dataclass
+class Schedule:
+    """Result of `schedule`: registers, microcode per program / lane / slot, lengths."""
+    registers: list          # register names, index = address ("x@0", "x@1": banks of a source)
+    slots: list              # per program: list over lanes of list (per slot) of Instr | None
+    lengths: list            # per program: issue slots
+    acc_width: int
+    banked: set              # carried-state sources, one register per bank
+    width: int = WORD        # register and lane width (the widest format)
+    sat_widths: tuple = (WORD,)     # saturation widths, index = Instr.sat
+    recip_formats: tuple = ()       # source format of each reciprocal lane
+    reg_widths: dict = None         # register -> bits of its format
+    finish: list = None             # per program: statement dst -> slot of its last term
+
+
+def formats_of(spec) -> dict:
+    """{register: QFormat} of a unit: inputs, carried state and every statement's result."""
+    fmt = dict(spec.inputs)
+    fmt.update(getattr(spec, "carry_fmt", {}) or {})
+    for prog in spec.programs:
+        for s in prog.stmts:
+            fmt[s.dst] = s.fmt
+    return fmt
+
+
+def _acc_width(programs, width=WORD):
+    base = 2 * width - 2
+    acc = 2 * width
+    for prog in programs:
+        for s in prog.stmts:
+            nbits = max(1, len(s.terms)).bit_length()
+            acc = max(acc, base + max(t.shl for t in s.terms) + nbits + 2,
+                      s.shift + 2)      # the rounding half 2^(shift-1) starts the sum
+    return acc
+
+
+_PRIORITIES = (lambda start, chain, terms, k: (start, -chain, k),
+               lambda start, chain, terms, k: (start, -terms, -chain, k),
+               lambda start, chain, terms, k: (start - chain, start, k),
+               lambda start, chain, terms, k: (-chain, start, k),
+               lambda start, chain, terms, k: (start - 2 * chain, start, k))
+
+
+def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
+             allocate: bool = False) -> Schedule:
+    """List-schedule each link's statements onto `lanes` lanes (one term per lane per slot).
+
+    Lanes 0 .. full-1 multiply register by register; the others (constant lanes) only register
+    by constant, so a statement with a register product goes on a full lane. A reciprocal
+    statement goes on the reciprocal lane built for its operand's format (one lane per format,
+    numbered after the MAC lanes); its result is readable RECIP_READ_SLOTS after its slot.
+
+    A statement's terms occupy consecutive slots of one lane; it may start once every register
+    it reads is on the write-back (READ_SLOTS after its producer's last term). Among ready
+    statements the one that can start earliest goes first, ties broken by the longest chain
+    behind it (and other priorities: the shortest schedule is kept).
+
+    Carried state has no registers of its own: a source (e.g. the link's R, read by the next
+    link as R_prev) has two banks, program k writes bank k % 2 and reads the previous link's
+    value from the other bank, so nothing is copied between items and no write of one link can
+    hit a value the other still reads. overlap: the next item is accepted as soon as this one
+    has issued its last slot, so a term of program k reading carried x issues no earlier than
+    finish_{k-1}(source of x) + READ_SLOTS - length_{k-1} (its operand fetch then meets the
+    previous item's write-back, bypassed). The order of a statement's terms does not change
+    its exact sum, so the terms are issued in the order their operands become ready.
+
+    allocate (units without carried state): intermediate results share physical registers
+    by lifetime (`_allocate`); inputs and outputs keep registers of their own."""
+    full = lanes if full is None else full
+    if not 1 <= full <= lanes:
+        raise ValueError(f"{spec.name}: {full} full lanes of {lanes}")
+    carried = dict(spec.carry)
+    banked = set(carried.values())
+    fmt = formats_of(spec)
+    width = max(f.width for f in fmt.values())
+    sat_widths = tuple(sorted({st.fmt.width for p in spec.programs for st in p.stmts
+                               if st.op == "mac"} or {width}))
+    recip_formats = tuple(sorted({st.src_fmt for p in spec.programs for st in p.stmts
+                                  if st.op == "recip"}, key=lambda f: (f.width, f.frac)))
+    recip_src = {st.dst: st.src_fmt for p in spec.programs for st in p.stmts if st.op == "recip"}
+    regs = list(spec.inputs)
+    for prog in spec.programs:
+        for st in prog.stmts:
+            for name in ([f"{st.dst}@0", f"{st.dst}@1"] if st.dst in banked else [st.dst]):
+                if name not in regs:
+                    regs.append(name)
+    index = {r: k for k, r in enumerate(regs)}
+    _check_programs(spec, carried)
+
+    def addr(sym, k):
+        if sym in carried:
+            return index[f"{carried[sym]}@{(k - 1) % 2}"]
+        if sym in banked:
+            return index[f"{sym}@{k % 2}"]
+        return index[sym]
+
+    def instr(st, t, n, kp):
+        """The microcode word of term n of statement st (program kp)."""
+        if st.op == "recip":        # shl: the operand onto the lane's binary point
+            if not 0 <= t.shl < 1 << SHL_BITS:
+                raise ValueError(f"{spec.name}: {st.dst}: reciprocal alignment {t.shl} "
+                                 "out of range")
+            return Instr(a=addr(t.a, kp), shl=t.shl, first=1, last=1, dst=addr(st.dst, kp))
+        for name, v, bits in (("shl", t.shl, SHL_BITS), ("shift", st.shift, SHIFT_BITS)):
+            if not 0 <= v < 1 << bits:
+                raise ValueError(f"{spec.name}: {st.dst}: {name} {v} out of range")
+        if t.kind == "vr":          # the lane rounds by shift - exp (left when negative)
+            lo, hi = recip_exp_range(recip_src[t.b])
+            if st.shift - lo >= 1 << SHIFT_BITS or hi - st.shift >= 1 << SHL_BITS:
+                raise ValueError(f"{spec.name}: {st.dst}: reciprocal shift {st.shift} - "
+                                 f"exponent [{lo}, {hi}] out of range")
+        return Instr(
+            a=addr(t.a, kp) if t.a is not None and t.kind != "c" else 0,
+            a_imm=int(t.kind == "c" or (t.kind == "vr" and t.a is None)),
+            b=addr(t.b, kp) if t.kind in ("vv", "vr") else 0,
+            b_mode={"vv": B_REG, "vr": B_REG, "vc": B_IMM, "c": B_ONE}[t.kind],
+            imm=t.imm, neg=int(t.neg), shl=t.shl, first=int(n == 0),
+            last=int(n == len(st.terms) - 1), shift=st.shift,
+            sat=sat_widths.index(st.fmt.width), recip=int(t.kind == "vr"),
+            dst=addr(st.dst, kp))
+
+    all_slots, lengths = [], []
+    finish_of, read_of = [], []     # per program: dst -> last slot, dst -> read latency
+    prev = None                     # (finish slot per statement dst, length) of program k-1
+    n_lanes = lanes + len(recip_formats)
+    for kp, prog in enumerate(spec.programs):
+        stmts = prog.stmts
+        prod = {st.dst: k for k, st in enumerate(stmts)}
+        fits = [[lanes + recip_formats.index(st.src_fmt)] if st.op == "recip" else
+                range(full) if any(t.kind in ("vv", "vr") for t in st.terms) else range(lanes)
+                for st in stmts]
+        read = [RECIP_READ_SLOTS if st.op == "recip" else READ_SLOTS for st in stmts]
+        deps = [{prod[x] for t in st.terms for x in (t.a, t.b) if x in prod} for st in stmts]
+        users = [[] for _ in stmts]
+        for k, d in enumerate(deps):
+            for j in d:
+                users[j].append(k)
+        chain = [0] * len(stmts)
+        for k in reversed(range(len(stmts))):
+            chain[k] = len(stmts[k].terms) + max((chain[u] + read[k] for u in users[k]),
+                                                 default=0)
+        floor = {}
+        if overlap and prev is not None:
+            pfin, plen = prev
+            for x, src in carried.items():
+                if src in pfin:
+                    floor[x] = max(0, pfin[src] + READ_SLOTS - plen)
+
+        def order_terms(stmt, finish):
+            """Terms sorted by when their operands are ready (carried state at its floor, a
+            result READ_SLOTS after its producer's last term), and the statement's earliest
+            start such that every term issues no earlier than its operands are readable."""
+            def ready(t):
+                r = [floor.get(x, 0) for x in (t.a, t.b) if x in carried]
+                return max([0] + r + [finish[prod[x]] + read[prod[x]]
+                                      for x in (t.a, t.b) if x in prod])
+            terms = sorted(stmt.terms, key=ready)
+            return tuple(terms), max(0, max(ready(t) - n for n, t in enumerate(terms)))
+
+        # Priority variants (the list scheduler is a heuristic): keep the shortest schedule.
+        def place(key_of):
+            lane_free = [0] * n_lanes
+            finish = {}
+            lane_slots = [[] for _ in range(n_lanes)]
+            todo = set(range(len(stmts)))
+            ready_at = {}
+            while todo:
+                best = None
+                for k in todo:
+                    if not deps[k] <= finish.keys():
+                        continue
+                    if k not in ready_at:
+                        ready_at[k] = order_terms(stmts[k], finish)
+                    terms, ready = ready_at[k]
+                    lane = min(fits[k], key=lambda l: max(lane_free[l], ready))
+                    start = max(lane_free[lane], ready)
+                    key = key_of(start, chain[k], len(stmts[k].terms), k)
+                    if best is None or key < best[0]:
+                        best = (key, k, lane, start)
+                _, k, lane, start = best
+                todo.discard(k)
+                st = replace(stmts[k], terms=ready_at[k][0])
+                sl = lane_slots[lane]
+                sl.extend([None] * (start - len(sl)))
+                sl.extend(instr(st, t, n, kp) for n, t in enumerate(st.terms))
+                lane_free[lane] = start + len(st.terms)
+                finish[k] = start + len(st.terms) - 1
+            length = max(lane_free)
+            for sl in lane_slots:
+                sl.extend([None] * (length - len(sl)))
+            return length, lane_slots, finish
+        length, lane_slots, finish = min(
+            (place(key_of) for key_of in _PRIORITIES), key=lambda r: r[0])
+        # A reciprocal result nobody reads later (an output, or a pivot kept for its flag) must
+        # be written by the last MAC write-back, cycle length + READ_SLOTS (the capture reads
+        # the registers, and the pivot flag, the cycle after): pad the program with idle slots.
+        need = max([f + read[k] - READ_SLOTS + 1 for k, f in finish.items()
+                    if read[k] > READ_SLOTS], default=0)
+        if need > length:
+            for sl in lane_slots:
+                sl.extend([None] * (need - length))
+            length = need
+        all_slots.append(lane_slots)
+        lengths.append(length)
+        finish_of.append({stmts[k].dst: f for k, f in finish.items()})
+        read_of.append({st.dst: read[k] for k, st in enumerate(stmts)})
+        prev = (finish_of[-1], length)
+    if allocate and not carried:
+        regs, all_slots = _allocate(spec, regs, all_slots, finish_of, read_of, lanes)
+    acc = _acc_width(spec.programs, width)
+    for prog in spec.programs:          # a reciprocal product may shift left by exp - shift
+        for st in prog.stmts:
+            for t in st.terms:
+                if t.kind == "vr":
+                    lo, hi = recip_exp_range(recip_src[t.b])
+                    left = max(0, hi - st.shift)
+                    acc = max(acc, width + recip_mant_bits() + left + 2, st.shift - lo + 2)
+    return Schedule(registers=regs, slots=all_slots, lengths=lengths, acc_width=acc,
+                    banked=banked, width=width, sat_widths=sat_widths,
+                    recip_formats=recip_formats,
+                    reg_widths={r: fmt[r.split("@")[0]].width if r.split("@")[0] in fmt
+                                else width for r in regs},
+                    finish=finish_of)
+
+
+def _allocate(spec, names, all_slots, finish_of, read_of, mac_lanes):
+    """Register allocation by lifetime (linear scan over an interval graph: optimal).
+
+    A result of program k is written in cycle finish + read + 1 after the item's first slot
+    (its lane's latency; the operand fetch of slot t happens in cycle t + 1) and last read in
+    cycle t_last + 1. A register may take a new value written after the old value's last read
+    (strictly: in the write cycle the bypass would hand the new value to a reader of the old).
+    Inputs (written at accept) and outputs (read at capture) keep their own registers, the
+    same in every program. -> (register names, microcode with physical addresses)."""
+    import heapq
+    pinned = list(spec.inputs) + [x for x in spec.outputs if x not in spec.inputs]
+    # values one program leaves for another (read by a program that does not make them)
+    # keep theirs too
+    made = [{st.dst for st in p.stmts} for p in spec.programs]
+    used = [{x for st in p.stmts for t in st.terms for x in (t.a, t.b) if x} for p in
+            spec.programs]
+    everything = set().union(*made)
+    pinned += sorted({x for mj, uj in zip(made, used) for x in uj - mj if x in everything}
+                     - set(pinned))
+    phys_names = list(pinned)
+    old_index = {r: k for k, r in enumerate(names)}
+    new_slots = []
+    free = []                           # heap of (last read cycle, physical register)
+    temps = []                          # physical registers beyond the pinned ones
+    for kp, lane_slots in enumerate(all_slots):
+        last_read = {}
+        for lane_no, lane in enumerate(lane_slots):
+            for t, ins in enumerate(lane):
+                if ins is None:
+                    continue
+                reads = [] if ins.a_imm else [ins.a]
+                if lane_no < mac_lanes and ins.b_mode == B_REG:
+                    reads.append(ins.b)
+                for r in reads:
+                    last_read[r] = max(last_read.get(r, -1), t + 1)
+        results = sorted((f + read_of[kp][d] + 1, d) for d, f in finish_of[kp].items()
+                         if d not in pinned)
+        free = [(-1, r) for r in temps]
+        heapq.heapify(free)
+        where = {old_index[x]: k for k, x in enumerate(pinned)}
+        for w, d in results:
+            if free and free[0][0] < w:
+                _, reg = heapq.heappop(free)
+            else:
+                reg = len(phys_names)
+                phys_names.append(f"t{len(temps)}")
+                temps.append(reg)
+            where[old_index[d]] = reg
+            heapq.heappush(free, (last_read.get(old_index[d], w), reg))
+        new_slots.append([[None if ins is None else replace(
+            ins, a=0 if ins.a_imm else where[ins.a],
+            b=where[ins.b] if lane_no < mac_lanes and ins.b_mode == B_REG else 0,
+            dst=where[ins.dst]) for ins in lane] for lane_no, lane in enumerate(lane_slots)])
+    return phys_names, new_slots
+
+
+def recip_exp_max(src) -> int:
+    """Largest exponent of a reciprocal of an operand in format src."""
+    from golden.fixed.datapath.reciprocal import exp_range
+    return exp_range(src.width, src.frac)[1]
+
+
+def recip_exp_range(src) -> tuple:
+    """Exponent range of a reciprocal of an operand in format src."""
+    from golden.fixed.datapath.reciprocal import exp_range
+    return exp_range(src.width, src.frac)
+
+
+def recip_mant_bits() -> int:
+    from golden.fixed.datapath.reciprocal import MANT_FRAC
+    return MANT_FRAC + 2
+
+
+def _check_programs(spec, carried):
+    """The first program reads no carried state; no program writes carried state; a program
+    reads only carried state its predecessor writes."""
+    if spec.programs and any(x in carried for st in spec.programs[0].stmts for t in st.terms
+                             for x in (t.a, t.b)):
+        raise ValueError(f"{spec.name}: the first link's program reads carried state")
+    for k, prog in enumerate(spec.programs):
+        written = {st.dst for st in prog.stmts}
+        if written & set(carried):
+            raise ValueError(f"{spec.name}: program {k} writes carried state "
+                             f"{written & set(carried)}")
+        if k + 1 < len(spec.programs):
+            read = {x for st in spec.programs[k + 1].stmts for t in st.terms for x in (t.a, t.b)}
+            missing = {carried[x] for x in read & set(carried)} - written
+            if missing:
+                raise ValueError(f"{spec.name}: program {k + 1} reads {missing}, which program "
+                                 f"{k} does not write")
+
+
+def critical_path(program) -> int:
+    """Issue slots of `program` with unlimited lanes: every statement as early as its operands
+    allow (terms in operand-ready order, MAC results READ_SLOTS and reciprocals
+    RECIP_READ_SLOTS after their last term), the lower bound any lane count can reach."""
+    finish, lat = {}, {}
+    for st in program.stmts:
+        ready = sorted(max([0] + [finish[x] + lat[x] for x in (t.a, t.b) if x in finish])
+                       for t in st.terms)
+        start = max([0] + [r - k for k, r in enumerate(ready)])
+        finish[st.dst] = start + len(st.terms) - 1
+        lat[st.dst] = RECIP_READ_SLOTS if st.op == "recip" else READ_SLOTS
+    return max(finish.values(), default=-1) + 1

@@ -1,0 +1,380 @@
+"""Task-space circuits (paper Sec. 4.2, yellow blocks) and one whole TS-CTC step in RTL.
+
+    TaskSpaceUnit   the task-space program (golden/fixed/taskspace/control_step.py: Jacobian, mass
+    matrix,
+                    both LDL^T factorisations, J M^-1 J^T, Lambda, bias force, control law,
+                    J^T F) scheduled by hw/datapath/engine.py onto MAC lanes and one reciprocal lane
+    OutputStage     tau clamped to the URDF effort limits, FLAG_TAU_CLAMPED,
+                    FLAG_NEAR_SINGULAR (max_k Lambda_kk > LAMBDA_SINGULAR); one register stage
+    ControlStep     the top: Dataflow -> gather (link poses from the scratchpad) ->
+                    TaskSpaceUnit -> OutputStage, time-stamped; the approximation gate
+                    (hw/taskspace/gate.py) picks the programs each step runs
+
+Bit-accurate model: golden.fixed.taskspace.control_step.run_taskspace on golden.fixed.dataflow.top's
+outputs (the same program: a mismatch is a hardware bug, never a drift between two copies). """
+from amaranth.hdl import Cat, Module, Mux, Signal, signed, unsigned
+from amaranth.lib import data, fifo, stream, wiring
+from amaranth.lib.wiring import In, Out
+
+from golden.fixed.taskspace import gate as gate_model
+from golden.fixed.taskspace import control_step as model
+from golden.fixed.datapath.formats import (FLAG_BITS, FLAG_NEAR_SINGULAR, FLAG_RATE_LIMITED,
+                                  FLAG_TAU_CLAMPED, TORQUE, WORD)
+from hw import registry
+from hw.dataflow.top import POSE_WORDS, Dataflow
+from hw.datapath.engine import DataflowUnit
+from hw.taskspace.gate import COUNTER_BITS, GateUnit
+from hw.dataflow.sequencer import clamp
+# TARGET_WORDS: a step's target words, those of the trajectory unit's output (one list)
+from hw.taskspace.trajectory import TARGET_WORDS, TrajectoryUnit, segment_layout
+
+# (full lanes, constant lanes) of the task-space unit, from hw.registry (its docstring
+# counts the DSP48E1), plus one reciprocal lane (hw.datapath.reciprocal).
+DEFAULT_LANES = registry.UNITS["taskspace"].lanes
+GROUP_BITS = gate_model.GROUP_NAMES        # bit g of `updated`: group g recomputed
+
+
+class TaskSpaceUnit(DataflowUnit):
+    """The task-space program as one engine unit.
+
+    Ports (hw/datapath/engine.py contract): i {meta, the program's inputs
+    (golden.fixed.taskspace.control_step. input_formats order, 32-bit words)}; o {meta,
+    `self.out_fields`: the registers behind tau, J, M, Lambda, hx, F
+    (golden.fixed.taskspace.control_step.output_registers), each as wide as its format}. meta.link
+    is the program: FULL (the poses-time chain: every group; inputs: link poses, damping, targets,
+    dq, gains, kn), or a gated step's "always" (the same inputs), its updated groups' segments and
+    "post" (no inputs), then TAIL + law index (golden.fixed.taskspace.control_step.LAWS; inputs dx,
+    dJdq, h), all on the same registers (a skipped group's stay as its last update left them); each
+    item writes only its program's inputs and yields an output item (the tail's carries the step's
+    results). Latency of item k: sched.lengths[k] + LAT_SLOTS + 1 cycles from accept to o.valid; one
+    item at a time. meta.flags gains FLAG_OVERFLOW (a statement saturated) and FLAG_PIVOT."""
+
+    def __init__(self, robot, lanes=DEFAULT_LANES):
+        self.program = model.build_program(robot)
+        spec = model.unit_spec(self.program)
+        super().__init__(spec, len(spec.programs), self.program.inputs,
+                         model.output_registers(self.program),
+                         lanes=lanes, overlap=False, allocate=True)
+
+
+def step_result_layout(tsu: TaskSpaceUnit):
+    """Result of one control step: tau (TORQUE words), flags, cycles (state accepted -> tau
+    valid), updated (bit g: group g of golden.fixed.taskspace.gate.GROUP_NAMES recomputed), expired
+    / early (targets from the trajectory unit: the tick was past / before its segment), and the
+    exposed registers of the task-space unit (their own widths)."""
+    n = tsu.program.robot.n
+    regs = {f: signed(tsu.out_widths.get(f, WORD)) for f in tsu.out_fields}
+    return data.StructLayout({"tau": data.ArrayLayout(signed(WORD), n),
+                              "flags": unsigned(FLAG_BITS), "cycles": unsigned(32),
+                              "updated": unsigned(len(GROUP_BITS)),
+                              "expired": 1, "early": 1, "regs": data.StructLayout(regs)})
+
+
+class OutputStage(wiring.Component):
+    """Torque output stage, one register stage.
+
+    Ports: i  In  stream = the task-space unit's output payload
+           o  Out stream step_result_layout (cycles and updated are filled by the top)
+           gravity_free In: output tau - g(q) (exact, saturating to the word)
+           rate     In  torque-rate limit per step (TORQUE word, 0: off)
+    Then each tau_i is clamped to [-tau_max_i, tau_max_i]
+    (golden.fixed.taskspace.control_step.tau_limit, from the URDF) with FLAG_TAU_CLAMPED, and
+    limited to the previous output +- rate with FLAG_RATE_LIMITED (the previous output is 0 after
+    reset: a Franka's first command must be 0); FLAG_NEAR_SINGULAR when some Lambda_kk exceeds
+    LAMBDA_SINGULAR. Model: golden.fixed.taskspace.control_step.output_stage. Latency 1 cycle;
+    i.ready = o.ready | ~o.valid."""
+
+    def __init__(self, tsu: TaskSpaceUnit):
+        self.tsu = tsu
+        prog = tsu.program
+        self.tau_regs = [prog.resolve(x)[0] for x in prog.outputs["tau"]]
+        self.grav_regs = [prog.resolve(x)[0] for x in prog.outputs["gravity"]]
+        lam = prog.outputs["Lambda"]
+        self.diag_regs = [prog.resolve(lam[7 * k])[0] for k in range(6)]
+        super().__init__({
+            "i": In(stream.Signature(tsu.o.payload.shape())),
+            "o": Out(stream.Signature(step_result_layout(tsu))),
+            "gravity_free": In(1),
+            "rate": In(signed(WORD)),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        lim = model.tau_limit(self.tsu.program.robot)
+        thr = model.lambda_singular_word()
+        src = self.i.payload
+        take = self.i.valid & self.i.ready
+        m.d.comb += self.i.ready.eq(self.o.ready | ~self.o.valid)
+        with m.If(self.o.ready):
+            m.d.sync += self.o.valid.eq(0)
+        prev = [Signal(signed(WORD), name=f"prev{i}") for i in range(len(lim))]
+        clamped, limited = [], []
+        out = self.o.payload
+        with m.If(take):
+            m.d.sync += self.o.valid.eq(1)
+            for i, (reg, grav) in enumerate(zip(self.tau_regs, self.grav_regs)):
+                diff = getattr(src, reg) - getattr(src, grav)
+                nog = Mux(diff > TORQUE.max_int, TORQUE.max_int,
+                          Mux(diff < TORQUE.min_int, TORQUE.min_int, diff))
+                raw = Mux(self.gravity_free, nog, getattr(src, reg))
+                lim_i = int(lim[i])
+                within, lo, hi = clamp(raw, -lim_i, lim_i)
+                stepped, down, up = clamp(within, prev[i] - self.rate, prev[i] + self.rate)
+                final = Mux(self.rate != 0, stepped, within)
+                clamped.append(lo | hi)
+                limited.append((self.rate != 0) & (down | up))
+                m.d.sync += [out.tau[i].eq(final), prev[i].eq(final)]
+            near = [getattr(src, r) > thr for r in self.diag_regs]
+            m.d.sync += out.flags.eq(src.meta.flags | Mux(_any(clamped), FLAG_TAU_CLAMPED, 0)
+                                     | Mux(_any(limited), FLAG_RATE_LIMITED, 0)
+                                     | Mux(_any(near), FLAG_NEAR_SINGULAR, 0))
+            for f in self.tsu.out_fields:
+                m.d.sync += getattr(out.regs, f).eq(getattr(src, f))
+        return m
+
+
+def _any(bits):
+    out = bits[0]
+    for b in bits[1:]:
+        out = out | b
+    return out
+
+
+def step_layout(n):
+    """One control step in: q[n] (ANGLE), dq[n] (JOINT_VEL), targets p_d[3] (POS), R_d[9]
+    (ROT, row-major), dx_d[6] (LIN_VEL; ANG_VEL), ddx_d[6] (LIN_ACC; ANG_ACC) (used when
+    the targets come from the host), tick (the control tick at which the trajectory unit
+    evaluates its segment, when they come from it)."""
+    return data.StructLayout({"q": data.ArrayLayout(signed(WORD), n),
+                              "dq": data.ArrayLayout(signed(WORD), n),
+                              **{k: data.ArrayLayout(signed(WORD), w)
+                                 for k, w in TARGET_WORDS.items()},
+                              "tick": data.ArrayLayout(signed(WORD), 1)})
+
+
+class ControlStep(wiring.Component):
+    """One whole TS-CTC step: state and targets in, clamped torques out.
+
+    Ports:
+        steps    In  stream step_layout(n)
+        result   Out stream step_result_layout
+        kp, kv   In  6 GAIN words each (per task axis), damping In DAMPING word, law In
+                     (golden.fixed.taskspace.control_step.LAWS index), kn In GAIN word (null-space
+                     damping): sampled when a step's items enter the task-space unit;
+        gravity_free In, rate_limit In TORQUE word (0: off): the output stage's options
+        segment  In  stream hw.taskspace.trajectory.segment_layout(): loads the trajectory unit
+        targets_from In  0: a step's targets are its own words; 1: the trajectory unit's at
+                     the step's tick (sampled at acceptance; the first item waits for them)
+        busy     Out work in flight
+    Flow (the sequencer): a step enters the dataflow part (hw/dataflow/top.py) while no earlier
+    step is still in it; its targets and dq wait in a FIFO, and its clamped q goes to the gate
+    (decision 3 n + 3 cycles later). As soon as its link poses are in the scratchpad
+    (Dataflow.poses_done, ~70 cycles before h) they are read (n + 1 cycles) and the first
+    item {poses, damping, targets, dq, gains, kn} starts FULL (every group updated) or
+    "always", then the updated groups' segments and "post", one item after the other (the
+    long chain: J, M, both factorisations, Lambda) beside the dataflow's velocity, force and
+    torque passes; when the dataflow result is valid and those items are in, the tail item
+    {dx, dJdq, h} runs, whose result passes the OutputStage. `cycles` counts from the step's
+    acceptance to its result being valid, `updated` is the gate's decision. Nothing is
+    dropped or reordered under back-pressure (every stage is a stream; the only queues are
+    lib.fifo FIFOs). gate / threshold: the gate's enable and threshold (hw/taskspace/gate.py);
+    updates / skips: its counters.
+    """
+
+    def __init__(self, consts, lanes=None, ts_lanes=DEFAULT_LANES, pipelined=True, reuse=True):
+        self.consts = consts
+        self.n = consts.n
+        # pipelined / reuse: the dataflow part's ablation switches (hw/dataflow/top.py)
+        self.dataflow = Dataflow(consts, lanes=lanes, pipelined=pipelined, reuse=reuse)
+        self.tsu = TaskSpaceUnit(consts.robot, ts_lanes)
+        super().__init__({
+            "steps": In(stream.Signature(step_layout(self.n))),
+            "result": Out(stream.Signature(step_result_layout(self.tsu))),
+            "kp": In(data.ArrayLayout(signed(WORD), model.TASK_AXES)),
+            "kv": In(data.ArrayLayout(signed(WORD), model.TASK_AXES)),
+            "damping": In(signed(WORD)),
+            "law": In(range(len(model.LAWS))),
+            "kn": In(signed(WORD)),
+            "gravity_free": In(1),
+            "rate_limit": In(signed(WORD)),
+            "gate": In(1),
+            "threshold": In(unsigned(gate_model.THRESHOLD.width)),
+            "segment": In(stream.Signature(segment_layout())),
+            "targets_from": In(1),
+            "updates": Out(data.ArrayLayout(unsigned(COUNTER_BITS), len(GROUP_BITS))),
+            "skips": Out(data.ArrayLayout(unsigned(COUNTER_BITS), len(GROUP_BITS))),
+            "busy": Out(1),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        n = self.n
+        m.submodules.dataflow = dfl = self.dataflow
+        m.submodules.taskspace = tsu = self.tsu
+        m.submodules.gate = gate = GateUnit(self.consts.robot)
+        m.submodules.trajectory = traj = TrajectoryUnit()
+        wiring.connect(m, wiring.flipped(self.segment), traj.segment)
+        m.d.comb += [gate.enable.eq(self.gate), gate.threshold.eq(self.threshold),
+                     gate.damping.eq(self.damping), self.updates.eq(gate.updates),
+                     self.skips.eq(gate.skips)]
+        m.submodules.output = ost = OutputStage(tsu)
+        m.d.comb += [ost.gravity_free.eq(self.gravity_free), ost.rate.eq(self.rate_limit)]
+        tlay = data.StructLayout({**{k: data.ArrayLayout(signed(WORD), w)
+                                     for k, w in TARGET_WORDS.items()},
+                                  "dq": data.ArrayLayout(signed(WORD), n)})
+        m.submodules.targets = tq = fifo.SyncFIFO(width=tlay.size, depth=2)
+        G = len(GROUP_BITS)
+        # {time, updated, expired, early}, written when the step's first item starts
+        m.submodules.stamps = sq = fifo.SyncFIFO(width=32 + G + 2, depth=4)
+
+        now = Signal(32)
+        m.d.sync += now.eq(now + 1)
+
+        # Admission: at most one step waits for its poses (scratchpad banks) at a time.
+        waiting = Signal()                  # a step is in the dataflow part, not yet gathered
+        st = self.steps.payload
+        from_traj = self.targets_from
+        room = dfl.states.ready & tq.w_rdy & sq.w_rdy & ~waiting & gate.q.ready
+        # (the trajectory unit's tick.ready follows its valid: offer the tick on `room`)
+        ok = room & (~from_traj | traj.tick.ready)
+        m.d.comb += [self.steps.ready.eq(ok), dfl.states.valid.eq(self.steps.valid & ok),
+                     tq.w_en.eq(self.steps.valid & ok), gate.q.valid.eq(self.steps.valid & ok),
+                     traj.tick.valid.eq(self.steps.valid & room & from_traj),
+                     traj.tick.payload.tick.eq(st.tick[0])]
+        for i in range(n):
+            m.d.comb += [dfl.states.payload.q[i].eq(st.q[i]), dfl.states.payload.dq[i].eq(st.dq[i]),
+                         gate.q.payload[i].eq(clamp(st.q[i], int(self.consts.q_min[i]),
+                                                    int(self.consts.q_max[i]))[0])]
+        tin = tlay(tq.w_data)
+        for k in TARGET_WORDS:
+            m.d.comb += getattr(tin, k).eq(getattr(st, k))
+        m.d.comb += tin.dq.eq(st.dq)
+        accepted = self.steps.valid & ok
+
+        # Gather: as soon as the step's link poses are in the scratchpad (poses_done), read
+        # links 0 .. n-1 of its bank (one per cycle, 1-cycle read) for program 0.
+        bank = Signal()
+        pending = Signal()                  # poses_done seen, gather not started
+        reading = Signal()
+        link = Signal(range(n + 1))
+        got = Signal(range(n + 1))
+        poses = [[Signal(signed(WORD), name=f"pose{i}_{w}") for w in POSE_WORDS]
+                 for i in range(n)]
+        item0 = Signal()                    # poses gathered: the step's first item is due
+        segments = Signal(len(model.SEGMENTS))   # programs 1 + k still to run (bit k)
+        item1_due = Signal()                # every poses-time item accepted: the tail is next
+        accepted_at = Signal(32)
+        m.d.comb += dfl.pose_addr.eq(bank * n + link)
+        use_traj = Signal()                 # this step's targets come from the trajectory unit
+        held = Signal(traj.targets.payload.shape())     # ... they are here when have_traj
+        have_traj = Signal()
+        m.d.comb += traj.targets.ready.eq(~have_traj)
+        with m.If(traj.targets.valid & traj.targets.ready):
+            m.d.sync += [held.eq(traj.targets.payload), have_traj.eq(1)]
+        with m.If(accepted):                # (only while ~waiting: one step in the dataflow)
+            m.d.sync += [waiting.eq(1), accepted_at.eq(now), use_traj.eq(from_traj)]
+        with m.If(dfl.poses_done):
+            m.d.sync += pending.eq(1)
+        with m.If(pending & ~reading):
+            m.d.sync += [pending.eq(0), reading.eq(1), link.eq(1), got.eq(0)]
+        with m.If(reading):
+            with m.Switch(got):
+                for i in range(n):
+                    with m.Case(i):
+                        m.d.sync += [poses[i][k].eq(dfl.pose_data[k])
+                                     for k in range(len(POSE_WORDS))]
+            m.d.sync += [got.eq(got + 1), link.eq(link + 1)]
+            with m.If(got == n - 1):
+                m.d.sync += [reading.eq(0), item0.eq(1), link.eq(0)]
+
+        # The task-space items: 0 {link poses, damping}; 1 {dx, dJdq, h, targets, gains}.
+        res, tout = dfl.result.payload, tlay(tq.r_data)
+        ip = tsu.i.payload
+        words = {}
+        for i in range(n):
+            for k, w in enumerate(POSE_WORDS):
+                words[self._pose_field(i, w)] = poses[i][k]
+        def target(field, k):
+            return Mux(use_traj, getattr(held, field)[k], getattr(tout, field)[k])
+        for k in range(3):
+            words[f"pd_{k}"] = target("p_d", k)
+            for c in range(3):
+                words[f"Rd_{k}_{c}"] = target("R_d", 3 * k + c)
+        for k in range(6):
+            words[f"dx_{k}"], words[f"dJ_{k}"] = res.dx[k], res.dJdq[k]
+            words[f"dxd_{k}"], words[f"ddxd_{k}"] = target("dx_d", k), target("ddx_d", k)
+            words[f"kp_{k}"], words[f"kv_{k}"] = self.kp[k], self.kv[k]
+        for i in range(n):
+            words[f"h_{i}"] = res.h[i]
+            vmax = int(self.consts.dq_max[i])         # the dq the dataflow used (clamped)
+            words[f"dq_{i}"] = clamp(tout.dq[i], -vmax, vmax)[0]
+        words["damping"], words["kn"] = self.damping, self.kn
+        for f in tsu.in_fields:
+            m.d.comb += getattr(ip, f).eq(words[f])
+        # Items: the gate's decision picks FULL (every group) or "always", the updated groups'
+        # segments and "post" (golden.fixed.taskspace.control_step.step_programs); then the law's
+        # tail.
+        decision = gate.decision.payload
+        first_seg = Signal(len(model.SEGMENTS))
+        seg = {name: k for k, name in enumerate(model.SEGMENTS)}
+        m.d.comb += first_seg.eq((1 << seg["post"]) | sum(
+            decision[g] << seg[name] for g, name in enumerate(GROUP_BITS)))
+        full = decision == gate_model.ALL_UPDATED
+        next_seg = Signal(range(len(model.SEGMENTS)))
+        for k in reversed(range(len(model.SEGMENTS))):     # the lowest pending segment
+            with m.If(segments[k]):
+                m.d.comb += next_seg.eq(k)
+        first = item0 & gate.decision.valid & (~use_traj | have_traj)
+        item1 = item1_due & dfl.result.valid
+        m.d.comb += [ip.meta.link.eq(Mux(first, Mux(full, model.FULL, 1 + seg["always"]),
+                                         Mux(segments.any(), 1 + next_seg,
+                                             model.TAIL + self.law))),
+                     ip.meta.flags.eq(Mux(item1, res.flags, Mux(first & use_traj, held.flags, 0))),
+                     tsu.i.valid.eq(first | segments.any() | item1)]
+        taken = tsu.i.valid & tsu.i.ready
+        with m.If(taken & first):
+            m.d.comb += [gate.decision.ready.eq(1), sq.w_en.eq(1),
+                         sq.w_data.eq(Cat(accepted_at, decision, use_traj & held.expired,
+                                          use_traj & held.early))]
+            m.d.sync += [item0.eq(0), segments.eq(Mux(full, 0, first_seg)),
+                         item1_due.eq(full)]
+        with m.If(taken & ~first & segments.any()):
+            rest = segments & ~(1 << next_seg)
+            m.d.sync += [segments.eq(rest), item1_due.eq(~rest.any())]
+        with m.If(taken & item1):
+            m.d.comb += [dfl.result.ready.eq(1), tq.r_en.eq(1)]
+            m.d.sync += [item1_due.eq(0), bank.eq(~bank), waiting.eq(0)]
+            with m.If(use_traj):
+                m.d.sync += have_traj.eq(0)
+
+        # Task-space result (program 1's; program 0's output item is dropped) -> output stage
+        # -> result stream (cycles, updated added here).
+        # Program 0's flags (a saturation, a pivot) are kept for the step's result.
+        tail_out = tsu.o.payload.meta.link >= model.TAIL
+        flags0 = Signal(FLAG_BITS)
+        m.d.comb += [ost.i.payload.eq(tsu.o.payload),
+                     ost.i.payload.meta.flags.eq(tsu.o.payload.meta.flags | flags0),
+                     ost.i.valid.eq(tsu.o.valid & tail_out),
+                     tsu.o.ready.eq(ost.i.ready | ~tail_out)]
+        with m.If(tsu.o.valid & tsu.o.ready):
+            m.d.sync += flags0.eq(Mux(tail_out, 0, flags0 | tsu.o.payload.meta.flags))
+        out = self.result.payload
+        stamp = sq.r_data[:32]
+        m.d.comb += [out.eq(ost.o.payload), out.cycles.eq(now - stamp),
+                     out.updated.eq(sq.r_data[32:32 + G]), out.expired.eq(sq.r_data[32 + G]),
+                     out.early.eq(sq.r_data[33 + G]),
+                     self.result.valid.eq(ost.o.valid & sq.r_rdy),
+                     ost.o.ready.eq(self.result.ready & sq.r_rdy)]
+        with m.If(self.result.valid & self.result.ready):
+            m.d.comb += sq.r_en.eq(1)
+        m.d.comb += self.busy.eq(dfl.busy | waiting | tsu.busy | ost.o.valid | pending
+                                 | reading | item0 | segments.any() | item1_due
+                                 | gate.q.valid | ~gate.q.ready | traj.busy | have_traj)
+        return m
+
+    @staticmethod
+    def _pose_field(i, word):
+        """Task-space input name of link i's pose word (hw.datapath.fields R00.., p0..)."""
+        if word.startswith("R"):
+            return model.link_R(i)[int(word[1])][int(word[2])]
+        return model.link_p(i)[int(word[1])]
