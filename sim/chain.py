@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from golden.fixed.dataflow import fixed_constants, run_dataflow
+from golden.fixed.dataflow.top import fixed_constants, run_dataflow
 from golden.robot import load_robot
 from hw.build import verilog
 from sim.runner import run_testbench

@@ -4,29 +4,29 @@
                                --out OUT.npz [--sim icarus|verilator] [--seed S]
         IN.npz: float q, dq (B, n) in rad, rad/s. OUT.npz: p (B,3), R (B,3,3), dx (B,6),
         dJdq (B,6), h (B,n) in SI units converted from the RTL's outputs, cycles (B,) (state
-        accepted -> result, from the RTL's counter), flags (B,) status bits (golden.fixed.formats
-        FLAG_*: 1 q clamped to a joint limit, 2 dq clamped to the velocity limit, 4 internal
-        saturation, 8 host float->fixed conversion saturated). The RTL is generated for the
-        robot; its outputs are also checked bit for bit against the fixed model (exit code 1 on
-        any mismatch).
+        accepted -> result, from the RTL's counter), flags (B,) status bits
+        (golden.fixed.datapath.formats FLAG_*: 1 q clamped to a joint limit, 2 dq clamped to the
+        velocity limit, 4 internal saturation, 8 host float->fixed conversion saturated). The RTL is
+        generated for the robot; its outputs are also checked bit for bit against the fixed model
+        (exit code 1 on any mismatch).
 
     python -m sim.run tsctc --robot NAME_OR_URDF [--ee-frame F] --states IN.npz --out OUT.npz
                             [--sim verilator|icarus] [--seed S]
-        One whole control step per row (hw.taskspace.ControlStep). IN.npz: q, dq (B, n);
-        p_d (B, 3); R_d (B, 3, 3); dx_d, ddx_d (B, 6) (linear; angular, world axes); kp, kv
-        (6,); damping (scalar). OUT.npz: tau (B, n) N m (clamped to the URDF limits), flags
-        (B,), cycles (B,) (step accepted -> tau valid), updated (B, 3) (J, M, Lambda groups
-        recomputed), and the SI values of J (B, 6, n), M (B, n, n), Lambda (B, 6, 6), hx, F
-        (B, 6). Checked bit for bit against the fixed model (exit 1 on a mismatch). Options:
+        One whole control step per row (hw.taskspace.control_step.ControlStep). IN.npz: q, dq (B,
+        n); p_d (B, 3); R_d (B, 3, 3); dx_d, ddx_d (B, 6) (linear; angular, world axes); kp, kv
+        (6,); damping (scalar). OUT.npz: tau (B, n) N m (clamped to the URDF limits), flags (B,),
+        cycles (B,) (step accepted -> tau valid), updated (B, 3) (J, M, Lambda groups recomputed),
+        and the SI values of J (B, 6, n), M (B, n, n), Lambda (B, 6, 6), hx, F (B, 6). Checked bit
+        for bit against the fixed model (exit 1 on a mismatch). Options:
         --law paper|joint-bias, --kn KN (null-space damping), --no-gravity (tau - g(q)),
         --rate-limit NM_PER_STEP, --gate on with --threshold T (a relative change, default 0:
-        golden/fixed/gate.py): the rows are consecutive steps from reset, each group reused
-        while its score stays at or below T.
+        golden/fixed/taskspace/gate.py): the rows are consecutive steps from reset, each group
+        reused while its score stays at or below T.
 
     python -m sim.run summary [--states N] [--seed S]      (= make sim)
         Builds the RTL, runs the chain testbench on a seeded batch on each available simulator
         (versions printed) and prints: states, bit-exact mismatches, max error vs Pinocchio per
-        output beside its bound (golden.fixed.dataflow.SI_TOLERANCE), latency beside the target
+        output beside its bound (golden.fixed.dataflow.top.SI_TOLERANCE), latency beside the target
         (LATENCY_TARGET) and initiation interval beside the pacer's cycles per step
         (sim.timeline.pacer_ii); then the ablation (pipelining / data reuse) in cycles. A row
         PASSes only if its cocotb tests pass, nothing mismatches and every printed bound holds
@@ -35,8 +35,8 @@
     python -m sim.run timeline [--robot NAME_OR_URDF] [--ee-frame F] [--unlimited-lanes] [--seed S]
         amaranth.sim of one state: the cycle each link leaves each unit, the latency, and the
         units' cycles per link and per step (sim/timeline.py); then a burst of three states
-        (latency, II) beside the lane chooser's pipeline model (hw/lanes.py); lanes: the
-        build's (hw.lanes.choose_lanes for the robot); --unlimited-lanes with as many full
+        (latency, II) beside the lane chooser's pipeline model (hw/datapath/lanes.py); lanes: the
+        build's (hw.datapath.lanes.choose_lanes for the robot); --unlimited-lanes with as many full
         lanes per unit as shorten any program.
 """
 from __future__ import annotations
@@ -92,7 +92,7 @@ def _mismatches(res):
 
 
 def cmd_dataflow(args):
-    from golden.fixed.dataflow import quantize_states, to_si
+    from golden.fixed.dataflow.top import quantize_states, to_si
     from golden.robot import load_robot
     from sim.chain import run_chain
     from sim.runner import available_simulators
@@ -134,9 +134,9 @@ def cmd_dataflow(args):
 
 
 def cmd_summary(args):
-    from golden.fixed.dataflow import SI_TOLERANCE, quantize_states, to_si
+    from golden.fixed.dataflow.top import SI_TOLERANCE, quantize_states, to_si
     from golden.robot import load_robot
-    from hw.lanes import dataflow_lanes
+    from hw.datapath.lanes import dataflow_lanes
     from sim.chain import run_chain
     from sim.runner import available_simulators, simulator_version
     from sim.timeline import pacer_ii
@@ -157,7 +157,7 @@ def cmd_summary(args):
           f"{len(q)} states ({args.states} random within limits + {len(eq)} edge cases), "
           f"lanes {dataflow_lanes(robot)}; random input gaps / output stalls 30 %")
     print("simulators: " + "; ".join(f"{sim}: {simulator_version(sim)}" for sim in sims))
-    print(f"bounds: max abs error vs Pinocchio <= golden.fixed.dataflow.SI_TOLERANCE; latency <= "
+    print(f"bounds: max abs error vs Pinocchio <= golden.fixed.dataflow.top.SI_TOLERANCE; latency <= "
           f"{LATENCY_TARGET} cycles; II <= {pacer_cycles} cycles ({pacer} unit's cycles per "
           f"step, the least possible)")
     head = ("simulator", "states", "mismatches") + tuple(f"max|{k}|err" for k in OUTPUTS) + (

@@ -4,18 +4,17 @@
 
 `words` are the fixed-point inputs of the control steps (`step_words`): q, dq (B, n) and the
 targets p_d (B,3), R_d (B,9), dx_d, ddx_d (B,6), with the configuration kp, kv (6,) GAIN and
-damping DAMPING ints. Builds (cached) the Verilog of hw.taskspace.ControlStep for the robot,
-computes the bit-accurate model (golden.fixed.dataflow then golden.fixed.taskspace), runs
-sim/tb_step.py under cocotb and returns {"tests", "fails", "results", "model" (TaskSpaceOut),
-"dataflow" (run_dataflow's dict), "rtl": {field: (B, k) ints}, "timing": {latency, hw_cycles,
-ii} when the timing test ran}.
-"""
+damping DAMPING ints. Builds (cached) the Verilog of hw.taskspace.control_step.ControlStep for the
+robot, computes the bit-accurate model (golden.fixed.dataflow.top then
+golden.fixed.taskspace.control_step), runs sim/tb_step.py under cocotb and returns {"tests",
+"fails", "results", "model" (TaskSpaceOut), "dataflow" (run_dataflow's dict), "rtl": {field: (B, k)
+ints}, "timing": {latency, hw_cycles, ii} when the timing test ran}. """
 from __future__ import annotations
 
 import numpy as np
 
-from golden.fixed import taskspace as ts
-from golden.fixed.dataflow import fixed_constants, quantize_states, run_dataflow
+from golden.fixed.taskspace import control_step as ts
+from golden.fixed.dataflow.top import fixed_constants, quantize_states, run_dataflow
 from golden.robot import load_robot
 from hw.build import verilog
 from sim.runner import run_testbench
@@ -24,12 +23,12 @@ from sim.runner import run_testbench
 def step_words(robot, q, dq, p_d, R_d, dx_d, ddx_d, kp, kv, damping, law="paper", kn=0.0,
                gravity_free=False, rate_limit=None, gate_on=False, threshold=0.0):
     """Float steps -> (fixed words dict, host flags (B,)) as the host would send them; the
-    options (golden.fixed.taskspace.Options) travel as words["opts"]."""
+    options (golden.fixed.taskspace.control_step.Options) travel as words["opts"]."""
     qf, dqf, host_flags = quantize_states(q, dq)
     B = len(qf)
     pd, Rd, dxd, ddxd, sat = ts.targets_fixed(p_d, R_d, dx_d, ddx_d, B)
     kpf, kvf = ts.gains_fixed(kp, kv, 1)
-    from golden.fixed.formats import FLAG_OVERFLOW
+    from golden.fixed.datapath.formats import FLAG_OVERFLOW
     host_flags = host_flags | np.where(sat, FLAG_OVERFLOW, 0)
     return {"q": qf, "dq": dqf, "tick": np.zeros((B, 1), dtype=np.int64),
             "p_d": pd, "R_d": Rd.reshape(B, 9), "dx_d": dxd,
@@ -41,7 +40,7 @@ def step_words(robot, q, dq, p_d, R_d, dx_d, ddx_d, kp, kv, damping, law="paper"
 
 def with_trajectory(words, segment, ticks):
     """`words` (step_words) with their targets from the trajectory unit: `segment` packed
-    (golden.fixed.trajectory.pack_segment), one tick per step."""
+    (golden.fixed.taskspace.trajectory.pack_segment), one tick per step."""
     ticks = np.asarray(ticks, dtype=np.int64).reshape(-1)
     if len(ticks) != len(words["q"]):
         raise ValueError("one tick per step")
@@ -51,8 +50,8 @@ def with_trajectory(words, segment, ticks):
 def trajectory_targets(words):
     """The targets ControlStep uses for `words`: its own, or (targets_from 1) the fixed
     trajectory model's at each tick -> (words with those targets, expired, early, flags)."""
-    from golden.fixed.formats import FLAG_OVERFLOW
-    from golden.fixed.trajectory import evaluate_fixed
+    from golden.fixed.datapath.formats import FLAG_OVERFLOW
+    from golden.fixed.taskspace.trajectory import evaluate_fixed
     B = len(words["q"])
     if not words.get("targets_from"):
         z = np.zeros(B, dtype=bool)
@@ -78,7 +77,7 @@ def model_step(robot, words):
 def payload_maps(robot, **options):
     """Bit maps of the steps and result payloads: {"in_names", "in_offsets", "in_widths",
     "out_names", ...}; a name is "<field>.<word index>"."""
-    from hw.taskspace import ControlStep, step_layout
+    from hw.taskspace.control_step import ControlStep, step_layout
     top = ControlStep(fixed_constants(robot), **options)
     top._MustUse__silence = True            # built for its layouts only, never elaborated
     top.tsu._MustUse__silence = True
@@ -205,7 +204,7 @@ def si_outputs(tsu, rtl) -> dict:
 def cli_tsctc(args) -> int:
     """Run the whole-step RTL on control steps from an .npz (see sim/run.py's docstring)."""
     import time
-    from golden.fixed.formats import TORQUE
+    from golden.fixed.datapath.formats import TORQUE
     from sim.runner import available_simulators
     if args.threshold is not None and args.gate != "on":
         raise SystemExit("error: --threshold needs --gate on")
@@ -251,8 +250,8 @@ def cli_tsctc(args) -> int:
 
 
 def updated_bits(words) -> np.ndarray:
-    """`updated` words (B,) -> (B, groups) bool, columns in golden.fixed.gate.GROUP_NAMES."""
-    from golden.fixed.gate import GROUP_NAMES
+    """`updated` words (B,) -> (B, groups) bool, columns in golden.fixed.taskspace.gate.GROUP_NAMES."""
+    from golden.fixed.taskspace.gate import GROUP_NAMES
     w = np.asarray(words, dtype=np.int64)
     return np.stack([(w >> g) & 1 for g in range(len(GROUP_NAMES))], -1).astype(bool)
 
@@ -269,7 +268,7 @@ def summary(seed, sims, table, bound_checks, check_cell, verdict) -> int:
     latency target is printed beside the measurement (MET / MISSED), not as a check."""
     from golden import numerics as nm
     from golden.tsctc import clamp_torque, control, terms
-    from golden.fixed.formats import TORQUE
+    from golden.fixed.datapath.formats import TORQUE
     robot = load_robot("panda")
     head = ("simulator", "steps", "mismatches", "tau rms err", "tau max err", "latency",
             "II", "status")
@@ -306,7 +305,7 @@ def summary(seed, sims, table, bound_checks, check_cell, verdict) -> int:
                      f"{tm.get('ii', float('nan')):.0f}",
                      f"{'PASS' if good else 'FAIL'} ({res['tests'] - res['fails']}/"
                      f"{res['tests']} cocotb tests, {time.time() - t0:.0f} s)"))
-    print(f"\nWhole control step (hw.taskspace.ControlStep), {robot.name}, seed {seed}: random "
+    print(f"\nWhole control step (hw.taskspace.control_step.ControlStep), {robot.name}, seed {seed}: random "
           "states within limits, targets near them (golden.numerics.make_targets), random "
           "gaps / stalls 30 %; tau vs golden.tsctc.control (clamped) where sigma_min(J) >= "
           f"{nm.SIGMA_OK} (SPEC §4 bounds)")
@@ -340,7 +339,7 @@ def smooth_words(robot, count, **options):
 def gate_skips(robot) -> dict:
     """{group: fraction of steps that reused it} on smooth_words, RTL (amaranth.sim); raises
     if the RTL's decisions differ from the model's."""
-    from golden.fixed.gate import GROUP_NAMES
+    from golden.fixed.taskspace.gate import GROUP_NAMES
     words = smooth_words(robot, SMOOTH_STEPS, gate_on=True, threshold=SMOOTH_THRESHOLD)
     _, upd = run_spaced(robot, words)
     _, out = model_step(robot, words)
@@ -351,12 +350,12 @@ def gate_skips(robot) -> dict:
 
 
 def run_spaced(robot, words, **design):
-    """ControlStep (hw.taskspace, `design` options: pipelined, reuse, lanes) in amaranth.sim,
+    """ControlStep (hw.taskspace.control_step, `design` options: pipelined, reuse, lanes) in amaranth.sim,
     each step offered once the previous result is out (a control loop) -> (cycles, updated)
     per step: the latency of each step on its own."""
     from amaranth.sim import Simulator
-    from golden.fixed.dataflow import fixed_constants
-    from hw.taskspace import ControlStep
+    from golden.fixed.dataflow.top import fixed_constants
+    from hw.taskspace.control_step import ControlStep
     dut = ControlStep(fixed_constants(robot), **design)
     cycles, updated = [], []
 
@@ -399,7 +398,7 @@ def whole_step_ablation(robot, seed=1) -> list:
         rows.append((name, run_spaced(robot, plain, **design)[0][0]))
     cyc, upd = run_spaced(robot, gated)
     rows.append(("the design, gate on, J, M and Lambda reused", cyc[1]))
-    from golden.fixed.gate import ALL_UPDATED
+    from golden.fixed.taskspace.gate import ALL_UPDATED
     assert upd == [ALL_UPDATED, 0], upd
     return rows
 
@@ -408,8 +407,8 @@ def report_programs(robot) -> int:
     """python -m sim.run taskspace: the task-space programs of `robot` (statements,
     multiplies, issue slots with the default lanes, critical path with unlimited lanes),
     registers after allocation, DSP48E1 by lane count, and the sized words."""
-    from hw.schedule import critical_path
-    from hw.taskspace import TaskSpaceUnit
+    from hw.datapath.schedule import critical_path
+    from hw.taskspace.control_step import TaskSpaceUnit
     tsu = TaskSpaceUnit(robot)
     tsu._MustUse__silence = True
     tsp, sch = tsu.program, tsu.sched

@@ -1,8 +1,8 @@
-"""cocotb testbench of the whole dataflow chain (hw/dataflow.py) against the fixed model.
+"""cocotb testbench of the whole dataflow chain (hw/dataflow/top.py) against the fixed model.
 
 Driven by environment variables (set by sim/chain.py, which computes the model's answers):
     CORKI_VECTORS  npz: n, qf, dqf (B, n) int64 inputs; expected p R dx dJdq h flags link_R
-                   link_p (int64) from golden.fixed.dataflow.run_dataflow
+                   link_p (int64) from golden.fixed.dataflow.top.run_dataflow
     CORKI_OUT      npz written with what the RTL produced (same keys + cycles, tb_cycles)
     CORKI_SEED     seed of the random gaps / back-pressure (printed)
     CORKI_STALL_IN, CORKI_STALL_OUT   probabilities of an input gap / output stall per cycle
@@ -20,8 +20,8 @@ import numpy as np
 from cocotb.clock import Clock
 from cocotb.triggers import ReadOnly, RisingEdge
 
-from hw.dataflow import POSE_WORDS, result_layout
-from hw.sequencer import states_layout
+from hw.dataflow.top import POSE_WORDS, result_layout
+from hw.dataflow.sequencer import states_layout
 from sim.tb_common import expect_no_result, seed_from_env, signed, vectors
 
 MASK32 = (1 << 32) - 1

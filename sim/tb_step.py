@@ -1,4 +1,4 @@
-"""cocotb testbench of one whole control step (hw/taskspace.py ControlStep) against the model.
+"""cocotb testbench of one whole control step (hw/taskspace/control_step.py ControlStep) against the model.
 
 Driven by environment variables (set by sim/step.py, which computes the model's answers):
     CORKI_VECTORS  npz: the step words `in_<field>` (B, k) int64, the configuration kp, kv

@@ -1,14 +1,13 @@
 """cocotb testbench of one dataflow unit (or the sin/cos unit) against the fixed model.
 
-Environment (set by sim/units.py): CORKI_UNIT (the unit's port prefix in the hw/unit_wrapper.py
-top), CORKI_UNIT_VECTORS npz with in_fields, out_fields (names),
-links (K,), ins (K, len(in_fields)), exp (K, len(out_fields)) int64 from the model's unit trace,
-exp_links (K,), mask, flags (K,) meta driven in, exp_flags (K,) the meta flags the model gives
-out; CORKI_SEED, CORKI_STALL_IN, CORKI_STALL_OUT. Drives i with random gaps, takes o with random
-stalls; every output item == the model's (words, link, mask passed through, flags), in order,
-none lost, and none extra: after the last expected item the output is held ready for
-EXTRA_CYCLES cycles and any further valid item fails.
-"""
+Environment (set by sim/units.py): CORKI_UNIT (the unit's port prefix in the
+hw/datapath/unit_wrapper.py top), CORKI_UNIT_VECTORS npz with in_fields, out_fields (names), links
+(K,), ins (K, len(in_fields)), exp (K, len(out_fields)) int64 from the model's unit trace, exp_links
+(K,), mask, flags (K,) meta driven in, exp_flags (K,) the meta flags the model gives out;
+CORKI_SEED, CORKI_STALL_IN, CORKI_STALL_OUT. Drives i with random gaps, takes o with random stalls;
+every output item == the model's (words, link, mask passed through, flags), in order, none lost, and
+none extra: after the last expected item the output is held ready for EXTRA_CYCLES cycles and any
+further valid item fails. """
 import os
 import random
 
@@ -17,7 +16,7 @@ import numpy as np
 from cocotb.clock import Clock
 from cocotb.triggers import ReadOnly, RisingEdge
 
-from hw.engine import payload_layout
+from hw.datapath.engine import payload_layout
 from sim.tb_common import signed
 
 EXTRA_CYCLES = 400        # > any unit's cycles for one item (the end effector's 73 + drain)

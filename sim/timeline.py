@@ -2,34 +2,33 @@
 
     python -m sim.run timeline [--robot panda] [--unlimited-lanes] [--seed S]
 
-Lanes: the build's (hw.lanes.dataflow_lanes: chosen per robot, then any given unit's).
+Lanes: the build's (hw.datapath.lanes.dataflow_lanes: chosen per robot, then any given unit's).
 
 `unit_pacing(robot, lanes)` (no simulation): per unit the cycles between accepting one link's
-item and the next back to back (DataflowUnit.cycles_per_link, from hw.schedule.schedule of the
-unit's programs), their sum over a step, and the pacer, the unit with the largest sum. No
-pipeline can start steps closer together than the pacer's cycles per step: the initiation
-interval's bound (`pacer_ii`).
+item and the next back to back (DataflowUnit.cycles_per_link, from hw.datapath.schedule.schedule of
+the unit's programs), their sum over a step, and the pacer, the unit with the largest sum. No
+pipeline can start steps closer together than the pacer's cycles per step: the initiation interval's
+bound (`pacer_ii`).
 
-`timeline(robot, lanes)` (amaranth.sim of hw.dataflow.Dataflow, one seeded state within
+`timeline(robot, lanes)` (amaranth.sim of hw.dataflow.top.Dataflow, one seeded state within
 limits): for every unit the cycle, counted from the state's acceptance, at which each link's
 item leaves it (output valid and ready), and the cycle the result is valid (= the latency).
 
-`unlimited_lanes(robot)`: per unit the full-lane count beyond which hw.schedule.schedule gives no
-shorter program for any link (so more multipliers cannot help: the dependency chains bound the
-schedule); `--unlimited-lanes` runs the timeline with those lanes.
-"""
+`unlimited_lanes(robot)`: per unit the full-lane count beyond which hw.datapath.schedule.schedule
+gives no shorter program for any link (so more multipliers cannot help: the dependency chains bound
+the schedule); `--unlimited-lanes` runs the timeline with those lanes. """
 from __future__ import annotations
 
 import numpy as np
 
-from hw.lanes import dataflow_lanes
+from hw.datapath.lanes import dataflow_lanes
 
 UNITS = ("pose", "velocity", "acceleration", "force", "torque", "end_effector")
 TRACED = ("sincos",) + UNITS[:5] + ("line_buffer", "end_effector")
 
 
 def _unit(robot, name, lanes, overlap=True):
-    from hw import acceleration, end_effector, force, pose, torque, velocity
+    from hw.dataflow import acceleration, end_effector, force, pose, torque, velocity
     cls = {"pose": pose.PoseUnit, "velocity": velocity.VelocityUnit,
            "acceleration": acceleration.AccelerationUnit, "force": force.ForceUnit,
            "torque": torque.TorqueUnit, "end_effector": end_effector.EndEffectorUnit}[name]
@@ -57,8 +56,8 @@ def pacer_ii(robot, lanes=None) -> tuple[str, int]:
 
 
 def unlimited_lanes(robot, limit=32) -> dict:
-    """{unit: full lanes} from which more full lanes shorten no link's program (hw.engine)."""
-    from hw.schedule import schedule
+    """{unit: full lanes} from which more full lanes shorten no link's program (hw.datapath.engine)."""
+    from hw.datapath.schedule import schedule
     out = {}
     for name in UNITS:
         spec = _unit(robot, name, 1).spec
@@ -73,8 +72,8 @@ def timeline(robot, lanes=None, seed=1) -> dict:
     from amaranth.hdl import Fragment
     from amaranth.sim import Simulator
 
-    from golden.fixed.dataflow import fixed_constants, quantize_states, run_dataflow
-    from hw.dataflow import Dataflow
+    from golden.fixed.dataflow.top import fixed_constants, quantize_states, run_dataflow
+    from hw.dataflow.top import Dataflow
     K = fixed_constants(robot)
     rng = np.random.default_rng(seed)
     q, dq = robot.random_states(1, rng)
@@ -140,7 +139,7 @@ def report(robot, unlimited=False, seed=1):
         print(f"  {name:13s} {min(cpl)}-{max(cpl)} {cpl} = {total} per step")
     name, ii = pacer_ii(robot, lanes)
     print(f"pacer: {name}, {ii} cycles per step (least possible II)")
-    from hw.lanes import lanes_dsp, predict
+    from hw.datapath.lanes import lanes_dsp, predict
     b = burst(robot, lanes, seed=seed)
     model = predict(robot, lanes)
     print(f"burst of 3 states: latency {b['latency']}, II {b['ii']} (lane chooser's pipeline "
@@ -151,15 +150,15 @@ def report(robot, unlimited=False, seed=1):
 
 
 def burst(robot, lanes=None, states=3, seed=1) -> dict:
-    """amaranth.sim of hw.dataflow.Dataflow(lanes=lanes) on `states` seeded states offered
+    """amaranth.sim of hw.dataflow.top.Dataflow(lanes=lanes) on `states` seeded states offered
     back to back (result always ready): {"latency": the first result's hw cycle counter (a
     state alone: the later ones queue behind it), "results": cycle of each result from the
     first acceptance, "ii": largest interval between consecutive results, "bit_exact": every
     output == the fixed model}."""
     from amaranth.sim import Simulator
 
-    from golden.fixed.dataflow import fixed_constants, quantize_states, run_dataflow
-    from hw.dataflow import Dataflow
+    from golden.fixed.dataflow.top import fixed_constants, quantize_states, run_dataflow
+    from hw.dataflow.top import Dataflow
     K = fixed_constants(robot)
     q, dq = robot.random_states(states, np.random.default_rng(seed))
     qf, dqf, _ = quantize_states(q, dq)

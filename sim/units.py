@@ -9,11 +9,12 @@ from pathlib import Path
 
 import numpy as np
 
-from golden.fixed.dataflow import fixed_constants, quantize_states, run_dataflow
-from golden.fixed.formats import FLAG_OVERFLOW
-from golden.fixed.program import execute
+from golden.fixed.dataflow.top import fixed_constants, quantize_states, run_dataflow
+from golden.fixed.datapath.formats import FLAG_OVERFLOW
+from golden.fixed.datapath.program import execute
 from golden.robot import load_robot
-from hw import fields, registry
+from hw.datapath import fields
+from hw import registry
 from hw.build import BUILD, verilog
 from sim.runner import run_cocotb
 from sim.vectors import unit_items

@@ -1,6 +1,6 @@
 """Test vectors from the bit-accurate model: every stream field of every link, per state.
 
-`link_fields(out)` merges the model's unit traces (golden.fixed.dataflow.run_dataflow(...)
+`link_fields(out)` merges the model's unit traces (golden.fixed.dataflow.top.run_dataflow(...)
 ["units"]) into {link: {field: (B,) int64}}, i.e. the value every stream word carries for each
 link; unit testbenches drive a unit's input fields from it and compare its output fields.
 """

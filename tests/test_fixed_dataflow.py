@@ -4,15 +4,15 @@ import math
 import numpy as np
 import pytest
 
-from golden.fixed import sincos
-from golden.fixed.dataflow import (SI_TOLERANCE, fixed_constants, input_stage, quantize_states,
+from golden.fixed.datapath import sincos
+from golden.fixed.dataflow.top import (SI_TOLERANCE, fixed_constants, input_stage, quantize_states,
                                    run_dataflow, to_si)
-from golden.fixed.formats import (ANGLE, FLAG_DQ_CLAMPED, FLAG_INPUT_SAT, FLAG_OVERFLOW,
+from golden.fixed.datapath.formats import (ANGLE, FLAG_DQ_CLAMPED, FLAG_INPUT_SAT, FLAG_OVERFLOW,
                                   FLAG_Q_CLAMPED, FORMATS, ROT, TRIG, WORD_MAX, QFormat)
-from golden.fixed.program import UnitBuilder, execute
+from golden.fixed.datapath.program import UnitBuilder, execute
 from golden.robot import load_robot
 from golden.tsctc import link_pass
-from golden.fixed import pose
+from golden.fixed.dataflow import pose
 from sim.vectors import edge_states, general_arm_urdf, pinocchio_outputs
 
 SEED = 4402

@@ -1,11 +1,11 @@
-"""The approximation gate: its rule (golden/fixed/gate.py), the gated task-space model against
-the ungated one, and the RTL (hw/gate.py inside hw.taskspace.ControlStep) bit-exact against
-the model on a smooth sequence, counters included."""
+"""The approximation gate: its rule (golden/fixed/taskspace/gate.py), the gated task-space model against
+the ungated one, and the RTL (hw/taskspace/gate.py inside hw.taskspace.control_step.ControlStep)
+bit-exact against the model on a smooth sequence, counters included."""
 import numpy as np
 import pytest
 
-from golden.fixed import gate
-from golden.fixed.formats import ANGLE
+from golden.fixed.taskspace import gate
+from golden.fixed.datapath.formats import ANGLE
 from golden.robot import load_robot
 from sim.step import model_step, smooth_words
 from tests.test_hw_taskspace import run_control_step
@@ -111,6 +111,6 @@ def test_gated_steps_are_bit_exact_in_rtl_with_counters(panda):
 
 
 def out_q(robot, words):
-    """The clamped q the gate sees (golden.fixed.dataflow's input stage)."""
-    from golden.fixed.dataflow import fixed_constants, input_stage
+    """The clamped q the gate sees (golden.fixed.dataflow.top's input stage)."""
+    from golden.fixed.dataflow.top import fixed_constants, input_stage
     return input_stage(fixed_constants(robot), words["q"], words["dq"])[0]

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 from amaranth.sim import Simulator
 
-from golden.fixed.dataflow import fixed_constants, quantize_states, run_dataflow
+from golden.fixed.dataflow.top import fixed_constants, quantize_states, run_dataflow
 from golden.robot import load_robot
-from hw.dataflow import Dataflow
+from hw.dataflow.top import Dataflow
 
 SEED = 4406
 
@@ -103,7 +103,7 @@ def test_pipelining_and_reuse_each_cut_latency_and_panda_meets_200_cycles(top_ru
 def test_general_arm_computes_and_sends_the_relative_rotation_bit_exact(tmp_path):
     """A robot that is not axis-aligned (sim.vectors.general_arm_urdf) takes the general path:
     R_rel computed by the pose unit and sent as nine words; the top still equals the model."""
-    from golden.fixed import pose
+    from golden.fixed.dataflow import pose
     from sim.vectors import general_arm_urdf
     robot = load_robot(general_arm_urdf(tmp_path), ee_frame="panda_hand_tcp")
     assert pose.rotation_aliases(robot) is None
@@ -120,10 +120,10 @@ def test_general_arm_computes_and_sends_the_relative_rotation_bit_exact(tmp_path
 
 @pytest.mark.parametrize("name", ["ur5", "ur10"])
 def test_ur_arms_build_with_their_chosen_lanes_bit_exact(name):
-    """Dataflow(K) with lanes=None builds with hw.lanes.choose_lanes(robot), which for the UR
+    """Dataflow(K) with lanes=None builds with hw.datapath.lanes.choose_lanes(robot), which for the UR
     arms differs from the registry's Panda reference: the top still equals the model and its
     latency is the one the chooser's pipeline model predicted."""
-    from hw.lanes import REFERENCE_LANES, choose_lanes, predict
+    from hw.datapath.lanes import REFERENCE_LANES, choose_lanes, predict
     robot = load_robot(name)
     assert choose_lanes(robot) != REFERENCE_LANES
     rng = np.random.default_rng(SEED + 2)

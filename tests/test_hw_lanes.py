@@ -1,11 +1,11 @@
-"""hw/lanes.py: the per-robot lane chooser of the dataflow units (within the DSP budget,
+"""hw/datapath/lanes.py: the per-robot lane chooser of the dataflow units (within the DSP budget,
 deterministic, never worse than the registry's Panda reference) and its pipeline model, which
 must give the RTL's own cycles (amaranth.sim, sim.timeline.burst)."""
 import pytest
 
 from golden.robot import load_robot
-from hw import lanes as hl
-from hw.lanes import BUDGET_DSP, REFERENCE_LANES, choose_lanes, lanes_dsp, predict
+from hw.datapath import lanes as hl
+from hw.datapath.lanes import BUDGET_DSP, REFERENCE_LANES, choose_lanes, lanes_dsp, predict
 
 
 @pytest.fixture(scope="module")
@@ -17,7 +17,7 @@ def robots(tmp_path_factory):
 
 
 def test_budget_is_the_reference_lanes_cost_by_dsp_cost():
-    from golden.fixed.formats import IMM_BITS, WORD
+    from golden.fixed.datapath.formats import IMM_BITS, WORD
     from golden.numerics import dsp_cost
     assert BUDGET_DSP == sum(f * dsp_cost(WORD, WORD) + c * dsp_cost(WORD, IMM_BITS)
                              for f, c in REFERENCE_LANES.values()) == 60
@@ -74,8 +74,8 @@ def test_pipeline_model_gives_the_rtl_latency_and_ii(robots, name, lanes):
 
 
 def test_dataflow_builds_with_the_chosen_lanes_and_explicit_lanes_override(robots):
-    from golden.fixed.dataflow import fixed_constants
-    from hw.dataflow import Dataflow
+    from golden.fixed.dataflow.top import fixed_constants
+    from hw.dataflow.top import Dataflow
     robot = robots["ur10"]
     K = fixed_constants(robot)
 

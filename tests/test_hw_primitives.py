@@ -1,21 +1,21 @@
 """amaranth.sim: the primitives bit-exact against the model's arithmetic.
 
-MacLane (rounding multiply-accumulate) against golden.fixed.program.execute; the CORDIC sin/cos
-unit against golden.fixed.sincos under output stalls; the line buffer reverses link order; the
-stream fork neither loses nor duplicates items when one branch stalls."""
+MacLane (rounding multiply-accumulate) against golden.fixed.datapath.program.execute; the CORDIC
+sin/cos unit against golden.fixed.datapath.sincos under output stalls; the line buffer reverses link
+order; the stream fork neither loses nor duplicates items when one branch stalls."""
 import numpy as np
 import pytest
 from amaranth.sim import Simulator
 
-from golden.fixed import sincos as sincos_model
-from golden.fixed.formats import ANGLE, IMM_BITS, IMM_MAX, ROT, WORD_MAX, WORD_MIN
-from golden.fixed.program import Program, Stmt, Term, execute
-from hw import fields
-from hw.engine import payload_layout
-from hw.line_buffer import LineBuffer
-from hw.mac import LATENCY, MacLane
-from hw.sincos import SinCosUnit
-from hw.stream_fork import StreamFork
+from golden.fixed.datapath import sincos as sincos_model
+from golden.fixed.datapath.formats import ANGLE, IMM_BITS, IMM_MAX, ROT, WORD_MAX, WORD_MIN
+from golden.fixed.datapath.program import Program, Stmt, Term, execute
+from hw.datapath import fields
+from hw.datapath.engine import payload_layout
+from hw.dataflow.line_buffer import LineBuffer
+from hw.datapath.mac import LATENCY, MacLane
+from hw.datapath.sincos import SinCosUnit
+from hw.datapath.stream_fork import StreamFork
 
 SEED = 4405
 

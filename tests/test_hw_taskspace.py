@@ -4,16 +4,16 @@ import numpy as np
 import pytest
 from amaranth.sim import Simulator
 
-from golden.fixed import reciprocal as recip
-from golden.fixed import taskspace as ts
-from golden.fixed.dataflow import fixed_constants
-from golden.fixed.formats import FLAG_TAU_CLAMPED
-from golden.fixed.program import UnitBuilder, UnitSpec, execute, pack_reciprocal
+from golden.fixed.datapath import reciprocal as recip
+from golden.fixed.taskspace import control_step as ts
+from golden.fixed.dataflow.top import fixed_constants
+from golden.fixed.datapath.formats import FLAG_TAU_CLAMPED
+from golden.fixed.datapath.program import UnitBuilder, UnitSpec, execute, pack_reciprocal
 from golden.robot import load_robot
 from golden.tsctc import terms
-from hw.engine import DataflowUnit
-from hw.reciprocal import LATENCY, ReciprocalLane
-from hw.taskspace import ControlStep
+from hw.datapath.engine import DataflowUnit
+from hw.datapath.reciprocal import LATENCY, ReciprocalLane
+from hw.taskspace.control_step import ControlStep
 from sim.step import model_step, sim_configure, sim_offer, step_words
 from sim.vectors import general_arm_urdf, light_wrist_urdf
 
@@ -146,7 +146,7 @@ def test_engine_reciprocal_products_round_like_the_model_including_left_shifts()
     # a * (1/x) with x over its whole range: the exponent moves the rounding point past the
     # statement's shift for the smallest x (a left shift), which the lane must do too.
     # (Inputs arrive as 32-bit stream words.)
-    from golden.fixed.formats import QFormat
+    from golden.fixed.datapath.formats import QFormat
     fa, fy = QFormat("in", frac=28), QFormat("fine", frac=45, width=48)   # shift 33+28-45
     b = UnitBuilder({"x": fa, "a": fa})
     b.recip("r", "x")
@@ -189,7 +189,7 @@ def test_flags_of_the_poses_program_reach_the_steps_result():
     # damping 0 at the most singular poses of a batch: Lambda saturates in program 0 (the
     # poses-only program, whose own output item the top drops) while the tail does not
     # saturate; the step's result must still carry FLAG_OVERFLOW
-    from golden.fixed.formats import FLAG_OVERFLOW
+    from golden.fixed.datapath.formats import FLAG_OVERFLOW
     robot = load_robot("panda")
     rng = np.random.default_rng(SEED + 4)
     q, dq = robot.random_states(2000, rng)
@@ -220,7 +220,7 @@ def test_flags_of_the_poses_program_reach_the_steps_result():
                                                      ("paper", 10.0, True, 0.05)])
 def test_laws_null_space_damping_gravity_free_and_rate_limit_are_bit_exact(law, kn,
                                                                         gravity_free, rate):
-    from golden.fixed.formats import FLAG_RATE_LIMITED
+    from golden.fixed.datapath.formats import FLAG_RATE_LIMITED
     robot = load_robot("panda")
     rng = np.random.default_rng(SEED + 6)
     q, dq = robot.random_states(3, rng)
@@ -239,7 +239,7 @@ def test_laws_null_space_damping_gravity_free_and_rate_limit_are_bit_exact(law, 
 def test_targets_from_the_trajectory_unit_are_bit_exact():
     """targets_from 1: the step's targets are the trajectory unit's at its tick (before,
     inside and after the segment: early / expired in the result), bit-exact."""
-    from golden.fixed.trajectory import pack_segment
+    from golden.fixed.taskspace.trajectory import pack_segment
     from sim.step import with_trajectory
     from tests.test_trajectory_fixed import random_segment
     robot = load_robot("panda")

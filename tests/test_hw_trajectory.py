@@ -1,13 +1,13 @@
 """Trajectory unit RTL in amaranth.sim: every output word == the bit-accurate model
-(golden.fixed.trajectory) on seeded random segments and ticks (before the start, inside,
+(golden.fixed.taskspace.trajectory) on seeded random segments and ticks (before the start, inside,
 after the end), with random input gaps and output stalls; nothing dropped or duplicated;
 the documented latency; no tick taken before the first segment."""
 import numpy as np
 import pytest
 from amaranth.sim import Simulator
 
-from golden.fixed import trajectory as tr
-from hw.trajectory import TrajectoryUnit
+from golden.fixed.taskspace import trajectory as tr
+from hw.taskspace.trajectory import TrajectoryUnit
 from tests.test_trajectory_fixed import random_segment
 
 SEED = 6161
@@ -133,8 +133,8 @@ def test_latency_is_the_documented_one_and_ticks_wait_for_a_segment():
 
 
 def test_targets_are_the_words_the_control_step_takes():
-    from hw.taskspace import TARGET_WORDS
-    from hw.trajectory import TARGET_WORDS as ours
+    from hw.taskspace.control_step import TARGET_WORDS
+    from hw.taskspace.trajectory import TARGET_WORDS as ours
     assert ours == TARGET_WORDS
 
 

@@ -4,7 +4,7 @@ import pytest
 from amaranth.hdl import Module, Signal
 from amaranth.sim import Simulator
 
-from golden.fixed.dataflow import fixed_constants, quantize_states, run_dataflow
+from golden.fixed.dataflow.top import fixed_constants, quantize_states, run_dataflow
 from golden.robot import load_robot
 from hw import registry
 from sim.vectors import unit_items
@@ -74,7 +74,7 @@ def run_unit(dut, items, rng, stall_in=0.3, stall_out=0.3):
 def test_unit_rtl_matches_fixed_model_bit_exact(panda_model, name, cls, lanes):
     """1, 3 or 8 full lanes (8: one-slot programs, e.g. the velocity unit's link 0), or the
     default (full, constant) lanes; random stalls on both sides."""
-    from hw.lanes import dataflow_lanes
+    from hw.datapath.lanes import dataflow_lanes
     robot, out = panda_model
     lanes = dataflow_lanes(robot)[name] if lanes == "default" else lanes
     dut = cls(robot, lanes=lanes)
@@ -94,8 +94,8 @@ def test_saturation_inside_a_unit_sets_the_overflow_flag_like_the_model(panda_mo
     """Extreme words (every input at the format's maximum) saturate intermediates of the force
     unit: the RTL's outputs still equal the model's, and exactly the links whose statements
     saturate in the model carry FLAG_OVERFLOW."""
-    from golden.fixed.formats import FLAG_OVERFLOW, WORD_MAX
-    from golden.fixed.program import execute
+    from golden.fixed.datapath.formats import FLAG_OVERFLOW, WORD_MAX
+    from golden.fixed.datapath.program import execute
     robot, _ = panda_model
     dut = registry.UNITS["force"].rtl_class()(robot, lanes=2)
     spec = dut.spec
@@ -133,7 +133,7 @@ def test_back_to_back_items_are_accepted_cycles_per_link_apart_and_stay_bit_exac
         panda_model, name, cls):
     """Default lanes, no stalls: the unit takes a new item every cycles_per_link cycles (the
     overlapped write-back where the unit uses it), and the outputs still equal the model's."""
-    from hw.lanes import dataflow_lanes
+    from hw.datapath.lanes import dataflow_lanes
     robot, out = panda_model
     dut = cls(robot, lanes=dataflow_lanes(robot)[name])
     ins, exp = unit_items(out, name, dut.in_fields, dut.out_fields)

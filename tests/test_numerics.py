@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from golden import numerics as nm
-from golden.fixed import dataflow as dfm
-from golden.fixed import reciprocal as recip
-from golden.fixed import taskspace as ts
-from golden.fixed.formats import FLAG_OVERFLOW, TORQUE
+from golden.fixed.dataflow import top as dfm
+from golden.fixed.datapath import reciprocal as recip
+from golden.fixed.taskspace import control_step as ts
+from golden.fixed.datapath.formats import FLAG_OVERFLOW, TORQUE
 from golden.robot import load_robot
 from golden.tsctc import terms
 
@@ -77,8 +77,8 @@ def test_clamp_flag_and_overflow_flag(panda):
 
 
 def test_pivot_flag_on_indefinite_matrix():
-    from golden.fixed.program import execute
-    from golden.fixed.program import unpack_reciprocal
+    from golden.fixed.datapath.program import execute
+    from golden.fixed.datapath.program import unpack_reciprocal
     prog, L, r = ts.ldlt_program(3, ts.MASS_TS, ts.L_M)
     one = 1 << ts.MASS_TS.frac
     A = [np.array([[one, 0, 0], [0, one, 0], [0, 0, one]], dtype=object),
@@ -98,7 +98,7 @@ def test_pivot_flag_on_indefinite_matrix():
 
 
 def test_times_reciprocal_rounds_and_shifts_like_a_division():
-    from golden.fixed.program import UnitBuilder, execute
+    from golden.fixed.datapath.program import UnitBuilder, execute
     rng = np.random.default_rng(SEED + 5)
     print(f"seed {SEED + 5}")
     fa, fy = ts.A_TS, ts.L_A
@@ -120,7 +120,7 @@ def test_times_reciprocal_rounds_and_shifts_like_a_division():
 
 
 def test_reciprocal_is_the_only_product_of_its_statement():
-    from golden.fixed.program import UnitBuilder
+    from golden.fixed.datapath.program import UnitBuilder
     b = UnitBuilder({"x": ts.A_TS, "a": ts.A_TS})
     b.recip("r", "x")
     with pytest.raises(ValueError, match="only product"):
@@ -146,7 +146,7 @@ def test_write_doc_replaces_only_the_generated_section(tmp_path):
 def test_jacobian_unit_with_a_general_axis(panda):
     # the column-select shortcut only applies to +-e_k axes; a tilted axis takes the MAC path
     import dataclasses
-    from golden.fixed.formats import JACOBIAN, ROT
+    from golden.fixed.datapath.formats import JACOBIAN, ROT
     axis = panda.axis.copy()
     axis[2] = np.array([0.0, 0.6, 0.8])
     robot = dataclasses.replace(panda, axis=axis)
@@ -157,10 +157,10 @@ def test_jacobian_unit_with_a_general_axis(panda):
     df = nm.rounded_dataflow(robot, q, dq, t)
     out = ts.run_taskspace(robot, df, t.p, t.R, t.dx, np.zeros((50, 6)), 400.0, 40.0)
     J = out.si()["J"]
-    # the axis enters as IMM_BITS immediates (golden.fixed.program.const_frac): their
+    # the axis enters as IMM_BITS immediates (golden.fixed.datapath.program.const_frac): their
     # quantisation error moves z by at most sum_c |err_c| (|R_rc| <= 1)
-    from golden.fixed.formats import CONST_GUARD
-    from golden.fixed.program import const_frac
+    from golden.fixed.datapath.formats import CONST_GUARD
+    from golden.fixed.datapath.program import const_frac
     f = [const_frac(a, ROT.frac + CONST_GUARD - ROT.frac) for a in axis[2]]
     z_err = sum(abs(round(a * 2.0 ** fc) / 2.0 ** fc - a) for a, fc in zip(axis[2], f))
     # worst case otherwise: inputs rounded to ROT / POS (half an lsb each, two products per

@@ -7,9 +7,9 @@ import pytest
 from amaranth.hdl import ClockDomain, Module
 from amaranth.sim import Simulator
 
-from golden.fixed import reciprocal as model
-from golden.fixed import taskspace as ts
-from hw.reciprocal import LATENCY, Reciprocal
+from golden.fixed.datapath import reciprocal as model
+from golden.fixed.taskspace import control_step as ts
+from hw.datapath.reciprocal import LATENCY, Reciprocal
 
 SEED = 20261213
 # (w_in, f_in, w_out, f_out): the two pivot input formats of the task-space model (with fixed

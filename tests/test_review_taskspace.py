@@ -4,15 +4,15 @@ import numpy as np
 import pytest
 from amaranth.sim import Simulator
 
-from golden.fixed.formats import FLAG_OVERFLOW, FLAG_PIVOT, QFormat
-from golden.fixed.program import UnitBuilder, UnitSpec, execute
-from hw.engine import DataflowUnit
+from golden.fixed.datapath.formats import FLAG_OVERFLOW, FLAG_PIVOT, QFormat
+from golden.fixed.datapath.program import UnitBuilder, UnitSpec, execute
+from hw.datapath.engine import DataflowUnit
 
 SEED = 4242
 
 
 def model(spec, items):
-    """golden.fixed.program.execute on a one-program spec -> [(outputs, flags)] per item."""
+    """golden.fixed.datapath.program.execute on a one-program spec -> [(outputs, flags)] per item."""
     prog, B = spec.programs[0], len(items)
     regs = {x: np.array([it[x] for it in items], dtype=object) for x in spec.inputs}
     ev = {}
@@ -126,12 +126,12 @@ def test_control_step_under_back_pressure_keeps_every_step_and_its_own_flags():
     # Steps queued back to back, result.ready held low for random stretches: every step comes
     # out once, in order, bit-exact, with its own flags (saturating steps between clean ones:
     # FLAG_OVERFLOW / FLAG_TAU_CLAMPED must not leak into the neighbours).
-    from golden.fixed import taskspace as ts
-    from golden.fixed.dataflow import fixed_constants
-    from golden.fixed.formats import FLAG_TAU_CLAMPED
+    from golden.fixed.taskspace import control_step as ts
+    from golden.fixed.dataflow.top import fixed_constants
+    from golden.fixed.datapath.formats import FLAG_TAU_CLAMPED
     from golden.robot import load_robot
     from golden.tsctc import terms
-    from hw.taskspace import ControlStep
+    from hw.taskspace.control_step import ControlStep
     from sim.step import model_step, sim_configure, sim_offer, step_words
     robot = load_robot("panda")
     rng = np.random.default_rng(SEED + 10)
@@ -182,12 +182,12 @@ def test_control_step_after_a_reset_mid_step_gathers_the_right_bank():
     # Step 0 is abandoned by a reset in the middle of its dataflow pass (after some of its
     # poses reached the scratchpad) and again in the middle of its gather / task-space pass;
     # the steps after each reset are bit-exact (poses from the bank the dataflow wrote).
-    from golden.fixed import taskspace as ts
-    from golden.fixed.dataflow import fixed_constants
+    from golden.fixed.taskspace import control_step as ts
+    from golden.fixed.dataflow.top import fixed_constants
     from golden.robot import load_robot
     from golden.tsctc import terms
     from amaranth.hdl import ResetInserter, Signal
-    from hw.taskspace import ControlStep
+    from hw.taskspace.control_step import ControlStep
     from sim.step import model_step, sim_configure, sim_offer, step_words
     robot = load_robot("panda")
     rng = np.random.default_rng(SEED + 11)
@@ -302,7 +302,7 @@ def random_items(rng, spec, n):
 def test_random_programs_are_bit_exact_with_their_flags_under_back_pressure(lanes, allocate):
     # 25 seeded random programs per configuration, 6 items each, random valid / ready (seed
     # 142 has an output reciprocal landing in the capture cycle before the schedule fix).
-    from hw.schedule import schedule
+    from hw.datapath.schedule import schedule
     full, total = (lanes, lanes) if isinstance(lanes, int) else (lanes[0], sum(lanes))
     for seed in range(140, 165):
         rng = np.random.default_rng(seed)

@@ -173,7 +173,7 @@ def test_arm_whose_joint_and_link_share_a_name_matches_pinocchio(name, ee):
     Lambda and hx also cond * 1e-15). so100 has 5 joints, so its 6 x 6 J M^-1 J^T is singular:
     Lambda and hx are compared with damping 0.01 there. The fixed dataflow model serves it too
     (SI_TOLERANCE against Pinocchio)."""
-    from golden.fixed.dataflow import SI_TOLERANCE, fixed_constants, quantize_states, run_dataflow, to_si
+    from golden.fixed.dataflow.top import SI_TOLERANCE, fixed_constants, quantize_states, run_dataflow, to_si
     from golden.referee import PinocchioReferee
     from golden.tsctc import terms
     from sim.vectors import pinocchio_outputs

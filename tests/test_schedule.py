@@ -1,4 +1,4 @@
-"""The scheduler's rules in plain Python (hw/schedule.py), no simulator.
+"""The scheduler's rules in plain Python (hw/datapath/schedule.py), no simulator.
 
 A symbolic replay of the microcode (`replay`) follows the register file cycle by cycle with the
 engine's timing (operands fetched in slot + 1, MAC results written in f + READ_SLOTS + 1,
@@ -11,12 +11,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from golden.fixed import taskspace as ts
-from golden.fixed.dataflow import fixed_constants
-from golden.fixed.formats import ROT, TORQUE
-from golden.fixed.program import UnitBuilder, UnitSpec
+from golden.fixed.taskspace import control_step as ts
+from golden.fixed.dataflow.top import fixed_constants
+from golden.fixed.datapath.formats import ROT, TORQUE
+from golden.fixed.datapath.program import UnitBuilder, UnitSpec
 from golden.robot import load_robot
-from hw.schedule import (B_IMM, B_REG, READ_SLOTS, RECIP_READ_SLOTS, schedule)
+from hw.datapath.schedule import (B_IMM, B_REG, READ_SLOTS, RECIP_READ_SLOTS, schedule)
 
 
 @pytest.fixture(scope="module")
@@ -218,7 +218,7 @@ def test_seeded_random_programs_replay():
 
 
 def test_no_schedule_beats_the_critical_path_and_unlimited_lanes_reach_it(panda):
-    from hw.schedule import critical_path
+    from hw.datapath.schedule import critical_path
     tsp = ts.build_program(panda)
     spec = ts.unit_spec(tsp)
     sch = schedule(spec, 8, full=6)

@@ -22,11 +22,12 @@ def test_key_files_are_walked_from_imports_and_include_transitive_golden_tsctc()
     files = generator_files()
     assert TSCTC in files
     # Transitive: neither hw/build.py nor the top it builds names golden.tsctc; the pose
-    # model (golden/fixed/pose.py) does, and the walk reaches it through hw/ and golden/fixed/.
+    # model (golden/fixed/dataflow/pose.py) does, and the walk reaches it through hw/ and
+    # golden/fixed/.
     assert "tsctc" not in (ROOT / "hw/build.py").read_text()
-    assert "tsctc" not in (ROOT / "hw/dataflow.py").read_text()
-    assert "golden.tsctc" in (ROOT / "golden/fixed/pose.py").read_text()
-    assert ROOT / "golden/fixed/pose.py" in files and ROOT / "hw/engine.py" in files
+    assert "tsctc" not in (ROOT / "hw/dataflow/top.py").read_text()
+    assert "golden.tsctc" in (ROOT / "golden/fixed/dataflow/pose.py").read_text()
+    assert ROOT / "golden/fixed/dataflow/pose.py" in files and ROOT / "hw/datapath/engine.py" in files
     # Derived, not a folder glob: files the generator never imports are left out.
     assert ROOT / "golden/bench.py" not in files
     assert not any(p.is_relative_to(ROOT / "tests") for p in files)

@@ -10,9 +10,9 @@ per-link poses in the scratchpad. Each design is built once per session (hw/buil
 import numpy as np
 import pytest
 
-from golden.fixed.dataflow import (SI_TOLERANCE, fixed_constants, input_stage, quantize_states,
+from golden.fixed.dataflow.top import (SI_TOLERANCE, fixed_constants, input_stage, quantize_states,
                                    to_si)
-from golden.fixed.formats import ANGLE, FLAG_DQ_CLAMPED, FLAG_Q_CLAMPED, JOINT_VEL
+from golden.fixed.datapath.formats import ANGLE, FLAG_DQ_CLAMPED, FLAG_Q_CLAMPED, JOINT_VEL
 from golden.robot import load_robot
 from sim.chain import run_chain
 from sim.runner import available_simulators

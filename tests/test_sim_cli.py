@@ -6,8 +6,8 @@ import sys
 import numpy as np
 import pytest
 
-from golden.fixed.dataflow import SI_TOLERANCE
-from golden.fixed.formats import FLAG_INPUT_SAT, FLAG_Q_CLAMPED
+from golden.fixed.dataflow.top import SI_TOLERANCE
+from golden.fixed.datapath.formats import FLAG_INPUT_SAT, FLAG_Q_CLAMPED
 from golden.robot import load_robot
 from sim.vectors import pinocchio_outputs
 

@@ -1,4 +1,4 @@
-"""cocotb, one whole control step (hw.taskspace.ControlStep) on the generated Verilog.
+"""cocotb, one whole control step (hw.taskspace.control_step.ControlStep) on the generated Verilog.
 
 Seeded random Panda states within limits with targets near them (golden.numerics.make_targets),
 plus edge and beyond-limit states, the most singular states of a large batch, targets far
@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from golden import numerics as nm
-from golden.fixed import taskspace as ts
-from golden.fixed.formats import FLAG_NEAR_SINGULAR, FLAG_OVERFLOW, FLAG_TAU_CLAMPED, TORQUE
+from golden.fixed.taskspace import control_step as ts
+from golden.fixed.datapath.formats import FLAG_NEAR_SINGULAR, FLAG_OVERFLOW, FLAG_TAU_CLAMPED, TORQUE
 from golden.robot import load_robot
 from golden.tsctc import clamp_torque, control, terms
 from sim.runner import available_simulators
@@ -99,7 +99,7 @@ def test_step_bit_exact_flags_and_torque_within_spec(run):
 def test_step_options_joint_bias_null_space_gravity_free_rate_limit_bit_exact():
     """The option ports on the generated Verilog: joint-bias law, Kn, gravity-free output and
     a torque-rate limit (a sequence: each step limited against the one before)."""
-    from golden.fixed.formats import FLAG_RATE_LIMITED
+    from golden.fixed.datapath.formats import FLAG_RATE_LIMITED
     robot = load_robot("panda")
     q, dq, p_d, R_d, dx_d, ddx_d, kinds = stimuli(robot, 100)
     words, _ = step_words(robot, q, dq, p_d, R_d, dx_d, ddx_d, KP, KV, DAMPING,

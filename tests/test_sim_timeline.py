@@ -1,5 +1,5 @@
 """sim/timeline.py: the per-unit timeline of one state (amaranth.sim) and the units' pacing
-(hw.engine schedules), which docs/RESULTS.md quotes and make sim bounds the II with."""
+(hw.datapath.engine schedules), which docs/RESULTS.md quotes and make sim bounds the II with."""
 import pytest
 
 from golden.robot import load_robot
@@ -33,7 +33,7 @@ def test_pacer_is_the_unit_with_most_cycles_per_step(panda):
 
 
 def test_unlimited_lanes_shorten_no_program_further_and_cut_latency(panda):
-    from hw.schedule import schedule
+    from hw.datapath.schedule import schedule
     from sim.timeline import _unit
     full = unlimited_lanes(panda)
     for name, k in full.items():

@@ -54,7 +54,7 @@ def test_summary_exit_code_follows_the_si_bounds(monkeypatch, capsys, offset, ex
     the bound on h vs Pinocchio can make the summary FAIL."""
     import sim.chain
     import sim.runner
-    from golden.fixed.dataflow import fixed_constants, run_dataflow
+    from golden.fixed.dataflow.top import fixed_constants, run_dataflow
 
     def fake_run_chain(spec, qf, dqf, robot=None, **_):
         model = dict(run_dataflow(fixed_constants(robot), qf, dqf))

@@ -1,11 +1,11 @@
-"""Fixed-point trajectory model (golden.fixed.trajectory) against the float golden
+"""Fixed-point trajectory model (golden.fixed.taskspace.trajectory) against the float golden
 (golden.trajectory.Segment.evaluate) on seeded random segments: SI error bounds (measured,
 with headroom), the hold after the end and before the start, refusal of bad segments."""
 import numpy as np
 import pytest
 
-from golden.fixed import trajectory as tr
-from golden.fixed.formats import TRAJ_MIN_DURATION
+from golden.fixed.taskspace import trajectory as tr
+from golden.fixed.datapath.formats import TRAJ_MIN_DURATION
 from golden.trajectory import Segment
 from golden.tsctc import axis_rotation
 
@@ -130,7 +130,7 @@ def test_segment_words_follow_the_layout():
 
 
 def test_numerics_section_lists_the_trajectory_formats_dsp_and_errors():
-    from golden.fixed.formats import TRAJ_FORMATS
+    from golden.fixed.datapath.formats import TRAJ_FORMATS
     from golden.numerics import trajectory_section
     text = trajectory_section(segments=5, seed=SEED)
     assert all(f"| {name} |" in text for name in TRAJ_FORMATS)
