@@ -8,7 +8,8 @@ damping DAMPING ints. Builds (cached) the Verilog of hw.taskspace.control_step.C
 robot, computes the bit-accurate model (golden.fixed.dataflow.top then
 golden.fixed.taskspace.control_step), runs sim/tb_step.py under cocotb and returns {"tests",
 "fails", "results", "model" (TaskSpaceOut), "dataflow" (run_dataflow's dict), "rtl": {field: (B, k)
-ints}, "timing": {latency, hw_cycles, ii} when the timing test ran}. """
+ints}, "timing": {latency, hw_cycles, ii} when the timing test ran}.
+"""
 from __future__ import annotations
 
 import numpy as np

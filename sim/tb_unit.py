@@ -7,7 +7,8 @@ hw/datapath/unit_wrapper.py top), CORKI_UNIT_VECTORS npz with in_fields, out_fie
 CORKI_SEED, CORKI_STALL_IN, CORKI_STALL_OUT. Drives i with random gaps, takes o with random stalls;
 every output item == the model's (words, link, mask passed through, flags), in order, none lost, and
 none extra: after the last expected item the output is held ready for EXTRA_CYCLES cycles and any
-further valid item fails. """
+further valid item fails.
+"""
 import os
 import random
 

@@ -16,7 +16,8 @@ item leaves it (output valid and ready), and the cycle the result is valid (= th
 
 `unlimited_lanes(robot)`: per unit the full-lane count beyond which hw.datapath.schedule.schedule
 gives no shorter program for any link (so more multipliers cannot help: the dependency chains bound
-the schedule); `--unlimited-lanes` runs the timeline with those lanes. """
+the schedule); `--unlimited-lanes` runs the timeline with those lanes.
+"""
 from __future__ import annotations
 
 import numpy as np

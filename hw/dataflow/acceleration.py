@@ -2,7 +2,8 @@
 
 Model and equations: golden/fixed/dataflow/acceleration.py (the same per-link programs, scheduled
 here as microcode onto `lanes` multiply-accumulate lanes; see hw/datapath/engine.py for the stream
-contract and timing). Stream fields: hw.datapath.fields.unit_fields(robot, "acceleration"). """
+contract and timing). Stream fields: hw.datapath.fields.unit_fields(robot, "acceleration").
+"""
 from golden.fixed.dataflow import acceleration as model
 from hw.datapath import fields
 from hw.datapath.engine import DataflowUnit

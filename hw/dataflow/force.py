@@ -2,7 +2,8 @@
 
 Model and equations: golden/fixed/dataflow/force.py (the same per-link programs, scheduled here as
 microcode onto `lanes` multiply-accumulate lanes; see hw/datapath/engine.py for the stream contract
-and timing). Stream fields: hw.datapath.fields.unit_fields(robot, "force"). """
+and timing). Stream fields: hw.datapath.fields.unit_fields(robot, "force").
+"""
 from golden.fixed.dataflow import force as model
 from hw.datapath import fields
 from hw.datapath.engine import DataflowUnit

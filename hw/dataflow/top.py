@@ -21,7 +21,8 @@ Build options (the paper's ablation): pipelined=False issues one link only when 
 datapath is idle; reuse=False runs one link pass per consumer (hw.datapath.fields.PASSES_NO_REUSE).
 `lanes` = {unit name: (full lanes, constant lanes)} of multiply-accumulate lanes (hw.datapath.mac):
 by default hw.datapath.lanes.choose_lanes(robot), chosen per robot within the DSP budget
-(hw/datapath/lanes.py); units given in `lanes` override it. """
+(hw/datapath/lanes.py); units given in `lanes` override it.
+"""
 from amaranth.hdl import Module, Mux, Signal, signed, unsigned
 from amaranth.lib import data, fifo, memory, stream, wiring
 from amaranth.lib.wiring import In, Out

@@ -2,7 +2,8 @@
 
 Model and equations: golden/fixed/dataflow/torque.py (the same per-link programs, scheduled here as
 microcode onto `lanes` multiply-accumulate lanes; see hw/datapath/engine.py for the stream contract
-and timing). Stream fields: hw.datapath.fields.unit_fields(robot, "torque"). """
+and timing). Stream fields: hw.datapath.fields.unit_fields(robot, "torque").
+"""
 from golden.fixed.dataflow import torque as model
 from hw.datapath import fields
 from hw.datapath.engine import DataflowUnit

@@ -2,7 +2,8 @@
 
 Model and equations: golden/fixed/dataflow/velocity.py (the same per-link programs, scheduled here
 as microcode onto `lanes` multiply-accumulate lanes; see hw/datapath/engine.py for the stream
-contract and timing). Stream fields: hw.datapath.fields.unit_fields(robot, "velocity"). """
+contract and timing). Stream fields: hw.datapath.fields.unit_fields(robot, "velocity").
+"""
 from golden.fixed.dataflow import velocity as model
 from hw.datapath import fields
 from hw.datapath.engine import DataflowUnit

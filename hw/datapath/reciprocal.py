@@ -52,7 +52,8 @@ RAMB18E1, 645-752 LUT, 290-307 FF at the two pivot formats of golden/fixed/tasks
 (previously 9 DSP48E1, 740-840 LUT, 690-735 FF): yosys puts the 256 x 36 seed table in one RAMB18E1
 (half a BRAM36), absorbing m2's index bits as its address register, so the read starts after stage
 2's shift (address setup) and the data come out of the block RAM ~2 ns into stage 3, about what the
-LUT ROM's mux tree takes; as LUTs the table is ~150 LUT6 plus muxes. """
+LUT ROM's mux tree takes; as LUTs the table is ~150 LUT6 plus muxes.
+"""
 from __future__ import annotations
 
 from amaranth.hdl import Cat, Const, Module, Mux, Signal, signed, unsigned

@@ -10,7 +10,8 @@ Timing the rules rely on (hw/datapath/engine.py, hw/datapath/mac.py, hw/datapath
 microcode of slot t is read from the ROMs in cycle t and its operands fetched in cycle t + 1; a MAC
 lane's result is written in cycle f + READ_SLOTS + 1 for a statement whose last term is in slot f, a
 reciprocal lane's in cycle f + RECIP_READ_SLOTS + 1; the operand fetch takes a result being written
-in the same cycle straight from the lane (bypass). """
+in the same cycle straight from the lane (bypass).
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass, replace

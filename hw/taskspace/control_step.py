@@ -11,7 +11,8 @@
                     (hw/taskspace/gate.py) picks the programs each step runs
 
 Bit-accurate model: golden.fixed.taskspace.control_step.run_taskspace on golden.fixed.dataflow.top's
-outputs (the same program: a mismatch is a hardware bug, never a drift between two copies). """
+outputs (the same program: a mismatch is a hardware bug, never a drift between two copies).
+"""
 from amaranth.hdl import Cat, Module, Mux, Signal, signed, unsigned
 from amaranth.lib import data, fifo, stream, wiring
 from amaranth.lib.wiring import In, Out

@@ -33,7 +33,8 @@ statement), and J's angular rows are z itself (in ROT).
 Singular poses: the program always adds damping^2 I (DAMPING register, default 0.01), so
 Lambda <= 1/damping^2 stays inside LAMBDA's range; reciprocals are in floating form
 (golden.fixed.datapath.program: mantissa and exponent in one register, never saturating), and a
-pivot <= 0 is taken as one LSB (FLAG_PIVOT). """
+pivot <= 0 is taken as one LSB (FLAG_PIVOT).
+"""
 from __future__ import annotations
 
 from contextlib import contextmanager

@@ -28,7 +28,8 @@ programs. Before t0 the unit holds the start pose (tau = 0) with zero dx_d, ddx_
 `early` (the float golden refuses such a time); after t0 + T it holds the final pose (tau = 1) with
 zero dx_d, ddx_d and reports `expired`. FLAG_BITS has no free bit, so both are separate 1-bit
 outputs. `pack_segment` refuses (ValueError) what the words cannot hold, and checks bounds that keep
-every statement inside its format: a packed segment never saturates. """
+every statement inside its format: a packed segment never saturates.
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass
