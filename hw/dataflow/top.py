@@ -13,6 +13,8 @@ Ports:
                                    step parity), one cycle read latency
     busy     Out the datapath holds work
     poses_done Out pulse: the step's last link pose is in the scratchpad (readable this cycle)
+    ee_valid Out the result's end-effector words (p, R, dx, dJdq) are readable in the payload
+             already, before h (they stay until the result is taken)
 Formats: golden/fixed/datapath/formats.py. Bit-accurate model:
 golden.fixed.dataflow.top.run_dataflow. `cycles` = cycles from the state's acceptance to the result
 being valid.
@@ -72,6 +74,7 @@ class Dataflow(wiring.Component):
             "pose_data": Out(data.ArrayLayout(signed(WORD), len(POSE_WORDS))),
             "busy": Out(1),
             "poses_done": Out(1),
+            "ee_valid": Out(1),
         })
 
     def elaborate(self, platform):
@@ -150,6 +153,7 @@ class Dataflow(wiring.Component):
         m.d.comb += [fe.w_data.eq(ee.o.payload.as_value()), fe.w_en.eq(ee.o.valid),
                      ee.o.ready.eq(fe.w_rdy)]
         ee_res = payload_layout(fields.END_EFFECTOR_OUT)(fe.r_data)
+        m.d.comb += self.ee_valid.eq(fe.r_rdy)
         h = [Signal(signed(WORD), name=f"h{i}") for i in range(n)]
         h_flags = Signal(FLAG_BITS)
         h_done = Signal()

@@ -264,6 +264,8 @@ class ControlStep(wiring.Component):
         item0 = Signal()                    # poses gathered: the step's first item is due
         segments = Signal(len(model.SEGMENTS))   # programs 1 + k still to run (bit k)
         item1_due = Signal()                # every poses-time item accepted: the tail is next
+        whole = Signal()                    # ... in one item (a FULL step), else split at h
+        ee_done = Signal()                  # the split tail's part before h is accepted
         accepted_at = Signal(32)
         m.d.comb += dfl.pose_addr.eq(bank * n + link)
         use_traj = Signal()                 # this step's targets come from the trajectory unit
@@ -326,32 +328,40 @@ class ControlStep(wiring.Component):
             with m.If(segments[k]):
                 m.d.comb += next_seg.eq(k)
         first = item0 & gate.decision.valid & (~use_traj | have_traj)
-        item1 = item1_due & dfl.result.valid
+        # The tail (golden.fixed.taskspace.step_programs): a FULL step's in one item once the
+        # dataflow's result is valid; a gated step's part before h as soon as the end-effector
+        # words are (dfl.ee_valid), the rest with h.
+        item_ee = item1_due & ~whole & ~ee_done & dfl.ee_valid
+        item1 = item1_due & (whole | ee_done) & dfl.result.valid
+        tail = Mux(item_ee, model.TAIL_EE, Mux(whole, model.TAIL, model.TAIL_H)) + self.law
         m.d.comb += [ip.meta.link.eq(Mux(first, Mux(full, model.FULL, 1 + seg["always"]),
-                                         Mux(segments.any(), 1 + next_seg,
-                                             model.TAIL + self.law))),
+                                         Mux(segments.any(), 1 + next_seg, tail))),
                      ip.meta.flags.eq(Mux(item1, res.flags, Mux(first & use_traj, held.flags, 0))),
-                     tsu.i.valid.eq(first | segments.any() | item1)]
+                     tsu.i.valid.eq(first | segments.any() | item_ee | item1)]
         taken = tsu.i.valid & tsu.i.ready
         with m.If(taken & first):
             m.d.comb += [gate.decision.ready.eq(1), sq.w_en.eq(1),
                          sq.w_data.eq(Cat(accepted_at, decision, use_traj & held.expired,
                                           use_traj & held.early))]
             m.d.sync += [item0.eq(0), segments.eq(Mux(full, 0, first_seg)),
-                         item1_due.eq(full)]
+                         item1_due.eq(full), whole.eq(full)]
         with m.If(taken & ~first & segments.any()):
             rest = segments & ~(1 << next_seg)
             m.d.sync += [segments.eq(rest), item1_due.eq(~rest.any())]
+        with m.If(taken & item_ee):
+            m.d.sync += ee_done.eq(1)
         with m.If(taken & item1):
             m.d.comb += [dfl.result.ready.eq(1), tq.r_en.eq(1)]
-            m.d.sync += [item1_due.eq(0), bank.eq(~bank), waiting.eq(0)]
+            m.d.sync += [item1_due.eq(0), ee_done.eq(0), bank.eq(~bank), waiting.eq(0)]
             with m.If(use_traj):
                 m.d.sync += have_traj.eq(0)
 
         # Task-space result (program 1's; program 0's output item is dropped) -> output stage
         # -> result stream (cycles, updated added here).
         # Program 0's flags (a saturation, a pivot) are kept for the step's result.
-        tail_out = tsu.o.payload.meta.link >= model.TAIL
+        done_link = tsu.o.payload.meta.link      # the tail items that carry the step's result
+        tail_out = ((done_link >= model.TAIL) & (done_link < model.TAIL_EE)
+                    | (done_link >= model.TAIL_H))
         flags0 = Signal(FLAG_BITS)
         m.d.comb += [ost.i.payload.eq(tsu.o.payload),
                      ost.i.payload.meta.flags.eq(tsu.o.payload.meta.flags | flags0),

@@ -90,12 +90,15 @@ PDQ_TS = _f("ts_jbar_dq", 48, 32, "m/s or rad/s",
             "Jbar^T dq = P dq (null-space damping; P = Lambda J M^-1)")
 JPDQ_TS = _f("ts_null_dq", 48, 32, "rad/s", "J^T Jbar^T dq (null-space damping)")
 FORCE_TS = _f("ts_force", 48, 24, "N or N m",
-              "hx and F = Lambda u + hx (<= 1/damping^2 * |u|)")
+              "hx, Lu = Lambda u and F = Lu + hx (<= 1/damping^2 * |u|)")
+TAU_PART = _f("ts_tau_part", 48, 24, "N m",
+              "c = J^T Lu (or J^T F) + Kn (J^T Jbar^T dq - dq): tau's part known before h")
 DAMPING = _f("ts_damping", 32, 30, "", "damping (register); damping^2 is added in A_TS")
 
 TS_FORMATS = {f.name: f for f in (MOMENT1, IWORLD, COMP_INERTIA, MOMENTUM, MASS_TS, L_M,
                                   Y_J, Z_J, A_TS, L_A, LINV, W_TS, LAMBDA, G_M, GDQ_TS, BIAS_ACC,
-                                  ORI_ERR, GAIN, U_TS, PDQ_TS, JPDQ_TS, FORCE_TS, DAMPING)}
+                                  ORI_ERR, GAIN, U_TS, PDQ_TS, JPDQ_TS, FORCE_TS, TAU_PART,
+                                  DAMPING)}
 # Inputs of the control law taken in the dataflow's formats: p_d POS, R_d ROT, dx_d
 # LIN_VEL;ANG_VEL, ddx_d LIN_ACC;ANG_ACC (what the trajectory unit produces). tau: TORQUE.
 
@@ -116,9 +119,13 @@ GATED = dict(zip(gate.GROUP_NAMES, (("jacobian",), ("mass_matrix", "ldlt_m"),
 # Programs of the unit, in meta.link order: program 0 is the whole poses-time chain in one
 # schedule (a step that updates every group); a gated step runs "always", the updated
 # groups' segments and "post" (what reads a gated group but must follow dq) instead; then
-# the law's tail.
+# the law's tail: TAIL + law in one item when the dataflow's result is complete, or TAIL_EE +
+# law as soon as its end-effector words (dx, dJdq) are, then TAIL_H + law once h is (the same
+# statements either way, so the same values: only h's part then follows h).
 SEGMENTS = ("always", *GATED, "post")
 FULL, TAIL = 0, 1 + len(SEGMENTS)
+TAIL_EE = TAIL + len(LAWS)
+TAIL_H = TAIL_EE + len(LAWS)
 
 
 # ---- register names (shared with the RTL's stream fields) ----------------------------------
@@ -233,13 +240,14 @@ class _Builder:
 class _Chain(_Builder):
     """Builds the task-space program; each method is one group (the table above)."""
 
-    def __init__(self, robot, law="paper"):
+    def __init__(self, robot, law="paper", split=False):
         super().__init__(input_formats(robot.n))
         if law not in LAWS:
             raise ValueError(f"law must be one of {LAWS}, got {law!r}")
         self.robot = robot
         self.n = robot.n
         self.law = law
+        self.split = split        # the tail as two programs, before and after h (TAIL_EE)
 
     def jacobian(self):
         """z_i = R_i axis_i (alias of a signed column when axis_i = +-e_k); J_lin,i = z_i x
@@ -431,8 +439,9 @@ class _Chain(_Builder):
 
     def control_law(self):
         """e_p = p_d - p, e_o = 1/2 sum_i R[:,i] x R_d[:,i], de = dx_d - dx,
-        u = ddx_d + kp e + kv de (per task axis); paper: F = Lambda (u + v) = Lambda u + hx
-        (one product with Lambda after h, not two); joint-bias: F = Lambda (u - dJdq)."""
+        u = ddx_d + kp e + kv de (per task axis); paper: F = Lambda (u + v), joint-bias:
+        F = Lambda (u - dJdq). Split tail (paper): F = Lu + hx, Lu = Lambda u known before h,
+        so only hx's product with Lambda follows h."""
         self.group = "control_law"
         Re, Rd = self.Re, _m("Rd", 3, 3)
         e = [self.S(f"e_{k}", POS, [(f"pd_{k}", 1.0), (self.pe[k], 1.0, -1)]) for k in range(3)]
@@ -444,17 +453,23 @@ class _Chain(_Builder):
               for k in range(6)]
         u = [self.S(f"u_{k}", U_TS, [(f"kp_{k}", e[k]), (f"kv_{k}", de[k]),
                                      (f"ddxd_{k}", 1.0)]) for k in range(6)]
-        if self.law == "paper":
-            w = [self.S(f"w_{k}", BIAS_ACC, [(u[k], 1.0), (self.v[k], 1.0)]) for k in range(6)]
-        else:
-            w = [self.S(f"w_{k}", BIAS_ACC, [(u[k], 1.0), (f"dJ_{k}", 1.0, -1)])
-                 for k in range(6)]
+        if self.law == "paper" and self.split:
+            self.Lu = [self.S(f"Lu_{a}", FORCE_TS, [(self.Lam[a][c], u[c]) for c in range(6)])
+                       for a in range(6)]
+            self.F = [self.S(f"F_{a}", FORCE_TS, [(self.Lu[a], 1.0), (self.hx[a], 1.0)])
+                      for a in range(6)]
+            return
+        bias = self.v[:] if self.law == "paper" else [(f"dJ_{k}") for k in range(6)]
+        sign = 1 if self.law == "paper" else -1
+        w = [self.S(f"w_{k}", BIAS_ACC, [(u[k], 1.0), (bias[k], 1.0, sign)]) for k in range(6)]
         self.F = [self.S(f"F_{a}", FORCE_TS, [(self.Lam[a][c], w[c]) for c in range(6)])
                   for a in range(6)]
 
     def torque(self):
         """tau = J^T F (+ h for joint-bias) + Kn (J^T Jbar^T dq - dq): null-space joint
-        damping (I - J^T Jbar^T)(-Kn dq), Jbar^T dq = Lambda G dq; Kn 0 adds nothing."""
+        damping (I - J^T Jbar^T)(-Kn dq), Jbar^T dq = Lambda G dq; Kn 0 adds nothing. Split
+        tail: c = J^T Lu (paper) or J^T F (joint-bias), plus the null-space term, is known
+        before h; tau = c + J^T hx (paper) or c + h (joint-bias) follows it."""
         self.group = "torque"
         n = self.n
         y = [self.S(f"pdq_{a}", PDQ_TS, [(self.Lam[a][c], self.Gdq[c]) for c in range(6)])
@@ -462,9 +477,19 @@ class _Chain(_Builder):
         t = [self.S(f"jpdq_{i}", JPDQ_TS, [(self.J[a][i], y[a]) for a in range(6)])
              for i in range(n)]
         bias = (lambda i: [(f"h_{i}", 1.0)]) if self.law == "joint-bias" else (lambda i: [])
-        self.tau = [self.S(f"tau_{i}", TORQUE, [(self.J[a][i], self.F[a]) for a in range(6)]
-                           + [("kn", t[i]), ("kn", f"dq_{i}", -1)] + bias(i))
-                    for i in range(n)]
+        if not self.split:
+            self.tau = [self.S(f"tau_{i}", TORQUE, [(self.J[a][i], self.F[a]) for a in range(6)]
+                               + [("kn", t[i]), ("kn", f"dq_{i}", -1)] + bias(i))
+                        for i in range(n)]
+            return
+        null = [self.S(f"nk_{i}", TAU_PART, [("kn", t[i]), ("kn", f"dq_{i}", -1)])
+                for i in range(n)]
+        part = self.Lu if self.law == "paper" else self.F
+        rest = ((lambda i: [(self.J[a][i], self.hx[a]) for a in range(6)])
+                if self.law == "paper" else bias)
+        c = [self.S(f"c_{i}", TAU_PART, [(self.J[a][i], part[a]) for a in range(6)]
+                    + [(null[i], 1.0)]) for i in range(n)]
+        self.tau = [self.S(f"tau_{i}", TORQUE, [(c[i], 1.0)] + rest(i)) for i in range(n)]
 
     def build(self):
         # One reciprocal unit for both factorisations: a format that holds M's and A's pivots.
@@ -485,16 +510,12 @@ class _Chain(_Builder):
         whole = self.b.program([x for names in self.outputs.values() for x in names
                                 if x in self.b.fmt])
         # Program 0 is everything computable before the dataflow's result (poses, targets,
-        # dq, gains); the tail is whatever reads (transitively) dx, dJdq or h.
-        late = set(late_inputs(self.n))
-        early, tail = [], []
-        for st in whole.stmts:
-            reads = {x for t in st.terms for x in (t.a, t.b) if x is not None}
-            if reads & late:
-                late.add(st.dst)
-            (tail if st.dst in late else early).append(st)
+        # dq, gains); the tail is whatever reads (transitively) dx, dJdq or h, and splits
+        # into the part before h (reads dx, dJdq only) and the part after it.
+        early, tail = _split(whole.stmts, set(late_inputs(self.n)))
+        tails = _split(tail, {f"h_{i}" for i in range(self.n)}) if self.split else (tail,)
         self.programs = [Program(stmts=p, known=whole.known)
-                         for p in (early, *self.segments(early), tail)]
+                         for p in (early, *self.segments(early), *tails)]
         return self
 
     def segments(self, early):
@@ -513,6 +534,16 @@ class _Chain(_Builder):
                 after.add(st.dst)
             seg[st.dst] = name
         return [[st for st in early if seg[st.dst] == name] for name in SEGMENTS]
+
+
+def _split(stmts, inputs) -> tuple:
+    """(statements that read none of `inputs`, transitively; those that do), in order."""
+    reached, before, after = set(inputs), [], []
+    for st in stmts:
+        if {x for t in st.terms for x in (t.a, t.b) if x is not None} & reached:
+            reached.add(st.dst)
+        (after if st.dst in reached else before).append(st)
+    return before, after
 
 
 def recip_lane_format(*formats) -> QFormat:
@@ -550,7 +581,7 @@ class TaskSpaceProgram:
     columns of the link rotations), the group of every statement, the exposed outputs and the
     input fields in stream order with the part each program takes."""
     robot: object
-    programs: list           # [poses program, tail of the paper law, tail of joint-bias]
+    programs: list           # FULL, SEGMENTS, then by law: TAIL, TAIL_EE, TAIL_H
     formats: dict            # register -> QFormat (inputs and results)
     aliases: dict            # symbol -> ((+-1, register),)
     group_of: dict           # dst -> group name (GROUPS)
@@ -689,17 +720,26 @@ def build_program(robot) -> TaskSpaceProgram:
     if key not in _CACHE:
         sized = robot_formats(robot)
         with formats_replaced(sized):
-            ch = _Chain(robot, "paper").build()
-            jb = _Chain(robot, "joint-bias").build()
-        if [p.stmts for p in ch.programs[:TAIL]] != [p.stmts for p in jb.programs[:TAIL]]:
-            raise AssertionError("the two laws' poses programs differ")
+            chains = [_Chain(robot, law, split).build()
+                      for split in (False, True) for law in LAWS]
+        # FULL is followed by the whole tail, a gated step's segments by the split one.
+        ch, sp = chains[0], chains[len(LAWS)]
+        if (any(c.programs[FULL] != ch.programs[FULL] for c in chains[:len(LAWS)])
+                or any(c.programs[1:TAIL] != sp.programs[1:TAIL] for c in chains[len(LAWS):])):
+            raise AssertionError("the laws' poses programs differ")
         early, late = list(early_inputs(robot.n)), list(late_inputs(robot.n))
+        h = [f"h_{i}" for i in range(robot.n)]
+        ee = [x for x in late if x not in h]
+        whole = [c.programs[TAIL] for c in chains[:len(LAWS)]]
+        split = [c.programs[TAIL + k] for k in (0, 1) for c in chains[len(LAWS):]]
         _CACHE[key] = (robot, TaskSpaceProgram(
-            robot=robot, programs=ch.programs[:TAIL] + [ch.programs[TAIL], jb.programs[TAIL]],
-            formats={**ch.b.fmt, **jb.b.fmt},
-            aliases={k: v for k, v in ch.b.aliases.items()}, group_of=ch.group_of,
+            robot=robot, programs=ch.programs[:1] + sp.programs[1:TAIL] + whole + split,
+            formats={k: v for c in chains for k, v in c.b.fmt.items()},
+            aliases={k: v for k, v in ch.b.aliases.items()},
+            group_of={k: v for c in chains for k, v in c.group_of.items()},
             outputs=ch.outputs, inputs=list(input_formats(robot.n)),
-            program_inputs=[early, early] + [[]] * (TAIL - 2) + [late] * len(LAWS),
+            program_inputs=[early, early] + [[]] * (TAIL - 2)
+            + [late] * len(LAWS) + [ee] * len(LAWS) + [h] * len(LAWS),
             sized=sized))
     return _CACHE[key][1]
 
@@ -902,13 +942,16 @@ def output_stage(tsp, regs, batch, opts: Options = Options(), prev=None):
     return raw, tau, clamped, limited, np.asarray(near, dtype=bool)
 
 
-def step_programs(updated: int) -> list:
-    """Program indices a step runs before its tail, for `updated` (golden.fixed.taskspace.gate bits):
-    FULL when every group is recomputed, else "always", the updated groups, "post"."""
+def step_programs(updated: int, law: str = "paper") -> list:
+    """Program indices a step runs, for `updated` (golden.fixed.taskspace.gate bits): FULL and
+    the law's whole tail when every group is recomputed, else "always", the updated groups,
+    "post" and the law's tail split at h (TAIL_EE, TAIL_H: only h's part then follows h)."""
+    k = LAWS.index(law)
     if updated == gate.ALL_UPDATED:
-        return [FULL]
-    groups = [1 + SEGMENTS.index(g) for k, g in enumerate(gate.GROUP_NAMES) if updated >> k & 1]
-    return [1 + SEGMENTS.index("always"), *groups, 1 + SEGMENTS.index("post")]
+        return [FULL, TAIL + k]
+    groups = [1 + SEGMENTS.index(g) for k_, g in enumerate(gate.GROUP_NAMES) if updated >> k_ & 1]
+    return [1 + SEGMENTS.index("always"), *groups, 1 + SEGMENTS.index("post"),
+            TAIL_EE + k, TAIL_H + k]
 
 
 def run_program(tsp: TaskSpaceProgram, words: dict, in_flags, opts: Options = Options(),
@@ -918,14 +961,13 @@ def run_program(tsp: TaskSpaceProgram, words: dict, in_flags, opts: Options = Op
     the states are consecutive steps from reset (q: their clamped ANGLE ints (B, n)), each
     reusing the registers of the groups the gate skips."""
     batch = len(next(iter(words.values())))
-    tail = TAIL + LAWS.index(opts.law)
     if opts.gate:
-        return _run_gated(tsp, words, in_flags, opts, q, tail)
+        return _run_gated(tsp, words, in_flags, opts, q)
     regs = dict(words)
     events = {}
     stats = _Stats(tsp, batch)
     sat = np.zeros(batch, dtype=bool)
-    for prog in (tsp.programs[FULL], tsp.programs[tail]):
+    for prog in (tsp.programs[p] for p in step_programs(gate.ALL_UPDATED, opts.law)):
         regs, s = execute(prog, regs, batch, events=events, on_result=stats)
         sat |= s
     updated = np.full(batch, gate.ALL_UPDATED, dtype=np.int64)
@@ -945,7 +987,7 @@ def _finish_step(tsp, regs, batch, opts, in_flags, sat, pivot):
     return raw, tau, flags
 
 
-def _run_gated(tsp, words, in_flags, opts, q, tail):
+def _run_gated(tsp, words, in_flags, opts, q):
     """run_program with the gate on: one state after the other on persistent registers."""
     batch = len(next(iter(words.values())))
     if q is None or len(q) != batch:
@@ -961,7 +1003,7 @@ def _run_gated(tsp, words, in_flags, opts, q, tail):
                                  opts.threshold, True)
         regs.update({k: v[b:b + 1] for k, v in words.items()})
         events = {}
-        for p in step_programs(int(updated[b])) + [tail]:
+        for p in step_programs(int(updated[b]), opts.law):
             regs, s = execute(tsp.programs[p], regs, 1, events=events, on_result=stats)
             sat[b] |= bool(s[0])
         pivot[b] = bool(np.any(events.get("pivot", False)))
