@@ -328,7 +328,7 @@ class ControlStep(wiring.Component):
             with m.If(segments[k]):
                 m.d.comb += next_seg.eq(k)
         first = item0 & gate.decision.valid & (~use_traj | have_traj)
-        # The tail (golden.fixed.taskspace.step_programs): a FULL step's in one item once the
+        # The tail (golden.fixed.taskspace.control_step.step_programs): a FULL step's in one item once the
         # dataflow's result is valid; a gated step's part before h as soon as the end-effector
         # words are (dfl.ee_valid), the rest with h.
         item_ee = item1_due & ~whole & ~ee_done & dfl.ee_valid

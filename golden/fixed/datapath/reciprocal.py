@@ -22,7 +22,8 @@ Algorithm (the stage numbers are the RTL's register ranks, LATENCY = 6):
        (m * y0 = 3/4 m + m * yq: the 3/4 m term is an adder in stage 3, so the multiply is
        37 x 18 bits)
     5. y2 = y0 + y0 * d (+ one LSB of bias), rounded to 1.Y2_FRAC: one Newton-Raphson step in
-       residual form, relative error ~ d^2
+       residual form, relative error ~ d^2 (y0 * d = 3/4 d + yq * d: the 3/4 d term is two
+       shifted adds, so the multiply is 18 x 24 bits)
     6. y  = y2 * 2^(f_in + f_out - b - Y2_FRAC), rounded half up, saturated, and in parallel
        the floating form: mant = y2 normalised to [1, 2) as 1.MANT_FRAC (rounded half up),
        exp = f_in - b - (1 if y2 < 1 else 0) (+1 if the rounding carried to 2), so
@@ -44,7 +45,7 @@ measured 2^-35.5; tests/test_reciprocal.py checks the bound). 1/1 is exact (y0 =
 there), so every power of two is. The fixed output is within 0.5 LSB + 2^-33 * |y| of the
 exact reciprocal, the floating form within 2^-33 relative.
 
-Cost: three multiplies (MULTIPLIERS, 5 DSP48E1 by the limb count) and a 2^SEED_INDEX x
+Cost: three multiplies (MULTIPLIERS, 4 DSP48E1 by the limb count) and a 2^SEED_INDEX x
 SEED_BITS table (256 x 36: one RAMB18E1, or LUTs).
 """
 from __future__ import annotations
@@ -77,10 +78,10 @@ _P = C1_FRAC + DH_LSB      # binary point of the seed's product C1 * dh (2^-40)
 Y2_ROUND = 3 << (Y0_FRAC + D_FRAC - Y2_FRAC - 1)
 
 # The unit's multipliers as signed operand widths (an unsigned operand needs one bit more):
-# used by the DSP48E1 count in golden/numerics.py (1 + 2 + 2 = 5 slices).
+# used by the DSP48E1 count in golden/numerics.py (1 + 2 + 1 = 4 slices).
 MULTIPLIERS = (("C1 * dh", C1_BITS + 1, DH_BITS),
                ("m * yq", M_FRAC + 2, YQ_BITS),
-               ("y0 * d", Y0_FRAC + 1, D_BITS))
+               ("yq * d", YQ_BITS, D_BITS))
 
 # Pipeline depth of the RTL (hw/datapath/reciprocal.py mirrors the steps above in this many register
 # stages, from the cycle an input is accepted to the cycle its result is presented): the one
@@ -191,7 +192,7 @@ def stages(x, w_in: int, f_in: int, w_out: int, f_out: int) -> dict:
     d = ((1 << (M_FRAC + Y0_FRAC)) - m * y0) >> (M_FRAC + Y0_FRAC - D_FRAC)
     # 5. y2 = y0 + y0 * d + one LSB, rounded to 1.Y2_FRAC
     sh = Y0_FRAC + D_FRAC - Y2_FRAC
-    y2 = ((y0 << D_FRAC) + y0 * d + Y2_ROUND) >> sh
+    y2 = ((y0 << D_FRAC) + (3 << (Y0_FRAC - 2)) * d + yq * d + Y2_ROUND) >> sh
     # 6. denormalise: y = y2 * 2^-(s), s = Y2_FRAC + b - f_in - f_out; round, saturate
     s = Y2_FRAC + b - f_in - f_out
     s_lo, _ = shift_range(w_in, f_in, f_out)
