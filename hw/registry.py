@@ -12,9 +12,10 @@ Models: golden/fixed/ in the same folders, the same file names.
 
 Lanes: (full, constant) multiply-accumulate lanes (hw/datapath/mac.py): a full 32-bit lane is
 4 DSP48E1, a constant one 2 (golden.numerics.dsp_cost); the task-space unit's 48-bit lanes 6
-and 3, plus 5 for its one reciprocal lane (hw/datapath/reciprocal.py): the dataflow reference
-totals 60 DSP48E1, the task space's 7 x 6 + 3 x 3 + 5 = 56, the gate's multiplier 1
-(hw/taskspace/gate.py), the trajectory unit 4: 121 of the paper's 122.
+and 3, plus 4 for its one reciprocal lane (hw/datapath/reciprocal.py): the dataflow reference
+totals 60 DSP48E1, and a whole step gives its end-effector unit one constant lane more (2,
+hw.datapath.lanes.step_lanes); the task space's 7 x 6 + 3 x 3 + 4 = 55, the gate's multiplier 1
+(hw/taskspace/gate.py), the trajectory unit 4: 122, the paper's 122.
 
 How lanes are chosen: hw/datapath/lanes.py, the one place. The dataflow units' lanes here are
 the Panda's hand-tuned reference design (docs/RESULTS.md), 60 DSP48E1: their cost is the

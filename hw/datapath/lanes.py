@@ -2,6 +2,8 @@
 
     choose_lanes(robot, budget_dsp=BUDGET_DSP) -> {unit: (full, constant)}   dataflow units
     dataflow_lanes(robot, lanes=None)           the lanes hw.dataflow.top.Dataflow builds with
+    step_lanes(robot, lanes=None)               the dataflow lanes of a whole step (ControlStep):
+                                                the end-effector unit gets STEP_EXTRA_LANES more
     choose_taskspace_lanes(robot, budget_dsp)   the task-space unit's (full, constant) lanes
                                                 (a proposal: hw/taskspace/control_step.py does not
                                                 use it)
@@ -388,6 +390,22 @@ def dataflow_lanes(robot, lanes=None) -> dict:
     """The lanes hw.dataflow.top.Dataflow(consts, lanes) builds with: choose_lanes(robot), then
     any unit given in `lanes` as given."""
     return {**choose_lanes(robot), **(lanes or {})}
+
+
+# The whole step's split tail (golden.fixed.taskspace.control_step.TAIL_EE) starts on the
+# end-effector words dx, dJdq: with the dataflow part's own choice they come ~7 cycles before h
+# (the end-effector unit is off the dataflow's critical path, so the chooser gives it one lane).
+# A ControlStep gives that unit this many lanes more, so they come ~40 cycles before h.
+STEP_EXTRA_LANES = {"end_effector": (0, 1)}
+
+
+def step_lanes(robot, lanes=None) -> dict:
+    """The dataflow lanes hw.taskspace.control_step.ControlStep builds with: choose_lanes(robot)
+    plus STEP_EXTRA_LANES, then any unit given in `lanes` as given."""
+    chosen = choose_lanes(robot)
+    for unit, (full, const) in STEP_EXTRA_LANES.items():
+        chosen[unit] = (chosen[unit][0] + full, chosen[unit][1] + const)
+    return {**chosen, **(lanes or {})}
 
 
 def predict(robot, lanes=None) -> dict:
