@@ -125,9 +125,6 @@ def run_step(robot_spec, words, sim="icarus", seed=1, tests="steps", ee_frame=No
     latency, as in a control loop), else back to back."""
     robot = robot or load_robot(robot_spec, ee_frame)
     opts = words.get("opts", ts.Options())
-    if words.get("targets_from"):
-        raise ValueError("the cocotb step testbench takes host targets; the trajectory mode "
-                         "is tested in amaranth.sim (tests/test_hw_taskspace.py)")
     if (opts.rate or opts.gate) and set(tests.split(",")) - {"steps"}:
         raise ValueError("with a rate limit or the gate the result depends on the step before: "
                          "run the 'steps' test alone (the others restart mid-sequence)")
@@ -143,6 +140,9 @@ def run_step(robot_spec, words, sim="icarus", seed=1, tests="steps", ee_frame=No
                kn=np.int64(opts.kn), gravity_free=np.int64(opts.gravity_free),
                rate_limit=np.int64(opts.rate), gate=np.int64(opts.gate),
                threshold=np.int64(opts.threshold))
+    if words.get("targets_from"):           # loaded on `segment` after every reset
+        from golden.fixed.taskspace.trajectory import SEGMENT_WORDS
+        vec["segment"] = np.array([int(words["segment"][w]) for w in SEGMENT_WORDS], np.int64)
     env = {"CORKI_SEED": str(seed), "CORKI_STALL_IN": str(stall_in),
            "CORKI_STALL_OUT": str(stall_out), "CORKI_SPACED": str(int(spaced))}
     res = run_testbench(sim, path, "step", "sim.tb_step", vec, env, tests, "step")

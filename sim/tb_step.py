@@ -2,9 +2,12 @@
 
 Driven by environment variables (set by sim/step.py, which computes the model's answers):
     CORKI_VECTORS  npz: the step words `in_<field>` (B, k) int64, the configuration kp, kv
-                   (6,), damping, law, kn, gravity_free, rate_limit, gate, threshold, the payload maps (in_names / in_offsets / in_widths of the
-                   steps stream, out_names / out_offsets / out_widths of the result stream),
-                   and the expected result fields `exp_<field>` (B, k) int64
+                   (6,), damping, law, kn, gravity_free, rate_limit, gate, threshold, the
+                   payload maps (in_names / in_offsets / in_widths of the steps stream,
+                   out_names / out_offsets / out_widths of the result stream), the expected
+                   result fields `exp_<field>` (B, k) int64, and for the trajectory mode
+                   `segment` (the packed segment's words, hw.taskspace.trajectory.
+                   segment_layout order): loaded after every reset, then targets_from = 1
     CORKI_OUT      npz written with what the RTL produced (`<field>` (B, k), tb_cycles)
     CORKI_TIMING_OUT  npz with latency, hw_cycles, ii (timing test)
     CORKI_SEED     seed of the random gaps / back-pressure (printed)
@@ -72,8 +75,8 @@ class Harness:
         cocotb.start_soon(Clock(dut.clk, 10, unit="ns").start())
         dut.steps__valid.value = 0
         dut.result__ready.value = 0
-        dut.segment__valid.value = 0        # host targets (the trajectory unit unused)
-        dut.targets_from.value = 0
+        dut.segment__valid.value = 0
+        dut.targets_from.value = 0          # host targets, unless a segment is loaded
         dut.kp.value = sum((int(k) & 0xFFFFFFFF) << (32 * j) for j, k in enumerate(vec["kp"]))
         dut.kv.value = sum((int(k) & 0xFFFFFFFF) << (32 * j) for j, k in enumerate(vec["kv"]))
         dut.damping.value = int(vec["damping"]) & 0xFFFFFFFF
@@ -90,6 +93,24 @@ class Harness:
         for _ in range(cycles):
             await RisingEdge(self.dut.clk)
         self.dut.rst.value = 0
+        if "segment" in self.vec:
+            await self.load_segment()
+
+    async def load_segment(self):
+        """Trajectory mode: the packed segment on the `segment` stream (held until taken),
+        then targets_from = 1 (a step's targets are the trajectory unit's at its tick)."""
+        dut = self.dut
+        dut.segment__payload.value = sum((int(w) & 0xFFFFFFFF) << (32 * k)
+                                         for k, w in enumerate(self.vec["segment"]))
+        dut.segment__valid.value = 1
+        while True:
+            await ReadOnly()
+            taken = int(dut.segment__ready.value)
+            await RisingEdge(dut.clk)
+            if taken:
+                break
+        dut.segment__valid.value = 0
+        dut.targets_from.value = 1
 
     async def run(self, steps, expect, max_cycles):
         """Offer steps (indices) with random gaps while taking results with random stalls,

@@ -16,6 +16,7 @@ from golden.fixed.dataflow.top import fixed_constants
 from golden.fixed.datapath.formats import ROT, TORQUE
 from golden.fixed.datapath.program import UnitBuilder, UnitSpec
 from golden.robot import load_robot
+from hw import registry
 from hw.datapath.schedule import (B_IMM, B_REG, READ_SLOTS, RECIP_READ_SLOTS, schedule)
 
 
@@ -235,3 +236,22 @@ def test_taskspace_report_prints_each_program(panda, capsys):
     out = capsys.readouterr().out
     assert "poses, every group (FULL)" in out and "segment Lambda" in out and "tail, law joint-bias" in out
     assert "registers after allocation" in out and "DSP48E1 by lane count" in out
+
+
+def test_a_gated_steps_tail_splits_at_h_and_leaves_less_after_it(panda):
+    """The split tail: its part before h (TAIL_EE) reads no h, every statement of the part
+    after it (TAIL_H) depends on h, and the part after h is scheduled in fewer slots than the
+    whole tail a FULL step runs (what the gated step's latency is made of)."""
+    tsp = ts.build_program(panda)
+    lanes = registry.UNITS["taskspace"].lanes
+    sch = schedule(ts.unit_spec(tsp), sum(lanes), full=lanes[0])
+    h = {f"h_{i}" for i in range(panda.n)}
+    for k, law in enumerate(ts.LAWS):
+        before, after = tsp.programs[ts.TAIL_EE + k], tsp.programs[ts.TAIL_H + k]
+        reads = lambda st: {x for t in st.terms for x in (t.a, t.b) if x is not None}
+        assert not any(reads(st) & h for st in before.stmts), law
+        reached = set(h)
+        for st in after.stmts:
+            assert reads(st) & reached, (law, st.dst)
+            reached.add(st.dst)
+        assert sch.lengths[ts.TAIL_H + k] < sch.lengths[ts.TAIL + k], law

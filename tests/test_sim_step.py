@@ -110,3 +110,31 @@ def test_step_options_joint_bias_null_space_gravity_free_rate_limit_bit_exact():
     assert mismatches(res) == 0
     flags = res["rtl"]["flags"].reshape(-1)
     assert np.any(flags & FLAG_RATE_LIMITED) and not np.all(flags & FLAG_RATE_LIMITED)
+
+
+@pytest.mark.parametrize("sim", [s for s in ("icarus", "verilator") if s in SIMS])
+def test_trajectory_mode_steps_bit_exact_after_every_reset(sim):
+    """targets_from 1 on the generated Verilog: the segment is loaded on its stream (again
+    after each reset), each step's targets come from the trajectory unit at its tick (before,
+    inside and after the segment: early / expired), every field bit-exact; the latency of a
+    step in this mode is printed."""
+    from golden.fixed.taskspace.trajectory import pack_segment
+    from sim.step import with_trajectory
+    from tests.test_trajectory_fixed import random_segment
+    robot = load_robot("panda")
+    rng = np.random.default_rng(SEED + 1)
+    packed = pack_segment(random_segment(rng, duration=0.05))
+    t0 = int(packed["t0_tick"])
+    ticks = [t0 - 3, t0 + 10, t0 + 40, t0 + 80]
+    q, dq, p_d, R_d, dx_d, ddx_d, _ = stimuli(robot, len(ticks))
+    words, _ = step_words(robot, q[:4], dq[:4], p_d[:4], R_d[:4], dx_d[:4], ddx_d[:4],
+                          KP, KV, DAMPING)
+    words = with_trajectory(words, packed, ticks)
+    print(f"seed={SEED + 1} ticks={ticks}")
+    res = run_step("panda", words, sim=sim, seed=SEED, robot=robot,
+                   tests="timing,steps,reset_mid_step")
+    assert res["tests"] == 3 and res["fails"] == 0, f"cocotb failures, see {res['results']}"
+    assert mismatches(res) == 0
+    assert list(res["model"].early) == [True, False, False, False]
+    assert list(res["model"].expired) == [False, False, False, True]
+    print(f"trajectory-mode latency on {sim}: {res['timing']['latency']} cycles")

@@ -1,8 +1,7 @@
 """Task-space circuits (paper Sec. 4.2, yellow blocks) and one whole TS-CTC step in RTL.
 
-    TaskSpaceUnit   the task-space program (golden/fixed/taskspace/control_step.py: Jacobian, mass
-    matrix,
-                    both LDL^T factorisations, J M^-1 J^T, Lambda, bias force, control law,
+    TaskSpaceUnit   the task-space program (golden/fixed/taskspace/control_step.py: Jacobian,
+                    mass matrix, both LDL^T factorisations, J M^-1 J^T, Lambda, bias force, control law,
                     J^T F) scheduled by hw/datapath/engine.py onto MAC lanes and one reciprocal lane
     OutputStage     tau clamped to the URDF effort limits, FLAG_TAU_CLAMPED,
                     FLAG_NEAR_SINGULAR (max_k Lambda_kk > LAMBDA_SINGULAR); one register stage
@@ -24,6 +23,7 @@ from golden.fixed.datapath.formats import (FLAG_BITS, FLAG_NEAR_SINGULAR, FLAG_R
 from hw import registry
 from hw.dataflow.top import POSE_WORDS, Dataflow
 from hw.datapath.engine import DataflowUnit
+from hw.datapath.lanes import step_lanes
 from hw.taskspace.gate import COUNTER_BITS, GateUnit
 from hw.dataflow.sequencer import clamp
 # TARGET_WORDS: a step's target words, those of the trajectory unit's output (one list)
@@ -165,17 +165,21 @@ class ControlStep(wiring.Component):
         gravity_free In, rate_limit In TORQUE word (0: off): the output stage's options
         segment  In  stream hw.taskspace.trajectory.segment_layout(): loads the trajectory unit
         targets_from In  0: a step's targets are its own words; 1: the trajectory unit's at
-                     the step's tick (sampled at acceptance; the first item waits for them)
+                     the step's tick (sampled at acceptance; the tail waits for them)
         busy     Out work in flight
     Flow (the sequencer): a step enters the dataflow part (hw/dataflow/top.py) while no earlier
     step is still in it; its targets and dq wait in a FIFO, and its clamped q goes to the gate
     (decision 3 n + 3 cycles later). As soon as its link poses are in the scratchpad
     (Dataflow.poses_done, ~70 cycles before h) they are read (n + 1 cycles) and the first
-    item {poses, damping, targets, dq, gains, kn} starts FULL (every group updated) or
+    item {poses, damping, dq, gains, kn} starts FULL (every group updated) or
     "always", then the updated groups' segments and "post", one item after the other (the
     long chain: J, M, both factorisations, Lambda) beside the dataflow's velocity, force and
-    torque passes; when the dataflow result is valid and those items are in, the tail item
-    {dx, dJdq, h} runs, whose result passes the OutputStage. `cycles` counts from the step's
+    torque passes. Then the tail: a FULL step's item {targets, dx, dJdq, h} (TAIL + law) once the
+    dataflow result is valid; a gated step's part before h {targets, dx, dJdq} (TAIL_EE + law) as soon
+    as the end-effector words are (Dataflow.ee_valid: its end-effector unit has one constant
+    lane more for this, hw.datapath.lanes.step_lanes) and the rest {h} (TAIL_H + law) once the
+    result is valid; the item that carries the step's results passes the OutputStage
+    (golden.fixed.taskspace.control_step.step_programs lists them). `cycles` counts from the step's
     acceptance to its result being valid, `updated` is the gate's decision. Nothing is
     dropped or reordered under back-pressure (every stage is a stream; the only queues are
     lib.fifo FIFOs). gate / threshold: the gate's enable and threshold (hw/taskspace/gate.py);
@@ -186,7 +190,8 @@ class ControlStep(wiring.Component):
         self.consts = consts
         self.n = consts.n
         # pipelined / reuse: the dataflow part's ablation switches (hw/dataflow/top.py)
-        self.dataflow = Dataflow(consts, lanes=lanes, pipelined=pipelined, reuse=reuse)
+        self.dataflow = Dataflow(consts, lanes=step_lanes(consts.robot, lanes),
+                                 pipelined=pipelined, reuse=reuse)
         self.tsu = TaskSpaceUnit(consts.robot, ts_lanes)
         super().__init__({
             "steps": In(stream.Signature(step_layout(self.n))),
@@ -225,7 +230,7 @@ class ControlStep(wiring.Component):
                                   "dq": data.ArrayLayout(signed(WORD), n)})
         m.submodules.targets = tq = fifo.SyncFIFO(width=tlay.size, depth=2)
         G = len(GROUP_BITS)
-        # {time, updated, expired, early}, written when the step's first item starts
+        # {time, updated, expired, early}, written when its tail item carrying h starts
         m.submodules.stamps = sq = fifo.SyncFIFO(width=32 + G + 2, depth=4)
 
         now = Signal(32)
@@ -266,6 +271,7 @@ class ControlStep(wiring.Component):
         item1_due = Signal()                # every poses-time item accepted: the tail is next
         whole = Signal()                    # ... in one item (a FULL step), else split at h
         ee_done = Signal()                  # the split tail's part before h is accepted
+        step_decision = Signal.like(gate.decision.payload)   # the gate's, for the stamp
         accepted_at = Signal(32)
         m.d.comb += dfl.pose_addr.eq(bank * n + link)
         use_traj = Signal()                 # this step's targets come from the trajectory unit
@@ -327,31 +333,33 @@ class ControlStep(wiring.Component):
         for k in reversed(range(len(model.SEGMENTS))):     # the lowest pending segment
             with m.If(segments[k]):
                 m.d.comb += next_seg.eq(k)
-        first = item0 & gate.decision.valid & (~use_traj | have_traj)
-        # The tail (golden.fixed.taskspace.control_step.step_programs): a FULL step's in one item once the
-        # dataflow's result is valid; a gated step's part before h as soon as the end-effector
-        # words are (dfl.ee_valid), the rest with h.
-        item_ee = item1_due & ~whole & ~ee_done & dfl.ee_valid
-        item1 = item1_due & (whole | ee_done) & dfl.result.valid
+        first = item0 & gate.decision.valid
+        # The tail (golden.fixed.taskspace.control_step.step_programs), which takes the step's
+        # targets (so they may come from the trajectory unit after the poses): a FULL step's in
+        # one item once the dataflow's result is valid; a gated step's part before h as soon as
+        # the end-effector words are (dfl.ee_valid), the rest with h.
+        targets_in = ~use_traj | have_traj
+        item_ee = item1_due & ~whole & ~ee_done & dfl.ee_valid & targets_in
+        item1 = item1_due & (whole | ee_done) & dfl.result.valid & targets_in
         tail = Mux(item_ee, model.TAIL_EE, Mux(whole, model.TAIL, model.TAIL_H)) + self.law
         m.d.comb += [ip.meta.link.eq(Mux(first, Mux(full, model.FULL, 1 + seg["always"]),
                                          Mux(segments.any(), 1 + next_seg, tail))),
-                     ip.meta.flags.eq(Mux(item1, res.flags, Mux(first & use_traj, held.flags, 0))),
+                     ip.meta.flags.eq(Mux(item1, res.flags | Mux(use_traj, held.flags, 0), 0)),
                      tsu.i.valid.eq(first | segments.any() | item_ee | item1)]
         taken = tsu.i.valid & tsu.i.ready
         with m.If(taken & first):
-            m.d.comb += [gate.decision.ready.eq(1), sq.w_en.eq(1),
-                         sq.w_data.eq(Cat(accepted_at, decision, use_traj & held.expired,
-                                          use_traj & held.early))]
+            m.d.comb += gate.decision.ready.eq(1)
             m.d.sync += [item0.eq(0), segments.eq(Mux(full, 0, first_seg)),
-                         item1_due.eq(full), whole.eq(full)]
+                         item1_due.eq(full), whole.eq(full), step_decision.eq(decision)]
         with m.If(taken & ~first & segments.any()):
             rest = segments & ~(1 << next_seg)
             m.d.sync += [segments.eq(rest), item1_due.eq(~rest.any())]
         with m.If(taken & item_ee):
             m.d.sync += ee_done.eq(1)
         with m.If(taken & item1):
-            m.d.comb += [dfl.result.ready.eq(1), tq.r_en.eq(1)]
+            m.d.comb += [dfl.result.ready.eq(1), tq.r_en.eq(1), sq.w_en.eq(1),
+                         sq.w_data.eq(Cat(accepted_at, step_decision, use_traj & held.expired,
+                                          use_traj & held.early))]
             m.d.sync += [item1_due.eq(0), ee_done.eq(0), bank.eq(~bank), waiting.eq(0)]
             with m.If(use_traj):
                 m.d.sync += have_traj.eq(0)

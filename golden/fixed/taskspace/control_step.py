@@ -4,9 +4,11 @@ The chain is written once, here, as statements of golden.fixed.datapath.program 
 products, and reciprocals as their own operation), exactly like the dataflow units: the model
 runs the programs (`execute`), the RTL (hw/taskspace/control_step.py) schedules the very same
 programs onto its multiply-accumulate and reciprocal lanes. Multiply counts come from the programs.
-The statements split into two programs on the same registers: program 0 needs only the link poses
-(and the damping), so it runs while the dataflow part still computes velocities, forces and h;
-program 1, the tail, reads what program 0 left plus dx, dJdq, h, the targets and the gains.
+The statements split into programs on the same registers: program 0 (FULL) needs only the link
+poses (and the damping, targets, dq, gains), so it runs while the dataflow part still computes
+velocities, forces and h; a gated step runs its segments instead (SEGMENTS); the tail reads what
+they left plus dx, dJdq and h. A FULL step's tail is one program (TAIL + law); a gated step's is
+split at h (TAIL_EE + law on dx, dJdq, TAIL_H + law on h), so that only h's part follows h.
 
     group          statements                                   inputs
     jacobian       p_ee, R_ee; z_i (joint axes, world), J       link R, p
@@ -16,9 +18,12 @@ program 1, the tail, reads what program 0 left plus dx, dJdq, h, the targets and
                    G = Z^T L^-1 = J M^-1
     ldlt_a         A = L_A D_A L_A^T, 1/D_A
     lambda         Lambda = L_A^-T D_A^-1 L_A^-1 (explicit: the gate reuses it)
-    bias_force     P = Lambda G; hx = Lambda (J M^-1 h - dJdq) = P h - Lambda dJdq
-    control_law    e_p, e_o, de, u = ddx_d + Kp e + Kv de, F = Lambda u + hx
-    torque         tau = J^T F                                  (then the output stage)
+    bias_force     v = G h - dJdq, hx = Lambda v
+    control_law    e_p, e_o, de, u = ddx_d + Kp e + Kv de; F = Lambda (u + v) (paper) or
+                   Lambda (u - dJdq) (joint-bias); split tail, paper: F = Lambda u + hx
+    torque         tau = J^T F (+ h, joint-bias) + Kn null-space term; split tail:
+                   c = J^T (Lambda u or F) + Kn term before h, tau = c + J^T hx or c + h
+                   (then the output stage)
 
 Output stage (after the program, hw/taskspace/control_step.py's `OutputStage`): tau clamped to
 +-tau_max (FLAG_TAU_CLAMPED), FLAG_NEAR_SINGULAR when max_k Lambda_kk > LAMBDA_SINGULAR, FLAG_PIVOT
@@ -161,9 +166,14 @@ def pose_inputs(n) -> dict:
 
 
 def late_inputs(n) -> dict:
-    """{register: QFormat} of the inputs that arrive with the dataflow's result (item 1): dx,
-    dJdq, h. Everything else is known when the link poses are (item 0)."""
-    f = dict(zip(_v("dx", 6), TWIST))
+    """{register: QFormat} of the tail's inputs: the step's targets (they may come from the
+    trajectory unit, later than the link poses) and what arrives with the dataflow's result:
+    dx, dJdq, h."""
+    f = {x: POS for x in _v("pd", 3)}
+    f.update({x: ROT for row in _m("Rd", 3, 3) for x in row})
+    f.update(dict(zip(_v("dxd", 6), TWIST)))
+    f.update(dict(zip(_v("ddxd", 6), ACCEL)))
+    f.update(dict(zip(_v("dx", 6), TWIST)))
     f.update(dict(zip(_v("dJ", 6), ACCEL)))
     f.update({x: TORQUE for x in _v("h", n)})
     return f
@@ -171,12 +181,8 @@ def late_inputs(n) -> dict:
 
 def early_inputs(n) -> dict:
     """{register: QFormat} of program 0's inputs (item 0): the link poses, the damping, and
-    what came with the state (targets, the clamped dq) or sits in registers (gains, kn)."""
+    what came with the state (the clamped dq) or sits in registers (gains, kn)."""
     f = pose_inputs(n)
-    f.update({x: POS for x in _v("pd", 3)})
-    f.update({x: ROT for row in _m("Rd", 3, 3) for x in row})
-    f.update(dict(zip(_v("dxd", 6), TWIST)))
-    f.update(dict(zip(_v("ddxd", 6), ACCEL)))
     f.update({x: GAIN for x in _v("kp", 6) + _v("kv", 6)})
     f.update({x: JOINT_VEL for x in _v("dq", n)})
     f["kn"] = GAIN
@@ -597,10 +603,12 @@ class TaskSpaceProgram:
             return reg, int(sign)
         return name, 1
 
-    def mults(self) -> dict:
-        """(group, width a, width b) -> multiplies per step, counted from the program."""
+    def mults(self, law: str = "paper") -> dict:
+        """(group, width a, width b) -> multiplies of a step that updates every group (FULL and
+        the law's tail; the segments are FULL's statements again), counted from the programs."""
         out = {}
-        for s in (st for p in self.programs for st in p.stmts):
+        steps = step_programs(gate.ALL_UPDATED, law)
+        for s in (st for k in steps for st in self.programs[k].stmts):
             for t in s.terms:
                 if t.kind == "vv":
                     w = (self.formats[t.a].width, self.formats[t.b].width)
@@ -1008,7 +1016,9 @@ def _run_gated(tsp, words, in_flags, opts, q):
             sat[b] |= bool(s[0])
         pivot[b] = bool(np.any(events.get("pivot", False)))
         snaps.append(dict(regs))
-    regs = {k: np.concatenate([np.asarray(sn[k]) for sn in snaps]) for k in snaps[-1]}
+    # (a register only the split tail writes has no value after a FULL step: left out)
+    common = set.intersection(*(set(sn) for sn in snaps))
+    regs = {k: np.concatenate([np.asarray(sn[k]) for sn in snaps]) for k in common}
     stats.sat_by = {}                      # per state, not per batch, on this path
     return (regs, *_finish_step(tsp, regs, batch, opts, in_flags, sat, pivot), stats, updated)
 
