@@ -1,0 +1,220 @@
+"""AXI4-Stream frames between the host and the accelerator: state frames in, result frames out.
+
+The frame format (docs/REGISTERS.md is generated from `markdown`): 32-bit words, TLAST on the
+last word of a frame.
+
+    state frame  header (STATE_MAGIC << 16 | seq), q[n] (ANGLE words), dq[n] (JOINT_VEL), then
+                 with CONTROL.TRAJECTORY = 0 the targets p_d[3] (POS), R_d[9] (ROT, row-major),
+                 dx_d[6] (LIN_VEL; ANG_VEL), ddx_d[6] (LIN_ACC; ANG_ACC), or with
+                 TRAJECTORY = 1 one tick (the trajectory unit evaluates its segment there)
+    result frame header (RESULT_MAGIC << 16 | seq of its state frame), tau[n] (TORQUE, after
+                 the clamp and the rate limit), flags (golden.fixed.datapath.formats FLAG_*),
+                 cycles (state accepted -> tau valid), groups (bit g: matrix group g recomputed,
+                 golden.fixed.taskspace.gate.GROUP_NAMES; then expired, early)
+
+A state frame with a wrong magic, or whose TLAST comes before or after its last word, is
+dropped whole (the words up to its TLAST are consumed) and reported on `dropped` (one pulse per
+frame: the top counts them and sets STATUS.FRAME_ERROR); the next frame is read from its header
+on. The word count is fixed by the mode sampled at the frame's header, so a host that changes
+CONTROL.TRAJECTORY between frames gets the new length from the next header on.
+"""
+from __future__ import annotations
+
+from amaranth.hdl import Array, Module, Mux, Signal, unsigned
+from amaranth.lib import data, enum, stream, wiring
+from amaranth.lib.wiring import In, Out
+
+from golden.fixed.datapath.formats import FLAG_BITS, WORD
+from golden.fixed.taskspace.gate import GROUP_NAMES
+from hw.taskspace.trajectory import TARGET_WORDS
+
+STATE_MAGIC = 0x5354        # "ST"
+RESULT_MAGIC = 0x5245       # "RE"
+SEQ_BITS = 16               # the header's low half: the host's frame number, echoed
+MAGIC_SHIFT = 16
+
+#: an AXI4-Stream beat of a 32-bit stream with TLAST (TKEEP / TSTRB all ones, not carried)
+BEAT = data.StructLayout({"data": unsigned(WORD), "last": 1})
+
+
+def state_words(n, trajectory) -> list:
+    """(field, index) of each state-frame word after the header, in order."""
+    words = [("q", i) for i in range(n)] + [("dq", i) for i in range(n)]
+    if trajectory:
+        return words + [("tick", 0)]
+    return words + [(k, i) for k, w in TARGET_WORDS.items() for i in range(w)]
+
+
+def result_words(n) -> list:
+    """Names of each result-frame word after the header, in order."""
+    return [f"tau{i}" for i in range(n)] + ["flags", "cycles", "groups"]
+
+
+def result_layout(n):
+    """What FrameOut serialises (ControlStep's result minus the exposed registers)."""
+    return data.StructLayout({"tau": data.ArrayLayout(unsigned(WORD), n),
+                              "flags": unsigned(FLAG_BITS), "cycles": unsigned(WORD),
+                              "updated": unsigned(len(GROUP_NAMES)), "expired": 1, "early": 1})
+
+
+def groups_word(updated, expired, early):
+    """The result frame's `groups` word from its parts (the RTL packs it the same way)."""
+    return int(updated) | int(expired) << len(GROUP_NAMES) | int(early) << (len(GROUP_NAMES) + 1)
+
+
+class _In(enum.Enum, shape=2):
+    HEADER = 0
+    WORDS = 1
+    DRAIN = 2                   # a malformed frame: consume up to its TLAST
+    OFFER = 3                   # a whole frame waits for the step stream
+
+
+class FrameIn(wiring.Component):
+    """State frames (AXI4-Stream beats) -> control steps.
+
+    Ports:
+        i           In  stream BEAT (s_axis: data = TDATA, last = TLAST)
+        steps       Out stream of `step_layout` (hw.taskspace.control_step.step_layout(n)):
+                        a whole frame's words; the fields the mode does not send are 0
+        seq         Out the frame's header seq, valid with `steps` (the top queues it for the
+                        result frame)
+        trajectory  In  CONTROL.TRAJECTORY, sampled at each header
+        run         In  CONTROL.RUN: 0 holds i.ready low (the host's stream stalls)
+        dropped     Out one-cycle pulse per dropped (malformed) frame
+    Timing: one word a cycle while i.ready; a complete frame is offered the cycle after its
+    last word and i.ready stays low until `steps` takes it (one frame buffered: back-pressure
+    reaches the host, nothing is lost or duplicated).
+    """
+
+    def __init__(self, n, step_layout):
+        self.n = n
+        self.lengths = {t: len(state_words(n, t)) for t in (False, True)}
+        super().__init__({"i": In(stream.Signature(BEAT)),
+                          "steps": Out(stream.Signature(step_layout)),
+                          "seq": Out(SEQ_BITS), "trajectory": In(1), "run": In(1),
+                          "dropped": Out(1)})
+
+    def elaborate(self, platform):
+        m = Module()
+        n = self.n
+        longest = max(self.lengths.values())
+        state = Signal(_In)
+        k = Signal(range(longest + 1))              # payload word index
+        traj = Signal()                             # the mode of the frame being read
+        seq = Signal(SEQ_BITS)
+        buf = [Signal(WORD, name=f"word{j}") for j in range(longest)]
+        beat = self.i.payload
+        take = self.i.valid & self.i.ready
+        last_k = Signal.like(k)
+        m.d.comb += last_k.eq(Mux(traj, self.lengths[True] - 1, self.lengths[False] - 1))
+
+        m.d.comb += self.i.ready.eq(self.run & (state != _In.OFFER))
+        with m.If(take):
+            with m.Switch(state):
+                with m.Case(_In.HEADER):
+                    good = (beat.data >> MAGIC_SHIFT) == STATE_MAGIC
+                    m.d.sync += [seq.eq(beat.data[:SEQ_BITS]), traj.eq(self.trajectory),
+                                 k.eq(0)]
+                    with m.If(good & ~beat.last):
+                        m.d.sync += state.eq(_In.WORDS)
+                    with m.Elif(~beat.last):
+                        m.d.sync += state.eq(_In.DRAIN)
+                    with m.Else():                  # a header alone, or a bad one-word frame
+                        m.d.comb += self.dropped.eq(1)
+                with m.Case(_In.WORDS):
+                    with m.Switch(k):
+                        for j in range(longest):
+                            with m.Case(j):
+                                m.d.sync += buf[j].eq(beat.data)
+                    m.d.sync += k.eq(k + 1)
+                    with m.If((k == last_k) & beat.last):
+                        m.d.sync += state.eq(_In.OFFER)
+                    with m.Elif(k == last_k):       # too long: no TLAST on the last word
+                        m.d.sync += state.eq(_In.DRAIN)
+                    with m.Elif(beat.last):         # too short
+                        m.d.comb += self.dropped.eq(1)
+                        m.d.sync += state.eq(_In.HEADER)
+                with m.Case(_In.DRAIN):
+                    with m.If(beat.last):
+                        m.d.comb += self.dropped.eq(1)
+                        m.d.sync += state.eq(_In.HEADER)
+
+        # The buffered frame -> the step payload (by the frame's mode; the rest 0).
+        out = self.steps.payload
+        for mode in (False, True):
+            with m.If(traj == mode):
+                for j, (field, idx) in enumerate(state_words(n, mode)):
+                    m.d.comb += getattr(out, field)[idx].eq(buf[j])
+        m.d.comb += [self.steps.valid.eq(state == _In.OFFER), self.seq.eq(seq)]
+        with m.If(self.steps.valid & self.steps.ready):
+            m.d.sync += state.eq(_In.HEADER)
+        return m
+
+
+class FrameOut(wiring.Component):
+    """Results -> result frames (AXI4-Stream beats).
+
+    Ports:
+        result  In  stream result_layout(n) (ControlStep's result, the registers left out)
+        seq     In  stream unsigned(SEQ_BITS): the seq of the result's state frame (in order)
+        o       Out stream BEAT (m_axis): 1 + n + 3 words, last on the final one
+    Timing: a result and its seq are taken together when no frame is being sent, then one
+    word a cycle while o.ready (a frame of the Panda: 11 cycles); nothing is taken while a
+    frame is out, so back-pressure on m_axis reaches ControlStep's result stream.
+    """
+
+    def __init__(self, n):
+        self.n = n
+        self.words = 1 + len(result_words(n))
+        super().__init__({"result": In(stream.Signature(result_layout(n))),
+                          "seq": In(stream.Signature(unsigned(SEQ_BITS))),
+                          "o": Out(stream.Signature(BEAT))})
+
+    def elaborate(self, platform):
+        m = Module()
+        n, W = self.n, self.words
+        frame = [Signal(WORD, name=f"word{j}") for j in range(W)]
+        k = Signal(range(W + 1))
+        sending = Signal()
+        r = self.result.payload
+        G = len(GROUP_NAMES)
+        load = self.result.valid & self.seq.valid & ~sending
+        m.d.comb += [self.result.ready.eq(load), self.seq.ready.eq(load)]
+        with m.If(load):
+            words = ([(RESULT_MAGIC << MAGIC_SHIFT) | self.seq.payload]
+                     + [r.tau[i] for i in range(n)]
+                     + [r.flags, r.cycles, r.updated | (r.expired << G) | (r.early << (G + 1))])
+            m.d.sync += [w.eq(v) for w, v in zip(frame, words)]
+            m.d.sync += [sending.eq(1), k.eq(0)]
+        m.d.comb += [self.o.valid.eq(sending), self.o.payload.data.eq(Array(frame)[k]),
+                     self.o.payload.last.eq(k == W - 1)]
+        with m.If(self.o.valid & self.o.ready):
+            m.d.sync += k.eq(k + 1)
+            with m.If(k == W - 1):
+                m.d.sync += sending.eq(0)
+        return m
+
+
+def markdown(n) -> str:
+    """The frame-format section of docs/REGISTERS.md for an arm with n joints."""
+    def table(words):
+        return "\n".join(f"| {j} | {w} |" for j, w in enumerate(words))
+    host = ["header"] + [f"{f}[{i}]" for f, i in state_words(n, False)]
+    traj = ["header"] + [f"{f}[{i}]" for f, i in state_words(n, True)]
+    res = ["header"] + result_words(n)
+    return "\n".join([
+        "## Frames (AXI4-Stream, 32-bit words, TLAST on the last)",
+        "",
+        f"State frame header: `0x{STATE_MAGIC:04X} << 16 | seq` (seq: any 16-bit number, "
+        "echoed in the result frame). With CONTROL.TRAJECTORY = 0 "
+        f"({len(host)} words for n = {n}):",
+        "", "| word | field |", "|---|---|", table(host), "",
+        f"With CONTROL.TRAJECTORY = 1 ({len(traj)} words):",
+        "", "| word | field |", "|---|---|", table(traj), "",
+        f"Result frame header: `0x{RESULT_MAGIC:04X} << 16 | seq` ({len(res)} words):",
+        "", "| word | field |", "|---|---|", table(res), "",
+        "`groups`: bit g = matrix group g recomputed (" + ", ".join(GROUP_NAMES)
+        + f"), bit {len(GROUP_NAMES)} expired, bit {len(GROUP_NAMES) + 1} early.",
+        "A state frame with a wrong magic or a TLAST before or after its last word is dropped "
+        "whole (DROPPED_FRAMES counts it, STATUS.FRAME_ERROR is set); the next frame is read "
+        "from its header on.", ""])
