@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from golden.fixed.taskspace import control_step as ts
+from golden.fixed.taskspace import gate as gate_model
 from golden.fixed.dataflow.top import fixed_constants, quantize_states, run_dataflow
 from golden.robot import load_robot
 from hw.build import verilog
@@ -119,6 +120,12 @@ def expected_fields(tsu, out) -> dict:
     return exp
 
 
+def factor_registers(robot, opts) -> list:
+    """The gate's impact-factor words, g n + i order: opts.factors or the URDF's."""
+    rows = opts.factors if opts.factors is not None else gate_model.factor_words(robot)[0]
+    return [int(w) for row in rows for w in row]
+
+
 def run_step(robot_spec, words, sim="icarus", seed=1, tests="steps", ee_frame=None,
              stall_in=0.3, stall_out=0.3, robot=None, spaced=False, **options):
     """spaced: offer each step only after the previous result (so `cycles` is each step's own
@@ -139,7 +146,9 @@ def run_step(robot_spec, words, sim="icarus", seed=1, tests="steps", ee_frame=No
                damping=np.int64(words["damping"]), law=np.int64(ts.LAWS.index(opts.law)),
                kn=np.int64(opts.kn), gravity_free=np.int64(opts.gravity_free),
                rate_limit=np.int64(opts.rate), gate=np.int64(opts.gate),
-               threshold=np.int64(opts.threshold))
+               threshold=np.int64(opts.threshold),
+               factors=np.asarray(factor_registers(robot, opts), np.int64),
+               factor_bits=np.int64(gate_model.FACTOR_BITS))
     if words.get("targets_from"):           # loaded on `segment` after every reset
         from golden.fixed.taskspace.trajectory import SEGMENT_WORDS
         vec["segment"] = np.array([int(words["segment"][w]) for w in SEGMENT_WORDS], np.int64)
@@ -453,6 +462,10 @@ def sim_configure(ctx, dut, words):
     ctx.set(dut.rate_limit, opts.rate)
     ctx.set(dut.gate, int(opts.gate))
     ctx.set(dut.threshold, opts.threshold)
+    if opts.factors is not None:
+        robot = dut.consts.robot
+        for k, w in enumerate(factor_registers(robot, opts)):
+            ctx.set(dut.factors[k], w)
     ctx.set(dut.result.ready, 1)
 
 

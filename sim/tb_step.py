@@ -2,7 +2,8 @@
 
 Driven by environment variables (set by sim/step.py, which computes the model's answers):
     CORKI_VECTORS  npz: the step words `in_<field>` (B, k) int64, the configuration kp, kv
-                   (6,), damping, law, kn, gravity_free, rate_limit, gate, threshold, the
+                   (6,), damping, law, kn, gravity_free, rate_limit, gate, threshold,
+                   factors (the gate's impact-factor words) and factor_bits, the
                    payload maps (in_names / in_offsets / in_widths of the steps stream,
                    out_names / out_offsets / out_widths of the result stream), the expected
                    result fields `exp_<field>` (B, k) int64, and for the trajectory mode
@@ -86,6 +87,8 @@ class Harness:
         dut.rate_limit.value = int(vec["rate_limit"]) & 0xFFFFFFFF
         dut.gate.value = int(vec["gate"])
         dut.threshold.value = int(vec["threshold"]) & 0xFFFFFFFF
+        fb = int(vec["factor_bits"])
+        dut.factors.value = sum(int(w) << (fb * k) for k, w in enumerate(vec["factors"]))
         await self.reset()
 
     async def reset(self, cycles=3):

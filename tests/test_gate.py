@@ -1,6 +1,8 @@
 """The approximation gate: its rule (golden/fixed/taskspace/gate.py), the gated task-space model against
 the ungated one, and the RTL (hw/taskspace/gate.py inside hw.taskspace.control_step.ControlStep)
 bit-exact against the model on a smooth sequence, counters included."""
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -114,3 +116,19 @@ def out_q(robot, words):
     """The clamped q the gate sees (golden.fixed.dataflow.top's input stage)."""
     from golden.fixed.dataflow.top import fixed_constants, input_stage
     return input_stage(fixed_constants(robot), words["q"], words["dq"])[0]
+
+
+def test_factor_registers_other_than_the_urdfs_change_the_decisions_bit_exactly(panda):
+    """The impact factors are registers: halving J's and zeroing M's factors changes which
+    groups the gate skips, in the model and in the RTL alike (amaranth.sim)."""
+    words = smooth_words(panda, 8, gate_on=True, threshold=0.004)
+    base = gate.factor_words(panda)[0]
+    mine = (tuple(w // 2 for w in base[0]), tuple(0 for _ in base[1]), tuple(base[2]))
+    words_mine = {**words, "opts": dataclasses.replace(words["opts"], factors=mine)}
+    _, ref = model_step(panda, words)
+    _, out = model_step(panda, words_mine)
+    assert list(out.updated) != list(ref.updated)
+    assert all(u & 2 == 0 for u in list(out.updated)[1:])      # M's score is 0: never updated
+    got, _ = run_control_step(panda, words_mine, options=words_mine["opts"], counters=True)
+    assert [r["updated"] for r in got] == [int(u) for u in out.updated]
+    assert [r["tau"] for r in got] == [[int(x) for x in row] for row in out.tau]

@@ -24,7 +24,7 @@ from hw import registry
 from hw.dataflow.top import POSE_WORDS, Dataflow
 from hw.datapath.engine import DataflowUnit
 from hw.datapath.lanes import step_lanes
-from hw.taskspace.gate import COUNTER_BITS, GateUnit
+from hw.taskspace.gate import COUNTER_BITS, GateUnit, factors_layout
 from hw.dataflow.sequencer import clamp
 # TARGET_WORDS: a step's target words, those of the trajectory unit's output (one list)
 from hw.taskspace.trajectory import TARGET_WORDS, TrajectoryUnit, segment_layout
@@ -182,7 +182,8 @@ class ControlStep(wiring.Component):
     (golden.fixed.taskspace.control_step.step_programs lists them). `cycles` counts from the step's
     acceptance to its result being valid, `updated` is the gate's decision. Nothing is
     dropped or reordered under back-pressure (every stage is a stream; the only queues are
-    lib.fifo FIFOs). gate / threshold: the gate's enable and threshold (hw/taskspace/gate.py);
+    lib.fifo FIFOs). gate / threshold / factors: the gate's enable, threshold and impact-factor
+    words (hw/taskspace/gate.py; factors reset to the URDF's);
     updates / skips: its counters.
     """
 
@@ -205,6 +206,8 @@ class ControlStep(wiring.Component):
             "rate_limit": In(signed(WORD)),
             "gate": In(1),
             "threshold": In(unsigned(gate_model.THRESHOLD.width)),
+            "factors": In(factors_layout(self.n), init=[
+                w for row in gate_model.factor_words(consts.robot)[0] for w in row]),
             "segment": In(stream.Signature(segment_layout())),
             "targets_from": In(1),
             "updates": Out(data.ArrayLayout(unsigned(COUNTER_BITS), len(GROUP_BITS))),
@@ -221,7 +224,8 @@ class ControlStep(wiring.Component):
         m.submodules.trajectory = traj = TrajectoryUnit()
         wiring.connect(m, wiring.flipped(self.segment), traj.segment)
         m.d.comb += [gate.enable.eq(self.gate), gate.threshold.eq(self.threshold),
-                     gate.damping.eq(self.damping), self.updates.eq(gate.updates),
+                     gate.damping.eq(self.damping), gate.factors.eq(self.factors),
+                     self.updates.eq(gate.updates),
                      self.skips.eq(gate.skips)]
         m.submodules.output = ost = OutputStage(tsu)
         m.d.comb += [ost.gravity_free.eq(self.gravity_free), ost.rate.eq(self.rate_limit)]

@@ -9,6 +9,8 @@ Ports:
     enable     In  the gate on (off: every group is recomputed, the counters still count)
     threshold  In  golden.fixed.taskspace.gate.THRESHOLD word
     damping    In  the step's damping word (a change forces a Lambda update)
+    factors    In  factors_layout(n): the impact-factor words (reset value: the URDF's,
+                   golden.fixed.taskspace.gate.factor_words), read at each product
     updates, skips Out  per group, steps since reset that recomputed / reused it (32 bits)
 Pipeline: one shared multiplier (F[g][i] x d_i: 17 x 24 bits, one DSP48E1), the terms in the
 order g = 0.., i = 0..n-1, product registered, then accumulated: the decision is valid
@@ -26,13 +28,19 @@ from golden.fixed.datapath.formats import ANGLE, WORD
 COUNTER_BITS = 32
 
 
+def factors_layout(n):
+    """The impact-factor words F[g][i] at index g n + i (golden.fixed.taskspace.gate.
+    factor_words' binary points: a register holds a word, not a number)."""
+    return data.ArrayLayout(unsigned(model.FACTOR_BITS), len(model.GROUP_NAMES) * n)
+
+
 class GateUnit(wiring.Component):
     """The approximation gate of one robot (module docstring: ports, latency)."""
 
     def __init__(self, robot):
         self.robot = robot
         self.n = robot.n
-        self.factors, self.fracs = model.factor_words(robot)
+        self.factor_words, self.fracs = model.factor_words(robot)
         groups = len(model.GROUP_NAMES)
         super().__init__({
             "q": In(stream.Signature(data.ArrayLayout(signed(WORD), self.n))),
@@ -40,6 +48,8 @@ class GateUnit(wiring.Component):
             "enable": In(1),
             "threshold": In(unsigned(model.THRESHOLD.width)),
             "damping": In(signed(WORD)),
+            "factors": In(factors_layout(self.n),
+                          init=[w for row in self.factor_words for w in row]),
             "updates": Out(data.ArrayLayout(unsigned(COUNTER_BITS), groups)),
             "skips": Out(data.ArrayLayout(unsigned(COUNTER_BITS), groups)),
         })
@@ -65,8 +75,7 @@ class GateUnit(wiring.Component):
 
         # issue: one product a cycle, F[g][i] * min(|q_i - q_ref[g][i]| >> DIFF_SHIFT, DIFF_MAX)
         g_of = Array(Const(k // n, range(G)) for k in range(G * n))
-        factor = Array(Const(self.factors[k // n][k % n], model.FACTOR_BITS)
-                       for k in range(G * n))
+        factor = Array(self.factors[k] for k in range(G * n))
         q_at = Array(q[k % n] for k in range(G * n))
         ref_at = Array(q_ref[k // n][k % n] for k in range(G * n))
         diff = Signal(signed(WORD + 1))

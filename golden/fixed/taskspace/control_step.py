@@ -894,13 +894,16 @@ class Options:
     """Run-time registers of the task-space part (hw/taskspace/control_step.py ControlStep ports):
     law (LAWS), kn (null-space damping gain, GAIN int), gravity_free (output tau - g(q): a
     Franka adds its own gravity), rate (torque-rate limit per step, TORQUE int; 0 = off),
-    gate (the approximation gate on) and threshold (golden.fixed.taskspace.gate.THRESHOLD int)."""
+    gate (the approximation gate on), threshold (golden.fixed.taskspace.gate.THRESHOLD int)
+    and factors (the gate's impact-factor registers, G x n words; None: the URDF's,
+    golden.fixed.taskspace.gate.factor_words)."""
     law: str = "paper"
     kn: int = 0
     gravity_free: bool = False
     rate: int = 0
     gate: bool = False
     threshold: int = 0
+    factors: tuple = None
 
     def __post_init__(self):
         if self.law not in LAWS:
@@ -1008,7 +1011,7 @@ def _run_gated(tsp, words, in_flags, opts, q):
     updated = np.zeros(batch, dtype=np.int64)
     for b in range(batch):
         updated[b] = gate.decide(tsp.robot, state, q[b], int(words["damping"][b]),
-                                 opts.threshold, True)
+                                 opts.threshold, True, opts.factors)
         regs.update({k: v[b:b + 1] for k, v in words.items()})
         events = {}
         for p in step_programs(int(updated[b]), opts.law):

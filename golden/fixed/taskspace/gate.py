@@ -90,9 +90,10 @@ class GateState:
             self.q_ref = [[0] * self.n for _ in GROUP_NAMES]
 
 
-def scores(robot, q, q_ref) -> list[int]:
-    """S_g for clamped q (ANGLE ints, n) against q_ref[g] (exact integers)."""
-    F, _ = _cached_factors(robot)
+def scores(robot, q, q_ref, factors=None) -> list[int]:
+    """S_g for clamped q (ANGLE ints, n) against q_ref[g] (exact integers); factors: the
+    FACTORS registers (G x n words at factor_words' binary points), None = the URDF's."""
+    F = _cached_factors(robot)[0] if factors is None else factors
     out = []
     for g in range(len(GROUP_NAMES)):
         d = [min(abs(int(a) - int(b)) >> DIFF_SHIFT, DIFF_MAX) for a, b in zip(q, q_ref[g])]
@@ -106,9 +107,10 @@ def over(robot, g: int, score: int, threshold: int) -> bool:
     return (score << THRESHOLD.frac) > (threshold << (fracs[g] + ANGLE.frac - DIFF_SHIFT))
 
 
-def decide(robot, state: GateState, q, damping: int, threshold: int, enable: bool) -> int:
+def decide(robot, state: GateState, q, damping: int, threshold: int, enable: bool,
+           factors=None) -> int:
     """One step: -> `updated` bits (bit g: group g recomputed); updates state in place."""
-    s = scores(robot, q, state.q_ref)
+    s = scores(robot, q, state.q_ref, factors)
     bits = 0
     for g in range(len(GROUP_NAMES)):
         upd = (not enable or not state.valid[g] or over(robot, g, s[g], threshold)
