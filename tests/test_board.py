@@ -270,6 +270,7 @@ proc get_property {name args} {
         DIRECTORY { return /nowhere/impl_1 }
         PERIOD { return [format %.3f [expr {1000.0 / $::clock}]] }
         SLACK { return 0.125 }
+        CONFIG.C_EXT_RESET_HIGH { return 0 }
         default { return "x" }
     }
 }

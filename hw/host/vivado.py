@@ -539,6 +539,10 @@ foreach space [get_bd_addr_spaces -of_objects [get_bd_cells [list $ps $dma]]] {{
 close $map
 
 validate_bd_design
+# FCLK_RESET0_N is active low, and so must proc_sys_reset's input be after propagation
+if {{[get_property CONFIG.C_EXT_RESET_HIGH $rst] != 0}} {{
+    error "Corki-HW: proc_sys_reset takes FCLK_RESET0_N as active high; aresetn would be wrong"
+}}
 save_bd_design
 set bd_file [get_files {bd}.bd]
 generate_target all $bd_file
