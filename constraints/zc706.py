@@ -28,7 +28,7 @@ A PL-only Amaranth design builds the usual way: `ZC706Platform().build(Blinky())
 import os
 import subprocess
 
-from amaranth.build import Attrs, Clock, Connector, DiffPairs, Pins, Resource, Subsignal
+from amaranth.build import Attrs, Clock, Connector, DiffPairs, Pins, Resource
 from amaranth.vendor import XilinxPlatform
 from amaranth_boards.resources import (ButtonResources, I2CResource, LEDResources,
                                        SwitchResources)
