@@ -615,6 +615,38 @@ def test_bus_errors_are_counted_set_status_and_clear_with_clear_counters(regmap)
     run(regmap, bench)
 
 
+def test_bus_error_counter_saturates_and_a_read_and_a_write_error_in_one_cycle_count_two(regmap):
+    counter = regmap["BUS_ERRORS"].offset
+    bad = unmapped_offsets(regmap)[-1]
+
+    async def bench(ctx, dut, m):
+        b = dut.axil
+        ctx.set(dut.bus_error_count, 0xFFFFFFF0)
+        for k, v in ((b.awaddr, bad), (b.araddr, bad), (b.wstrb, 0xF)):
+            ctx.set(k, v)
+        for k in (b.awvalid, b.wvalid, b.arvalid):      # all three in the same cycle
+            ctx.set(k, 1)
+        await m.tick()
+        for k in (b.awvalid, b.wvalid, b.arvalid):
+            ctx.set(k, 0)
+        await m.tick()                                  # both performed in this cycle
+        await m.tick()
+        assert ctx.get(b.bvalid) and ctx.get(b.rvalid)
+        assert ctx.get(b.bresp) == ctx.get(b.rresp) == RESP_DECERR
+        ctx.set(b.bready, 1)
+        ctx.set(b.rready, 1)
+        await m.tick()
+        ctx.set(b.bready, 0)
+        ctx.set(b.rready, 0)
+        assert (await m.read(counter))[0] == 0xFFFFFFF2
+        for _ in range(16):                             # 13 more would reach 2^32 - 1
+            await m.write(bad, 0)
+        assert (await m.read(counter))[0] == 0xFFFFFFFF       # saturated, not wrapped
+        await m.read(bad)
+        assert (await m.read(counter))[0] == 0xFFFFFFFF
+    run(regmap, bench)
+
+
 @pytest.mark.parametrize("order", ["aw_first", "w_first", "together"])
 def test_write_address_and_data_may_come_in_any_order(regmap, order):
     delays = {"aw_first": (0, 5), "w_first": (5, 0), "together": (0, 0)}[order]

@@ -125,6 +125,8 @@ class AxiLiteRegisters(wiring.Component):
             elif reg.source == "slave" and reg.name != BUS_ERROR_COUNTER:
                 raise ValueError(f"{reg.name}: the slave keeps no register of that name")
         super().__init__(members)
+        # BUS_ERRORS, kept here (not a port; a testbench may preset it to see it saturate)
+        self.bus_error_count = Signal(DATA_BITS, name="bus_errors")
 
     def elaborate(self, platform):
         m = Module()
@@ -168,7 +170,7 @@ class AxiLiteRegisters(wiring.Component):
         #               write: None (read only: SLVERR) or [(domain, statement)]
         reads, writes = {}, {}
         errors = Signal(2)         # SLVERR / DECERR answered this cycle (read, write)
-        bus_errors = Signal(32)
+        bus_errors = self.bus_error_count
         pulses = []
         clear_counters = None
 
