@@ -6,11 +6,12 @@ Driven by environment variables (set by tests/test_host_registers.py):
                    ports driven as below), `kind` (0 rw, 1 ro, 2 w1c), `rw_mask`, `w1c_mask`;
                    `in_names` / `in_values` (hex strings): what to drive on the In ports;
                    `unmapped`: unmapped word offsets to probe; `steps`, `status`,
-                   `bus_errors`: offsets; `bus_error_bit`
+                   `bus_errors`, `segment_last`: offsets; `bus_error_bit`
     CORKI_SEED     seed of the pattern data and the pause generators (printed)
     CORKI_PAUSE    probability that a channel (AW, W, B, AR, R) pauses in a cycle
 Tests: walk (every reset value; writable bits per byte lane with WSTRB; ro -> SLVERR and
-unchanged; unmapped -> DECERR and 0; BUS_ERRORS counts the refusals, STATUS.BUS_ERROR w1c),
+unchanged; unmapped -> DECERR and 0; BUS_ERRORS counts the refusals, STATUS.BUS_ERROR w1c;
+segment_commit pulses once per write of the last SEGMENT word, never for another),
 steps_atomic (the high word read after the low word is the latched one although the counter
 moved), concurrent (reads and writes in flight together: every answer right).
 """
@@ -19,7 +20,7 @@ import random
 
 import cocotb
 from cocotb.clock import Clock
-from cocotb.triggers import RisingEdge
+from cocotb.triggers import ReadOnly, RisingEdge
 from cocotbext.axi import AxiLiteBus, AxiLiteMaster, AxiResp
 
 from sim.tb_common import seed_from_env, vectors
@@ -56,6 +57,17 @@ async def setup(dut):
     return vec, rng, master
 
 
+async def watch(dut, signal, cycles):
+    """Record the cycles `signal` is high (sampled at each rising edge)."""
+    cycle = 0
+    while True:
+        await RisingEdge(dut.clk)
+        await ReadOnly()
+        if int(signal.value):
+            cycles.append(cycle)
+        cycle += 1
+
+
 async def read(master, addr):
     r = await master.read(int(addr), 4)
     return int.from_bytes(r.data, "little"), int(r.resp)
@@ -75,6 +87,9 @@ async def walk(dut):
     words = list(zip(vec["offset"].tolist(), vec["expect"].tolist(), vec["kind"].tolist(),
                      vec["rw_mask"].tolist()))
     errors = 0
+    commits = []                        # cycles with segment_commit high
+    cocotb.start_soon(watch(dut, dut.segment_commit, commits))
+    last = int(vec["segment_last"])
     for off, expect, kind, _ in words:
         assert await read(master, off) == (expect, OKAY), f"reset value of 0x{off:03X}"
     for off, expect, kind, mask in words:
@@ -91,6 +106,10 @@ async def walk(dut):
         assert await read(master, off) == (mask, OKAY), f"0x{off:03X} all ones"
         assert await write(master, off, expect) == OKAY
         assert await read(master, off) == (expect, OKAY)
+        if off == last:                 # 6 writes of the last SEGMENT word: 6 commits
+            assert len(commits) == 6 and all(b - a > 1 for a, b in zip(commits, commits[1:]))
+        else:
+            assert len(commits) == (6 if off > last else 0), f"commit on 0x{off:03X}"
     for off, expect, kind, _ in words:
         if kind != RO:
             continue

@@ -124,7 +124,7 @@ def test_c_header_compiles_and_its_constants_equal_the_map(regmap, tmp_path):
                           f"{r.offset + 4 * (r.count - 1)}u, \"{r.name}\");")
         for f in r.fields:
             checks.append(f"_Static_assert({N}_{f.name}_MASK == {f.mask}u, \"{f.name}\");")
-    checks.append(f"_Static_assert(CORKI_STEPS_HI_OFFSET == 0x84u, \"hi\");")
+    checks.append("_Static_assert(CORKI_STEPS_HI_OFFSET == 0x84u, \"hi\");")
     checks.append(f"_Static_assert(CORKI_SEGMENT_{list(SEGMENT_WORDS)[-1].upper()}_OFFSET == "
                   f"{0x200 + 4 * (len(SEGMENT_WORDS) - 1)}u, \"last\");")
     checks.append(f"_Static_assert(CORKI_FACTORS_LAMBDA_{regmap.n - 1}_RESET == "
@@ -835,6 +835,7 @@ def test_random_traffic_with_random_delays_matches_the_register_model(regmap):
         pulse_ports = ["soft_reset", "clear_counters", "segment_commit"]
         aw_held = w_held = ar_held = None          # what the slave holds (by the contract)
         b_pending = r_pending = None               # the response it must be offering
+        rd_addr = None                             # address of the read r_pending answers
         for cycle in range(cycles + 200):
             draining = cycle >= cycles
             inputs = random_inputs(rng, ports, inputs)
@@ -962,6 +963,7 @@ def axil_vectors(regmap, seed):
             "unmapped": np.array(unmapped[::7] + [unmapped[-1]]),
             "steps": regmap["STEPS"].offset, "status": st.offset,
             "bus_errors": regmap["BUS_ERRORS"].offset,
+            "segment_last": regmap["SEGMENT"].offset + 4 * (regmap["SEGMENT"].count - 1),
             "bus_error_bit": st.field("BUS_ERROR").bit}
 
 

@@ -423,7 +423,8 @@ def markdown(regmap: RegisterMap) -> str:
     for r in regmap:
         if r.count <= 1 or not r.elements:
             continue
-        L += ["", f"### {r.name} elements", "", "| Offset | Element | Reset |", "| --- | --- | --- |"]
+        L += ["", f"### {r.name} elements", "", "| Offset | Element | Reset |",
+              "| --- | --- | --- |"]
         for k in range(r.count):
             L.append(f"| 0x{r.offset + WORD_BYTES * k:03X} | {r.element_name(k)} | "
                      f"{_hex(r.resets[k], r.width)} |")
