@@ -1,0 +1,212 @@
+"""The whole accelerator behind its host interface (hw/host/top.py CorkiAxi) in amaranth.sim:
+configured over AXI4-Lite, states in and torques out as AXI4-Stream frames, bit-exact against
+the fixed model; a malformed frame is dropped, counted and flagged while the next one is
+right; a trajectory segment written to the registers drives the targets."""
+import random
+
+import numpy as np
+import pytest
+from amaranth.sim import Simulator
+
+from golden.fixed.dataflow.top import fixed_constants
+from golden.fixed.taskspace import control_step as ts
+from golden.fixed.taskspace.trajectory import SEGMENT_WORDS, pack_segment
+from golden.robot import load_robot
+from golden.tsctc import terms
+from hw.host.frames import RESULT_MAGIC, STATE_MAGIC, groups_word, result_words, state_words
+from hw.host.top import CorkiAxi
+from sim.step import model_step, step_words, with_trajectory
+
+SEED = 9191
+MASK = (1 << 32) - 1
+
+
+class Bus:
+    """A minimal AXI4-Lite master and AXI4-Stream source / sink for amaranth.sim (the cocotb
+    tests use cocotbext-axi on the Verilog; this is the fast unit-level check)."""
+
+    def __init__(self, dut, rng):
+        self.dut, self.rng = dut, rng
+        self.regs = {r.name: r for r in dut.regmap}
+
+    def addr(self, name, k=0):
+        return self.regs[name].offset + 4 * k
+
+    async def write(self, ctx, addr, value):
+        d = self.dut
+        ctx.set(d.s_axil_awaddr, addr)
+        ctx.set(d.s_axil_wdata, value & MASK)
+        ctx.set(d.s_axil_wstrb, 0xF)
+        ctx.set(d.s_axil_awvalid, 1)
+        ctx.set(d.s_axil_wvalid, 1)
+        ctx.set(d.s_axil_bready, 1)
+        aw = w = False
+        while not (aw and w):
+            _, _, awr, wr = await ctx.tick("sync").sample(d.s_axil_awready, d.s_axil_wready)
+            aw, w = aw or (awr and ctx.get(d.s_axil_awvalid)), w or (wr and ctx.get(d.s_axil_wvalid))
+            ctx.set(d.s_axil_awvalid, int(not aw))
+            ctx.set(d.s_axil_wvalid, int(not w))
+        while True:
+            _, _, bv, resp = await ctx.tick("sync").sample(d.s_axil_bvalid, d.s_axil_bresp)
+            if bv:
+                ctx.set(d.s_axil_bready, 0)
+                return int(resp)
+
+    async def read(self, ctx, addr):
+        d = self.dut
+        ctx.set(d.s_axil_araddr, addr)
+        ctx.set(d.s_axil_arvalid, 1)
+        ctx.set(d.s_axil_rready, 1)
+        await ctx.tick("sync").until(d.s_axil_arready)
+        ctx.set(d.s_axil_arvalid, 0)
+        data, = await ctx.tick("sync").sample(d.s_axil_rdata).until(d.s_axil_rvalid)
+        ctx.set(d.s_axil_rready, 0)
+        return int(data)
+
+    async def send(self, ctx, beats, stall=0.3):
+        d = self.dut
+        for data, last in beats:
+            while self.rng.random() < stall:
+                ctx.set(d.s_axis_tvalid, 0)
+                await ctx.tick("sync")
+            ctx.set(d.s_axis_tdata, data & MASK)
+            ctx.set(d.s_axis_tlast, last)
+            ctx.set(d.s_axis_tvalid, 1)
+            await ctx.tick("sync").until(d.s_axis_tready)
+        ctx.set(d.s_axis_tvalid, 0)
+
+
+def state_beats(words, b, trajectory, seq):
+    """Step b of `words` (sim.step.step_words) as a state frame's beats."""
+    fields = [(STATE_MAGIC << 16) | seq]
+    for f, i in state_words(len(words["q"][b]), trajectory):
+        fields.append(int(np.asarray(words[f][b]).reshape(-1)[i]))
+    return [(x, int(k == len(fields) - 1)) for k, x in enumerate(fields)]
+
+
+def run_top(robot, frames, setup=None, expect=None, stall_out=0.3, cycles=20000):
+    """CorkiAxi in amaranth.sim: `setup(ctx, bus)` (register writes), then the frames (lists
+    of beats) on s_axis while m_axis is read with random stalls -> (result frames, bus)."""
+    dut = CorkiAxi(fixed_constants(robot))
+    rng = random.Random(SEED)
+    bus = Bus(dut, rng)
+    frames_out, cur = [], []
+    W = 1 + len(result_words(robot.n))
+    expect = len(frames) if expect is None else expect
+    state = {}
+
+    async def clock(ctx):
+        while True:
+            ctx.set(dut.aclk, 0)
+            await ctx.delay(5e-9)
+            ctx.set(dut.aclk, 1)
+            await ctx.delay(5e-9)
+
+    async def host(ctx):
+        ctx.set(dut.aresetn, 0)
+        await ctx.delay(3e-8)
+        ctx.set(dut.aresetn, 1)
+        await ctx.tick("sync")
+        if setup:
+            await setup(ctx, bus)
+        for beats in frames:
+            await bus.send(ctx, beats)
+        for _ in range(cycles):
+            if len(frames_out) >= expect:
+                break
+            await ctx.tick("sync")
+        state["regs"] = {name: await bus.read(ctx, bus.addr(name))
+                         for name in ("STATUS", "DROPPED_FRAMES", "STEPS", "CYCLES_LAST")}
+
+    async def sink(ctx):
+        while True:
+            ready = rng.random() >= stall_out
+            ctx.set(dut.m_axis_tready, int(ready))
+            _, _, v, data, last = await ctx.tick("sync").sample(
+                dut.m_axis_tvalid, dut.m_axis_tdata, dut.m_axis_tlast)
+            if v and ready:
+                cur.append(int(data))
+                if last:
+                    assert len(cur) == W, f"result frame of {len(cur)} words"
+                    frames_out.append(list(cur))
+                    cur.clear()
+
+    sim = Simulator(dut)
+    sim.add_process(clock)
+    sim.add_testbench(host)
+    sim.add_testbench(sink, background=True)
+    sim.run()
+    return frames_out, state["regs"], dut
+
+
+def expected_frames(robot, words, seqs):
+    _, out = model_step(robot, words)
+    exp = []
+    for b, seq in enumerate(seqs):
+        exp.append([(RESULT_MAGIC << 16) | seq] + [int(x) & MASK for x in out.tau[b]]
+                   + [int(out.flags[b])])
+        exp[-1].append(groups_word(out.updated[b], out.expired[b] if out.expired is not None
+                                   else 0, out.early[b] if out.early is not None else 0))
+    return exp
+
+
+def without_cycles(frame, n):
+    """A result frame without its cycles word (the model has no clock)."""
+    return frame[:1 + n + 1] + frame[1 + n + 2:]
+
+
+def random_steps(robot, count, rng, kp=400.0, kv=40.0):
+    q, dq = robot.random_states(count, rng)
+    t = terms(robot, q, dq)
+    return step_words(robot, q, dq, t.p + 0.01, t.R, t.dx, np.zeros((count, 6)), kp, kv,
+                      ts.DEFAULT_DAMPING)[0]
+
+
+def test_steps_through_the_bus_are_bit_exact_and_a_bad_frame_is_dropped_and_counted():
+    """Register defaults (kp 400, kv 40), then gains written over AXI4-Lite; four frames with
+    a too-short one among them: three results equal to the model's, in order, with their seq;
+    DROPPED_FRAMES = 1, STATUS.FRAME_ERROR set, STEPS = 3, CYCLES_LAST the last cycles word."""
+    robot = load_robot("panda")
+    rng = np.random.default_rng(SEED)
+    words = random_steps(robot, 3, rng, kp=250.0, kv=30.0)
+    print(f"seed={SEED}")
+
+    async def setup(ctx, bus):
+        for k in range(6):
+            assert await bus.write(ctx, bus.addr("KP", k), int(words["kp"][k])) == 0
+            assert await bus.write(ctx, bus.addr("KV", k), int(words["kv"][k])) == 0
+
+    good = [state_beats(words, b, False, 10 + b) for b in range(3)]
+    short = good[1][:5] + [(good[1][5][0], 1)]
+    frames, regs, dut = run_top(robot, [good[0], short, good[1], good[2]], setup, expect=3)
+    exp = expected_frames(robot, words, [10, 11, 12])
+    assert [without_cycles(f, robot.n) for f in frames] == exp
+    assert regs["DROPPED_FRAMES"] == 1
+    assert regs["STATUS"] >> dut.regmap["STATUS"].field("FRAME_ERROR").bit & 1
+    assert regs["STEPS"] == 3
+    assert regs["CYCLES_LAST"] == frames[-1][1 + robot.n + 1]
+
+
+def test_a_segment_written_to_the_registers_gives_the_targets_of_each_tick():
+    """TRAJECTORY mode: the segment's words written to SEGMENT (the last commits), CONTROL.
+    TRAJECTORY set, frames of q, dq and a tick: results equal the model's with the targets
+    of the trajectory unit (early / expired in the groups word)."""
+    from tests.test_trajectory_fixed import random_segment
+    robot = load_robot("panda")
+    rng = np.random.default_rng(SEED + 1)
+    packed = pack_segment(random_segment(rng, duration=0.05))
+    t0 = int(packed["t0_tick"])
+    ticks = [t0 - 2, t0 + 20, t0 + 90]
+    words = with_trajectory(random_steps(robot, 3, rng), packed, ticks)
+
+    async def setup(ctx, bus):
+        for k, w in enumerate(SEGMENT_WORDS):
+            assert await bus.write(ctx, bus.addr("SEGMENT", k), int(packed[w])) == 0
+        ctl = bus.regs["CONTROL"]
+        value = (1 << ctl.field("RUN").bit) | (1 << ctl.field("TRAJECTORY").bit)
+        assert await bus.write(ctx, bus.addr("CONTROL"), value) == 0
+
+    frames, regs, _ = run_top(robot, [state_beats(words, b, True, b) for b in range(3)], setup)
+    exp = expected_frames(robot, words, [0, 1, 2])
+    assert [without_cycles(f, robot.n) for f in frames] == exp
+    assert regs["DROPPED_FRAMES"] == 0
