@@ -33,7 +33,8 @@ synth: $(STAMP)
 	$(PY) -m hw.synth
 
 bitstream: $(STAMP)
-	$(PY) -m hw.synth --bitstream
+	$(PY) -m hw.host.export --robot $(or $(ROBOT),panda) --out build/zc706/export
+	$(PY) -m hw.host.vivado --verilog build/zc706/export/corki_axi.v --top corki_axi --out build/zc706 --clock-mhz $(or $(CLOCK_MHZ),100) --run
 
 sensitivity: $(STAMP)
 	$(PY) -m golden.sensitivity

@@ -89,8 +89,8 @@ def design_key(robot_spec, ee_frame=None, top="dataflow", **options):
 
 
 def make_design(robot, top="dataflow", **options):
-    """The Amaranth component for `top`: "dataflow", "step" (one whole control step), "units"
-    or a unit name."""
+    """The Amaranth component for `top`: "dataflow", "step" (one whole control step),
+    "corki_axi" (the step behind the host interface, hw/host/top.py), "units" or a unit name."""
     from golden.fixed.dataflow.top import fixed_constants
     from hw import registry
     if top == "dataflow":
@@ -99,6 +99,9 @@ def make_design(robot, top="dataflow", **options):
     if top == "step":
         from hw.taskspace.control_step import ControlStep
         return ControlStep(fixed_constants(robot), **options)
+    if top == "corki_axi":
+        from hw.host.top import CorkiAxi
+        return CorkiAxi(fixed_constants(robot), **options)
     if top == "units":
         from hw.datapath.unit_wrapper import UnitWrapper
         return UnitWrapper({name: make_design(robot, name)
