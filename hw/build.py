@@ -88,9 +88,13 @@ def design_key(robot_spec, ee_frame=None, top="dataflow", **options):
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
+HOST_BUS = ("axil", "frame_in", "frame_out")
+
+
 def make_design(robot, top="dataflow", **options):
     """The Amaranth component for `top`: "dataflow", "step" (one whole control step),
-    "corki_axi" (the step behind the host interface, hw/host/top.py), "units" or a unit name."""
+    "corki_axi" (the step behind the host interface, hw/host/top.py), one of HOST_BUS (its
+    register slave and framing units alone), "units" or a unit name."""
     from golden.fixed.dataflow.top import fixed_constants
     from hw import registry
     if top == "dataflow":
@@ -102,6 +106,14 @@ def make_design(robot, top="dataflow", **options):
     if top == "corki_axi":
         from hw.host.top import CorkiAxi
         return CorkiAxi(fixed_constants(robot), **options)
+    if top in HOST_BUS:                          # the bus logic, unit by unit (resources)
+        from hw.host.axi_lite import AxiLiteRegisters
+        from hw.host.frames import FrameIn, FrameOut
+        from hw.host.registers import register_map
+        from hw.taskspace.control_step import step_layout
+        return {"axil": lambda: AxiLiteRegisters(register_map(robot)),
+                "frame_in": lambda: FrameIn(robot.n, step_layout(robot.n)),
+                "frame_out": lambda: FrameOut(robot.n)}[top]()
     if top == "units":
         from hw.datapath.unit_wrapper import UnitWrapper
         return UnitWrapper({name: make_design(robot, name)

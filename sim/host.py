@@ -99,3 +99,142 @@ def run_axi(robot_spec, words, sim="verilator", seed=1, tests="steps", ee_frame=
     path = verilog(robot_spec, ee_frame, TOP)
     env = {"CORKI_SEED": str(seed), "CORKI_PAUSE": str(pause)}
     return run_testbench(sim, path, TOP, "sim.tb_axi", vec, env, tests, "axi")
+
+
+# ---- amaranth.sim of CorkiAxi (unit-level tests, timing) ------------------------------------
+
+class SimBus:
+    """A minimal AXI4-Lite master and AXI4-Stream source for CorkiAxi in amaranth.sim (the
+    cocotb tests use cocotbext-axi on the Verilog; this is the fast unit-level model)."""
+
+    def __init__(self, dut, rng):
+        self.dut, self.rng = dut, rng
+        self.regs = {r.name: r for r in dut.regmap}
+
+    def addr(self, name, k=0):
+        return self.regs[name].offset + 4 * k
+
+    async def write(self, ctx, addr, value):
+        d = self.dut
+        ctx.set(d.s_axil_awaddr, addr)
+        ctx.set(d.s_axil_wdata, value & MASK)
+        ctx.set(d.s_axil_wstrb, 0xF)
+        ctx.set(d.s_axil_awvalid, 1)
+        ctx.set(d.s_axil_wvalid, 1)
+        ctx.set(d.s_axil_bready, 1)
+        aw = w = False
+        while not (aw and w):
+            _, _, awr, wr = await ctx.tick("sync").sample(d.s_axil_awready, d.s_axil_wready)
+            aw, w = aw or (awr and ctx.get(d.s_axil_awvalid)), w or (wr and ctx.get(d.s_axil_wvalid))
+            ctx.set(d.s_axil_awvalid, int(not aw))
+            ctx.set(d.s_axil_wvalid, int(not w))
+        while True:
+            _, _, bv, resp = await ctx.tick("sync").sample(d.s_axil_bvalid, d.s_axil_bresp)
+            if bv:
+                ctx.set(d.s_axil_bready, 0)
+                return int(resp)
+
+    async def read(self, ctx, addr):
+        d = self.dut
+        ctx.set(d.s_axil_araddr, addr)
+        ctx.set(d.s_axil_arvalid, 1)
+        ctx.set(d.s_axil_rready, 1)
+        await ctx.tick("sync").until(d.s_axil_arready)
+        ctx.set(d.s_axil_arvalid, 0)
+        data, = await ctx.tick("sync").sample(d.s_axil_rdata).until(d.s_axil_rvalid)
+        ctx.set(d.s_axil_rready, 0)
+        return int(data)
+
+    async def send(self, ctx, beats, stall=0.3):
+        d = self.dut
+        for data, last in beats:
+            while self.rng.random() < stall:
+                ctx.set(d.s_axis_tvalid, 0)
+                await ctx.tick("sync")
+            ctx.set(d.s_axis_tdata, data & MASK)
+            ctx.set(d.s_axis_tlast, last)
+            ctx.set(d.s_axis_tvalid, 1)
+            await ctx.tick("sync").until(d.s_axis_tready)
+        ctx.set(d.s_axis_tvalid, 0)
+
+
+def state_beats(words, b, trajectory, seq):
+    """Step b of `words` (sim.step.step_words) as a state frame's beats."""
+    fields = [(STATE_MAGIC << 16) | seq]
+    for f, i in state_words(len(words["q"][b]), trajectory):
+        fields.append(int(np.asarray(words[f][b]).reshape(-1)[i]))
+    return [(x, int(k == len(fields) - 1)) for k, x in enumerate(fields)]
+
+
+
+
+def bus_timing(robot, seed=1) -> dict:
+    """One step alone through CorkiAxi in amaranth.sim, no stalls: cycles from the state
+    frame's first beat to the result frame's last, the step's own `cycles`, the frames'
+    words, and the bus overhead (the difference)."""
+    import random
+    from amaranth.sim import Simulator
+    from golden.fixed.dataflow.top import fixed_constants
+    from golden.tsctc import terms
+    from hw.host.top import CorkiAxi
+    from sim.step import step_words
+    rng = np.random.default_rng(seed)
+    q, dq = robot.random_states(1, rng)
+    t = terms(robot, q, dq)
+    words = step_words(robot, q, dq, t.p + 0.01, t.R, t.dx, np.zeros((1, 6)), 400.0, 40.0,
+                       ts.DEFAULT_DAMPING)[0]
+    dut = CorkiAxi(fixed_constants(robot))
+    bus = SimBus(dut, random.Random(seed))
+    beats = state_beats(words, 0, False, 0)
+    W = 1 + len(result_words(robot.n))
+    got = {}
+
+    async def clock(ctx):
+        while True:
+            ctx.set(dut.aclk, 0)
+            await ctx.delay(5e-9)
+            ctx.set(dut.aclk, 1)
+            await ctx.delay(5e-9)
+
+    async def host(ctx):
+        ctx.set(dut.aresetn, 0)
+        await ctx.delay(3e-8)
+        ctx.set(dut.aresetn, 1)
+        ctx.set(dut.m_axis_tready, 1)
+        await ctx.tick("sync")
+        cycle, first, out = 0, None, []
+        k = 0
+        while len(out) < W and cycle < 5000:
+            if k < len(beats):
+                ctx.set(dut.s_axis_tdata, beats[k][0])
+                ctx.set(dut.s_axis_tlast, beats[k][1])
+                ctx.set(dut.s_axis_tvalid, 1)
+            else:
+                ctx.set(dut.s_axis_tvalid, 0)
+            _, _, tr, mv, md = await ctx.tick("sync").sample(
+                dut.s_axis_tready, dut.m_axis_tvalid, dut.m_axis_tdata)
+            if k < len(beats) and tr:
+                first = cycle if first is None else first
+                k += 1
+            if mv:
+                out.append(int(md))
+            cycle += 1
+        got.update(first=first, last=cycle - 1, frame=out)
+
+    sim = Simulator(dut)
+    sim.add_process(clock)
+    sim.add_testbench(host)
+    sim.run()
+    total = got["last"] - got["first"] + 1
+    step_cycles = got["frame"][1 + robot.n + 1]
+    return {"frame_in_words": len(beats), "frame_out_words": W, "total": total,
+            "step_cycles": step_cycles, "overhead": total - step_cycles}
+
+
+if __name__ == "__main__":
+    import sys
+    spec = sys.argv[1] if len(sys.argv) > 1 else "panda"
+    r = bus_timing(load_robot(spec))
+    print(f"{spec}: state frame {r['frame_in_words']} words, result frame {r['frame_out_words']}"
+          f" words; first state beat -> last result beat {r['total']} cycles, the step itself "
+          f"{r['step_cycles']}: bus overhead {r['overhead']} cycles")

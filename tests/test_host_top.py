@@ -15,73 +15,11 @@ from golden.robot import load_robot
 from golden.tsctc import terms
 from hw.host.frames import RESULT_MAGIC, STATE_MAGIC, groups_word, result_words, state_words
 from hw.host.top import CorkiAxi
+from sim.host import SimBus as Bus, state_beats
 from sim.step import model_step, step_words, with_trajectory
 
 SEED = 9191
 MASK = (1 << 32) - 1
-
-
-class Bus:
-    """A minimal AXI4-Lite master and AXI4-Stream source / sink for amaranth.sim (the cocotb
-    tests use cocotbext-axi on the Verilog; this is the fast unit-level check)."""
-
-    def __init__(self, dut, rng):
-        self.dut, self.rng = dut, rng
-        self.regs = {r.name: r for r in dut.regmap}
-
-    def addr(self, name, k=0):
-        return self.regs[name].offset + 4 * k
-
-    async def write(self, ctx, addr, value):
-        d = self.dut
-        ctx.set(d.s_axil_awaddr, addr)
-        ctx.set(d.s_axil_wdata, value & MASK)
-        ctx.set(d.s_axil_wstrb, 0xF)
-        ctx.set(d.s_axil_awvalid, 1)
-        ctx.set(d.s_axil_wvalid, 1)
-        ctx.set(d.s_axil_bready, 1)
-        aw = w = False
-        while not (aw and w):
-            _, _, awr, wr = await ctx.tick("sync").sample(d.s_axil_awready, d.s_axil_wready)
-            aw, w = aw or (awr and ctx.get(d.s_axil_awvalid)), w or (wr and ctx.get(d.s_axil_wvalid))
-            ctx.set(d.s_axil_awvalid, int(not aw))
-            ctx.set(d.s_axil_wvalid, int(not w))
-        while True:
-            _, _, bv, resp = await ctx.tick("sync").sample(d.s_axil_bvalid, d.s_axil_bresp)
-            if bv:
-                ctx.set(d.s_axil_bready, 0)
-                return int(resp)
-
-    async def read(self, ctx, addr):
-        d = self.dut
-        ctx.set(d.s_axil_araddr, addr)
-        ctx.set(d.s_axil_arvalid, 1)
-        ctx.set(d.s_axil_rready, 1)
-        await ctx.tick("sync").until(d.s_axil_arready)
-        ctx.set(d.s_axil_arvalid, 0)
-        data, = await ctx.tick("sync").sample(d.s_axil_rdata).until(d.s_axil_rvalid)
-        ctx.set(d.s_axil_rready, 0)
-        return int(data)
-
-    async def send(self, ctx, beats, stall=0.3):
-        d = self.dut
-        for data, last in beats:
-            while self.rng.random() < stall:
-                ctx.set(d.s_axis_tvalid, 0)
-                await ctx.tick("sync")
-            ctx.set(d.s_axis_tdata, data & MASK)
-            ctx.set(d.s_axis_tlast, last)
-            ctx.set(d.s_axis_tvalid, 1)
-            await ctx.tick("sync").until(d.s_axis_tready)
-        ctx.set(d.s_axis_tvalid, 0)
-
-
-def state_beats(words, b, trajectory, seq):
-    """Step b of `words` (sim.step.step_words) as a state frame's beats."""
-    fields = [(STATE_MAGIC << 16) | seq]
-    for f, i in state_words(len(words["q"][b]), trajectory):
-        fields.append(int(np.asarray(words[f][b]).reshape(-1)[i]))
-    return [(x, int(k == len(fields) - 1)) for k, x in enumerate(fields)]
 
 
 def run_top(robot, frames, setup=None, expect=None, stall_out=0.3, cycles=20000):
@@ -210,3 +148,12 @@ def test_a_segment_written_to_the_registers_gives_the_targets_of_each_tick():
     exp = expected_frames(robot, words, [0, 1, 2])
     assert [without_cycles(f, robot.n) for f in frames] == exp
     assert regs["DROPPED_FRAMES"] == 0
+
+
+def test_the_bus_adds_only_the_frames_words_to_a_step():
+    """First state beat -> last result beat = the frames' words + the step's own cycles + 1
+    (no stalls): the framing adds no cycles of its own."""
+    from sim.host import bus_timing
+    r = bus_timing(load_robot("panda"))
+    print(r)
+    assert r["overhead"] <= r["frame_in_words"] + r["frame_out_words"] + 1
