@@ -157,3 +157,13 @@ def test_the_bus_adds_only_the_frames_words_to_a_step():
     r = bus_timing(load_robot("panda"))
     print(r)
     assert r["overhead"] <= r["frame_in_words"] + r["frame_out_words"] + 1
+
+
+def test_the_committed_registers_page_is_the_generated_one():
+    """docs/REGISTERS.md is what `python -m hw.host.export --robot panda --doc ...` writes."""
+    from pathlib import Path
+    from hw.host.export import registers_page
+    page = Path(__file__).resolve().parent.parent / "docs" / "REGISTERS.md"
+    assert page.read_text() == registers_page(load_robot("panda")), (
+        "docs/REGISTERS.md is stale: python -m hw.host.export --robot panda --doc "
+        "docs/REGISTERS.md")
