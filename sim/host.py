@@ -73,6 +73,8 @@ def run_axi(robot_spec, words, sim="verilator", seed=1, tests="steps", ee_frame=
     if words.get("targets_from"):
         raise ValueError("run_axi sends host targets; a segment goes through the registers "
                          "(tests/test_host_top.py)")
+    if words.get("opts", ts.Options()).gate:
+        raise ValueError("run_axi's steps test writes THRESHOLD at random: run it gate off")
     regmap = register_map(robot)
     reg = {r.name: r for r in regmap}
     addr, value = zip(*config_writes(robot, regmap, words))
@@ -83,6 +85,7 @@ def run_axi(robot_spec, words, sim="verilator", seed=1, tests="steps", ee_frame=
                cycles_word=np.int64(1 + len(result_words(robot.n)) - 2),
                poll_addr=np.array([reg[k].offset for k in ("STATUS", "CYCLES_MAX",
                                                           "DROPPED_FRAMES", "ID")], np.int64),
+               idle_addr=np.int64(reg["THRESHOLD"].offset),
                steps_lo=np.int64(reg["STEPS"].offset),
                cycles_last=np.int64(reg["CYCLES_LAST"].offset),
                dropped=np.int64(reg["DROPPED_FRAMES"].offset),

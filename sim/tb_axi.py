@@ -7,6 +7,7 @@ Driven by environment variables (set by sim/host.py, which computes the model's 
                    frame), `frames` (B, L) uint32 state-frame words (header first), `expect`
                    (B, W) the result frames' words with the cycles word set to 0, `cycles_word`
                    (its index), `poll_addr` (registers read at random while frames flow),
+                   `idle_addr` (a register written at random meanwhile: THRESHOLD, gate off),
                    `steps_lo`, `dropped`, `bus_errors`, `status`, `kp0` (offsets),
                    `unmapped`, `read_only` (offsets for the bad-input test), `frame_error_bit`,
                    `bus_error_bit`
@@ -114,10 +115,18 @@ async def steps(dut):
             await source.send(AxiStreamFrame(to_bytes(f)))
 
     async def poll():
+        """Random register traffic beside the frames: reads of the status and counters, and
+        writes of THRESHOLD (the gate is off in this test, so they change no result) read
+        back."""
         while True:
-            addr = int(rng.choice(list(vec["poll_addr"])))
-            _, resp = await read(master, addr)
-            assert resp == OKAY
+            if rng.random() < 0.5:
+                value = rng.getrandbits(32)
+                assert await write(master, vec["idle_addr"], value) == OKAY
+                back, resp = await read(master, vec["idle_addr"])
+                assert (back, resp) == (value, OKAY), f"THRESHOLD {back:#x} != {value:#x}"
+            else:
+                _, resp = await read(master, int(rng.choice(list(vec["poll_addr"]))))
+                assert resp == OKAY
     cocotb.start_soon(feed())
     poller = cocotb.start_soon(poll())
     got, cyc = await with_timeout(receive(sink, B, cw), TIMEOUT_US, "us")
