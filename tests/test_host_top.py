@@ -167,3 +167,16 @@ def test_the_committed_registers_page_is_the_generated_one():
     assert page.read_text() == registers_page(load_robot("panda")), (
         "docs/REGISTERS.md is stale: python -m hw.host.export --robot panda --doc "
         "docs/REGISTERS.md")
+
+
+def test_the_board_flow_takes_the_exported_top(tmp_path):
+    """The real corki_axi Verilog has every port the ZC706 flow wires, and its tree is
+    written (the board tests use a fixture top; this is the exported one)."""
+    from hw.build import verilog
+    from hw.host import vivado
+    path = verilog("panda", None, "corki_axi")
+    ports = vivado.parse_ports(path.read_text(), "corki_axi")
+    vivado.check_ports(ports, "corki_axi")
+    vivado.write_tree(path, "corki_axi", tmp_path / "zc706")
+    tcl = (tmp_path / "zc706" / "build.tcl").read_text()
+    assert "xc7z045ffg900-2" in tcl and "processing_system7" in tcl
