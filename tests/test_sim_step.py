@@ -112,7 +112,8 @@ def test_step_options_joint_bias_null_space_gravity_free_rate_limit_bit_exact():
     assert np.any(flags & FLAG_RATE_LIMITED) and not np.all(flags & FLAG_RATE_LIMITED)
 
 
-@pytest.mark.parametrize("sim", [s for s in ("icarus", "verilator") if s in SIMS])
+@pytest.mark.parametrize("sim", [pytest.param(s, marks=[pytest.mark.slow] if s == "icarus" else [])
+                                 for s in ("icarus", "verilator") if s in SIMS])
 def test_trajectory_mode_steps_bit_exact_after_every_reset(sim):
     """targets_from 1 on the generated Verilog: the segment is loaded on its stream (again
     after each reset), each step's targets come from the trajectory unit at its tick (before,
