@@ -114,6 +114,21 @@ class SimBus:
         self.dut, self.rng = dut, rng
         self.regs = {r.name: r for r in dut.regmap}
 
+    async def clock(self, ctx):
+        """aclk at 100 MHz (CorkiAxi makes its domain from the port: add as a process)."""
+        while True:
+            ctx.set(self.dut.aclk, 0)
+            await ctx.delay(5e-9)
+            ctx.set(self.dut.aclk, 1)
+            await ctx.delay(5e-9)
+
+    async def reset(self, ctx):
+        """aresetn low for three periods, then one clock edge."""
+        ctx.set(self.dut.aresetn, 0)
+        await ctx.delay(3e-8)
+        ctx.set(self.dut.aresetn, 1)
+        await ctx.tick("sync")
+
     def addr(self, name, k=0):
         return self.regs[name].offset + 4 * k
 
@@ -192,19 +207,9 @@ def bus_timing(robot, seed=1) -> dict:
     W = 1 + len(result_words(robot.n))
     got = {}
 
-    async def clock(ctx):
-        while True:
-            ctx.set(dut.aclk, 0)
-            await ctx.delay(5e-9)
-            ctx.set(dut.aclk, 1)
-            await ctx.delay(5e-9)
-
     async def host(ctx):
-        ctx.set(dut.aresetn, 0)
-        await ctx.delay(3e-8)
-        ctx.set(dut.aresetn, 1)
+        await bus.reset(ctx)
         ctx.set(dut.m_axis_tready, 1)
-        await ctx.tick("sync")
         cycle, first, out = 0, None, []
         k = 0
         while len(out) < W and cycle < 5000:
@@ -225,7 +230,7 @@ def bus_timing(robot, seed=1) -> dict:
         got.update(first=first, last=cycle - 1, frame=out)
 
     sim = Simulator(dut)
-    sim.add_process(clock)
+    sim.add_process(bus.clock)
     sim.add_testbench(host)
     sim.run()
     total = got["last"] - got["first"] + 1

@@ -27,15 +27,10 @@ from cocotb.triggers import RisingEdge, with_timeout
 from cocotbext.axi import (AxiLiteBus, AxiLiteMaster, AxiResp, AxiStreamBus, AxiStreamFrame,
                            AxiStreamSink, AxiStreamSource)
 
-from sim.tb_common import seed_from_env, vectors
+from sim.tb_common import pauses, seed_from_env, vectors
 
 OKAY, SLVERR, DECERR = int(AxiResp.OKAY), int(AxiResp.SLVERR), int(AxiResp.DECERR)
 TIMEOUT_US = 20000000           # a hang fails the test instead of running forever
-
-
-def pauses(rng, p):
-    while True:
-        yield rng.random() < p
 
 
 def to_bytes(words):

@@ -23,16 +23,11 @@ from cocotb.clock import Clock
 from cocotb.triggers import ReadOnly, RisingEdge
 from cocotbext.axi import AxiLiteBus, AxiLiteMaster, AxiResp
 
-from sim.tb_common import seed_from_env, vectors
+from sim.tb_common import pauses, seed_from_env, vectors
 
 OKAY, SLVERR, DECERR = int(AxiResp.OKAY), int(AxiResp.SLVERR), int(AxiResp.DECERR)
 RW, RO, W1C = 0, 1, 2
 TIMEOUT_US = 2000               # a hung bus fails the test (the walk takes ~70 us at 100 MHz)
-
-
-def pauses(rng, p):
-    while True:
-        yield rng.random() < p
 
 
 async def setup(dut):

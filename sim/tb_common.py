@@ -38,3 +38,9 @@ def seed_from_env():
     seed = int(os.environ.get("CORKI_SEED", "1"))
     print(f"CORKI_SEED={seed}")
     return seed
+
+
+def pauses(rng, p):
+    """A cocotbext-axi pause generator: pause each cycle with probability p (rng seeded)."""
+    while True:
+        yield rng.random() < p

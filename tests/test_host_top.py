@@ -33,18 +33,8 @@ def run_top(robot, frames, setup=None, expect=None, stall_out=0.3, cycles=20000)
     expect = len(frames) if expect is None else expect
     state = {}
 
-    async def clock(ctx):
-        while True:
-            ctx.set(dut.aclk, 0)
-            await ctx.delay(5e-9)
-            ctx.set(dut.aclk, 1)
-            await ctx.delay(5e-9)
-
     async def host(ctx):
-        ctx.set(dut.aresetn, 0)
-        await ctx.delay(3e-8)
-        ctx.set(dut.aresetn, 1)
-        await ctx.tick("sync")
+        await bus.reset(ctx)
         if setup:
             await setup(ctx, bus)
         for beats in frames:
@@ -70,7 +60,7 @@ def run_top(robot, frames, setup=None, expect=None, stall_out=0.3, cycles=20000)
                     cur.clear()
 
     sim = Simulator(dut)
-    sim.add_process(clock)
+    sim.add_process(bus.clock)
     sim.add_testbench(host)
     sim.add_testbench(sink, background=True)
     sim.run()
