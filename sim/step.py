@@ -423,7 +423,9 @@ def report_programs(robot) -> int:
     tsu._MustUse__silence = True
     tsp, sch = tsu.program, tsu.sched
     names = (["poses, every group (FULL)"] + [f"poses, segment {k}" for k in ts.SEGMENTS]
-             + [f"tail, law {law}" for law in ts.LAWS])
+             + [f"tail, law {law}" for law in ts.LAWS]
+             + [f"tail before h, {law}" for law in ts.LAWS]
+             + [f"tail after h, {law}" for law in ts.LAWS])
     print(f"{robot.name}: task-space unit, lanes {tsu.full_lanes} full + {tsu.const_lanes} "
           f"constant ({sch.width}-bit) + {len(sch.recip_formats)} reciprocal")
     print(f"{'program':24s} {'statements':>10s} {'multiplies':>10s} {'slots':>6s} "
