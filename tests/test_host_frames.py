@@ -141,3 +141,40 @@ def test_result_frames_carry_every_field_under_back_pressure():
         assert words[1:1 + n] == r["tau"]
         assert words[1 + n:] == [r["flags"], r["cycles"],
                                  groups_word(r["updated"], r["expired"], r["early"])]
+
+
+def test_a_frame_keeps_the_mode_of_its_header_when_the_register_changes():
+    """CONTROL.TRAJECTORY flips while a host-target frame is being read: the frame is still
+    read as one (its length), and `mode` offered with it says so (the step's target source)."""
+    n = load_robot("panda").n
+    rng = random.Random(SEED + 3)
+    beats, words = state_frame(n, False, 5, rng)
+    dut = FrameIn(n, step_layout(n))
+    got = []
+
+    async def source(ctx):
+        ctx.set(dut.run, 1)
+        ctx.set(dut.trajectory, 0)
+        for k, (d, last) in enumerate(beats):
+            ctx.set(dut.i.payload.data, d)
+            ctx.set(dut.i.payload.last, last)
+            ctx.set(dut.i.valid, 1)
+            await ctx.tick().until(dut.i.ready)
+            ctx.set(dut.trajectory, 1)          # the host switches modes after the header
+        ctx.set(dut.i.valid, 0)
+
+    async def sink(ctx):
+        ctx.set(dut.steps.ready, 1)
+        async for clk, rst, v, mode, seq in ctx.tick().sample(
+                dut.steps.valid, dut.mode, dut.seq):
+            if v:
+                p = ctx.get(dut.steps.payload)
+                got.append((int(mode), int(seq), {(f, i): int(getattr(p, f)[i]) & MASK
+                                                  for f, i in state_words(n, False)}))
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    sim.add_testbench(source)
+    sim.add_testbench(sink, background=True)
+    sim.run_until(200e-8)
+    assert got == [(0, 5, words)]

@@ -170,3 +170,43 @@ def test_the_board_flow_takes_the_exported_top(tmp_path):
     vivado.write_tree(path, "corki_axi", tmp_path / "zc706")
     tcl = (tmp_path / "zc706" / "build.tcl").read_text()
     assert "xc7z045ffg900-2" in tcl and "processing_system7" in tcl
+
+
+def test_soft_reset_during_a_result_frame_lets_it_end_with_its_tlast():
+    """SOFT_RESET written while the result frame is half out (m_axis stalled): the frame still
+    ends whole with TLAST on its last word and equals the model's; the datapath is reset."""
+    robot = load_robot("panda")
+    words = random_steps(robot, 1, np.random.default_rng(SEED + 3))
+    dut = CorkiAxi(fixed_constants(robot))
+    bus = Bus(dut, random.Random(SEED))
+    W = 1 + len(result_words(robot.n))
+    beats_out = []
+    ctl = bus.regs["CONTROL"]
+
+    async def host(ctx):
+        await bus.reset(ctx)
+        await bus.send(ctx, state_beats(words, 0, False, 3), stall=0.0)
+        await ctx.tick("sync").until(dut.m_axis_tvalid)
+        for _ in range(3):                          # take three words, then reset
+            ctx.set(dut.m_axis_tready, 1)
+            _, _, d, last = await ctx.tick("sync").sample(dut.m_axis_tdata, dut.m_axis_tlast)
+            beats_out.append((int(d), int(last)))
+        ctx.set(dut.m_axis_tready, 0)
+        value = (1 << ctl.field("RUN").bit) | (1 << ctl.field("SOFT_RESET").bit)
+        assert await bus.write(ctx, bus.addr("CONTROL"), value) == 0
+        ctx.set(dut.m_axis_tready, 1)
+        while len(beats_out) < W + 2:
+            _, _, v, d, last = await ctx.tick("sync").sample(
+                dut.m_axis_tvalid, dut.m_axis_tdata, dut.m_axis_tlast)
+            if v:
+                beats_out.append((int(d), int(last)))
+            if beats_out[-1][1] or len(beats_out) >= W:
+                break
+
+    sim = Simulator(dut)
+    sim.add_process(bus.clock)
+    sim.add_testbench(host)
+    sim.run()
+    assert [last for _, last in beats_out] == [0] * (W - 1) + [1]
+    exp = expected_frames(robot, words, [3])[0]
+    assert without_cycles([d for d, _ in beats_out], robot.n) == exp

@@ -141,16 +141,23 @@ class Corki:
             raise ValueError(f"q and dq must have {self.n} entries each")
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
             raise ValueError("q and dq must be finite")
-        qf, dqf, _ = quantize_states(q[None], dq[None])
+        qf, dqf, sat = quantize_states(q[None], dq[None])
+        if sat[0]:
+            raise ValueError("q or dq is outside its word's range (ANGLE, JOINT_VEL)")
         words = {"q": qf[0], "dq": dqf[0]}
         if self.trajectory:
-            if tick is None or not np.isfinite(tick) or int(tick) != tick:
-                raise ValueError("trajectory mode: a step needs an integer tick")
+            if (tick is None or not np.isfinite(tick) or int(tick) != tick
+                    or not -(1 << 31) <= int(tick) < 1 << 31):
+                raise ValueError("trajectory mode: a step needs an integer tick (32-bit)")
             words["tick"] = [int(tick)]
         else:
             targets = [p_d, R_d, dx_d, ddx_d]
             if any(x is None for x in targets):
                 raise ValueError("host-target mode: a step needs p_d, R_d, dx_d and ddx_d")
+            for name, x, shape in zip(("p_d", "R_d", "dx_d", "ddx_d"), targets,
+                                      ((3,), (3, 3), (6,), (6,))):
+                if np.shape(x) != shape:
+                    raise ValueError(f"{name} must have shape {shape}, got {np.shape(x)}")
             if not all(np.all(np.isfinite(np.asarray(x, float))) for x in targets):
                 raise ValueError("targets must be finite")
             pd, Rd, dxd, ddxd, sat = ts.targets_fixed(*targets, 1)

@@ -16,7 +16,8 @@ A state frame with a wrong magic, or whose TLAST comes before or after its last 
 dropped whole (the words up to its TLAST are consumed) and reported on `dropped` (one pulse per
 frame: the top counts them and sets STATUS.FRAME_ERROR); the next frame is read from its header
 on. The word count is fixed by the mode sampled at the frame's header, so a host that changes
-CONTROL.TRAJECTORY between frames gets the new length from the next header on.
+CONTROL.TRAJECTORY between frames gets the new length from the next header on, and the step
+uses the frame's mode (FrameIn.mode), whatever the register says by the time it runs.
 """
 from __future__ import annotations
 
@@ -78,6 +79,8 @@ class FrameIn(wiring.Component):
                         a whole frame's words; the fields the mode does not send are 0
         seq         Out the frame's header seq, valid with `steps` (the top queues it for the
                         result frame)
+        mode        Out the frame's mode (TRAJECTORY as sampled at its header), valid with
+                        `steps`: the step's target source must be this, not the live register
         trajectory  In  CONTROL.TRAJECTORY, sampled at each header
         run         In  CONTROL.RUN: 0 holds i.ready low (the host's stream stalls)
         dropped     Out one-cycle pulse per dropped (malformed) frame
@@ -91,7 +94,8 @@ class FrameIn(wiring.Component):
         self.lengths = {t: len(state_words(n, t)) for t in (False, True)}
         super().__init__({"i": In(stream.Signature(BEAT)),
                           "steps": Out(stream.Signature(step_layout)),
-                          "seq": Out(SEQ_BITS), "trajectory": In(1), "run": In(1),
+                          "seq": Out(SEQ_BITS), "mode": Out(1), "trajectory": In(1),
+                          "run": In(1),
                           "dropped": Out(1)})
 
     def elaborate(self, platform):
@@ -145,7 +149,8 @@ class FrameIn(wiring.Component):
             with m.If(traj == mode):
                 for j, (field, idx) in enumerate(state_words(n, mode)):
                     m.d.comb += getattr(out, field)[idx].eq(buf[j])
-        m.d.comb += [self.steps.valid.eq(state == _In.OFFER), self.seq.eq(seq)]
+        m.d.comb += [self.steps.valid.eq(state == _In.OFFER), self.seq.eq(seq),
+                     self.mode.eq(traj)]
         with m.If(self.steps.valid & self.steps.ready):
             m.d.sync += state.eq(_In.HEADER)
         return m

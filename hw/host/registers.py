@@ -299,17 +299,21 @@ def register_map(robot) -> RegisterMap:
     control = (
         Field("RUN", 0, 1, "1: state frames are accepted; 0 stalls the input stream",
               "rw", 1),
-        Field("SOFT_RESET", 1, 1, "write 1: a one-cycle pulse that resets the datapath (not the "
-              "registers); reads 0", "pulse"),
+        Field("SOFT_RESET", 1, 1, "write 1: a one-cycle pulse that resets the datapath and the "
+              "frame input (not the registers, the counters or a result frame already begun); "
+              "the trajectory unit forgets its segment: write the last SEGMENT word again; "
+              "reads 0", "pulse"),
         Field("GATE", 2, 1, "the approximation gate's enable (0: every group recomputed)", "rw"),
-        Field("TRAJECTORY", 3, 1, "1: a step's targets come from the trajectory unit "
-              "(ControlStep.targets_from); 0: from the state frame", "rw"),
+        Field("TRAJECTORY", 3, 1, "1: state frames carry a tick and their targets come from "
+              "the trajectory unit (a segment must be loaded, or the stream stalls); 0: frames "
+              "carry the targets. Sampled at each frame's header", "rw"),
         Field("GRAVITY_FREE", 4, 1, "1: output tau - g(q)", "rw"),
         Field("LAW", 5, _bits_for(len(cs.LAWS)),
               f"control law, an index into golden.fixed.taskspace.control_step.LAWS ({law_names})",
               "rw"),
-        Field("CLEAR_COUNTERS", 6, 1, "write 1: a one-cycle pulse that clears the counters "
-              "(STEPS .. BUS_ERRORS); reads 0", "pulse"),
+        Field("CLEAR_COUNTERS", 6, 1, "write 1: a one-cycle pulse that clears STEPS, "
+              "CYCLES_LAST, CYCLES_MAX, DROPPED_FRAMES and BUS_ERRORS (not UPDATES / SKIPS: "
+              "SOFT_RESET clears those); reads 0", "pulse"),
     )
     status = (
         *_flag_fields(),

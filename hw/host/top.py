@@ -13,11 +13,14 @@ Ports (flat, the names external checks and hw/host/vivado.py use):
     m_axis_tdata/tvalid/tready/tlast   AXI4-Stream master, 32 bits: result frames
                              (frame format: hw/host/frames.py, docs/REGISTERS.md)
 Behaviour: CONTROL's fields drive ControlStep's option ports (RUN gates the state stream,
-TRAJECTORY selects the targets' source and the frame length); a write of the last SEGMENT word
-hands the segment to the trajectory unit (held until it takes it); SOFT_RESET resets
-ControlStep, the framing and the segment hold (not the registers or the counters below; a
-frame cut by it is dropped as malformed); CLEAR_COUNTERS zeroes STEPS, CYCLES_LAST,
-CYCLES_MAX, DROPPED_FRAMES (UPDATES / SKIPS are the gate's own and clear with SOFT_RESET).
+TRAJECTORY selects the frame length and, through each frame's own mode, the targets' source);
+a write of the last SEGMENT word hands the segment to the trajectory unit (held until it takes
+it); SOFT_RESET resets ControlStep (its trajectory unit forgets the segment: write the last
+SEGMENT word again), the frame input, the seq queue and the segment hold, but not the
+registers, the counters below or a result frame already begun (it ends with its TLAST); a
+state frame cut by it is dropped as malformed, one complete but not yet taken is lost without
+a count; CLEAR_COUNTERS zeroes STEPS, CYCLES_LAST, CYCLES_MAX, DROPPED_FRAMES and BUS_ERRORS
+(UPDATES / SKIPS are the gate's own and clear with SOFT_RESET).
 STATUS collects every result's flags and FRAME_ERROR (a dropped frame). Latency added to a
 step by the framing: the state frame's words (one a cycle) before it, the result frame's
 (1 + n + 3) after it.
@@ -69,9 +72,11 @@ class CorkiAxi(wiring.Component):
         fin = FrameIn(self.n, step_layout(self.n))
         fout = FrameOut(self.n)
         seqq = fifo.SyncFIFO(width=SEQ_BITS, depth=SEQ_DEPTH)
-        for name, unit in (("step", step), ("frame_in", fin), ("frame_out", fout),
-                           ("seq", seqq)):
+        # SOFT_RESET resets the step, the frame input and the seq queue; not FrameOut: a
+        # result frame it has begun always ends with its TLAST (the AXI4-Stream rule)
+        for name, unit in (("step", step), ("frame_in", fin), ("seq", seqq)):
             m.submodules[name] = ResetInserter(soft)(unit)
+        m.submodules.frame_out = fout
         self._streams(m, fin, step, fout, seqq, regs)
         self._configure(m, step, regs, soft)
         self._counters(m, fin, step, fout, seqq, regs)
@@ -91,6 +96,7 @@ class CorkiAxi(wiring.Component):
                      fin.i.valid.eq(self.s_axis_tvalid), self.s_axis_tready.eq(fin.i.ready),
                      fin.run.eq(regs.control.run), fin.trajectory.eq(regs.control.trajectory)]
         m.d.comb += [step.steps.payload.eq(fin.steps.payload),
+                     step.targets_from.eq(fin.mode),      # the frame's own mode
                      step.steps.valid.eq(fin.steps.valid & seqq.w_rdy),
                      fin.steps.ready.eq(step.steps.ready & seqq.w_rdy),
                      seqq.w_data.eq(fin.seq),
@@ -115,7 +121,7 @@ class CorkiAxi(wiring.Component):
                      step.law.eq(ctl.law), step.kn.eq(regs.kn),
                      step.gravity_free.eq(ctl.gravity_free), step.rate_limit.eq(regs.rate_limit),
                      step.gate.eq(ctl.gate), step.threshold.eq(regs.threshold),
-                     step.factors.eq(regs.factors), step.targets_from.eq(ctl.trajectory)]
+                     step.factors.eq(regs.factors)]
         held = Signal.like(step.segment.payload)
         waiting = Signal()
         m.d.comb += [step.segment.payload.eq(held), step.segment.valid.eq(waiting)]

@@ -161,7 +161,8 @@ class ControlStep(wiring.Component):
         result   Out stream step_result_layout
         kp, kv   In  6 GAIN words each (per task axis), damping In DAMPING word, law In
                      (golden.fixed.taskspace.control_step.LAWS index), kn In GAIN word (null-space
-                     damping): sampled when a step's items enter the task-space unit;
+                     damping): sampled when a step's items enter the task-space unit (the law
+                     at its first item, for all its tail items);
         gravity_free In, rate_limit In TORQUE word (0: off): the output stage's options
         segment  In  stream hw.taskspace.trajectory.segment_layout(): loads the trajectory unit
         targets_from In  0: a step's targets are its own words; 1: the trajectory unit's at
@@ -276,6 +277,7 @@ class ControlStep(wiring.Component):
         whole = Signal()                    # ... in one item (a FULL step), else split at h
         ee_done = Signal()                  # the split tail's part before h is accepted
         step_decision = Signal.like(gate.decision.payload)   # the gate's, for the stamp
+        step_law = Signal.like(self.law)    # the law, sampled at the step's first item
         accepted_at = Signal(32)
         m.d.comb += dfl.pose_addr.eq(bank * n + link)
         use_traj = Signal()                 # this step's targets come from the trajectory unit
@@ -345,7 +347,7 @@ class ControlStep(wiring.Component):
         targets_in = ~use_traj | have_traj
         item_ee = item1_due & ~whole & ~ee_done & dfl.ee_valid & targets_in
         item1 = item1_due & (whole | ee_done) & dfl.result.valid & targets_in
-        tail = Mux(item_ee, model.TAIL_EE, Mux(whole, model.TAIL, model.TAIL_H)) + self.law
+        tail = Mux(item_ee, model.TAIL_EE, Mux(whole, model.TAIL, model.TAIL_H)) + step_law
         m.d.comb += [ip.meta.link.eq(Mux(first, Mux(full, model.FULL, 1 + seg["always"]),
                                          Mux(segments.any(), 1 + next_seg, tail))),
                      ip.meta.flags.eq(Mux(item1, res.flags | Mux(use_traj, held.flags, 0), 0)),
@@ -354,7 +356,8 @@ class ControlStep(wiring.Component):
         with m.If(taken & first):
             m.d.comb += gate.decision.ready.eq(1)
             m.d.sync += [item0.eq(0), segments.eq(Mux(full, 0, first_seg)),
-                         item1_due.eq(full), whole.eq(full), step_decision.eq(decision)]
+                         item1_due.eq(full), whole.eq(full), step_decision.eq(decision),
+                         step_law.eq(self.law)]
         with m.If(taken & ~first & segments.any()):
             rest = segments & ~(1 << next_seg)
             m.d.sync += [segments.eq(rest), item1_due.eq(~rest.any())]
@@ -383,7 +386,12 @@ class ControlStep(wiring.Component):
             m.d.sync += flags0.eq(Mux(tail_out, 0, flags0 | tsu.o.payload.meta.flags))
         out = self.result.payload
         stamp = sq.r_data[:32]
-        m.d.comb += [out.eq(ost.o.payload), out.cycles.eq(now - stamp),
+        # tau is valid the cycle after the output stage takes it: that time, not the time the
+        # result is taken downstream, ends `cycles` (back-pressure does not count)
+        valid_at = Signal(32)
+        with m.If(ost.i.valid & ost.i.ready):
+            m.d.sync += valid_at.eq(now + 1)
+        m.d.comb += [out.eq(ost.o.payload), out.cycles.eq(valid_at - stamp),
                      out.updated.eq(sq.r_data[32:32 + G]), out.expired.eq(sq.r_data[32 + G]),
                      out.early.eq(sq.r_data[33 + G]),
                      self.result.valid.eq(ost.o.valid & sq.r_rdy),
