@@ -150,12 +150,12 @@ def test_the_bus_adds_only_the_frames_words_to_a_step():
 
 
 def test_the_committed_registers_page_is_the_generated_one():
-    """docs/REGISTERS.md is what `python -m hw.host.export --robot panda --doc ...` writes."""
+    """docs/REGISTERS.md is what `python -m hw.export --robot panda --doc ...` writes."""
     from pathlib import Path
     from hw.host.export import registers_page
     page = Path(__file__).resolve().parent.parent / "docs" / "REGISTERS.md"
     assert page.read_text() == registers_page(load_robot("panda")), (
-        "docs/REGISTERS.md is stale: python -m hw.host.export --robot panda --doc "
+        "docs/REGISTERS.md is stale: python -m hw.export --robot panda --doc "
         "docs/REGISTERS.md")
 
 
