@@ -65,7 +65,7 @@ def main(argv=None) -> int:
         for kind, path in export(args.robot, args.out, args.ee_frame).items():
             print(f"{kind}: {path}")
     except (ValueError, FileNotFoundError, KeyError) as e:
-        print(f"hw.host.export: {e}", file=sys.stderr)
+        print(f"hw.export: {e}", file=sys.stderr)
         return 1
     return 0
 
