@@ -63,15 +63,17 @@ def trajectory_targets(words):
     return new, ft.expired, ft.early, np.where(ft.saturated, FLAG_OVERFLOW, 0)
 
 
-def model_step(robot, words):
-    """Bit-accurate model of ControlStep on `words` -> (dataflow dict, TaskSpaceOut)."""
+def model_step(robot, words, carry=None):
+    """Bit-accurate model of ControlStep on `words` -> (dataflow dict, TaskSpaceOut).
+    carry (golden.fixed.taskspace.control_step.Carry): the steps continue from that state,
+    which is updated in place (a closed loop runs one step per call); None: from reset."""
     words, expired, early, tflags = trajectory_targets(words)
     df = run_dataflow(fixed_constants(robot), words["q"], words["dq"])
     df["flags"] = np.asarray(df["flags"], dtype=np.int64) | tflags
     B = len(words["q"])
     out = ts.run_taskspace_fixed(robot, df, words["p_d"], words["R_d"].reshape(B, 3, 3),
                                  words["dx_d"], words["ddx_d"], words["kp"], words["kv"],
-                                 words["damping"], words.get("opts", ts.Options()))
+                                 words["damping"], words.get("opts", ts.Options()), carry)
     out.expired, out.early = expired, early
     return df, out
 

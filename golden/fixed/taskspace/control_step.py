@@ -43,7 +43,7 @@ pivot <= 0 is taken as one LSB (FLAG_PIVOT).
 from __future__ import annotations
 
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -965,15 +965,32 @@ def step_programs(updated: int, law: str = "paper") -> list:
             TAIL_EE + k, TAIL_H + k]
 
 
+@dataclass
+class Carry:
+    """What the accelerator keeps from one step to the next until a reset, for models that
+    run steps one call at a time (a closed loop): the gate's registers, the task-space
+    registers a gated step may reuse, and the last output tau (the rate limit's reference;
+    None: zeros, as after reset)."""
+    n: int
+    gate: gate.GateState = None
+    regs: dict = field(default_factory=dict)
+    last_tau: np.ndarray = None
+
+    def __post_init__(self):
+        if self.gate is None:
+            self.gate = gate.GateState(self.n)
+
+
 def run_program(tsp: TaskSpaceProgram, words: dict, in_flags, opts: Options = Options(),
-                q=None):
+                q=None, carry: Carry = None):
     """Execute a step's programs on input words -> (regs, tau_raw, tau, flags (B,), stats,
     updated (B,)). Gate off: every state on its own (FULL and the tail, vectorised). Gate on:
-    the states are consecutive steps from reset (q: their clamped ANGLE ints (B, n)), each
-    reusing the registers of the groups the gate skips."""
+    the states are consecutive steps (q: their clamped ANGLE ints (B, n)), each reusing the
+    registers of the groups the gate skips. carry: the state the steps continue from (None:
+    from reset), updated in place; with it the gate state follows gate-off steps too."""
     batch = len(next(iter(words.values())))
     if opts.gate:
-        return _run_gated(tsp, words, in_flags, opts, q)
+        return _run_gated(tsp, words, in_flags, opts, q, carry)
     regs = dict(words)
     events = {}
     stats = _Stats(tsp, batch)
@@ -982,13 +999,23 @@ def run_program(tsp: TaskSpaceProgram, words: dict, in_flags, opts: Options = Op
         regs, s = execute(prog, regs, batch, events=events, on_result=stats)
         sat |= s
     updated = np.full(batch, gate.ALL_UPDATED, dtype=np.int64)
-    return (regs, *_finish_step(tsp, regs, batch, opts, in_flags, sat, events.get("pivot", False)),
-            stats, updated)
+    if carry is not None:
+        if q is None or len(q) != batch:
+            raise ValueError("a carried state needs the clamped q of every step")
+        for b in range(batch):        # the RTL's gate registers follow every step
+            gate.decide(tsp.robot, carry.gate, q[b], int(words["damping"][b]), opts.threshold,
+                        False, opts.factors)
+        carry.regs = {k: np.asarray(v)[-1:] for k, v in regs.items()}
+    return (regs, *_finish_step(tsp, regs, batch, opts, in_flags, sat, events.get("pivot", False),
+                                carry), stats, updated)
 
 
-def _finish_step(tsp, regs, batch, opts, in_flags, sat, pivot):
+def _finish_step(tsp, regs, batch, opts, in_flags, sat, pivot, carry=None):
     """Output stage and flags of executed steps -> (tau_raw, tau, flags)."""
-    raw, tau, clamped, limited, near = output_stage(tsp, regs, batch, opts)
+    prev = None if carry is None else carry.last_tau
+    raw, tau, clamped, limited, near = output_stage(tsp, regs, batch, opts, prev)
+    if carry is not None:
+        carry.last_tau = tau[-1].copy()
     flags = np.asarray(in_flags, dtype=np.int64).copy()
     flags |= np.where(sat, FLAG_OVERFLOW, 0)
     flags |= np.where(np.asarray(pivot), FLAG_PIVOT, 0)
@@ -998,13 +1025,13 @@ def _finish_step(tsp, regs, batch, opts, in_flags, sat, pivot):
     return raw, tau, flags
 
 
-def _run_gated(tsp, words, in_flags, opts, q):
+def _run_gated(tsp, words, in_flags, opts, q, carry=None):
     """run_program with the gate on: one state after the other on persistent registers."""
     batch = len(next(iter(words.values())))
     if q is None or len(q) != batch:
         raise ValueError("the gate needs the clamped q of every step")
-    state = gate.GateState(tsp.robot.n)
-    regs, snaps = {}, []
+    carry = Carry(tsp.robot.n) if carry is None else carry
+    state, regs, snaps = carry.gate, dict(carry.regs), []
     stats = _Stats(tsp, batch)
     sat = np.zeros(batch, dtype=bool)
     pivot = np.zeros(batch, dtype=bool)
@@ -1020,10 +1047,12 @@ def _run_gated(tsp, words, in_flags, opts, q):
         pivot[b] = bool(np.any(events.get("pivot", False)))
         snaps.append(dict(regs))
     # (a register only the split tail writes has no value after a FULL step: left out)
+    carry.regs = snaps[-1]
     common = set.intersection(*(set(sn) for sn in snaps))
     regs = {k: np.concatenate([np.asarray(sn[k]) for sn in snaps]) for k in common}
     stats.sat_by = {}                      # per state, not per batch, on this path
-    return (regs, *_finish_step(tsp, regs, batch, opts, in_flags, sat, pivot), stats, updated)
+    return (regs, *_finish_step(tsp, regs, batch, opts, in_flags, sat, pivot, carry), stats,
+            updated)
 
 
 def _matrix(tsp, regs, names, shape):
@@ -1054,10 +1083,11 @@ def run_taskspace(robot, df: dict, p_d, R_d, dx_d, ddx_d, kp, kv,
 
 
 def run_taskspace_fixed(robot, df: dict, pd, Rd, dxd, ddxd, kp, kv, damping,
-                        opts: Options = Options()) -> TaskSpaceOut:
+                        opts: Options = Options(), carry: Carry = None) -> TaskSpaceOut:
     """The task-space chain on fixed-point words, exactly what the RTL's task-space unit is
     given: pd (B,3) POS, Rd (B,3,3) ROT, dxd, ddxd (B,6), kp, kv (B,6) GAIN, damping (B,)
-    DAMPING ints; df as in run_taskspace (its flags are carried into the result's)."""
+    DAMPING ints; df as in run_taskspace (its flags are carried into the result's). carry:
+    continue from that state (Carry, updated in place) rather than from reset."""
     B = df["p"].shape[0]
     tsp = build_program(robot)
     words = input_words(tsp, df, np.asarray(pd), np.asarray(Rd), np.asarray(dxd),
@@ -1066,7 +1096,7 @@ def run_taskspace_fixed(robot, df: dict, pd, Rd, dxd, ddxd, kp, kv, damping,
                         opts.kn)
     flags0 = np.asarray(df.get("flags", np.zeros(B, dtype=np.int64)), dtype=np.int64)
     q = df.get("q_clamped")
-    regs, raw, tau, flags, st, updated = run_program(tsp, words, flags0, opts, q)
+    regs, raw, tau, flags, st, updated = run_program(tsp, words, flags0, opts, q, carry)
     n = robot.n
 
     def vec(prefix, k):

@@ -1,0 +1,287 @@
+"""Closed loop: trajectory segments -> the controller -> a simulated robot (MuJoCo), at 1 kHz.
+
+    python -m sim.closed_loop --robot NAME_OR_URDF --segments SEG.npz [--ee-frame F]
+        [--q0 Q0,...] --controller golden|fixed|rtl [--sim verilator|icarus]
+        [--plant exact|mismatch] [--gate on|off] [--threshold T] [--law paper|joint-bias]
+        [--kp KP --kv KV] [--kn KN] [--damping D] [--rate-limit NM_PER_STEP] [--rate HZ]
+        [--hold S] --out OUT.npz
+
+Each control tick k (t = k / rate) the active segment (the last one whose t0 <= t; the last
+segment holds its final pose once it ends) gives the targets, the controller turns the
+plant's (q, dq) into tau, and the plant (sim/plant.py: RK4, tau held for the period) moves.
+The episode starts at rest at q0 (default: golden.robot.Robot.q_home, the middle of every
+joint's range) and runs until the last segment ends, plus --hold seconds.
+
+Controllers:
+    golden  the float TS-CTC (golden.tsctc.control, clamped; the float segment), no gate
+    fixed   the bit-accurate model of the accelerator, one step per call with the state the
+            RTL keeps between steps (gate, reused matrices, last tau), targets from the
+            trajectory unit's model
+    rtl     the Verilog top corki_axi in cocotb (sim/tb_closed_loop.py): the host driver
+            (hw/host/driver.py) loads each segment into the trajectory unit and sends
+            (q, dq, tick) frames over AXI4-Stream; bit-exact with `fixed` on the same episode
+
+OUT.npz: t (K,), q, dq, tau (K, n), p, p_d (K, 3), R, R_d (K, 3, 3), flags (K,), cycles (K,)
+(the accelerator's CYCLES word: rtl only, 0 for golden and fixed), updated (K, 3) bool
+(J, M, Lambda recomputed). Printed: tracking RMSE and max error (position mm, orientation
+mrad), the fraction of updates skipped per matrix group, the flags raised.
+A bad file, shape, value or option gives one line on stderr and exit status 2.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from golden.fixed.datapath import formats
+from golden.fixed.taskspace.gate import GROUP_NAMES
+
+CONTROLLERS = ("golden", "fixed", "rtl")
+FLAG_NAMES = {getattr(formats, k): k[len("FLAG_"):].lower() for k in dir(formats)
+              if k.startswith("FLAG_") and k != "FLAG_BITS"}
+TOP = "corki_axi"
+
+
+@dataclass
+class Episode:
+    """One closed-loop run's settings (the command line's options, SI units)."""
+    robot: str
+    segments: np.ndarray            # (S, golden.trajectory.WIDTH) flat segments
+    controller: str = "fixed"
+    ee_frame: str = None
+    q0: np.ndarray = None           # None: the robot's q_home
+    plant: str = "exact"
+    gate: bool = False
+    threshold: float = 0.0
+    law: str = "paper"
+    kp: float = 400.0
+    kv: float = 40.0
+    kn: float = 0.0
+    damping: float = 0.01
+    rate_limit: float = None        # N m per step, None: off
+    rate: float = 1000.0            # control rate, Hz
+    hold: float = 0.0               # s after the last segment's end
+    sim: str = "verilator"
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.rate
+
+    def segment_list(self):
+        from golden.trajectory import Segment
+        return [Segment.from_array(row) for row in np.atleast_2d(self.segments)]
+
+    def ticks(self) -> int:
+        """Number of control steps: through the last segment's end, plus the hold."""
+        end = max(s.t_end for s in self.segment_list()) + self.hold
+        return int(np.floor(end / self.period + 1e-9)) + 1
+
+
+@dataclass
+class StepOut:
+    """What one controller step returns: tau (n,) N m as applied, flags, cycles, updated
+    (bool per group), the targets it used (p_d (3,), R_d (3, 3))."""
+    tau: np.ndarray
+    flags: int
+    cycles: int
+    updated: tuple
+    p_d: np.ndarray
+    R_d: np.ndarray
+
+
+def active_segment(starts, t) -> int:
+    """Index of the segment that drives time t: the last one started by t (else the first)."""
+    return max(int(np.searchsorted(starts, t + 1e-12, side="right")) - 1, 0)
+
+
+class GoldenController:
+    """golden.tsctc.control in float, clamped to the effort limits and (if set) rate limited;
+    targets from the float segment (before its start: its start pose at rest)."""
+
+    def __init__(self, robot, ep: Episode):
+        if ep.gate:
+            raise ValueError("the gate exists in the fixed model and the RTL: use "
+                             "--controller fixed or rtl with --gate on")
+        self.robot, self.ep, self.last = robot, ep, np.zeros(robot.n)
+        self.segments = ep.segment_list()
+        self.segment = None
+
+    async def load(self, i):
+        self.segment = self.segments[i]
+
+    async def step(self, q, dq, k) -> StepOut:
+        from golden.tsctc import clamp_torque, control
+        ep, seg = self.ep, self.segment
+        t = k * ep.period
+        sp = seg.evaluate(max(t, seg.t0))
+        dx, ddx = (sp.dx[0], sp.ddx[0]) if t >= seg.t0 else (np.zeros(6), np.zeros(6))
+        tau = control(self.robot, q, dq, sp.p[0], sp.R[0], dx, ddx, ep.kp, ep.kv,
+                      ep.damping, ep.kn, ep.law)
+        tau, clamped = clamp_torque(self.robot, tau)
+        flags = formats.FLAG_TAU_CLAMPED if clamped else 0
+        if ep.rate_limit is not None:
+            limited = np.clip(tau, self.last - ep.rate_limit, self.last + ep.rate_limit)
+            flags |= formats.FLAG_RATE_LIMITED if np.any(limited != tau) else 0
+            tau = limited
+        self.last = tau
+        return StepOut(tau, int(flags), 0, (True,) * len(GROUP_NAMES), sp.p[0], sp.R[0])
+
+
+class FixedController:
+    """The accelerator's bit-accurate model one step per call: the same words the driver
+    sends (sim.step.step_words), the state the RTL keeps between steps (Carry), targets from
+    the trajectory unit's model at each tick."""
+
+    def __init__(self, robot, ep: Episode):
+        from golden.fixed.taskspace.control_step import Carry
+        from golden.fixed.taskspace.trajectory import pack_segment
+        self.robot, self.ep = robot, ep
+        self.packed = [pack_segment(s, ep.period) for s in ep.segment_list()]
+        self.carry = Carry(robot.n)
+        self.segment = None
+
+    async def load(self, i):
+        self.segment = self.packed[i]
+
+    async def step(self, q, dq, k) -> StepOut:
+        from golden.fixed.taskspace.trajectory import evaluate_fixed
+        from sim.step import model_step, step_words, with_trajectory
+        ep = self.ep
+        words, host = step_words(self.robot, q[None], dq[None], np.zeros((1, 3)), np.eye(3)[None],
+                                 np.zeros((1, 6)), np.zeros((1, 6)), ep.kp, ep.kv, ep.damping,
+                                 ep.law, ep.kn, False, ep.rate_limit, ep.gate, ep.threshold)
+        if host[0]:
+            raise ValueError(f"tick {k}: q or dq is outside its word's range")
+        _, out = model_step(self.robot, with_trajectory(words, self.segment, [k]), self.carry)
+        sp = evaluate_fixed(self.segment, [k]).si()
+        updated = tuple(bool(out.updated[0] >> g & 1) for g in range(len(GROUP_NAMES)))
+        return StepOut(out.tau[0] * formats.TORQUE.lsb, int(out.flags[0]), 0, updated,
+                       sp.p[0], sp.R[0])
+
+
+class DriverController:
+    """The accelerator through the host driver (hw.host.driver.Corki) on any backend: each
+    segment into the trajectory unit, one (q, dq, tick) frame per step."""
+
+    def __init__(self, driver, ep: Episode):
+        from golden.fixed.taskspace.trajectory import pack_segment
+        self.driver, self.ep = driver, ep
+        self.packed = [pack_segment(s, ep.period) for s in ep.segment_list()]
+        self.segment = None
+
+    async def configure(self):
+        ep = self.ep
+        await self.driver.configure(kp=ep.kp, kv=ep.kv, damping=ep.damping, law=ep.law,
+                                    kn=ep.kn, rate_limit=ep.rate_limit, gate=ep.gate,
+                                    threshold=ep.threshold, trajectory=True)
+
+    async def load(self, i):
+        self.segment = self.packed[i]
+        await self.driver.load_segment(self.segment)
+
+    async def step(self, q, dq, k) -> StepOut:
+        from golden.fixed.taskspace.trajectory import evaluate_fixed
+        res = await self.driver.step(q, dq, tick=k)
+        sp = evaluate_fixed(self.segment, [k]).si()   # the targets the unit computed
+        return StepOut(res.tau, res.flags, res.cycles, res.updated, sp.p[0], sp.R[0])
+
+
+async def run_episode(ep: Episode, robot, controller, progress=False) -> dict:
+    """Run the episode on a fresh plant -> the OUT.npz arrays (module docstring)."""
+    from sim.plant import Plant
+    plant = Plant(robot, ep.plant, ep.period)
+    plant.reset(robot.q_home if ep.q0 is None else ep.q0)
+    starts = np.array([s.t0 for s in ep.segment_list()])
+    K, active = ep.ticks(), None
+    rec = {k: [] for k in ("q", "dq", "tau", "flags", "cycles", "updated", "p_d", "R_d")}
+    steps = range(K)
+    if progress:
+        from tqdm import tqdm
+        steps = tqdm(steps, desc=f"{ep.controller} {robot.name}", unit="step", file=sys.stderr)
+    for k in steps:
+        i = active_segment(starts, k * ep.period)
+        if i != active:
+            await controller.load(i)
+            active = i
+        q, dq = plant.q, plant.dq
+        out = await controller.step(q, dq, k)
+        plant.step(out.tau)
+        for name, v in (("q", q), ("dq", dq), ("tau", out.tau), ("flags", out.flags),
+                        ("cycles", out.cycles), ("updated", out.updated), ("p_d", out.p_d),
+                        ("R_d", out.R_d)):
+            rec[name].append(v)
+    res = {k: np.array(v) for k, v in rec.items()}
+    res["updated"] = res["updated"].astype(bool)
+    res["t"] = np.arange(K) * ep.period
+    return with_poses(robot, res)
+
+
+def with_poses(robot, res) -> dict:
+    """Add the plant's end-effector pose p (K, 3), R (K, 3, 3) (float forward kinematics)."""
+    from golden.tsctc import terms
+    tt = terms(robot, res["q"], res["dq"])
+    return {**res, "p": tt.p, "R": tt.R}
+
+
+def metrics(res) -> dict:
+    """Tracking (position mm, orientation mrad: RMSE and max), skips per group, flag counts."""
+    from golden.tsctc import orientation_error
+    ep_ = np.linalg.norm(res["p"] - res["p_d"], axis=1) * 1e3
+    eo = np.linalg.norm(orientation_error(res["R"], res["R_d"]), axis=1) * 1e3
+    flags = np.asarray(res["flags"], dtype=np.int64)
+    return {"steps": len(ep_), "pos_rmse_mm": float(np.sqrt(np.mean(ep_ ** 2))),
+            "pos_max_mm": float(ep_.max()), "ori_rmse_mrad": float(np.sqrt(np.mean(eo ** 2))),
+            "ori_max_mrad": float(eo.max()),
+            "skipped": {g: float(1 - res["updated"][:, k].mean())
+                        for k, g in enumerate(GROUP_NAMES)},
+            "flags": {nm: int(np.count_nonzero(flags & bit)) for bit, nm in FLAG_NAMES.items()
+                      if np.any(flags & bit)}}
+
+
+def report(ep: Episode, m: dict) -> str:
+    skipped = ", ".join(f"{g} {100 * v:.1f} %" for g, v in m["skipped"].items())
+    flags = ", ".join(f"{k} x{v}" for k, v in m["flags"].items()) or "none"
+    return (f"{ep.controller} on {ep.robot} ({ep.plant} plant, law {ep.law}, gate "
+            f"{'on' if ep.gate else 'off'}), {m['steps']} steps at {ep.rate:g} Hz\n"
+            f"  position error: RMSE {m['pos_rmse_mm']:.4f} mm, max {m['pos_max_mm']:.4f} mm\n"
+            f"  orientation error: RMSE {m['ori_rmse_mrad']:.4f} mrad, "
+            f"max {m['ori_max_mrad']:.4f} mrad\n"
+            f"  updates skipped: {skipped}\n  flags raised (steps): {flags}")
+
+
+def run(ep: Episode, progress=False) -> dict:
+    """Run `ep` with its controller -> the OUT arrays."""
+    import asyncio
+    from golden.robot import load_robot
+    robot = load_robot(ep.robot, ep.ee_frame)
+    if ep.controller == "rtl":
+        return run_rtl(ep)
+    make = {"golden": GoldenController, "fixed": FixedController}[ep.controller]
+    return asyncio.run(run_episode(ep, robot, make(robot, ep), progress))
+
+
+def run_rtl(ep: Episode) -> dict:
+    """The episode on the Verilog top in cocotb (sim/tb_closed_loop.py) -> the OUT arrays."""
+    from hw.build import verilog
+    from sim.runner import run_testbench
+    vec = {k: np.array(v if v is not None else np.nan) for k, v in asdict(ep).items()}
+    res = run_testbench(ep.sim, verilog(ep.robot, ep.ee_frame, TOP), TOP, "sim.tb_closed_loop",
+                        vec, {}, None, "closed_loop")
+    if res.get("fails") or "rtl" not in res:
+        raise RuntimeError(f"the closed-loop testbench failed ({res.get('log', 'see sim.log')})")
+    from golden.robot import load_robot
+    return with_poses(load_robot(ep.robot, ep.ee_frame), res["rtl"])
+
+
+def episode_from_vectors(vec) -> Episode:
+    """The Episode run_rtl sent to the testbench (NaN stands for None)."""
+    kw = {}
+    for k, v in vec.items():
+        v = v.item() if np.ndim(v) == 0 else v
+        if isinstance(v, float) and np.isnan(v):
+            v = None
+        kw[k] = str(v) if isinstance(v, np.str_) else v
+    return Episode(**kw)
