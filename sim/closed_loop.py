@@ -4,7 +4,7 @@
         [--q0 Q0,...] --controller golden|fixed|rtl [--sim verilator|icarus]
         [--plant exact|mismatch] [--gate on|off] [--threshold T] [--law paper|joint-bias]
         [--kp KP --kv KV] [--kn KN] [--damping D] [--rate-limit NM_PER_STEP] [--rate HZ]
-        [--hold S] --out OUT.npz
+        [--hold S] [--seed N --pause P] --out OUT.npz
 
 Each control tick k (t = k / rate) the active segment (the last one whose t0 <= t; the last
 segment holds its final pose once it ends) gives the targets, the controller turns the
@@ -64,7 +64,9 @@ class Episode:
     rate_limit: float = None        # N m per step, None: off
     rate: float = 1000.0            # control rate, Hz
     hold: float = 0.0               # s after the last segment's end
-    sim: str = "verilator"
+    sim: str = "verilator"          # rtl: the simulator
+    seed: int = 1                   # rtl: seed of the bus pauses (printed by the testbench)
+    pause: float = 0.0              # rtl: probability that a bus channel pauses in a cycle
 
     @property
     def period(self) -> float:
@@ -269,7 +271,8 @@ def run_rtl(ep: Episode) -> dict:
     from sim.runner import run_testbench
     vec = {k: np.array(v if v is not None else np.nan) for k, v in asdict(ep).items()}
     res = run_testbench(ep.sim, verilog(ep.robot, ep.ee_frame, TOP), TOP, "sim.tb_closed_loop",
-                        vec, {}, None, "closed_loop")
+                        vec, {"CORKI_SEED": str(ep.seed), "CORKI_PAUSE": str(ep.pause)}, None,
+                        "closed_loop")
     if res.get("fails") or "rtl" not in res:
         raise RuntimeError(f"the closed-loop testbench failed ({res.get('log', 'see sim.log')})")
     from golden.robot import load_robot
@@ -285,3 +288,108 @@ def episode_from_vectors(vec) -> Episode:
             v = None
         kw[k] = str(v) if isinstance(v, np.str_) else v
     return Episode(**kw)
+
+
+def _floats(text, what, n=None):
+    try:
+        v = np.array([float(x) for x in str(text).split(",")])
+    except ValueError:
+        raise ValueError(f"{what} must be comma-separated numbers, got {text!r}") from None
+    if not np.all(np.isfinite(v)) or (n is not None and v.shape != (n,)):
+        raise ValueError(f"{what} must be {n or 'some'} finite numbers, got {text!r}")
+    return v
+
+
+def load_episode(args) -> Episode:
+    """The command line -> a checked Episode (ValueError with one clear line otherwise)."""
+    from golden.fixed.taskspace.control_step import build_program
+    from golden.robot import load_robot
+    from golden.trajectory import load_segments
+    robot = load_robot(args.robot, args.ee_frame)
+    build_program(robot)                   # sizes the words; refuses an arm none can hold
+    try:
+        segs = load_segments(args.segments)
+    except (OSError, KeyError, ValueError) as exc:
+        raise ValueError(f"cannot read segments from {args.segments}: {exc}") from None
+    if not segs:
+        raise ValueError(f"{args.segments} holds no segment")
+    q0 = None if args.q0 is None else _floats(args.q0, "--q0", robot.n)
+    if q0 is not None and np.any((q0 < robot.q_min) | (q0 > robot.q_max)):
+        raise ValueError(f"--q0 is outside the joint limits {robot.q_min} .. {robot.q_max}")
+    for name in ("kp", "kv", "kn", "damping", "rate", "hold", "threshold"):
+        v = getattr(args, name)
+        if v is not None and (not np.isfinite(v) or v < 0 or (name == "rate" and v == 0)):
+            raise ValueError(f"--{name.replace('_', '-')} must be finite and "
+                             f"{'> 0' if name == 'rate' else '>= 0'}, got {v}")
+    if args.threshold is not None and args.gate != "on":
+        raise ValueError("--threshold needs --gate on")
+    ep = Episode(robot=args.robot, ee_frame=args.ee_frame,
+                 segments=np.array([s.to_array() for s in segs]), controller=args.controller,
+                 q0=q0, plant=args.plant, gate=args.gate == "on",
+                 threshold=args.threshold or 0.0, law=args.law, kp=args.kp, kv=args.kv,
+                 kn=args.kn, damping=args.damping, rate_limit=args.rate_limit, rate=args.rate,
+                 hold=args.hold, sim=args.sim, seed=args.seed, pause=args.pause)
+    _check_words(robot, ep)
+    return ep
+
+
+def _check_words(robot, ep: Episode):
+    """What the host would refuse before the first frame: options outside their words,
+    segments pack_segment cannot hold (both ValueError)."""
+    from golden.fixed.taskspace import control_step as ts
+    from golden.fixed.taskspace.trajectory import pack_segment
+    ts.gains_fixed(ep.kp, ep.kv, 1)
+    if ts.damping_fixed(ep.damping, 1)[0] <= 0 and ep.damping > 0:
+        raise ValueError(f"--damping {ep.damping} is below its word's resolution")
+    ts.options_fixed(ep.law, ep.kn, False, ep.rate_limit, ep.gate, ep.threshold)
+    for k, s in enumerate(ep.segment_list()):
+        try:
+            pack_segment(s, ep.period)
+        except ValueError as exc:
+            raise ValueError(f"segment {k}: {exc}") from None
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m sim.closed_loop", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--robot", required=True)
+    ap.add_argument("--ee-frame")
+    ap.add_argument("--segments", required=True, help="docs/TRAJECTORY.md .npz")
+    ap.add_argument("--q0", help="n comma-separated joint angles, rad (default: q_home)")
+    ap.add_argument("--controller", required=True, choices=CONTROLLERS)
+    ap.add_argument("--sim", default="verilator", choices=["verilator", "icarus"])
+    ap.add_argument("--plant", default="exact", choices=["exact", "mismatch"])
+    ap.add_argument("--gate", default="off", choices=["on", "off"])
+    ap.add_argument("--threshold", type=float)
+    ap.add_argument("--law", default="paper", choices=["paper", "joint-bias"])
+    ap.add_argument("--kp", type=float, default=400.0)
+    ap.add_argument("--kv", type=float, default=40.0)
+    ap.add_argument("--kn", type=float, default=0.0, help="null-space damping, N m s/rad")
+    ap.add_argument("--damping", type=float, default=0.01)
+    ap.add_argument("--rate-limit", type=float, help="N m per step (default: off)")
+    ap.add_argument("--rate", type=float, default=1000.0, help="control rate, Hz")
+    ap.add_argument("--hold", type=float, default=0.0, help="s after the last segment")
+    ap.add_argument("--seed", type=int, default=1, help="rtl: seed of the bus pauses")
+    ap.add_argument("--pause", type=float, default=0.0,
+                    help="rtl: probability that a bus channel pauses in a cycle")
+    ap.add_argument("--out", required=True)
+    args = ap.parse_args(argv)
+    try:
+        ep = load_episode(args)
+        if ep.controller == "rtl":
+            from sim.runner import available_simulators
+            if ep.sim not in available_simulators():
+                raise ValueError(f"simulator {ep.sim} not available "
+                                 f"(found {available_simulators()})")
+        res = run(ep, progress=True)
+    except ValueError as exc:
+        print(f"sim.closed_loop: error: {exc}", file=sys.stderr)
+        return 2
+    np.savez(args.out, **res)
+    print(report(ep, metrics(res)))
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -124,7 +124,7 @@ class Plant:
         return full[np.ix_(self.dof, self.dof)]
 
     def bias(self) -> np.ndarray:
-        """Coriolis, centrifugal and gravity forces C(q, dq) dq + g(q) (n,), plus the joint
-        damping of the mismatch plant."""
+        """The forces M ddq = tau - bias() leaves: C(q, dq) dq + g(q) (n,), plus the joint
+        damping D dq of the mismatch plant."""
         self._mj.mj_forward(self.model, self.data)
-        return (self.data.qfrc_bias[self.dof] + self.data.qfrc_passive[self.dof]).copy()
+        return (self.data.qfrc_bias[self.dof] - self.data.qfrc_passive[self.dof]).copy()

@@ -12,6 +12,8 @@ Public API (used by the RTL tests, the CLI and the numerics study):
 """
 from __future__ import annotations
 
+import weakref
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,7 +46,18 @@ class FixedConstants:
     units: dict              # name -> golden.fixed.datapath.program.UnitSpec
 
 
+_CONSTANTS = weakref.WeakKeyDictionary()       # robot -> its FixedConstants (read-only)
+
+
 def fixed_constants(robot) -> FixedConstants:
+    """The dataflow's constants of `robot` (unit programs, limits in their words), built once
+    per Robot object: a closed loop asks for them every step."""
+    if robot not in _CONSTANTS:
+        _CONSTANTS[robot] = _build_constants(robot)
+    return _CONSTANTS[robot]
+
+
+def _build_constants(robot) -> FixedConstants:
     units = {u.name: u for u in (pose.unit(robot), velocity.unit(robot),
                                  acceleration.unit(robot), force.unit(robot),
                                  torque.unit(robot), end_effector.unit(robot))}

@@ -605,7 +605,14 @@ class TaskSpaceProgram:
 
     def mults(self, law: str = "paper") -> dict:
         """(group, width a, width b) -> multiplies of a step that updates every group (FULL and
-        the law's tail; the segments are FULL's statements again), counted from the programs."""
+        the law's tail; the segments are FULL's statements again), counted from the programs
+        (once per law: a closed loop asks every step)."""
+        cache = self.__dict__.setdefault("_mults", {})
+        if law not in cache:
+            cache[law] = self._count_mults(law)
+        return dict(cache[law])
+
+    def _count_mults(self, law):
         out = {}
         steps = step_programs(gate.ALL_UPDATED, law)
         for s in (st for k in steps for st in self.programs[k].stmts):
