@@ -3,7 +3,7 @@ PY      := .venv/bin/python
 STAMP   := .venv/.installed
 JOBS    ?= 2
 
-.PHONY: setup test test-all sim bench numerics synth bitstream sensitivity policy-sweep policy-sweep-late clean
+.PHONY: setup test test-all sim bench study numerics synth bitstream sensitivity policy-sweep policy-sweep-late clean
 
 setup: $(STAMP)
 
@@ -24,7 +24,12 @@ sim: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) -m golden.bench
+	$(PY) -m golden.cpu_baseline
 	$(PY) -m policy.bench
+
+# the approximation study in closed loop (about 40 CPU-minutes): docs/APPROXIMATION.md, docs/figures
+study: $(STAMP)
+	$(PY) -m sim.study --jobs $(JOBS) --doc docs/APPROXIMATION.md
 
 numerics: $(STAMP)
 	$(PY) -m golden.numerics

@@ -415,6 +415,32 @@ def whole_step_ablation(robot, seed=1) -> list:
     return rows
 
 
+def cycles_by_update(robot, law="paper") -> dict:
+    """{updated bits: cycles of a step that recomputes exactly those groups} measured on
+    ControlStep in amaranth.sim (the schedule is static, so a step's latency depends only on
+    which groups it recomputes). Each pattern is forced through the gate's own registers: the
+    groups to update get the largest impact-factor word, the others 0, threshold 0, and the
+    second of two steps moves every joint."""
+    import dataclasses
+    from golden.fixed.taskspace.gate import ALL_UPDATED, FACTOR_BITS, GROUP_NAMES
+    from golden.tsctc import terms
+    q = np.stack([robot.q_home, robot.q_home + 0.01])
+    dq = np.zeros_like(q)
+    t = terms(robot, q, dq)
+    base = step_words(robot, q, dq, t.p + 0.01, t.R, t.dx, np.zeros((2, 6)), 400.0, 40.0,
+                      ts.DEFAULT_DAMPING, law=law, gate_on=True, threshold=0.0)[0]
+    table = {}
+    for bits in range(ALL_UPDATED + 1):
+        factors = tuple(tuple(((1 << FACTOR_BITS) - 1 if bits >> g & 1 else 0,) * robot.n)
+                        for g in range(len(GROUP_NAMES)))
+        words = {**base, "opts": dataclasses.replace(base["opts"], factors=factors)}
+        cyc, upd = run_spaced(robot, words)
+        if upd != [ALL_UPDATED, bits]:
+            raise AssertionError(f"forcing pattern {bits:03b} gave {upd}")
+        table[bits] = cyc[1]
+    return table
+
+
 def report_programs(robot) -> int:
     """python -m sim.run taskspace: the task-space programs of `robot` (statements,
     multiplies, issue slots with the default lanes, critical path with unlimited lanes),
