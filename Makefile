@@ -3,7 +3,7 @@ PY      := .venv/bin/python
 STAMP   := .venv/.installed
 JOBS    ?= 2
 
-.PHONY: setup test test-all sim bench study numerics synth bitstream sensitivity policy-sweep policy-sweep-late clean
+.PHONY: setup test test-all sim bench study speedup numerics synth bitstream sensitivity policy-sweep policy-sweep-late clean
 
 setup: $(STAMP)
 
@@ -26,6 +26,10 @@ bench: $(STAMP)
 	$(PY) -m golden.bench
 	$(PY) -m golden.cpu_baseline
 	$(PY) -m policy.bench
+
+# the paper's frame-pipeline speed-up model with the control latencies measured here
+speedup: $(STAMP)
+	$(PY) -m sim.speedup --write $(if $(POLICY_RESULTS),--policy-results $(POLICY_RESULTS))
 
 # the approximation study in closed loop (about 40 CPU-minutes): docs/APPROXIMATION.md, docs/figures
 study: $(STAMP)

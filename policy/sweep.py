@@ -40,6 +40,7 @@ from policy import data as demos
 from policy.evaluate import (MAX_STEPS, evaluate_model, expert_replay, open_loop_step_error,
                              open_loop_table, table, trajectory_errors)
 from policy.model import PolicyConfig, load_checkpoint, parameter_count
+from golden.paper import LLM_MS
 from policy.report import RESULTS, update_results
 from policy.sim import FAMILIES, PICK_PLACE
 from policy.train import DEFAULT_STEPS
@@ -291,7 +292,6 @@ def main(argv=None):
     print(f"wrote {RESULTS} (policy section) and {FIGURES}/policy_*.png")
 
 
-LLM_MS = 249.4 * 0.727     # RoboFlamingo's LLM time per frame in the paper (SPEC section 7)
 
 
 def system_table(results) -> str:
