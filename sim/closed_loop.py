@@ -274,7 +274,8 @@ def run_rtl(ep: Episode) -> dict:
                         vec, {"CORKI_SEED": str(ep.seed), "CORKI_PAUSE": str(ep.pause)}, None,
                         "closed_loop")
     if res.get("fails") or "rtl" not in res:
-        raise RuntimeError(f"the closed-loop testbench failed ({res.get('log', 'see sim.log')})")
+        raise RuntimeError(f"the closed-loop testbench failed: see "
+                           f"{Path(res['results']).parent / 'sim.log'}")
     from golden.robot import load_robot
     return with_poses(load_robot(ep.robot, ep.ee_frame), res["rtl"])
 
@@ -385,6 +386,9 @@ def main(argv=None) -> int:
     except ValueError as exc:
         print(f"sim.closed_loop: error: {exc}", file=sys.stderr)
         return 2
+    except RuntimeError as exc:
+        print(f"sim.closed_loop: {exc}", file=sys.stderr)
+        return 1
     np.savez(args.out, **res)
     print(report(ep, metrics(res)))
     print(f"wrote {args.out}")

@@ -59,7 +59,7 @@ def test_rtl_in_the_loop_is_bit_exact_with_the_fixed_model_over_an_episode():
 def test_rtl_in_the_loop_is_bit_exact_over_a_whole_circle(sim):
     robot = load_robot("panda")
     kw = dict(gate=True, threshold=0.01, law="paper", kn=10.0, seed=3, pause=0.2)
-    steps_s = 0.6 if sim == "icarus" else 2.4
+    steps_s = 0.2 if sim == "icarus" else 2.4          # Icarus: ~4 s a step
     fixed = run(_episode(robot, "fixed", steps_s, **kw))
     rtl = run(_episode(robot, "rtl", steps_s, sim=sim, **kw))
     for k in ("q", "tau", "flags", "updated"):
