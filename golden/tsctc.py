@@ -144,6 +144,15 @@ def end_effector(robot: Robot, lp: LinkPass):
     return Rn @ robot.R_ee, pn + _mv(Rn, robot.p_ee)
 
 
+def pose(robot: Robot, q):
+    """End-effector position ((B,) 3) and rotation ((B,) 3, 3) at joint angles q (n,) or
+    (B, n): forward kinematics alone, so a singular pose is no error."""
+    q = np.asarray(q, float)
+    qb, dqb, single = _batched(q, np.zeros_like(q))
+    R, p = end_effector(robot, link_pass(robot, qb, dqb))
+    return (p[0], R[0]) if single else (p, R)
+
+
 def jacobian(robot: Robot, lp: LinkPass, p_ee):
     """Geometric Jacobian (B, 6, n), world axes at the end-effector origin, from link poses."""
     z = np.einsum("bnij,nj->bni", lp.R, robot.axis)

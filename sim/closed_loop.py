@@ -223,9 +223,9 @@ async def run_episode(ep: Episode, robot, controller, progress=False) -> dict:
 
 def with_poses(robot, res) -> dict:
     """Add the plant's end-effector pose p (K, 3), R (K, 3, 3) (float forward kinematics)."""
-    from golden.tsctc import terms
-    tt = terms(robot, res["q"], res["dq"])
-    return {**res, "p": tt.p, "R": tt.R}
+    from golden.tsctc import pose
+    p, R = pose(robot, res["q"])
+    return {**res, "p": p, "R": R}
 
 
 def metrics(res) -> dict:

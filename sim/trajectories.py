@@ -53,7 +53,7 @@ def hermite_segment(t0, duration, p0, v0, p1, v1, R0):
 
 def circle(robot, q0=None, radius=0.05, period=2.4, turns=1.0, segment=0.3, plane="yz"):
     """Segments of the circle (module docstring) -> list of golden.trajectory.Segment."""
-    from golden.tsctc import terms
+    from golden.tsctc import pose
     if plane not in PLANES:
         raise ValueError(f"plane must be one of {sorted(PLANES)}, got {plane!r}")
     for name, v in (("radius", radius), ("period", period), ("turns", turns),
@@ -61,14 +61,14 @@ def circle(robot, q0=None, radius=0.05, period=2.4, turns=1.0, segment=0.3, plan
         if not np.isfinite(v) or v <= 0:
             raise ValueError(f"{name} must be finite and > 0, got {v}")
     q0 = robot.q_home if q0 is None else np.asarray(q0, float)
-    start = terms(robot, q0, np.zeros(robot.n))
+    start_p, start_R = pose(robot, q0)
     total = period * turns
     a, b = PLANES[plane]
 
-    def pose(t):                                          # position, velocity at time t
+    def at(t):                                            # position, velocity at time t
         phase, rate = smooth_phase(t, total)
         phi, dphi = 2 * np.pi * turns * phase, 2 * np.pi * turns * rate
-        p, v = start.p.copy(), np.zeros(3)
+        p, v = start_p.copy(), np.zeros(3)
         p[a] += radius * np.sin(phi)                      # starts at the start pose, at rest
         p[b] += radius * (1 - np.cos(phi))
         v[a], v[b] = radius * np.cos(phi) * dphi, radius * np.sin(phi) * dphi
@@ -78,7 +78,7 @@ def circle(robot, q0=None, radius=0.05, period=2.4, turns=1.0, segment=0.3, plan
     out = []
     for k in range(count):
         t0, t1 = k * total / count, (k + 1) * total / count
-        out.append(hermite_segment(t0, t1 - t0, *pose(t0), *pose(t1), start.R))
+        out.append(hermite_segment(t0, t1 - t0, *at(t0), *at(t1), start_R))
     return out
 
 

@@ -76,12 +76,13 @@ def test_float_and_fixed_controllers_track_alike():
 
 
 def test_the_circle_starts_at_the_start_pose_at_rest():
-    from golden.tsctc import terms
+    from golden.tsctc import pose
     robot = load_robot("panda")
     seg = circle(robot)[0]
     sp = seg.evaluate(0.0)
-    start = terms(robot, robot.q_home, np.zeros(robot.n))
-    assert np.abs(sp.p[0] - start.p).max() < 1e-6 and np.abs(sp.dx[0]).max() < 1e-3
+    p, R = pose(robot, robot.q_home)
+    assert np.abs(sp.p[0] - p).max() < 1e-12 and np.abs(sp.dx[0]).max() < 1e-12
+    assert np.abs(sp.R[0] - R).max() < 1e-12
 
 
 def test_command_line_writes_the_documented_arrays(tmp_path):
@@ -122,3 +123,23 @@ def test_command_line_refuses_bad_input_with_one_line(args, says, tmp_path, caps
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and says in err[0], err
     assert not (tmp_path / "out.npz").exists()
+
+
+@pytest.mark.parametrize("arm", ["ur5", "general"])
+def test_other_arms_close_the_loop_with_the_fixed_model(arm, tmp_path):
+    """Formats and lanes come from the robot: the UR5 (a pose off its stretched-out
+    singularity) and the tilted-axis arm track a circle with the fixed model as well as the
+    float controller does, with no flag raised."""
+    from sim.vectors import general_arm_urdf
+    robot = (load_robot(general_arm_urdf(tmp_path), ee_frame="panda_hand_tcp")
+             if arm == "general" else load_robot(arm))
+    q0 = robot.q_home + (np.array([0, -0.8, 1.6, -0.8, 0.5, 0]) if arm == "ur5" else 0)
+    segs = circle(robot, q0, radius=0.02, period=0.3, segment=0.1)
+    kw = dict(robot=str(robot.urdf) if arm == "general" else arm, q0=q0,
+              ee_frame=robot.ee_frame, law="joint-bias",
+              segments=np.array([s.to_array() for s in segs]))
+    gold = metrics(run(Episode(controller="golden", **kw)))
+    fix = metrics(run(Episode(controller="fixed", **kw)))
+    assert not fix["flags"], fix["flags"]
+    assert gold["pos_rmse_mm"] < 0.5
+    assert abs(fix["pos_rmse_mm"] - gold["pos_rmse_mm"]) < 1e-2 * max(gold["pos_rmse_mm"], 0.01)
