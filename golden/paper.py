@@ -11,3 +11,4 @@ CONTROL_SPEEDUP = 29.0           # the accelerator vs the robot's CPU, "up to" (
 SPEEDUPS = {"Corki-1": 1.2, "Corki-9": 9.1, "Corki-ADAP": 5.9}   # end to end (Sec. 6.3)
 SW_SLOWDOWN = 0.436              # Corki-SW's latency above Corki-5's (Sec. 6.3)
 SW_HZ, CORKI5_HZ = 18.7, 26.9
+ENERGY_RATIO = 9.2               # Corki-9's energy below the baseline's (Sec. 6.3)

@@ -19,6 +19,8 @@ Frame pipeline (per inference, which a policy turns into T frames of trajectory)
     Corki-SW       Corki-5 with the step on this machine's CPU (C++) instead of the accelerator
     Corki-ADAP     Corki-T with T = the adaptive policy's measured steps per inference
                    (--policy-results: `make policy-sweep`'s results.json; else not shown)
+Energy per frame: each stage's time at an assumed power (POWER_W, with its sources); the
+communication's energy is paid even where its time is hidden.
 --write puts the tables into docs/RESULTS.md (section "System speed-up model").
 """
 from __future__ import annotations
@@ -32,6 +34,13 @@ from golden import paper
 
 VARIANTS = tuple(range(1, 10))
 SW_VARIANT = 5
+# Power while each stage runs (W): assumptions, not measurements (the paper's NVML readings are
+# not published as numbers). GPU: NVIDIA V100 PCIe board power (datasheet, 250 W); robot CPU:
+# Intel Core i7-6770HQ TDP (Intel ARK, 45 W); radio: a Wi-Fi module transmitting (2 W, a
+# typical 802.11ac module figure); FPGA: the ZC706 running the accelerator (5 W: no Vivado
+# power report exists here, so this is a guess of the order of magnitude).
+POWER_W = {"gpu": 250.0, "cpu": 45.0, "radio": 2.0, "fpga": 5.0}
+ENERGY_VARIANT = 9
 
 
 def control_latencies(robot, clock_mhz, steps) -> dict:
@@ -53,6 +62,29 @@ def frame_ms(T, step_s, rate) -> float:
     steps = T * rate / paper.FRAME_RATE
     exposed = max(0.0, paper.COMM_MS - 1e3 * T / paper.FRAME_RATE)
     return (paper.LLM_MS + 1e3 * steps * step_s + exposed) / T
+
+
+def frame_energy_j(T, step_s, rate, control_w) -> float:
+    """Energy per frame (J) of a Corki variant: inference on the GPU, T frames of control at
+    `control_w`, the frames' communication (sent even when hidden), divided by T frames."""
+    steps = T * rate / paper.FRAME_RATE
+    return (POWER_W["gpu"] * paper.LLM_MS / 1e3 + control_w * steps * step_s
+            + POWER_W["radio"] * paper.COMM_MS / 1e3) / T
+
+
+def baseline_energy_j() -> float:
+    return (POWER_W["gpu"] * paper.LLM_MS + POWER_W["cpu"] * paper.CONTROL_MS
+            + POWER_W["radio"] * paper.COMM_MS) / 1e3
+
+
+def energy_lines(acc_s, rate) -> list:
+    base = baseline_energy_j()
+    e = frame_energy_j(ENERGY_VARIANT, acc_s, rate, POWER_W["fpga"])
+    watts = ", ".join(f"{k} {v:g} W" for k, v in POWER_W.items())
+    return ["", f"Energy per frame (assumed power while each stage runs: {watts}; sources and "
+            "caveats in sim/speedup.py): baseline "
+            f"{base:.2f} J, Corki-{ENERGY_VARIANT} {e:.2f} J, "
+            f"{base / e:.1f}x lower (paper: {paper.ENERGY_RATIO:g}x lower for Corki-9)."]
 
 
 def tables(lat: dict, rate: float, adap_T=None) -> str:
@@ -82,7 +114,7 @@ def tables(lat: dict, rate: float, adap_T=None) -> str:
         ref = paper.SPEEDUPS.get(name.split(" ")[0], sw if name.startswith("Corki-SW") else "-")
         rows.append(f"| {name} | {ms:.1f} | {1e3 / ms:.1f} | {paper.FRAME_MS / ms:.2f}x | "
                     f"{ref if isinstance(ref, str) else f'{ref:g}x'} |")
-    return "\n".join(rows)
+    return "\n".join(rows + energy_lines(acc, rate))
 
 
 def main(argv=None) -> int:

@@ -19,3 +19,9 @@ def test_longer_trajectories_hide_communication_and_cost_less_per_frame():
     assert all(a > b for a, b in zip(per_frame, per_frame[1:]))
     # from 2 frames on the motion (66.7 ms) hides the 43.4 ms of communication entirely
     assert frame_ms(2, 0.0, 1000.0) == pytest.approx(paper.LLM_MS / 2)
+
+
+def test_energy_per_frame_falls_with_frames_per_inference():
+    from sim.speedup import POWER_W, baseline_energy_j, frame_energy_j
+    e = [frame_energy_j(T, 4e-6, 1000.0, POWER_W["fpga"]) for T in range(1, 10)]
+    assert all(a > b for a, b in zip(e, e[1:])) and e[0] < baseline_energy_j()
