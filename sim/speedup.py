@@ -142,7 +142,10 @@ def main(argv=None) -> int:
     if args.write:
         from golden.report import write_section
         write_section("System speed-up model", "Command: `make speedup` (`python -m "
-                      "sim.speedup --write`); the model and its assumptions: sim/speedup.py."
+                      "sim.speedup --write`); the model and its assumptions: sim/speedup.py. "
+                      "CPU times are medians on this machine as it was loaded when the "
+                      "command ran; the accelerator's clock is an assumption until "
+                      "place-and-route measures one."
                       "\n\n" + text)
     return 0
 
