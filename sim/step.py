@@ -416,7 +416,8 @@ def whole_step_ablation(robot, seed=1) -> list:
 
 
 def cycles_by_update(robot, law="paper") -> dict:
-    """{updated bits: cycles of a step that recomputes exactly those groups} measured on
+    """{updated bits: cycles of a step that recomputes exactly those groups, for every pattern
+    the gate decides (golden.fixed.taskspace.gate.decided)} measured on
     ControlStep in amaranth.sim (the schedule is static, so a step's latency depends only on
     which groups it recomputes). Each pattern is forced through the gate's own registers: the
     groups to update get the largest impact-factor word, the others 0, threshold 0, and the
@@ -435,9 +436,11 @@ def cycles_by_update(robot, law="paper") -> dict:
                         for g in range(len(GROUP_NAMES)))
         words = {**base, "opts": dataclasses.replace(base["opts"], factors=factors)}
         cyc, upd = run_spaced(robot, words)
-        if upd != [ALL_UPDATED, bits]:
-            raise AssertionError(f"forcing pattern {bits:03b} gave {upd}")
-        table[bits] = cyc[1]
+        want = gate_model.decided(bits)
+        if upd != [ALL_UPDATED, want]:
+            raise AssertionError(f"forcing pattern {bits:03b} gave {upd}, not {want:03b}")
+        if want == bits:                # (a pattern the gate never decides has no entry)
+            table[bits] = cyc[1]
     return table
 
 

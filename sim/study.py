@@ -108,7 +108,7 @@ def summarise(robot, runs, results) -> list:
     rows = []
     for r in runs:
         m, b = results[r], base[(r.trajectory, r.law, r.kn, r.plant)]
-        cyc = sum(c * tables[r.law][k] for k, c in enumerate(m["bits"])) / sum(m["bits"])
+        cyc = sum(c * tables[r.law][k] for k, c in enumerate(m["bits"]) if c) / sum(m["bits"])
         full = tables[r.law][7]
         rows.append(dict(run=r, skipped=m["skipped"], skip_all=float(np.mean(
             list(m["skipped"].values()))), rmse=m["pos_rmse_mm"], max=m["pos_max_mm"],

@@ -132,3 +132,20 @@ def test_factor_registers_other_than_the_urdfs_change_the_decisions_bit_exactly(
     got, _ = run_control_step(panda, words_mine, options=words_mine["opts"], counters=True)
     assert [r["updated"] for r in got] == [int(u) for u in out.updated]
     assert [r["tau"] for r in got] == [[int(x) for x in row] for row in out.tau]
+
+
+def test_m_and_lambda_due_together_take_j_with_them_in_model_and_rtl(panda):
+    """J's factors 0, M's and Lambda's the largest word, threshold 0: the second step has M
+    and Lambda due and J not, and the gate decides every group (TOGETHER: that step runs the
+    whole program, which is faster than M's and Lambda's segments in sequence)."""
+    words = smooth_words(panda, 2, gate_on=True, threshold=0.0)
+    top = (1 << gate.FACTOR_BITS) - 1
+    factors = ((0,) * panda.n, (top,) * panda.n, (top,) * panda.n)
+    words = {**words, "opts": dataclasses.replace(words["opts"], factors=factors)}
+    _, out = model_step(panda, words)
+    wanted = (1 << gate.GROUP_NAMES.index("M")) | (1 << gate.LAMBDA)
+    assert gate.decided(wanted) == gate.ALL_UPDATED
+    assert list(out.updated) == [gate.ALL_UPDATED, gate.ALL_UPDATED]
+    got, _ = run_control_step(panda, words, options=words["opts"], counters=True)
+    assert [r["updated"] for r in got] == [gate.ALL_UPDATED] * 2
+    assert got[-1]["updates"] == [2, 2, 2] and got[-1]["skips"] == [0, 0, 0]

@@ -5,7 +5,8 @@ the clamped joint movement since group g's last update, compared exactly with th
 
 Ports:
     q          In  stream ArrayLayout(signed(WORD), n): a step's clamped joint angles (ANGLE)
-    decision   Out stream unsigned(len(GROUP_NAMES)): bit g set = group g is recomputed
+    decision   Out stream unsigned(len(GROUP_NAMES)): bit g set = group g is recomputed (M and
+               Lambda together take J with them: TOGETHER)
     enable     In  the gate on (off: every group is recomputed, the counters still count)
     threshold  In  golden.fixed.taskspace.gate.THRESHOLD word
     damping    In  the step's damping word (a change forces a Lambda update)
@@ -98,14 +99,18 @@ class GateUnit(wiring.Component):
 
         # decide: exact comparison, then update the references and the counters
         with m.If(deciding):
-            bits = []
+            wanted = []
             for g in range(G):
                 over = ((acc[g] << model.THRESHOLD.frac)
                         > (self.threshold << (self.fracs[g] + ANGLE.frac - model.DIFF_SHIFT)))
                 upd = ~self.enable | ~seen[g] | over
                 if g == model.LAMBDA:
                     upd = upd | (self.damping != damping_ref)
-                bits.append(upd)
+                wanted.append(upd)
+            together = Signal()                 # M and Lambda: then every group (TOGETHER)
+            m.d.comb += together.eq(sum(wanted[g] for g in model.TOGETHER) == len(model.TOGETHER))
+            bits = [w | together for w in wanted]
+            for g, upd in enumerate(bits):
                 with m.If(upd):
                     m.d.sync += [q_ref[g].eq(q), self.updates[g].eq(self.updates[g] + 1)]
                     if g == model.LAMBDA:

@@ -13,7 +13,8 @@ and recomputes the group when
     S_g * 2^THRESHOLD.frac > threshold * 2^(frac[g] + ANGLE.frac - DIFF_SHIFT))
     or, for Lambda only, the damping register differs from the one of its last update;
 
-otherwise the group's registers from its last update are reused. The score is a first-order
+otherwise the group's registers from its last update are reused; when M and Lambda are both
+recomputed, J is too (TOGETHER: such a step runs the whole program, which is faster). The score is a first-order
 estimate of the group's relative change (golden.sensitivity: F = median ||dX/dq_i|| / ||X||
 in 1/rad), so the threshold is a relative change (0.4: the paper's 40 %).
 
@@ -40,6 +41,11 @@ DIFF_MAX = (1 << DIFF_BITS) - 1
 THRESHOLD = QFormat("gate_threshold", width=32, frac=24, unit="",
                     why="relative change above which a group is recomputed (0.4: 40 %)")
 LAMBDA = GROUP_NAMES.index("Lambda")
+# Groups that, recomputed together, take every group with them: M and Lambda. A gated step runs
+# its groups' segments one after the other, and M's and Lambda's chains in sequence took 449
+# cycles on the Panda, more than a whole step (367), whose one program overlaps them; J costs
+# 12 issue slots next to them. So such a step runs FULL, and `updated` says J was recomputed.
+TOGETHER = (GROUP_NAMES.index("M"), LAMBDA)
 
 
 def factor_words(robot) -> tuple[list[list[int]], list[int]]:
@@ -107,15 +113,25 @@ def over(robot, g: int, score: int, threshold: int) -> bool:
     return (score << THRESHOLD.frac) > (threshold << (fracs[g] + ANGLE.frac - DIFF_SHIFT))
 
 
+def decided(wanted: int) -> int:
+    """The `updated` bits the gate decides when the groups in `wanted` are due (TOGETHER)."""
+    if all(wanted >> g & 1 for g in TOGETHER):
+        return ALL_UPDATED
+    return wanted
+
+
 def decide(robot, state: GateState, q, damping: int, threshold: int, enable: bool,
            factors=None) -> int:
     """One step: -> `updated` bits (bit g: group g recomputed); updates state in place."""
     s = scores(robot, q, state.q_ref, factors)
+    upd = [not enable or not state.valid[g] or over(robot, g, s[g], threshold)
+           or (g == LAMBDA and int(damping) != state.damping_ref)
+           for g in range(len(GROUP_NAMES))]
+    wanted = decided(sum(1 << g for g, u in enumerate(upd) if u))  # TOGETHER: every group
+    upd = [bool(wanted >> g & 1) for g in range(len(GROUP_NAMES))]
     bits = 0
     for g in range(len(GROUP_NAMES)):
-        upd = (not enable or not state.valid[g] or over(robot, g, s[g], threshold)
-               or (g == LAMBDA and int(damping) != state.damping_ref))
-        if upd:
+        if upd[g]:
             bits |= 1 << g
             state.q_ref[g] = [int(x) for x in q]
             state.valid[g] = True
