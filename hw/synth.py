@@ -53,6 +53,40 @@ def parse_stat(text):
             "cells": cells}
 
 
+def unit_table(text, depth=2):
+    """{module: resources of it and everything below it} from a hierarchical `stat` report
+    (synth_xilinx without flattening), for the modules `depth` levels below the top (one level
+    above that for the top's own cells: "(top glue)")."""
+    blocks = {}
+    for m in re.finditer(r"^=== (\S+) ===\n(.*?)(?=^=== |^=== design hierarchy|\Z)", text,
+                         re.S | re.M):
+        body = "\n".join(ln for ln in m.group(2).splitlines()
+                         if not re.match(r"^\s+\S+\.\S+\s+\d+\s*$", ln))   # submodule rows
+        blocks[m.group(1)] = parse_stat(body)
+    top = min(blocks, key=lambda k: k.count("."))
+    rows = {}
+    for name, res in blocks.items():
+        parts = name.split(".")
+        key = ".".join(parts[:depth + 1]) if len(parts) > depth else (
+            name if name != top else f"{top} (top glue)")
+        acc = rows.setdefault(key, {k: 0 for k in ("LUT", "LUT_ram", "FF", "DSP48E1",
+                                                   "BRAM36")})
+        for k in acc:
+            acc[k] += res[k]
+    return rows
+
+
+def units_markdown(rows) -> str:
+    """unit_table rows as a markdown table, largest LUT first, with the total."""
+    keys = ("LUT", "LUT_ram", "FF", "DSP48E1", "BRAM36")
+    out = ["| unit | LUT | of it RAM | FF | DSP48E1 | BRAM36 |", "|---|---|---|---|---|---|"]
+    for name, r in sorted(rows.items(), key=lambda x: -x[1]["LUT"]):
+        out.append(f"| {name} | " + " | ".join(f"{r[k]:g}" for k in keys) + " |")
+    out.append("| total | " + " | ".join(f"{sum(r[k] for r in rows.values()):g}"
+                                         for k in keys) + " |")
+    return "\n".join(out)
+
+
 SEQUENTIAL = ("FD", "BUFG", "IBUF", "OBUF")     # cell type prefixes that end a path
 
 
@@ -174,7 +208,12 @@ def main(argv=None):
                     help="dataflow: the blue blocks (default); step: the whole control step; "
                          "corki_axi: everything; axil, frame_in, frame_out: the host bus "
                          "logic's units alone")
+    ap.add_argument("--stat", help="print the per-unit table of an existing stat.txt (a "
+                    "hierarchical synth_xilinx report) instead of synthesising")
     args = ap.parse_args(argv)
+    if args.stat:
+        print(units_markdown(unit_table(Path(args.stat).read_text(), 1)))
+        return 0
     res, out = synthesize(args.robot, args.top)
     report(res)
     print(f"(details in {out})")
