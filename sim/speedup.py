@@ -130,8 +130,13 @@ def main(argv=None) -> int:
     from golden.robot import load_robot
     adap = None
     if args.policy_results:
-        doc = json.loads(Path(args.policy_results).read_text())
-        found = [r for r in doc["results"] if r["name"] == "Corki-ADAP"]
+        try:
+            doc = json.loads(Path(args.policy_results).read_text())
+            found = [r for r in doc["results"] if r["name"] == "Corki-ADAP"]
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            print(f"sim.speedup: error: cannot read {args.policy_results}: {exc}",
+                  file=sys.stderr)
+            return 2
         if not found:
             print(f"sim.speedup: error: no Corki-ADAP in {args.policy_results}", file=sys.stderr)
             return 2
