@@ -170,3 +170,23 @@ def test_back_to_back_items_are_accepted_cycles_per_link_apart_and_stay_bit_exac
     assert apart == want
     if name in ("pose", "force", "torque"):
         assert dut.overlap
+
+
+@pytest.mark.parametrize("name", registry.names("dataflow"))
+@pytest.mark.parametrize("lanes", [3, "default"])
+def test_unit_with_ram_register_file_matches_fixed_model_bit_exact(panda_model, name, lanes):
+    """The LUT-RAM register file (hw/datapath/regfile.py: a bank per lane, the carried-state
+    banks and the overlap's bypass included) gives the model's results bit for bit, under
+    stalls on both sides, on every dataflow unit."""
+    from hw.datapath import fields
+    from hw.datapath.engine import DataflowUnit
+    from hw.datapath.lanes import dataflow_lanes
+    import importlib
+    robot, out = panda_model
+    lanes = dataflow_lanes(robot)[name] if lanes == "default" else lanes
+    spec = importlib.import_module(registry.UNITS[name].model).unit(robot)
+    dut = DataflowUnit(spec, robot.n, *fields.unit_fields(robot, name), lanes=lanes,
+                       regfile="ram")
+    ins, exp = unit_items(out, name, dut.in_fields, dut.out_fields)
+    got = run_unit(dut, ins, np.random.default_rng(SEED + 7))
+    assert [(gl, gf) for gl, gf in got] == [(el, {f: ef[f] for f in ef}) for el, ef in exp]

@@ -54,12 +54,30 @@ from amaranth.lib.wiring import In, Out
 from golden.fixed.datapath.formats import FLAG_BITS, FLAG_OVERFLOW, FLAG_PIVOT, IMM_BITS, WORD
 from hw.datapath.mac import SHIFT_BITS, SHL_BITS, MacLane, sat_bits
 from hw.datapath.reciprocal import ReciprocalLane
-from hw.datapath.schedule import B_IMM, B_REG, IDLE, LAT_SLOTS, schedule
+from hw.datapath import regfile
+from hw.datapath.schedule import B_IMM, B_REG, IDLE, LAT_SLOTS
+from hw.datapath.schedule import schedule as _schedule
 
 LINK_BITS = 4
+REGFILES = ("ram", "ff")        # LUT-RAM banks per lane (hw/datapath/regfile.py), flip-flops
 MASK_BITS = 5
 META = data.StructLayout({"link": unsigned(LINK_BITS), "mask": unsigned(MASK_BITS),
                           "flags": unsigned(FLAG_BITS)})
+
+
+_SCHEDULES = {}
+
+
+def schedule(spec, lanes, **options):
+    """hw.datapath.schedule.schedule, remembered per process by the spec's content (a unit is
+    built many times over a test run; a task-space schedule takes seconds)."""
+    import hashlib
+    import pickle
+    key = (hashlib.sha256(pickle.dumps(spec)).hexdigest(), lanes, tuple(sorted(
+        (k, tuple(v) if isinstance(v, list) else v) for k, v in options.items())))
+    if key not in _SCHEDULES:
+        _SCHEDULES[key] = _schedule(spec, lanes, **options)
+    return _SCHEDULES[key]
 
 
 def payload_layout(fields, widths=None):
@@ -69,13 +87,19 @@ def payload_layout(fields, widths=None):
                               **{f: signed(widths.get(f, WORD)) for f in fields}})
 
 
-def instr_layout(reg_bits, sat_widths=(WORD,)):
-    """Microcode word layout (one field per Instr field)."""
+def instr_layout(reg_bits, sat_widths=(WORD,), plan=None):
+    """Microcode word layout (one field per Instr field; with a RAM register file's plan,
+    hw.datapath.regfile.RegisterPlan, the operands' group and address fields too)."""
+    extra = {}
+    if plan is not None:
+        for name in ("a", "b"):
+            extra[f"{name}_sel"] = unsigned(plan.sel_bits)
+            extra[f"{name}_loc"] = unsigned(plan.loc_bits)
     return data.StructLayout({
         "valid": 1, "a": unsigned(reg_bits), "a_imm": 1, "b": unsigned(reg_bits),
         "b_mode": unsigned(2), "imm": signed(IMM_BITS), "neg": 1, "shl": unsigned(SHL_BITS),
         "first": 1, "last": 1, "shift": unsigned(SHIFT_BITS),
-        "sat": unsigned(sat_bits(sat_widths)), "recip": 1, "dst": unsigned(reg_bits)})
+        "sat": unsigned(sat_bits(sat_widths)), "recip": 1, "dst": unsigned(reg_bits), **extra})
 
 
 class DataflowUnit(wiring.Component):
@@ -85,11 +109,16 @@ class DataflowUnit(wiring.Component):
     pass-through word 32 bits); lanes: full MAC lanes, or (full, constant) lanes. Reciprocal
     statements get one reciprocal lane per lane format (golden.fixed.datapath.program
     UnitBuilder.recip: operands of several formats may share one, shifted onto its binary point).
-    Refuses a spec whose inputs are not all in the input stream, and (schedule) programs that break
-    the carried-state rules."""
+    regfile: "ff" (flip-flops behind a multiplexer per operand) or "ram" (LUT-RAM banks, one per
+    lane: hw/datapath/regfile.py; the scheduler then keeps one writer lane per register,
+    lane_priority telling it which programs choose the lanes first). The dataflow units keep
+    "ff": their register files are small (18-54 words) and one writer lane per register costs
+    their per-link programs cycles (up to +17 % on a UR arm's velocity pass); the task-space
+    and trajectory units use "ram". Refuses a spec whose inputs are not all in the input stream, and (schedule)
+    programs that break the carried-state rules."""
 
     def __init__(self, spec, n_links, in_fields, out_fields, lanes=1, overlap=True,
-                 allocate=False):
+                 allocate=False, regfile="ff", lane_priority=None):
         self.spec = spec
         self.n_links = n_links
         self.in_fields = list(in_fields)
@@ -103,14 +132,22 @@ class DataflowUnit(wiring.Component):
         # Overlap (see elaborate): the next item may be accepted while this one drains, if no
         # statement writes an input register. Used where it shortens the unit's pass.
         dsts = {s.dst for p in spec.programs for s in p.stmts}
+        if regfile not in REGFILES:
+            raise ValueError(f"{spec.name}: register file {regfile!r} (one of {REGFILES})")
+        self.regfile = regfile
+        one = regfile == "ram"          # a RAM bank per lane: one writer lane per register
         self.overlap = False
-        self.sched = schedule(spec, self.lanes, full=self.full_lanes, allocate=allocate)
+        self.sched = schedule(spec, self.lanes, full=self.full_lanes, allocate=allocate,
+                              single_writer=one, lane_priority=lane_priority)
         if overlap and not set(spec.inputs) & dsts:
             plain = sum(self.cycles_per_link)
             self.overlap = True
-            self.sched = schedule(spec, self.lanes, overlap=True, full=self.full_lanes)
+            self.sched = schedule(spec, self.lanes, overlap=True, full=self.full_lanes,
+                                  single_writer=one, lane_priority=lane_priority)
             if sum(self.cycles_per_link) >= plain:
-                self.overlap, self.sched = False, schedule(spec, self.lanes, full=self.full_lanes)
+                self.overlap, self.sched = False, schedule(spec, self.lanes, full=self.full_lanes,
+                                                           single_writer=one,
+                                                           lane_priority=lane_priority)
         self.out_widths = {f: spec.outputs[f].width for f in self.out_fields
                            if f in spec.outputs}
         super().__init__({
@@ -136,9 +173,14 @@ class DataflowUnit(wiring.Component):
         sch, spec = self.sched, self.spec
         regs_n = len(sch.registers)
         reg_bits = max(1, (regs_n - 1).bit_length())
-        ilay = instr_layout(reg_bits, sch.sat_widths)
         n_recip = len(sch.recip_formats)
         index = {r: k for k, r in enumerate(sch.registers)}
+        captured = {index[f"{f}@{b}"] for f in self.out_fields if f in sch.banked
+                    for b in (0, 1)} | {index[f] for f in self.out_fields
+                                        if f in spec.outputs and f not in sch.banked}
+        plan = (regfile.RegisterPlan.of(sch, self.lanes, sorted(captured))
+                if self.regfile == "ram" else None)
+        ilay = instr_layout(reg_bits, sch.sat_widths, plan)
 
         # Microcode: program k occupies [start[k], start[k] + lengths[k]) in every lane's ROM.
         starts, total = [], 0
@@ -149,15 +191,24 @@ class DataflowUnit(wiring.Component):
         for k, link in enumerate(spec.link_order):
             prog_of_link[link] = k
         zero = asdict(IDLE)
+        if plan is not None:
+            zero.update({f"{x}_{y}": 0 for x in "ab" for y in ("sel", "loc")})
+
+        def word(ins, lane):
+            if not ins:
+                return zero
+            return {**asdict(ins), **(plan.fields(ins, lane, self.lanes) if plan else {})}
         roms = []
         for lane in range(self.lanes + n_recip):
-            init = [asdict(ins) if ins else zero for prog in sch.slots for ins in prog[lane]]
+            init = [word(ins, lane) for prog in sch.slots for ins in prog[lane]]
             rom = memory.Memory(shape=ilay, depth=max(1, total), init=init or [zero])
             m.submodules[f"rom{lane}"] = rom
             roms.append(rom.read_port())
 
-        regs = [Signal(signed(sch.width), name=f"r_{name}") for name in sch.registers]
-        regs_arr = Array(regs)
+        # flip-flops: every register (regfile "ff"), or the inputs and a copy of the outputs
+        kept = (range(regs_n) if plan is None else
+                sorted(set(plan.in_ff) | captured))
+        regs = {k: Signal(signed(sch.width), name=f"r_{sch.registers[k]}") for k in kept}
         has_vr = any(t.kind == "vr" for p in spec.programs for s in p.stmts for t in s.terms)
         lanes = []
         for lane in range(self.lanes):
@@ -279,22 +330,16 @@ class DataflowUnit(wiring.Component):
         # cycle is read from the lane's result (bypass), so a dependent statement issues
         # READ_SLOTS after its producer. The path is saturation -> mux -> operand register:
         # no multiplier on it.
-        def operand(addr):
-            value = regs_arr[addr]
-            for mac in lanes:
-                res = mac.result
-                value = Mux(res.valid & (res.payload.dst == addr), res.payload.value, value)
-            return value
-
-        writers = {k: [] for k in range(regs_n)}
+        operand = (self._ff_operands(regs, lanes) if plan is None else
+                   regfile.build(m, plan, sch.width, lanes, regs))
         for lane, (rp, mac) in enumerate(zip(roms, lanes)):
             ins = rp.data
             op = mac.op.payload
             m.d.comb += [mac.op.valid.eq(issued & ins.valid), op.dst.eq(ins.dst)]
             if lane < self.lanes:
                 m.d.comb += [
-                    op.a.eq(Mux(ins.a_imm, ins.imm, operand(ins.a))),
-                    op.b.eq(Mux(ins.b_mode == B_REG, operand(ins.b),
+                    op.a.eq(Mux(ins.a_imm, ins.imm, operand(lane, "a", ins))),
+                    op.b.eq(Mux(ins.b_mode == B_REG, operand(lane, "b", ins),
                                 Mux(ins.b_mode == B_IMM, ins.imm, 1))),
                     op.neg.eq(ins.neg), op.shl.eq(ins.shl), op.first.eq(ins.first),
                     op.last.eq(ins.last), op.shift.eq(ins.shift), op.sat.eq(ins.sat),
@@ -302,19 +347,31 @@ class DataflowUnit(wiring.Component):
                 ]
             else:
                 # the operand onto the lane's binary point (its format holds every source)
-                m.d.comb += op.a.eq(operand(ins.a) << ins.shl)
+                m.d.comb += op.a.eq(operand(lane, "a", ins) << ins.shl)
                 with m.If(mac.result.valid & mac.result.payload.pivot):
                     m.d.sync += pivot.eq(1)
             with m.If(mac.result.valid & mac.result.payload.saturated):
                 m.d.sync += saturated.eq(1)
-            for prog in sch.slots:
-                for ins_d in prog[lane]:
-                    if ins_d and ins_d.last:
-                        if lane not in writers[ins_d.dst]:
-                            writers[ins_d.dst].append(lane)
-        for k, ls in writers.items():
+        # flip-flop registers written by lanes (every one, or the outputs' copies)
+        for k, ls in sch.writers.items():
+            if k not in regs:
+                continue
             for lane in ls:
                 res = lanes[lane].result
                 with m.If(res.valid & (res.payload.dst == k)):
                     m.d.sync += regs[k].eq(res.payload.value)
         return m
+
+    def _ff_operands(self, regs, lanes):
+        """Operand reads of the flip-flop register file (regfile "ff"): a multiplexer over
+        every register per port, and the bypass from every lane."""
+        regs_arr = Array(regs[k] for k in range(len(regs)))
+
+        def operand(lane, name, ins):
+            addr = getattr(ins, name)
+            value = regs_arr[addr]
+            for mac in lanes:
+                res = mac.result
+                value = Mux(res.valid & (res.payload.dst == addr), res.payload.value, value)
+            return value
+        return operand

@@ -66,6 +66,16 @@ class Schedule:
     recip_formats: tuple = ()       # source format of each reciprocal lane
     reg_widths: dict = None         # register -> bits of its format
     finish: list = None             # per program: statement dst -> slot of its last term
+    lanes_of: list = None           # per program: statement dst -> its lane
+    writers: dict = None            # register index -> lanes whose results write it (sorted)
+
+    def writer_lane(self, reg: int) -> int | None:
+        """The one lane writing register `reg` (None: written only at accept, an input).
+        Raises if several lanes write it (a schedule made without single_writer)."""
+        lanes = self.writers.get(reg, ())
+        if len(lanes) > 1:
+            raise ValueError(f"register {self.registers[reg]} has writers {lanes}")
+        return lanes[0] if lanes else None
 
 
 def formats_of(spec) -> dict:
@@ -97,7 +107,8 @@ _PRIORITIES = (lambda start, chain, terms, k: (start, -chain, k),
 
 
 def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
-             allocate: bool = False) -> Schedule:
+             allocate: bool = False, single_writer: bool = False,
+             lane_priority=None, _lane_hint: dict | None = None) -> Schedule:
     """List-schedule each link's statements onto `lanes` lanes (one term per lane per slot).
 
     Lanes 0 .. full-1 multiply register by register; the others (constant lanes) only register
@@ -120,7 +131,29 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
     its exact sum, so the terms are issued in the order their operands become ready.
 
     allocate (units without carried state): intermediate results share physical registers
-    by lifetime (`_allocate`); inputs and outputs keep registers of their own."""
+    by lifetime (`_allocate`); inputs and outputs keep registers of their own.
+
+    single_writer: every register is written by one lane only, in every program (what a
+    register file in RAM needs: one bank per lane, each with its lane's write port). A
+    statement whose result register another program also writes goes on that register's
+    lane: the lane one program gives it when scheduled alone, the first program in
+    `lane_priority` (program indices) that writes it choosing, or, without lane_priority, the
+    best (shortest in all) of: each program leading in turn (then the longest first), or the
+    first program to place it choosing among the lanes every writer fits. Allocated
+    intermediates share registers only with results of the same lane."""
+    if single_writer and lanes == 1:    # one MAC lane (reciprocals have their own): holds
+        single_writer = False
+    if single_writer and _lane_hint is None:
+        free = schedule(spec, lanes, overlap, full, allocate)
+        by_length = sorted(range(len(free.lengths)), key=lambda k: -free.lengths[k])
+        orders = ([list(lane_priority)] if lane_priority is not None else
+                  [[lead] + by_length for lead in by_length])
+        hints = [{}] if lane_priority is None else []
+        for order in orders:
+            for relabel in (False, True):
+                hints.append(_lane_hint_of(free, order, lanes, full, relabel))
+        return min((schedule(spec, lanes, overlap, full, allocate, True, None, h)
+                    for h in hints), key=lambda sch: sum(sch.lengths))
     full = lanes if full is None else full
     if not 1 <= full <= lanes:
         raise ValueError(f"{spec.name}: {full} full lanes of {lanes}")
@@ -141,6 +174,15 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
                     regs.append(name)
     index = {r: k for k, r in enumerate(regs)}
     _check_programs(spec, carried)
+    allocating = allocate and not carried
+    kept = set(_kept_registers(spec)) if allocating else None
+
+    def phys(dst, kp):
+        """The register name a result of program kp is written to (before allocation)."""
+        return f"{dst}@{kp % 2}" if dst in banked else dst
+
+    def constrained(name):          # single_writer: a register that keeps its lane
+        return single_writer and (kept is None or name.split("@")[0] in kept)
 
     def addr(sym, k):
         if sym in carried:
@@ -174,16 +216,36 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
             sat=sat_widths.index(st.fmt.width), recip=int(t.kind == "vr"),
             dst=addr(st.dst, kp))
 
+    def fit(st):
+        if st.op == "recip":
+            return [lanes + recip_formats.index(st.src_fmt)]
+        return list(range(full)) if any(t.kind in ("vv", "vr") for t in st.terms) \
+            else list(range(lanes))
+    name_fits = {}                  # single_writer: the lanes every writer of a register fits
+    for kp, prog in enumerate(spec.programs):
+        for st in prog.stmts:
+            name = phys(st.dst, kp)
+            if constrained(name):
+                name_fits[name] = [x for x in name_fits.get(name, fit(st)) if x in fit(st)]
+                if not name_fits[name]:
+                    raise ValueError(f"{spec.name}: {name}: no lane fits every statement "
+                                     "writing it (single_writer)")
+    lane_of = {name: lane for name, lane in (_lane_hint or {}).items()
+               if lane in name_fits.get(name, ())}   # single_writer: register name -> lane
+
     all_slots, lengths = [], []
     finish_of, read_of = [], []     # per program: dst -> last slot, dst -> read latency
+    lanes_of = []                   # per program: dst -> the lane of its statement
     prev = None                     # (finish slot per statement dst, length) of program k-1
     n_lanes = lanes + len(recip_formats)
     for kp, prog in enumerate(spec.programs):
         stmts = prog.stmts
         prod = {st.dst: k for k, st in enumerate(stmts)}
-        fits = [[lanes + recip_formats.index(st.src_fmt)] if st.op == "recip" else
-                range(full) if any(t.kind in ("vv", "vr") for t in st.terms) else range(lanes)
-                for st in stmts]
+        fits = []
+        for st in stmts:
+            name = phys(st.dst, kp)
+            fits.append([lane_of[name]] if name in lane_of else
+                        name_fits[name] if constrained(name) else fit(st))
         read = [RECIP_READ_SLOTS if st.op == "recip" else READ_SLOTS for st in stmts]
         deps = [{prod[x] for t in st.terms for x in (t.a, t.b) if x in prod} for st in stmts]
         users = [[] for _ in stmts]
@@ -217,6 +279,7 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
             lane_free = [0] * n_lanes
             finish = {}
             lane_slots = [[] for _ in range(n_lanes)]
+            placed = {}                 # statement -> lane
             todo = set(range(len(stmts)))
             ready_at = {}
             while todo:
@@ -240,12 +303,20 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
                 sl.extend(instr(st, t, n, kp) for n, t in enumerate(st.terms))
                 lane_free[lane] = start + len(st.terms)
                 finish[k] = start + len(st.terms) - 1
+                placed[k] = lane
             length = max(lane_free)
             for sl in lane_slots:
                 sl.extend([None] * (length - len(sl)))
-            return length, lane_slots, finish
-        length, lane_slots, finish = min(
+            return length, lane_slots, finish, placed
+        length, lane_slots, finish, placed = min(
             (place(key_of) for key_of in _PRIORITIES), key=lambda r: r[0])
+        for k, lane in placed.items():
+            name = phys(stmts[k].dst, kp)
+            if constrained(name):
+                if lane_of.setdefault(name, lane) != lane:
+                    raise ValueError(f"{spec.name}: {name} written by two lanes in program "
+                                     f"{kp} (single_writer)")
+        lanes_of.append({stmts[k].dst: lane for k, lane in placed.items()})
         # A reciprocal result nobody reads later (an output, or a pivot kept for its flag) must
         # be written by the last MAC write-back, cycle length + READ_SLOTS (the capture reads
         # the registers, and the pivot flag, the cycle after): pad the program with idle slots.
@@ -260,8 +331,18 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
         finish_of.append({stmts[k].dst: f for k, f in finish.items()})
         read_of.append({st.dst: read[k] for k, st in enumerate(stmts)})
         prev = (finish_of[-1], length)
-    if allocate and not carried:
-        regs, all_slots = _allocate(spec, regs, all_slots, finish_of, read_of, lanes)
+    if allocating:
+        regs, all_slots = _allocate(spec, regs, all_slots, finish_of, read_of, lanes,
+                                    lanes_of if single_writer else None)
+    writers = {}
+    for prog in all_slots:
+        for lane, sl in enumerate(prog):
+            for ins in sl:
+                if ins is not None and ins.last and lane not in writers.setdefault(ins.dst, []):
+                    writers[ins.dst].append(lane)
+    writers = {r: tuple(sorted(w)) for r, w in writers.items()}
+    if single_writer and any(len(w) > 1 for w in writers.values()):
+        raise AssertionError(f"{spec.name}: a register with two writer lanes (single_writer)")
     acc = _acc_width(spec.programs, width)
     for prog in spec.programs:          # a reciprocal product may shift left by exp - shift
         for st in prog.stmts:
@@ -275,10 +356,55 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
                     recip_formats=recip_formats,
                     reg_widths={r: fmt[r.split("@")[0]].width if r.split("@")[0] in fmt
                                 else width for r in regs},
-                    finish=finish_of)
+                    finish=finish_of, writers=writers, lanes_of=lanes_of)
 
 
-def _allocate(spec, names, all_slots, finish_of, read_of, mac_lanes):
+def _lane_hint_of(free, order, lanes, full, relabel):
+    """{register name: lane} for single_writer from the unconstrained schedule `free`: each
+    register takes the lane of the first program in `order` writing it. relabel: lanes of one
+    kind are interchangeable (full lanes among themselves, constant lanes too), so each
+    program's lanes are first renamed to agree with the longest program's on the most
+    registers they both write (an assignment problem), which leaves fewer conflicts."""
+    def name(dst, kp):
+        return f"{dst}@{kp % 2}" if dst in free.banked else dst
+    ref = max(range(len(free.lengths)), key=lambda k: free.lengths[k])
+    ref_lane = {name(d, ref): lane for d, lane in free.lanes_of[ref].items()}
+    hint = {}
+    for kp in order:
+        perm = {}
+        if relabel and kp != ref:
+            from scipy.optimize import linear_sum_assignment
+            for kind in (range(full), range(full, lanes)):
+                kind = list(kind)
+                if len(kind) < 2:
+                    continue
+                agree = [[0] * len(kind) for _ in kind]
+                for d, lane in free.lanes_of[kp].items():
+                    other = ref_lane.get(name(d, kp))
+                    if lane in kind and other in kind:
+                        agree[kind.index(lane)][kind.index(other)] += 1
+                rows, cols = linear_sum_assignment(agree, maximize=True)
+                perm.update({kind[r]: kind[c] for r, c in zip(rows, cols)})
+        for d, lane in free.lanes_of[kp].items():
+            hint.setdefault(name(d, kp), perm.get(lane, lane))
+    return hint
+
+
+def _kept_registers(spec) -> list:
+    """Registers `_allocate` never shares: inputs (written at accept), outputs (read at
+    capture) and every value one program leaves for another (read by a program that does
+    not make it)."""
+    kept = list(spec.inputs) + [x for x in spec.outputs if x not in spec.inputs]
+    made = [{st.dst for st in p.stmts} for p in spec.programs]
+    used = [{x for st in p.stmts for t in st.terms for x in (t.a, t.b) if x} for p in
+            spec.programs]
+    everything = set().union(*made)
+    kept += sorted({x for mj, uj in zip(made, used) for x in uj - mj if x in everything}
+                   - set(kept))
+    return kept
+
+
+def _allocate(spec, names, all_slots, finish_of, read_of, mac_lanes, lanes_of=None):
     """Register allocation by lifetime (linear scan over an interval graph: optimal).
 
     A result of program k is written in cycle finish + read + 1 after the item's first slot
@@ -286,22 +412,15 @@ def _allocate(spec, names, all_slots, finish_of, read_of, mac_lanes):
     cycle t_last + 1. A register may take a new value written after the old value's last read
     (strictly: in the write cycle the bypass would hand the new value to a reader of the old).
     Inputs (written at accept) and outputs (read at capture) keep their own registers, the
-    same in every program. -> (register names, microcode with physical addresses)."""
+    same in every program. lanes_of (single_writer): per program, dst -> its statement's
+    lane; a register is then shared only by results of one lane (one bank per lane).
+    -> (register names, microcode with physical addresses)."""
     import heapq
-    pinned = list(spec.inputs) + [x for x in spec.outputs if x not in spec.inputs]
-    # values one program leaves for another (read by a program that does not make them)
-    # keep theirs too
-    made = [{st.dst for st in p.stmts} for p in spec.programs]
-    used = [{x for st in p.stmts for t in st.terms for x in (t.a, t.b) if x} for p in
-            spec.programs]
-    everything = set().union(*made)
-    pinned += sorted({x for mj, uj in zip(made, used) for x in uj - mj if x in everything}
-                     - set(pinned))
+    pinned = _kept_registers(spec)
     phys_names = list(pinned)
     old_index = {r: k for k, r in enumerate(names)}
     new_slots = []
-    free = []                           # heap of (last read cycle, physical register)
-    temps = []                          # physical registers beyond the pinned ones
+    temps = {}                          # pool (a lane, or 0) -> its physical registers
     for kp, lane_slots in enumerate(all_slots):
         last_read = {}
         for lane_no, lane in enumerate(lane_slots):
@@ -315,18 +434,20 @@ def _allocate(spec, names, all_slots, finish_of, read_of, mac_lanes):
                     last_read[r] = max(last_read.get(r, -1), t + 1)
         results = sorted((f + read_of[kp][d] + 1, d) for d, f in finish_of[kp].items()
                          if d not in pinned)
-        free = [(-1, r) for r in temps]
-        heapq.heapify(free)
+        # heaps of (last read cycle, physical register): every temporary is free at the start
+        free = {pool: [(-1, r) for r in regs] for pool, regs in temps.items()}
         where = {old_index[x]: k for k, x in enumerate(pinned)}
         for w, d in results:
-            if free and free[0][0] < w:
-                _, reg = heapq.heappop(free)
+            pool = lanes_of[kp][d] if lanes_of else 0
+            heap = free.setdefault(pool, [])
+            if heap and heap[0][0] < w:
+                _, reg = heapq.heappop(heap)
             else:
                 reg = len(phys_names)
-                phys_names.append(f"t{len(temps)}")
-                temps.append(reg)
+                phys_names.append(f"t{len(phys_names) - len(pinned)}")
+                temps.setdefault(pool, []).append(reg)
             where[old_index[d]] = reg
-            heapq.heappush(free, (last_read.get(old_index[d], w), reg))
+            heapq.heappush(heap, (last_read.get(old_index[d], w), reg))
         new_slots.append([[None if ins is None else replace(
             ins, a=0 if ins.a_imm else where[ins.a],
             b=where[ins.b] if lane_no < mac_lanes and ins.b_mode == B_REG else 0,

@@ -50,12 +50,17 @@ class TaskSpaceUnit(DataflowUnit):
     results). Latency of item k: sched.lengths[k] + LAT_SLOTS + 1 cycles from accept to o.valid; one
     item at a time. meta.flags gains FLAG_OVERFLOW (a statement saturated) and FLAG_PIVOT."""
 
-    def __init__(self, robot, lanes=DEFAULT_LANES):
+    def __init__(self, robot, lanes=DEFAULT_LANES, regfile="ram"):
         self.program = model.build_program(robot)
         spec = model.unit_spec(self.program)
+        # The RAM register file's lanes (one writer lane per register) are chosen by the gated
+        # step's programs first: FULL repeats their statements, and runs beside the dataflow's
+        # later passes where a few slots more cost no cycle of the step.
+        priority = [k for k in range(len(spec.programs)) if k != model.FULL] + [model.FULL]
         super().__init__(spec, len(spec.programs), self.program.inputs,
                          model.output_registers(self.program),
-                         lanes=lanes, overlap=False, allocate=True)
+                         lanes=lanes, overlap=False, allocate=True, regfile=regfile,
+                         lane_priority=priority)
 
 
 def step_result_layout(tsu: TaskSpaceUnit):

@@ -75,7 +75,7 @@ class TrajectoryUnit(wiring.Component):
         spec = self.program.unit_spec()
         self.engine = DataflowUnit(spec, len(spec.programs), list(spec.inputs),
                                    self.program.outputs, lanes=lanes, overlap=False,
-                                   allocate=True)
+                                   allocate=True, regfile="ram")
         super().__init__({
             "segment": In(stream.Signature(segment_layout())),
             "tick": In(stream.Signature(tick_layout())),

@@ -1,0 +1,151 @@
+"""Register file of the program units (hw/datapath/engine.py): LUT-RAM banks, one per lane.
+
+A program unit's lanes read two operands each per cycle and write at most one result each, so
+a register file of flip-flops needs a read multiplexer over every register per operand: in the
+task-space unit (478 registers of 48 bits, 18 operand ports) that multiplexer was most of the
+accelerator's LUTs (docs/RESULTS.md). Here instead:
+
+    bank w (one per lane w)   every register lane w writes (the scheduler's single_writer
+                              rule: each register has one writer lane in every program), in a
+                              distributed RAM with lane w's write port and one asynchronous
+                              read port per operand port that ever reads the bank
+    flip-flops                the inputs (written at accept, all in one cycle), never written
+                              by a lane; and a copy of every output, written with its bank,
+                              read only by the capture (all outputs in one cycle)
+
+Operand port p (lane, "a" | "b") reads its microcode's `<p>_sel` group (the flip-flops or one
+of the banks it ever reads, numbered per port) at `<p>_loc` (the address in the bank, or the
+position among the flip-flop registers the port reads): the multiplexers span only what the
+port reads. A bank's read takes its lane's result being written in the same cycle (bypass), as
+the flip-flop file did, so every cycle of the schedule is unchanged.
+
+Timing: microcode register -> RAM read (LUT, MUXF) -> bypass and group multiplexers -> the
+lane's operand register. `RegisterPlan` is plain Python (tests/test_regfile.py).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from amaranth.hdl import Array, Const, Mux, Signal, signed
+from amaranth.lib import memory
+
+from hw.datapath.schedule import B_REG
+
+FF = "ff"                     # the flip-flop group of a port (inputs)
+
+
+def _bits(n: int) -> int:
+    return max(1, (max(1, n) - 1).bit_length())
+
+
+@dataclass
+class RegisterPlan:
+    """Where each register lives and what each operand port reads (from a Schedule).
+
+    banks: lane -> register indices it writes (its RAM, in address order); in_ff: register
+    indices held in flip-flops (inputs); groups: port -> its groups (FF and / or lanes, the
+    order `<port>_sel` counts); ff_read: port -> the flip-flop registers it reads (the order
+    `<port>_loc` counts for FF); loc: register -> address in its bank."""
+    banks: dict
+    in_ff: list
+    groups: dict
+    ff_read: dict
+    loc: dict
+    sel_bits: int = 1
+    loc_bits: int = 1
+    outputs: list = field(default_factory=list)
+
+    @classmethod
+    def of(cls, sched, mac_lanes: int, outputs=()):
+        """The plan of `sched` (made with single_writer) for `mac_lanes` MAC lanes (then its
+        reciprocal lanes); outputs: register indices the capture reads."""
+        n_lanes = mac_lanes + len(sched.recip_formats)
+        writer = {r: sched.writer_lane(r) for r in range(len(sched.registers))}
+        banks = {w: [r for r in range(len(sched.registers)) if writer[r] == w]
+                 for w in range(n_lanes)}
+        loc = {r: k for w in banks for k, r in enumerate(banks[w])}
+        in_ff = [r for r in range(len(sched.registers)) if writer[r] is None]
+        reads = {}
+        for prog in sched.slots:
+            for lane, slots in enumerate(prog):
+                for ins in slots:
+                    if ins is None:
+                        continue
+                    for port, reg in _reads(ins, lane, mac_lanes):
+                        reads.setdefault(port, set()).add(reg)
+        groups, ff_read = {}, {}
+        for port, regs in sorted(reads.items()):
+            groups[port] = sorted({FF if writer[r] is None else writer[r] for r in regs},
+                                  key=lambda g: -1 if g == FF else g)
+            ff_read[port] = sorted(r for r in regs if writer[r] is None)
+        sel_bits = _bits(max((len(g) for g in groups.values()), default=1))
+        loc_bits = _bits(max([len(b) for b in banks.values()]
+                             + [len(f) for f in ff_read.values()] + [1]))
+        return cls(banks=banks, in_ff=in_ff, groups=groups, ff_read=ff_read, loc=loc,
+                   sel_bits=sel_bits, loc_bits=loc_bits, outputs=list(outputs))
+
+    def fields(self, ins, lane: int, mac_lanes: int) -> dict:
+        """The microcode fields a_sel, a_loc, b_sel, b_loc of `ins` on `lane`."""
+        out = {"a_sel": 0, "a_loc": 0, "b_sel": 0, "b_loc": 0}
+        for (l, name), reg in _reads(ins, lane, mac_lanes):
+            group = FF if reg in self.ff_set else self.writer_of[reg]
+            out[f"{name}_sel"] = self.groups[(l, name)].index(group)
+            out[f"{name}_loc"] = (self.ff_read[(l, name)].index(reg) if group == FF
+                                  else self.loc[reg])
+        return out
+
+    def __post_init__(self):
+        self.ff_set = set(self.in_ff)
+        self.writer_of = {r: w for w, regs in self.banks.items() for r in regs}
+
+
+def _reads(ins, lane, mac_lanes):
+    """[((lane, "a" | "b"), register)] that microcode word `ins` on `lane` reads."""
+    if lane >= mac_lanes:                       # a reciprocal lane reads a
+        return [((lane, "a"), ins.a)]
+    out = [] if ins.a_imm else [((lane, "a"), ins.a)]
+    if ins.b_mode == B_REG:
+        out.append(((lane, "b"), ins.b))
+    return out
+
+
+def build(m, plan: RegisterPlan, width: int, lanes, inputs: dict):
+    """The banks and their ports in module m. lanes: the lane components (MAC, then
+    reciprocal; each has a `result` stream {value, dst}); inputs: register index -> its
+    flip-flop Signal. Returns operand(lane, name, ins) -> the operand value in the cycle the
+    microcode word `ins` (the lane's ROM data) is presented."""
+    mems = {}
+    for w, regs in plan.banks.items():
+        if not regs:
+            continue
+        mem = memory.Memory(shape=signed(width), depth=len(regs), init=[])
+        m.submodules[f"bank{w}"] = mem
+        res = lanes[w].result
+        wp = mem.write_port()
+        where = Array(Const(plan.loc.get(r, 0), wp.addr.shape())
+                      for r in range(max(plan.loc, default=0) + 1))
+        m.d.comb += [wp.addr.eq(where[res.payload.dst]), wp.data.eq(res.payload.value),
+                     wp.en.eq(res.valid)]
+        mems[w] = mem
+
+    def operand(lane, name, ins):
+        port = (lane, name)
+        sel, loc, addr = getattr(ins, f"{name}_sel"), getattr(ins, f"{name}_loc"), getattr(ins, name)
+        values = []
+        for group in plan.groups.get(port, []):
+            if group == FF:
+                regs = plan.ff_read[port]
+                values.append(Array(inputs[r] for r in regs)[loc] if len(regs) > 1
+                              else inputs[regs[0]])
+                continue
+            rp = mems[group].read_port(domain="comb")
+            m.d.comb += rp.addr.eq(loc)
+            res = lanes[group].result     # bypass: this bank's lane writing it this cycle
+            values.append(Mux(res.valid & (res.payload.dst == addr), res.payload.value,
+                              rp.data))
+        if not values:
+            return Const(0, signed(width))
+        out = Signal(signed(width), name=f"operand{lane}_{name}")
+        m.d.comb += out.eq(Array(values)[sel] if len(values) > 1 else values[0])
+        return out
+    return operand

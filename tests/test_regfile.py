@@ -1,0 +1,64 @@
+"""The RAM register file's plan (hw/datapath/regfile.py), in plain Python: one writer lane per
+register, and microcode fields that address exactly the register each word reads."""
+import pytest
+
+from golden.fixed.taskspace import control_step as model
+from golden.robot import load_robot
+from hw import registry
+from hw.datapath.regfile import FF, RegisterPlan, _reads
+from hw.datapath.schedule import schedule
+
+
+@pytest.fixture(scope="module", params=["panda", "ur5"])
+def taskspace_schedule(request):
+    spec = model.unit_spec(model.build_program(load_robot(request.param)))
+    full, const = registry.UNITS["taskspace"].lanes
+    priority = [k for k in range(len(spec.programs)) if k != model.FULL] + [model.FULL]
+    sch = schedule(spec, full + const, full=full, allocate=True, single_writer=True,
+                   lane_priority=priority)
+    return sch, full + const
+
+
+def test_single_writer_schedule_writes_each_register_from_one_lane(taskspace_schedule):
+    sch, _ = taskspace_schedule
+    assert sch.writers and all(len(w) == 1 for w in sch.writers.values())
+    inputs = {k for k, r in enumerate(sch.registers) if sch.writer_lane(k) is None}
+    assert inputs                                   # the inputs: written at accept only
+
+
+def test_plan_fields_address_the_register_each_microcode_word_reads(taskspace_schedule):
+    sch, mac_lanes = taskspace_schedule
+    plan = RegisterPlan.of(sch, mac_lanes)
+    checked = 0
+    for prog in sch.slots:
+        for lane, slots in enumerate(prog):
+            for ins in slots:
+                if ins is None:
+                    continue
+                f = plan.fields(ins, lane, mac_lanes)
+                for (l, name), reg in _reads(ins, lane, mac_lanes):
+                    group = plan.groups[(l, name)][f[f"{name}_sel"]]
+                    loc = f[f"{name}_loc"]
+                    where = plan.ff_read[(l, name)] if group == FF else plan.banks[group]
+                    assert where[loc] == reg
+                    assert loc < 1 << plan.loc_bits
+                    checked += 1
+    assert checked > 1000
+
+
+def test_banks_partition_the_written_registers_and_inputs_stay_in_flip_flops(
+        taskspace_schedule):
+    sch, mac_lanes = taskspace_schedule
+    plan = RegisterPlan.of(sch, mac_lanes)
+    banked = [r for regs in plan.banks.values() for r in regs]
+    assert len(banked) == len(set(banked))
+    assert set(banked) | set(plan.in_ff) == set(range(len(sch.registers)))
+    assert not set(banked) & set(plan.in_ff)
+
+
+def test_a_register_with_two_writer_lanes_is_refused_by_the_plan():
+    spec = model.unit_spec(model.build_program(load_robot("panda")))
+    full, const = registry.UNITS["taskspace"].lanes
+    sch = schedule(spec, full + const, full=full, allocate=True)     # no single_writer
+    with pytest.raises(ValueError, match="writers"):
+        RegisterPlan.of(sch, full + const)
