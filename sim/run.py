@@ -100,16 +100,10 @@ def cmd_dataflow(args):
         robot = load_robot(args.robot, args.ee_frame)
     except ValueError as exc:
         sys.exit(f"error: {exc}")
-    try:
-        z = np.load(args.states)
-        q, dq = np.asarray(z["q"], float), np.asarray(z["dq"], float)
-    except Exception as exc:          # missing file, not an npz, no q or dq: all a user error
-        sys.exit(f"error: {args.states} must be an .npz with float arrays q and dq: {exc}")
-    if q.ndim == 1:
-        q, dq = q[None], dq[None]
-    if q.shape != dq.shape or q.ndim != 2 or q.shape[1] != robot.n:
-        sys.exit(f"error: q and dq must both be (B, {robot.n}) for {robot.name}, "
-                 f"got {q.shape} and {dq.shape}")
+    from sim.step import load_arrays
+    d = load_arrays(args.states, {"q": ("B", robot.n), "dq": ("B", robot.n)},
+                    what=f"B states of {robot.name}'s {robot.n} joints", promote=("q", "dq"))
+    q, dq = d["q"], d["dq"]
     if args.sim not in available_simulators():
         sys.exit(f"error: simulator {args.sim} not available (found {available_simulators()})")
     qf, dqf, host_flags = quantize_states(q, dq)

@@ -176,22 +176,40 @@ def mismatches(res) -> int:
 
 # ---- command line: python -m sim.run tsctc (sim/run.py parses the arguments) ----------------
 
-def _load_steps(path, n):
-    """IN.npz -> float arrays; SystemExit with one clear line on any problem."""
+def _shape_text(shape) -> str:
+    return "(" + ", ".join(map(str, shape)) + ("," if len(shape) == 1 else "") + ")"
+
+
+def load_arrays(path, shapes: dict, what="steps", promote=()) -> dict:
+    """IN.npz -> {key: float array} for the command lines (python -m sim.run dataflow,
+    tsctc): every key of `shapes` present, real numbers (no complex, string or object
+    arrays), its shape (the letter "B" in a shape is the row count, taken from the first
+    key; at least one row), finite. `promote`: keys whose 1-D array is one row. SystemExit
+    with one clear line on any problem."""
+    keys = list(shapes)
+    names = ", ".join(keys[:-1]) + " and " + keys[-1] if len(keys) > 1 else keys[0]
     try:
         z = np.load(path)
-        d = {k: np.asarray(z[k], dtype=float) for k in
-             ("q", "dq", "p_d", "R_d", "dx_d", "ddx_d", "kp", "kv", "damping")}
+        raw = {k: np.asarray(z[k]) for k in keys}
     except Exception as exc:          # missing file, not an npz, a key missing: a user error
-        raise SystemExit(f"error: {path} must be an .npz with float arrays q, dq, p_d, R_d, "
-                         f"dx_d, ddx_d, kp, kv, damping: {exc}")
-    B = len(d["q"]) if d["q"].ndim == 2 else -1
-    shapes = {"q": (B, n), "dq": (B, n), "p_d": (B, 3), "R_d": (B, 3, 3), "dx_d": (B, 6),
-              "ddx_d": (B, 6), "kp": (6,), "kv": (6,), "damping": ()}
+        raise SystemExit(f"error: {path} must be an .npz with float arrays {names}: {exc}")
+    for k, a in raw.items():
+        if a.dtype.kind not in "iuf":
+            raise SystemExit(f"error: {k} must hold real numbers, got dtype {a.dtype}")
+    d = {k: a.astype(float) for k, a in raw.items()}
+    for k in promote:
+        if d[k].ndim == 1:
+            d[k] = d[k][None]
+    first = d[keys[0]]
+    B = len(first) if first.ndim >= 1 else None
+    if B == 0:
+        raise SystemExit(f"error: {path} holds no rows ({keys[0]} has shape {first.shape}): "
+                         "nothing to run")
     for k, shape in shapes.items():
-        if d[k].shape != shape:
-            raise SystemExit(f"error: {k} must have shape {shape} (B steps, n = {n} joints), "
-                             f"got {d[k].shape}")
+        want = tuple(B if x == "B" else x for x in shape)
+        if d[k].shape != want:
+            raise SystemExit(f"error: {k} must have shape {_shape_text(shape)} ({what}), got "
+                             f"{d[k].shape}")
         if not np.all(np.isfinite(d[k])):
             raise SystemExit(f"error: {k} has non-finite values")
     return d
@@ -225,7 +243,11 @@ def cli_tsctc(args) -> int:
         ts.build_program(robot)               # sizes the words; refuses an arm none can hold
     except ValueError as exc:
         raise SystemExit(f"error: {exc}")
-    d = _load_steps(args.states, robot.n)
+    n = robot.n
+    d = load_arrays(args.states, {"q": ("B", n), "dq": ("B", n), "p_d": ("B", 3),
+                                  "R_d": ("B", 3, 3), "dx_d": ("B", 6), "ddx_d": ("B", 6),
+                                  "kp": (6,), "kv": (6,), "damping": ()},
+                    what=f"B steps, n = {n} joints")
     if args.sim not in available_simulators():
         raise SystemExit(f"error: simulator {args.sim} not available "
                          f"(found {available_simulators()})")
