@@ -180,15 +180,49 @@ def _tip_frames(model) -> list[str]:
     return [model.frames[i].name for i in bodies if i not in has_child and i != 0]
 
 
+def _parse_urdf(pin, urdf: Path):
+    """Pinocchio's model of the URDF file, or one ValueError naming the problem. The XML is
+    checked first (a file that is not XML gets the parser's line and column); urdfdom prints
+    its own errors straight to the process's stderr (file descriptor 2), so that is captured
+    while it parses and the first line goes into the ValueError instead (passed on unchanged
+    when the parse succeeds)."""
+    import os
+    import sys
+    import tempfile
+    import xml.etree.ElementTree as ET
+    try:
+        ET.parse(urdf)
+    except ET.ParseError as exc:
+        raise ValueError(f"cannot parse URDF {urdf.name}: not well-formed XML ({exc})") from None
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile(mode="w+b") as cap:
+        os.dup2(cap.fileno(), 2)
+        try:
+            full = pin.buildModelFromUrdf(str(urdf))
+            error = None
+        except Exception as exc:  # Pinocchio raises RuntimeError / ValueError for bad URDFs
+            full, error = None, exc
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        cap.seek(0)
+        said = cap.read().decode(errors="replace")
+    if error is not None:
+        lines = [x.strip() for x in said.splitlines() if x.strip()]
+        why = f" ({lines[0]})" if lines else ""
+        raise ValueError(f"cannot parse URDF {urdf.name}: {error}{why}") from None
+    if said:
+        sys.stderr.write(said)
+    return full
+
+
 def load_robot(name_or_urdf="panda", ee_frame: str | None = None) -> Robot:
     """Load a robot (see module docstring). Raises ValueError for anything it cannot serve."""
     import pinocchio as pin
 
     name, urdf, default_ee = _resolve(name_or_urdf)
-    try:
-        full = pin.buildModelFromUrdf(str(urdf))
-    except Exception as exc:  # Pinocchio raises RuntimeError / ValueError for bad XML
-        raise ValueError(f"cannot parse URDF {urdf.name}: {exc}") from exc
+    full = _parse_urdf(pin, urdf)
 
     ee = ee_frame or default_ee
     if ee is None:
