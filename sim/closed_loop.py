@@ -301,6 +301,14 @@ def _floats(text, what, n=None):
     return v
 
 
+def start_angles(text, robot) -> np.ndarray:
+    """--q0 (n comma-separated angles, rad) -> (n,), within the joint limits (ValueError)."""
+    q0 = _floats(text, "--q0", robot.n)
+    if np.any((q0 < robot.q_min) | (q0 > robot.q_max)):
+        raise ValueError(f"--q0 is outside the joint limits {robot.q_min} .. {robot.q_max}")
+    return q0
+
+
 def load_episode(args) -> Episode:
     """The command line -> a checked Episode (ValueError with one clear line otherwise)."""
     from golden.fixed.taskspace.control_step import build_program
@@ -314,9 +322,7 @@ def load_episode(args) -> Episode:
         raise ValueError(f"cannot read segments from {args.segments}: {exc}") from None
     if not segs:
         raise ValueError(f"{args.segments} holds no segment")
-    q0 = None if args.q0 is None else _floats(args.q0, "--q0", robot.n)
-    if q0 is not None and np.any((q0 < robot.q_min) | (q0 > robot.q_max)):
-        raise ValueError(f"--q0 is outside the joint limits {robot.q_min} .. {robot.q_max}")
+    q0 = None if args.q0 is None else start_angles(args.q0, robot)
     for name in ("kp", "kv", "kn", "damping", "rate", "hold", "threshold"):
         v = getattr(args, name)
         if v is not None and (not np.isfinite(v) or v < 0 or (name == "rate" and v == 0)):
@@ -324,6 +330,8 @@ def load_episode(args) -> Episode:
                              f"{'> 0' if name == 'rate' else '>= 0'}, got {v}")
     if args.threshold is not None and args.gate != "on":
         raise ValueError("--threshold needs --gate on")
+    if not 0.0 <= args.pause < 1.0:           # (NaN fails too) 1: the bus would never move
+        raise ValueError(f"--pause is a probability in [0, 1), got {args.pause}")
     ep = Episode(robot=args.robot, ee_frame=args.ee_frame,
                  segments=np.array([s.to_array() for s in segs]), controller=args.controller,
                  q0=q0, plant=args.plant, gate=args.gate == "on",
@@ -331,6 +339,9 @@ def load_episode(args) -> Episode:
                  kn=args.kn, damping=args.damping, rate_limit=args.rate_limit, rate=args.rate,
                  hold=args.hold, sim=args.sim, seed=args.seed, pause=args.pause)
     _check_words(robot, ep)
+    if ep.ticks() >= 1 << 31:                 # the state frame's tick is a 32-bit word
+        raise ValueError(f"the episode is {ep.ticks()} control steps (--hold {args.hold} s at "
+                         f"{args.rate:g} Hz); the 32-bit tick holds {(1 << 31) - 1}")
     return ep
 
 
@@ -340,8 +351,7 @@ def _check_words(robot, ep: Episode):
     from golden.fixed.taskspace import control_step as ts
     from golden.fixed.taskspace.trajectory import pack_segment
     ts.gains_fixed(ep.kp, ep.kv, 1)
-    if ts.damping_fixed(ep.damping, 1)[0] <= 0 and ep.damping > 0:
-        raise ValueError(f"--damping {ep.damping} is below its word's resolution")
+    ts.damping_fixed(ep.damping, 1)
     ts.options_fixed(ep.law, ep.kn, False, ep.rate_limit, ep.gate, ep.threshold)
     for k, s in enumerate(ep.segment_list()):
         try:

@@ -61,6 +61,15 @@ def _signed(w):
     return w - (1 << 32) if w >> 31 else w
 
 
+def _real(x, name):
+    """x as a float array; ValueError unless it holds real numbers (a complex value would
+    lose its imaginary part silently, a string or an object would fail deep inside)."""
+    a = np.asarray(x)
+    if a.dtype.kind not in "iuf":
+        raise ValueError(f"{name} must hold real numbers, got dtype {a.dtype}")
+    return a.astype(float)
+
+
 class Corki:
     """Driver of one accelerator for `robot` over `backend` (module docstring)."""
 
@@ -109,6 +118,16 @@ class Corki:
         """A golden.trajectory.Segment (or its packed words) -> the SEGMENT registers (the
         last word commits it to the trajectory unit)."""
         words = segment if isinstance(segment, dict) else pack_segment(segment)
+        missing = [w for w in SEGMENT_WORDS if w not in words]
+        unknown = sorted(set(words) - set(SEGMENT_WORDS))
+        if missing or unknown:
+            raise ValueError(f"a packed segment has the {len(SEGMENT_WORDS)} SEGMENT_WORDS: "
+                             f"{len(missing)} missing {missing[:3]}, {len(unknown)} unknown "
+                             f"{unknown[:3]}")
+        for name in SEGMENT_WORDS:
+            v = words[name]
+            if int(v) != v or not -(1 << 31) <= int(v) < 1 << 32:
+                raise ValueError(f"segment word {name} = {v!r} is not a 32-bit integer")
         for k, name in enumerate(SEGMENT_WORDS):
             await self._write("SEGMENT", words[name], k)
 
@@ -135,8 +154,8 @@ class Corki:
     # ---- frames -------------------------------------------------------------------------
     def state_frame(self, q, dq, p_d=None, R_d=None, dx_d=None, ddx_d=None, tick=None) -> list:
         """One state's words (header first), refusing what the hardware must never see."""
-        q = np.asarray(q, float).reshape(-1)
-        dq = np.asarray(dq, float).reshape(-1)
+        q = _real(q, "q").reshape(-1)
+        dq = _real(dq, "dq").reshape(-1)
         if q.shape != (self.n,) or dq.shape != (self.n,):
             raise ValueError(f"q and dq must have {self.n} entries each")
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
@@ -158,7 +177,9 @@ class Corki:
                                       ((3,), (3, 3), (6,), (6,))):
                 if np.shape(x) != shape:
                     raise ValueError(f"{name} must have shape {shape}, got {np.shape(x)}")
-            if not all(np.all(np.isfinite(np.asarray(x, float))) for x in targets):
+            targets = [_real(x, name) for name, x in zip(("p_d", "R_d", "dx_d", "ddx_d"),
+                                                         targets)]
+            if not all(np.all(np.isfinite(x)) for x in targets):
                 raise ValueError("targets must be finite")
             pd, Rd, dxd, ddxd, sat = ts.targets_fixed(*targets, 1)
             if sat[0]:

@@ -807,11 +807,34 @@ def gains_fixed(kp, kv, batch):
 
 
 def damping_fixed(damping, batch):
-    """Damping (scalar or (B,)) -> DAMPING ints (B,); raises outside [0, 1)."""
+    """Damping (scalar or (B,)) -> DAMPING ints (B,); raises outside [0, 1) and for a
+    positive damping that rounds to a zero word (it would silently turn the damping off)."""
     d = np.broadcast_to(np.asarray(damping, dtype=float), (batch,))
     if not np.all(np.isfinite(d)) or np.any(d < 0) or np.any(d >= 1.0):
         raise ValueError("damping must be finite and in [0, 1)")
-    return DAMPING.to_fixed(d)[0]
+    words = DAMPING.to_fixed(d)[0]
+    if np.any((words <= 0) & (d > 0)):
+        raise ValueError(f"damping {d[(words <= 0) & (d > 0)][0]:g} is below its word's "
+                         f"resolution ({DAMPING.lsb:.3g}): give 0 or at least that")
+    return words
+
+
+ROTATION_TOLERANCE = 1e-6      # |R^T R - I| and |det R - 1| a target rotation may show
+
+
+def check_rotations(R):
+    """Raise ValueError unless every (3, 3) matrix of R is a rotation (orthonormal, det +1,
+    within ROTATION_TOLERANCE); NaN and inf fail too. The control law's orientation error
+    is meaningless for anything else (a zero matrix gives e_o = 0: no orientation control)."""
+    R = np.asarray(R, float).reshape(-1, 3, 3)
+    with np.errstate(invalid="ignore"):
+        ortho = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(-1, -2))
+        det = np.abs(np.linalg.det(R) - 1.0) if len(R) else np.zeros(0)
+    bad = ~((ortho <= ROTATION_TOLERANCE) & (det <= ROTATION_TOLERANCE))
+    if np.any(bad):
+        k = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"R_d[{k}] is not a rotation matrix (|R^T R - I| = {ortho[k]:.3g}, "
+                         f"|det - 1| = {det[k]:.3g}; tolerance {ROTATION_TOLERANCE:g})")
 
 
 def targets_fixed(p_d, R_d, dx_d, ddx_d, batch):
@@ -819,6 +842,7 @@ def targets_fixed(p_d, R_d, dx_d, ddx_d, batch):
     (p_d POS (B,3), R_d ROT (B,3,3), dx_d (B,6), ddx_d (B,6), saturated (B,))."""
     p_d = np.broadcast_to(np.asarray(p_d, float), (batch, 3))
     R_d = np.broadcast_to(np.asarray(R_d, float), (batch, 3, 3))
+    check_rotations(R_d)
     dx_d = np.broadcast_to(np.asarray(dx_d, float), (batch, 6))
     ddx_d = np.broadcast_to(np.asarray(ddx_d, float), (batch, 6))
     sat = np.zeros(batch, dtype=bool)
