@@ -212,8 +212,25 @@ def main(argv=None):
                     "hierarchical synth_xilinx report) instead of synthesising")
     args = ap.parse_args(argv)
     if args.stat:
-        print(units_markdown(unit_table(Path(args.stat).read_text(), 1)))
+        try:
+            text = Path(args.stat).read_text()
+        except (OSError, UnicodeDecodeError) as exc:
+            print(f"hw.synth: error: cannot read --stat {args.stat}: {exc}", file=sys.stderr)
+            return 2
+        try:
+            table = unit_table(text, 1)
+        except (ValueError, KeyError, IndexError) as exc:
+            print(f"hw.synth: error: {args.stat} is not a hierarchical synth_xilinx stat "
+                  f"report ({type(exc).__name__}: {exc})", file=sys.stderr)
+            return 2
+        print(units_markdown(table))
         return 0
+    from golden.robot import load_robot
+    try:
+        load_robot(args.robot)
+    except ValueError as exc:
+        print(f"hw.synth: error: {exc}", file=sys.stderr)
+        return 2
     res, out = synthesize(args.robot, args.top)
     report(res)
     print(f"(details in {out})")

@@ -98,10 +98,10 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     from golden.robot import load_robot
     from golden.trajectory import save_segments
-    from sim.closed_loop import _floats
+    from sim.closed_loop import start_angles
     try:
         robot = load_robot(args.robot, args.ee_frame)
-        q0 = None if args.q0 is None else _floats(args.q0, "--q0", robot.n)
+        q0 = None if args.q0 is None else start_angles(args.q0, robot)
         segs = circle(robot, q0, args.radius, args.period, args.turns, args.segment, args.plane)
     except ValueError as exc:
         print(f"sim.trajectories: error: {exc}", file=sys.stderr)
