@@ -435,9 +435,18 @@ def save(path, sets: dict, seed) -> None:
 
 
 def load(path) -> dict:
-    with np.load(path) as z:
-        splits = sorted({k.split("/")[0] for k in z.files if "/" in k})
-        return {s: DemoSet(**{f.name: z[f"{s}/{f.name}"] for f in fields(DemoSet)}) for s in splits}
+    """The splits `save` wrote; ValueError naming the file for anything else (not an .npz,
+    pickled data, a split's field missing, no split at all)."""
+    try:
+        with np.load(path) as z:
+            splits = sorted({k.split("/")[0] for k in z.files if "/" in k})
+            sets = {s: DemoSet(**{f.name: z[f"{s}/{f.name}"] for f in fields(DemoSet)})
+                    for s in splits}
+    except (OSError, ValueError, KeyError, EOFError) as exc:
+        raise ValueError(f"{path}: not a demos .npz of policy.data.save ({exc})") from None
+    if not sets:
+        raise ValueError(f"{path}: not a demos .npz of policy.data.save (no split in it)")
+    return sets
 
 
 def main(argv=None):

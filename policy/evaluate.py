@@ -454,10 +454,15 @@ def main(argv=None):
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     from policy.train import load_sets
-    sets = load_sets(args.data, args.data_seed)
     ckpts = find_checkpoints(args.runs)
     if not ckpts:
         raise SystemExit(f"no checkpoints under {args.runs}/*/model.pt")
+    try:
+        sets = load_sets(args.data, args.data_seed)
+        for path in ckpts:
+            load_checkpoint(path)
+    except ValueError as exc:
+        raise SystemExit(f"error: {exc}")
     print(f"evaluation seed {args.seed} (synthetic tasks, not CALVIN)")
     if args.open_loop:
         rows = []

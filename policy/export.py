@@ -64,11 +64,16 @@ def main(argv=None):
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     from policy.train import load_sets
-    sets = load_sets(args.data, args.data_seed)
+    try:
+        model, _ = load_checkpoint(args.checkpoint)
+        sets = load_sets(args.data, args.data_seed)
+    except ValueError as exc:
+        raise SystemExit(f"error: {exc}")
+    if args.split not in sets:
+        raise SystemExit(f"error: {args.data} has no {args.split} split")
     ds = sets[args.split]
     if not 0 <= args.episode < ds.n_episodes:
         raise SystemExit(f"episode must be in 0..{ds.n_episodes - 1}")
-    model, _ = load_checkpoint(args.checkpoint)
     segs, r, pe, re = export(model, ds, args.episode, args.seed)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     save_segments(args.out, segs)

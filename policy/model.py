@@ -279,7 +279,11 @@ def save_checkpoint(path, model: TrajectoryPolicy, **extra) -> None:
 def load_checkpoint(path, expect: dict | None = None):
     """(model, checkpoint dict). ValueError if the config does not match the weights, this code,
     or the `expect`ed fields (e.g. {"obs_dim": OBS_DIM})."""
-    ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as exc:           # missing, not a torch file, truncated: one clear line
+        raise ValueError(f"{path}: cannot load a checkpoint ({type(exc).__name__}: {exc})") \
+            from None
     if not isinstance(ckpt, dict) or "config" not in ckpt or "state_dict" not in ckpt:
         raise ValueError(f"{path}: not a policy checkpoint (no config / state_dict)")
     cfg = PolicyConfig.from_dict(dict(ckpt["config"]))

@@ -214,7 +214,10 @@ def main(argv=None):
         ap.error("--head shared is the baseline's head ablation")
     cfg = config_from_args(args)
     print(f"{cfg.name}: seed {args.seed}, data seed {args.data_seed} (synthetic tasks, not CALVIN)")
-    sets = load_sets(args.data, args.data_seed, args.per_family)
+    try:
+        sets = load_sets(args.data, args.data_seed, args.per_family)
+    except ValueError as exc:
+        raise SystemExit(f"error: {exc}")
     model, history = train(cfg, sets, steps=args.steps, batch=args.batch, lr=args.lr,
                            seed=args.seed, threads=args.threads, progress=not args.quiet)
     out = Path(args.out)
