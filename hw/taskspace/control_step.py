@@ -77,7 +77,7 @@ class OutputStage(wiring.Component):
     Ports: i  In  stream = the task-space unit's output payload
            o  Out stream step_result_layout (cycles and updated are filled by the top)
            gravity_free In: output tau - g(q) (exact, saturating to the word)
-           rate     In  torque-rate limit per step (TORQUE word, 0: off)
+           rate     In  torque-rate limit per step (TORQUE word; 0 or negative: off)
     Then each tau_i is clamped to [-tau_max_i, tau_max_i]
     (golden.fixed.taskspace.control_step.tau_limit, from the URDF) with FLAG_TAU_CLAMPED, and
     limited to the previous output +- rate with FLAG_RATE_LIMITED (the previous output is 0 after
@@ -121,9 +121,10 @@ class OutputStage(wiring.Component):
                 lim_i = int(lim[i])
                 within, lo, hi = clamp(raw, -lim_i, lim_i)
                 stepped, down, up = clamp(within, prev[i] - self.rate, prev[i] + self.rate)
-                final = Mux(self.rate != 0, stepped, within)
+                on = self.rate > 0          # 0 or a negative word (only raw): off
+                final = Mux(on, stepped, within)
                 clamped.append(lo | hi)
-                limited.append((self.rate != 0) & (down | up))
+                limited.append(on & (down | up))
                 m.d.sync += [out.tau[i].eq(final), prev[i].eq(final)]
             near = [getattr(src, r) > thr for r in self.diag_regs]
             m.d.sync += out.flags.eq(src.meta.flags | Mux(_any(clamped), FLAG_TAU_CLAMPED, 0)
@@ -163,7 +164,7 @@ class ControlStep(wiring.Component):
                      (golden.fixed.taskspace.control_step.LAWS index), kn In GAIN word (null-space
                      damping): sampled when a step's items enter the task-space unit (the law
                      at its first item, for all its tail items);
-        gravity_free In, rate_limit In TORQUE word (0: off): the output stage's options
+        gravity_free In, rate_limit In TORQUE word (0 or negative: off): the output stage's options
         segment  In  stream hw.taskspace.trajectory.segment_layout(): loads the trajectory unit
         targets_from In  0: a step's targets are its own words; 1: the trajectory unit's at
                      the step's tick (sampled at acceptance; the tail waits for them)

@@ -797,8 +797,12 @@ class TaskSpaceOut:
 def gains_fixed(kp, kv, batch):
     """Gains (scalar, (6,) or (B,6)) -> GAIN ints (B,6); raises on out-of-range gains."""
     out = []
-    for k in (kp, kv):
-        k = np.broadcast_to(np.asarray(k, dtype=float), (batch, 6))
+    for name, k in (("kp", kp), ("kv", kv)):
+        k = np.asarray(k, dtype=float)
+        if k.shape not in ((), (6,), (batch, 6)):
+            raise ValueError(f"{name} must be a scalar or one gain per task axis (6,), got "
+                             f"shape {k.shape}")
+        k = np.broadcast_to(k, (batch, 6))
         ki, sat = GAIN.to_fixed(k)
         if np.any(sat) or np.any(k < 0) or not np.all(np.isfinite(k)):
             raise ValueError(f"gains must be finite and in [0, {GAIN.max_value:.4g}]")
@@ -963,7 +967,8 @@ def options_fixed(law="paper", kn=0.0, gravity_free=False, rate_limit=None, gate
 def output_stage(tsp, regs, batch, opts: Options = Options(), prev=None):
     """The RTL's output stage, steps in order: tau (minus g(q) if gravity_free; exact,
     saturating) clamped to +-tau_max (FLAG_TAU_CLAMPED), then limited to prev +- rate
-    (FLAG_RATE_LIMITED; rate 0: off; prev: the previous step's output, zeros after reset)
+    (FLAG_RATE_LIMITED; rate 0 or a negative word written raw over the bus: off, so the
+    effort clamp always holds; prev: the previous step's output, zeros after reset)
     -> (tau_raw, tau out (B, n), clamped (B,), rate-limited (B,), near-singular (B,))."""
     raw = np.stack([regs[x] for x in tsp.outputs["tau"]], -1).astype(np.int64)
     if opts.gravity_free:
@@ -973,7 +978,7 @@ def output_stage(tsp, regs, batch, opts: Options = Options(), prev=None):
     tau = np.clip(raw, -lim, lim)
     clamped = np.any(tau != raw, axis=-1)
     limited = np.zeros(batch, dtype=bool)
-    if opts.rate:
+    if opts.rate > 0:                           # a negative word (written raw): off
         last = np.zeros(raw.shape[1], dtype=np.int64) if prev is None else np.asarray(prev)
         for b in range(batch):                  # a sequence: each step against the last
             step = np.clip(tau[b], last - opts.rate, last + opts.rate)
