@@ -797,8 +797,12 @@ class TaskSpaceOut:
 def gains_fixed(kp, kv, batch):
     """Gains (scalar, (6,) or (B,6)) -> GAIN ints (B,6); raises on out-of-range gains."""
     out = []
-    for k in (kp, kv):
-        k = np.broadcast_to(np.asarray(k, dtype=float), (batch, 6))
+    for name, k in (("kp", kp), ("kv", kv)):
+        k = np.asarray(k, dtype=float)
+        if k.shape not in ((), (6,), (batch, 6)):
+            raise ValueError(f"{name} must be a scalar or one gain per task axis (6,), got "
+                             f"shape {k.shape}")
+        k = np.broadcast_to(k, (batch, 6))
         ki, sat = GAIN.to_fixed(k)
         if np.any(sat) or np.any(k < 0) or not np.all(np.isfinite(k)):
             raise ValueError(f"gains must be finite and in [0, {GAIN.max_value:.4g}]")
@@ -807,11 +811,34 @@ def gains_fixed(kp, kv, batch):
 
 
 def damping_fixed(damping, batch):
-    """Damping (scalar or (B,)) -> DAMPING ints (B,); raises outside [0, 1)."""
+    """Damping (scalar or (B,)) -> DAMPING ints (B,); raises outside [0, 1) and for a
+    positive damping that rounds to a zero word (it would silently turn the damping off)."""
     d = np.broadcast_to(np.asarray(damping, dtype=float), (batch,))
     if not np.all(np.isfinite(d)) or np.any(d < 0) or np.any(d >= 1.0):
         raise ValueError("damping must be finite and in [0, 1)")
-    return DAMPING.to_fixed(d)[0]
+    words = DAMPING.to_fixed(d)[0]
+    if np.any((words <= 0) & (d > 0)):
+        raise ValueError(f"damping {d[(words <= 0) & (d > 0)][0]:g} is below its word's "
+                         f"resolution ({DAMPING.lsb:.3g}): give 0 or at least that")
+    return words
+
+
+ROTATION_TOLERANCE = 1e-6      # |R^T R - I| and |det R - 1| a target rotation may show
+
+
+def check_rotations(R):
+    """Raise ValueError unless every (3, 3) matrix of R is a rotation (orthonormal, det +1,
+    within ROTATION_TOLERANCE); NaN and inf fail too. The control law's orientation error
+    is meaningless for anything else (a zero matrix gives e_o = 0: no orientation control)."""
+    R = np.asarray(R, float).reshape(-1, 3, 3)
+    with np.errstate(invalid="ignore"):
+        ortho = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(-1, -2))
+        det = np.abs(np.linalg.det(R) - 1.0) if len(R) else np.zeros(0)
+    bad = ~((ortho <= ROTATION_TOLERANCE) & (det <= ROTATION_TOLERANCE))
+    if np.any(bad):
+        k = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"R_d[{k}] is not a rotation matrix (|R^T R - I| = {ortho[k]:.3g}, "
+                         f"|det - 1| = {det[k]:.3g}; tolerance {ROTATION_TOLERANCE:g})")
 
 
 def targets_fixed(p_d, R_d, dx_d, ddx_d, batch):
@@ -819,6 +846,7 @@ def targets_fixed(p_d, R_d, dx_d, ddx_d, batch):
     (p_d POS (B,3), R_d ROT (B,3,3), dx_d (B,6), ddx_d (B,6), saturated (B,))."""
     p_d = np.broadcast_to(np.asarray(p_d, float), (batch, 3))
     R_d = np.broadcast_to(np.asarray(R_d, float), (batch, 3, 3))
+    check_rotations(R_d)
     dx_d = np.broadcast_to(np.asarray(dx_d, float), (batch, 6))
     ddx_d = np.broadcast_to(np.asarray(ddx_d, float), (batch, 6))
     sat = np.zeros(batch, dtype=bool)
@@ -939,7 +967,8 @@ def options_fixed(law="paper", kn=0.0, gravity_free=False, rate_limit=None, gate
 def output_stage(tsp, regs, batch, opts: Options = Options(), prev=None):
     """The RTL's output stage, steps in order: tau (minus g(q) if gravity_free; exact,
     saturating) clamped to +-tau_max (FLAG_TAU_CLAMPED), then limited to prev +- rate
-    (FLAG_RATE_LIMITED; rate 0: off; prev: the previous step's output, zeros after reset)
+    (FLAG_RATE_LIMITED; rate 0 or a negative word written raw over the bus: off, so the
+    effort clamp always holds; prev: the previous step's output, zeros after reset)
     -> (tau_raw, tau out (B, n), clamped (B,), rate-limited (B,), near-singular (B,))."""
     raw = np.stack([regs[x] for x in tsp.outputs["tau"]], -1).astype(np.int64)
     if opts.gravity_free:
@@ -949,7 +978,7 @@ def output_stage(tsp, regs, batch, opts: Options = Options(), prev=None):
     tau = np.clip(raw, -lim, lim)
     clamped = np.any(tau != raw, axis=-1)
     limited = np.zeros(batch, dtype=bool)
-    if opts.rate:
+    if opts.rate > 0:                           # a negative word (written raw): off
         last = np.zeros(raw.shape[1], dtype=np.int64) if prev is None else np.asarray(prev)
         for b in range(batch):                  # a sequence: each step against the last
             step = np.clip(tau[b], last - opts.rate, last + opts.rate)
