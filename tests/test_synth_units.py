@@ -41,3 +41,16 @@ def test_units_fold_their_submodules_and_add_up():
                                       "BRAM36": 0}
     assert sum(r["DSP48E1"] for r in rows.values()) == 3
     assert parse_stat(STAT)["LUT"] >= 0
+
+
+def test_json_writes_the_synthesis_totals_and_depth(tmp_path, monkeypatch):
+    """`python -m hw.synth --json OUT.json` writes exactly the five totals of the run."""
+    import json
+    import hw.synth as hs
+    res = {**parse_stat(STAT.split("=== design hierarchy")[0]), "longest_path": 26, "longest_path_cells": ["LUT6"] * 26,
+           "seconds": 1, "top": "axil"}
+    monkeypatch.setattr(hs, "synthesize", lambda robot, top: (res, tmp_path))
+    out = tmp_path / "sub" / "OUT.json"
+    assert hs.main(["--top", "axil", "--json", str(out)]) == 0
+    totals = json.loads(out.read_text())
+    assert totals == {"LUT": res["LUT"], "FF": 4, "DSP48E1": 3, "BRAM36": 0.5, "depth": 26}
