@@ -49,7 +49,7 @@ def test_json_writes_the_synthesis_totals_and_depth(tmp_path, monkeypatch):
     import hw.synth as hs
     res = {**parse_stat(STAT.split("=== design hierarchy")[0]), "longest_path": 26, "longest_path_cells": ["LUT6"] * 26,
            "seconds": 1, "top": "axil"}
-    monkeypatch.setattr(hs, "synthesize", lambda robot, top: (res, tmp_path))
+    monkeypatch.setattr(hs, "synthesize", lambda robot, top, yosys=None: (res, tmp_path))
     out = tmp_path / "sub" / "OUT.json"
     assert hs.main(["--top", "axil", "--json", str(out)]) == 0
     totals = json.loads(out.read_text())
