@@ -208,7 +208,11 @@ class DataflowUnit(wiring.Component):
         # flip-flops: every register (regfile "ff"), or the inputs and a copy of the outputs
         kept = (range(regs_n) if plan is None else
                 sorted(set(plan.in_ff) | captured))
-        regs = {k: Signal(signed(sch.width), name=f"r_{sch.registers[k]}") for k in kept}
+        # an input register is as wide as its stream word (WORD): the operand multiplexers
+        # over the inputs carry no sign copies
+        inputs = {index[f] for f in spec.inputs}
+        regs = {k: Signal(signed(WORD if k in inputs else sch.width),
+                          name=f"r_{sch.registers[k]}") for k in kept}
         has_vr = any(t.kind == "vr" for p in spec.programs for s in p.stmts for t in s.terms)
         lanes = []
         for lane in range(self.lanes):
