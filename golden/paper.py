@@ -12,3 +12,5 @@ SPEEDUPS = {"Corki-1": 1.2, "Corki-9": 9.1, "Corki-ADAP": 5.9}   # end to end (S
 SW_SLOWDOWN = 0.436              # Corki-SW's latency above Corki-5's (Sec. 6.3)
 SW_HZ, CORKI5_HZ = 18.7, 26.9
 ENERGY_RATIO = 9.2               # Corki-9's energy below the baseline's (Sec. 6.3)
+LONG_TAIL_BASELINE_LOWER = 0.560  # the baseline's relative frame-latency variation below
+                                  # Corki's (Sec. 6.3, sorted latencies; the measure undefined)
