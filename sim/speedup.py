@@ -198,8 +198,9 @@ def plot_long_tail(series: dict, path: Path) -> Path:
     return path
 
 
-def figure_lines(series: dict, rate) -> list:
-    """The figures' references and what they show, for docs/RESULTS.md."""
+def figure_lines(series: dict, rate, samples_s=None) -> list:
+    """The figures' references and what they show, for docs/RESULTS.md (samples_s: the C++
+    step times the Corki-SW series was built from, for their spread)."""
     n = len(next(iter(series.values()))[0])
     c5, sw = series["Corki-5"][0], series["Corki-SW"][0]
     hi5, lo5 = c5.max(), c5.min()
@@ -217,7 +218,16 @@ def figure_lines(series: dict, rate) -> list:
              f"Corki-5: {paper.CORKI5_HZ:g} Hz). Corki-SW's troughs are the C++ step times "
              f"measured here, {sw[~series['Corki-SW'][1]].min():.3f} to "
              f"{sw[~series['Corki-SW'][1]].max():.3f} ms a frame "
-             f"({rate / paper.FRAME_RATE:.1f} steps), {sw.mean():.2f} ms on average "
+             f"({rate / paper.FRAME_RATE:.1f} steps)"
+             + ("" if samples_s is None else
+                f"; the episode takes the first {round(n * rate / paper.FRAME_RATE)} in "
+                f"the order timed; of all {len(samples_s)} steps timed, median "
+                f"{1e6 * np.median(samples_s):.2f} us, 99th percentile "
+                f"{1e6 * np.percentile(samples_s, 99):.2f} us, slowest "
+                f"{1e6 * np.max(samples_s):.0f} us, the slow ones most likely other processes "
+                "preempting ours on this shared, loaded machine, so the long frames move "
+                "from run to run")
+             + f"; {sw.mean():.2f} ms on average "
              f"({100 * (sw.mean() / c5.mean() - 1):+.1f} % against Corki-5; the paper: "
              f"+{100 * paper.SW_SLOWDOWN:.1f} %; the control is too small a part of a frame "
              "here for the CPU to matter). Corki-ADAP (the paper's 'more flexible crest and "
@@ -225,11 +235,21 @@ def figure_lines(series: dict, rate) -> list:
              "inference, not each trajectory's length.", "",
              f"![sorted frame latency](figures/{TAIL_FIGURE})", "",
              "Sorted, the same frames: the Corki frames split into a few crests (the "
-             "inference frames) and a long floor of control-only frames. Relative variation "
+             "inference frames) and a long floor of control-only frames ("
+             + "; ".join(f"{k} {100 * v[1].mean():.0f} % of frames at up to {v[0].max():.1f} ms, "
+                         f"the rest at up to {v[0][~v[1]].max():.3f} ms"
+                         for k, v in series.items() if not v[1].all())
+             + "). Worst frame: " + ", ".join(f"{k} {v[0].max():.1f} ms"
+                                              for k, v in series.items())
+             + (" (no Corki frame is slower than the baseline's)" if all(
+                 v[0].max() <= series["baseline"][0].max() for v in series.values()) else "")
+             + ". Relative variation "
              "(std / mean): " + ", ".join(f"{k} {v:.2f}" for k, v in cv.items()) + ". The "
              f"paper: the baseline's relative variation {100 * paper.LONG_TAIL_BASELINE_LOWER:.1f}"
-             " % lower than Corki's (its measure is not defined); here it is 100 % lower "
-             "(zero), because the baseline's three stages are the paper's means and no "
+             " % lower than Corki's (its measure is not defined); here it is "
+             f"{100 * (1 - cv['baseline'] / cv[f'Corki-{SW_VARIANT}']):.0f} % lower than "
+             f"Corki-{SW_VARIANT}'s, the baseline's being {cv['baseline']:.2f}, because the "
+             "baseline's three stages are the paper's means and no "
              "per-frame distribution of its inference, communication or CPU control is "
              "published or measured here. The variation we show comes from which frames run "
              "an inference and, for Corki-SW, from the measured C++ step times; "
@@ -318,7 +338,7 @@ def main(argv=None) -> int:
     lat, samples = control_latencies(load_robot(args.robot), args.clock_mhz, args.steps)
     text = tables(lat, args.rate, adap)
     series = episode(lat, samples, args.rate)
-    text += "\n" + "\n".join(figure_lines(series, args.rate))
+    text += "\n" + "\n".join(figure_lines(series, args.rate, samples))
     print(text)
     if args.write:
         for path in (plot_frames(series, FIGURES / FRAME_FIGURE, args.rate),
