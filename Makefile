@@ -3,7 +3,7 @@ PY      := .venv/bin/python
 STAMP   := .venv/.installed
 JOBS    ?= 2
 
-.PHONY: setup test test-all sim bench study speedup numerics synth bitstream sensitivity policy-sweep policy-sweep-late clean
+.PHONY: setup test test-all sim bench study speedup numerics synth bitstream sensitivity policy-sweep policy-sweep-late formal clean
 
 setup: $(STAMP)
 
@@ -55,6 +55,10 @@ policy-sweep: $(STAMP)
 # a separate, named condition: observations reach the policy 5 frames (167 ms) late
 policy-sweep-late: $(STAMP)
 	$(PY) -m policy.sweep --obs-delay 5 --variants baseline,corki1,corki5,corki9,corki_adap
+
+# formal proofs at their full depths (sim/formal.py; make test runs the fast depths)
+formal: $(STAMP)
+	$(PY) -m sim.formal
 
 clean:
 	rm -rf build sim_build .pytest_cache
