@@ -1,0 +1,71 @@
+"""The formal proofs of sim/formal.py at their fast depths (make formal runs the full ones).
+
+Each test runs one harness through yowasp-sby (bmc, then cover: every Cover reached, so the
+assertions are not vacuous). The last tests show that a harness can fail: a source that drops
+valid before ready fails the stream-protocol proof, the same source made correct passes it.
+"""
+import pytest
+
+from sim import formal
+
+why = formal.available()
+pytestmark = pytest.mark.skipif(why is not None, reason=f"formal tools missing: {why}")
+
+
+def _prove(tmp_path, *names):
+    results = formal.run(list(names), fast=True, out=tmp_path, quiet=True)
+    assert {(r.name, r.mode) for r in results} == {
+        (n, mode) for n in names for mode in formal.PROOFS[n].modes}
+    bad = [f"{r.name} {r.mode} depth {r.depth}: {r.detail}" for r in results if not r.ok]
+    assert not bad, "\n".join(bad)
+
+
+def test_stream_fork_gives_each_item_once_to_each_branch_that_needs_it(tmp_path):
+    _prove(tmp_path, "stream_fork")
+
+
+@pytest.mark.parametrize("depth", [1, 2, 4, 8])
+def test_fifo_loses_duplicates_and_reorders_nothing(tmp_path, depth):
+    _prove(tmp_path, f"fifo_d{depth}")
+
+
+@pytest.mark.parametrize("n", [2, 3])
+def test_line_buffer_reverses_each_step_and_loses_nothing(tmp_path, n):
+    _prove(tmp_path, f"line_buffer_n{n}")
+
+
+@pytest.mark.parametrize("name", ["seq_reuse", "seq_no_reuse", "seq_unpipelined"])
+def test_sequencer_issues_each_step_once_in_order_within_its_bound(tmp_path, name):
+    _prove(tmp_path, name)
+
+
+@pytest.mark.parametrize("name", ["unit_overlap", "unit_plain"])
+def test_program_unit_keeps_order_loses_nothing_and_idles_within_its_bound(tmp_path, name):
+    _prove(tmp_path, name)
+
+
+@pytest.mark.parametrize("name", ["seq_reset", "unit_reset"])
+def test_reset_returns_the_unit_to_idle(tmp_path, name):
+    _prove(tmp_path, name)
+
+
+def test_axi_lite_answers_each_request_once_within_its_latency(tmp_path):
+    _prove(tmp_path, "axi_lite")
+
+
+def test_a_source_that_drops_valid_before_ready_fails_the_stream_proof(tmp_path):
+    d = formal.write_il(formal.broken_source(drop=True), "broken_source", tmp_path)
+    r = formal.run_sby(d, "broken_source", "bmc", 6)
+    assert not r.ok and r.detail.startswith("FAIL"), r.detail
+    assert "Assert failed" in r.detail or "failed assertion" in r.detail, r.detail
+
+
+def test_the_same_source_holding_valid_passes_it(tmp_path):
+    d = formal.write_il(formal.broken_source(drop=False), "fixed_source", tmp_path)
+    assert formal.run_sby(d, "fixed_source", "bmc", 6).ok
+
+
+def test_cli_lists_every_proof(capsys):
+    assert formal.main(["--list"]) == 0
+    out = capsys.readouterr().out
+    assert all(name in out for name in formal.PROOFS)
