@@ -326,7 +326,7 @@ def witness_order(m, written, wtag, read, rtag, empty, width, name):
 
 # ---- harnesses -------------------------------------------------------------------------------
 
-@proof("stream_fork", depth=16, fast=10)
+@proof("stream_fork", depth=24, fast=10)
 def stream_fork():
     """StreamFork (hw/datapath/stream_fork.py) on a 6-bit payload (the fork's logic does not
     depend on the layout; the design's is the acceleration unit's output).
@@ -386,7 +386,7 @@ def _fifo(depth, width=4):
     return m
 
 
-@proof("fifo_d1", depth=10, fast=6)
+@proof("fifo_d1", depth=16, fast=6)
 def fifo_d1():
     """lib.fifo.SyncFIFO, depth 1 (the trajectory unit's trig queue), 4-bit words.
 
@@ -399,7 +399,7 @@ def fifo_d1():
     return _fifo(1)
 
 
-@proof("fifo_d2", depth=12, fast=8)
+@proof("fifo_d2", depth=18, fast=8)
 def fifo_d2():
     """lib.fifo.SyncFIFO, depth 2 (FIFO1, FIFO2, FIFO3 of the dataflow part at its default
     fifo_depth, the end-effector queue, the task space's targets queue), 4-bit words.
@@ -410,14 +410,14 @@ def fifo_d2():
     return _fifo(2)
 
 
-@proof("fifo_d4", depth=12, fast=8)
+@proof("fifo_d4", depth=14, fast=8)
 def fifo_d4():
     """lib.fifo.SyncFIFO, depth 4 (the dataflow part's and the control step's time-stamp
     queues), 4-bit words. Proves and assumes as fifo_d2."""
     return _fifo(4)
 
 
-@proof("fifo_d8", depth=12, fast=9)
+@proof("fifo_d8", depth=13, fast=9)
 def fifo_d8():
     """lib.fifo.SyncFIFO, depth 8 (the host top's seq queue, SEQ_DEPTH), 4-bit words.
     Proves and assumes as fifo_d2."""
@@ -453,7 +453,7 @@ def _line_buffer(n):
         m.d.comb += [Assert(got), Assert(Value.cast(lb.o.payload) == rec)]
     m.d.comb += Assert(nout <= nin)
     # no loss: with the output ready and nothing offered for K cycles, every whole step is out
-    K = 6 * n + 3
+    K = 6 * n                           # n = 2: tight (the last cover reaches K - 1 busy)
     drained = Signal(range(K + 1))
     with m.If(lb.o.ready & ~lb.i.valid):
         m.d.sync += drained.eq(Mux(drained == K, K, drained + 1))
@@ -464,6 +464,8 @@ def _line_buffer(n):
     m.d.comb += [Cover(taken_o & (nout == 2 * n - 1)),           # two whole steps out
                  Cover(taken_i & taken_o),                       # fill one bank, drain the other
                  Cover((drained == K) & (nfull == 2))]
+    if n == 2:
+        m.d.comb += Cover((drained == K - 1) & lb.busy)
     return m
 
 
@@ -477,18 +479,21 @@ def line_buffer_n2():
     (input item s n + j leaves as output item s n + n-1-j, payload bit-exact): nothing
     reordered, duplicated or corrupted, for any stalls on either side; an item leaves only
     after it was written (so a step's first item out only once the whole step is in); with
-    o.ready high and nothing offered for 6n+3 cycles every whole step written has left and
-    busy is low (nothing lost); o is a stream source (valid holds, payload stable).
+    o.ready high and nothing offered for 6n cycles (12: both banks full when the drain starts,
+    3 cycles a link) every whole step written has left and busy is low (nothing lost), a
+    bound that is tight for n = 2 (a cover reaches busy one cycle before it); o is a stream
+    source (valid holds, payload stable).
     Assumes: i is a protocol-abiding source whose meta.link counts 0 .. n-1 per step.
     Covers: two whole steps out; a write and a read in the same cycle (two banks); the drain
-    of two steps."""
+    of two steps; busy one cycle before the bound."""
     return _line_buffer(2)
 
 
-@proof("line_buffer_n3", depth=16, fast=9, cover_depth=28, fast_cover=28)
+@proof("line_buffer_n3", depth=22, fast=9, cover_depth=28, fast_cover=28)
 def line_buffer_n3():
     """LineBuffer with n = 3 links (not a power of two: bank 1 starts at address 3). Proves,
-    assumes and covers as line_buffer_n2."""
+    assumes and covers as line_buffer_n2; the drain bound is 6n = 18 cycles (the longest
+    busy drain a cover found within 34 cycles is 17)."""
     return _line_buffer(3)
 
 
@@ -572,7 +577,7 @@ def _passes(name):
     return getattr(fields, name)
 
 
-@proof("seq_reuse", depth=14, fast=8)
+@proof("seq_reuse", depth=24, fast=8)
 def seq_reuse():
     """Sequencer (hw/dataflow/sequencer.py), pipelined, data reuse (one pass, PASSES_REUSE),
     for a 2-joint arm (the limits are a stand-in; the issue logic depends on n and passes).
@@ -587,14 +592,14 @@ def seq_reuse():
     return _sequencer(_passes("PASSES_REUSE"), True)
 
 
-@proof("seq_no_reuse", depth=16, fast=10)
+@proof("seq_no_reuse", depth=24, fast=10)
 def seq_no_reuse():
     """Sequencer, pipelined, without data reuse (one pass per consumer, PASSES_NO_REUSE),
     2 joints. Proves, assumes and covers as seq_reuse; K = n x passes."""
     return _sequencer(_passes("PASSES_NO_REUSE"), True)
 
 
-@proof("seq_unpipelined", depth=14, fast=8)
+@proof("seq_unpipelined", depth=24, fast=8)
 def seq_unpipelined():
     """Sequencer, pipelined=False (a link only when the datapath is idle), data reuse, 2
     joints. Proves and covers as seq_reuse, the liveness bound counting cycles with links.ready
@@ -603,7 +608,7 @@ def seq_unpipelined():
     return _sequencer(_passes("PASSES_REUSE"), False)
 
 
-@proof("seq_reset", depth=14, fast=8)
+@proof("seq_reset", depth=24, fast=8)
 def seq_reset():
     """Sequencer, pipelined, without data reuse, 2 joints, the reset free (any cycles).
 
@@ -774,7 +779,7 @@ def _axi_lite(robot="panda"):
     return m
 
 
-@proof("axi_lite", depth=16, fast=8)
+@proof("axi_lite", depth=24, fast=8)
 def axi_lite():
     """AxiLiteRegisters (hw/host/axi_lite.py) serving the Panda's whole register map
     (hw.host.registers.register_map), every datapath input free.
@@ -885,6 +890,53 @@ def frame_in():
     with m.If(steps.valid & ~rose):
         m.d.comb += Assert(last_beat)
     m.d.comb += [Cover(steps.valid & steps.ready & rose), Cover(f.dropped)]
+    return m
+
+
+# -- reset of the buffering units
+
+@proof("reset_idle", depth=20, fast=8, cover_depth=20, fast_cover=20)
+def reset_idle():
+    """Reset of the units that buffer items: LineBuffer (n = 2), SinCosUnit (the real one),
+    SyncFIFO (depths 2 and 4, 4-bit words) and StreamFork, side by side, the reset and every
+    input free (no protocol assumed: the property must hold whatever the neighbours did).
+
+    Proves: in the cycle after any reset cycle each is empty: the line buffer's busy and
+    o.valid low, the sin/cos unit's busy and o.valid low, each FIFO's r_rdy low (level 0),
+    the fork offers an item only if i offers one now and owes no branch (a.valid == i.valid
+    & need_a, the same for b). (The sequencer's and the program unit's reset: seq_reset,
+    unit_reset.)
+    Covers: a reset while each unit held an item."""
+    from amaranth.lib.fifo import SyncFIFO
+    from hw.dataflow.line_buffer import LineBuffer
+    from hw.datapath.sincos import SinCosUnit
+    from hw.datapath.stream_fork import StreamFork
+    m = Module()
+    rst, after = free_reset(m)
+    m.submodules.lb = lb = LineBuffer(2, ["x"])
+    m.submodules.sc = sc = SinCosUnit()
+    m.submodules.f2 = f2 = SyncFIFO(width=4, depth=2)
+    m.submodules.f4 = f4 = SyncFIFO(width=4, depth=4)
+    m.submodules.fork = fk = StreamFork(4)
+    for s in (lb.i, sc.i, fk.i):
+        m.d.comb += [s.valid.eq(AnySeq(1)),
+                     Value.cast(s.payload).eq(AnySeq(len(Value.cast(s.payload))))]
+    for s in (lb.o, sc.o, fk.a, fk.b):
+        m.d.comb += s.ready.eq(AnySeq(1))
+    for q in (f2, f4):
+        m.d.comb += [q.w_en.eq(AnySeq(1)), q.w_data.eq(AnySeq(4)), q.r_en.eq(AnySeq(1))]
+    m.d.comb += [fk.need_a.eq(AnySeq(1)), fk.need_b.eq(AnySeq(1))]
+    held = {"lb": lb.busy, "sc": sc.busy, "f2": f2.r_rdy, "f4": f4.r_rdy,
+            "fork": fk.i.valid & ~fk.i.ready & (fk.a.valid ^ (fk.i.valid & fk.need_a))}
+    with m.If(after):
+        m.d.comb += [Assert(~lb.busy), Assert(~lb.o.valid), Assert(~sc.busy),
+                     Assert(~sc.o.valid), Assert(~f2.r_rdy), Assert(~f4.r_rdy),
+                     Assert(fk.a.valid == (fk.i.valid & fk.need_a)),
+                     Assert(fk.b.valid == (fk.i.valid & fk.need_b))]
+    for name, sig in held.items():
+        was = Signal(reset_less=True, name=f"{name}_at_rst")
+        m.d.sync += was.eq(rst & sig)
+        m.d.comb += Cover(after & was)
     return m
 
 
