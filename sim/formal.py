@@ -595,7 +595,7 @@ def seq_reuse():
 @proof("seq_no_reuse", depth=24, fast=10)
 def seq_no_reuse():
     """Sequencer, pipelined, without data reuse (one pass per consumer, PASSES_NO_REUSE),
-    2 joints. Proves, assumes and covers as seq_reuse; K = n x passes."""
+    2 joints. Proves, assumes and covers as seq_reuse; K = n x passes = 2 x 4 = 8."""
     return _sequencer(_passes("PASSES_NO_REUSE"), True)
 
 
@@ -983,7 +983,7 @@ def main(argv=None):
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     if a.list:
         for pf in PROOFS.values():
-            first = pf.doc.split("\n\n")[0].replace("\n", " ")
+            first = " ".join(pf.doc.split("\n\n")[0].split())
             print(f"{pf.name:28s} depth {pf.depth:3d} (fast {pf.fast:3d})  {first}")
         return 0
     why = available()
