@@ -34,7 +34,7 @@ from pathlib import Path
 
 from amaranth.back import rtlil
 from amaranth.hdl import (Array, Assert, Assume, Cat, ClockDomain, Const, Cover, Module, Mux,
-                          ResetSignal, Signal, Value)
+                          ResetSignal, Signal, Value, signed)
 from amaranth.hdl._ast import AnyConst, AnySeq
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -501,6 +501,64 @@ def line_buffer_n3():
     assumes and covers as line_buffer_n2; the drain bound is 6n = 18 cycles (the longest
     busy drain a cover found within 34 cycles is 17)."""
     return _line_buffer(3)
+
+
+def _scratchpad(n, width=4):
+    """Scratchpad order / loss harness (see scratchpad's docstring)."""
+    from hw.dataflow.scratchpad import Scratchpad
+    m = Module()
+    no_reset(m)
+    m.submodules.dut = sp = Scratchpad(n, 1, width)
+    write, pose, addr = Signal(), Signal(signed(width)), Signal(range(2 * n))
+    m.d.comb += [write.eq(AnySeq(1)), pose.eq(AnySeq(width)), addr.eq(AnySeq(len(addr))),
+                 sp.write.eq(write), sp.pose[0].eq(pose), sp.addr.eq(addr)]
+    link = Signal(range(max(2, n)))             # the contract: links 0 .. n-1 in order
+    m.d.comb += sp.link.eq(link)
+    with m.If(write):
+        m.d.sync += link.eq(Mux(link == n - 1, 0, link + 1))
+    nw = Signal(6)                              # items written so far
+    m.d.sync += nw.eq(nw + write)
+    # done pulses exactly the cycle after a step's last link was written
+    last = Signal()
+    m.d.sync += last.eq(write & (link == n - 1))
+    m.d.comb += Assert(sp.done == last)
+    # witness: item W = s n + j, kept at (s % 2) n + j until item (s + 2) n + j overwrites it
+    s_, j = Signal(2), Signal(range(max(2, n)))
+    m.d.comb += [s_.eq(AnyConst(2)), j.eq(AnyConst(len(j))), Assume(j < n)]
+    W = Signal(6)
+    m.d.comb += W.eq(s_ * n + j)
+    rec, got, over = Signal(signed(width)), Signal(), Signal()
+    with m.If(write & (nw == W)):
+        m.d.sync += [rec.eq(pose), got.eq(1)]
+    with m.If(write & (nw == W + 2 * n)):
+        m.d.sync += over.eq(1)
+    # a read of its cell while it is there (written before, not yet overwritten: a cell
+    # written in the cycle it is read gives the old value) returns it the next cycle
+    check, seen = Signal(), Signal()
+    m.d.sync += check.eq(got & ~over & (addr == (s_[0] * n + j)))
+    with m.If(check):
+        m.d.comb += Assert(sp.data[0] == rec)
+        m.d.sync += seen.eq(1)
+    m.d.comb += [Cover(check & (s_ == 1) & write),        # read step 1 while the next writes
+                 Cover(check & (s_ == 2)),                # both banks reused
+                 Cover(seen & over)]
+    return m
+
+
+@proof("scratchpad", depth=24, fast=12)
+def scratchpad():
+    """Scratchpad (hw/dataflow/scratchpad.py), n = 2 links, one 4-bit word (the design's is
+    n links of 12 words: the same RTL, its bank addressing bank n + link and the bank flip
+    parameterised by n; the words are storage).
+
+    Proves: the pose written as step s's link j is what a read of its cell (s % 2) n + j
+    returns, bit-exact, from the cycle after it was written until step s + 2 writes that
+    cell: nothing lost, overwritten early or mixed between steps, for any pattern of writes
+    and reads; `done` pulses exactly the cycle after each step's last link.
+    Assumes: links are written 0 .. n-1 in order (the pose unit's contract).
+    Covers: a read of step 1 while step 2 writes the other bank; step 2's cell read (the
+    banks reused); a cell read and later overwritten."""
+    return _scratchpad(2)
 
 
 # -- the dataflow sequencer (input stage)

@@ -34,6 +34,31 @@ def test_line_buffer_reverses_each_step_and_loses_nothing(tmp_path, n):
     _prove(tmp_path, f"line_buffer_n{n}")
 
 
+def test_scratchpad_keeps_each_steps_poses_until_the_step_after_next(tmp_path):
+    _prove(tmp_path, "scratchpad")
+
+
+def test_scratchpad_proof_fails_when_the_bank_does_not_flip(tmp_path, monkeypatch):
+    """The scratchpad proof can fail: the same harness on a scratchpad whose bank never
+    flips (step 1 overwrites step 0's poses) finds the overwrite."""
+    from amaranth.hdl import Module
+    from hw.dataflow import scratchpad as sp_mod
+
+    class Stuck(sp_mod.Scratchpad):
+        def elaborate(self, platform):
+            m = Module()
+            m.submodules.mem = mem = sp_mod.memory.Memory(shape=self.pose.shape(),
+                                                          depth=2 * self.n, init=[])
+            wp, rp = mem.write_port(), mem.read_port()
+            m.d.comb += [wp.addr.eq(self.link), wp.data.eq(self.pose), wp.en.eq(self.write),
+                         rp.addr.eq(self.addr), rp.en.eq(1), self.data.eq(rp.data)]
+            m.d.sync += self.done.eq(self.write & (self.link == self.n - 1))
+            return m
+    monkeypatch.setattr(sp_mod, "Scratchpad", Stuck)
+    results = formal.run(["scratchpad"], fast=True, out=tmp_path, quiet=True)
+    assert any(r.mode == "bmc" and not r.ok for r in results)
+
+
 @pytest.mark.parametrize("name", ["seq_reuse", "seq_no_reuse", "seq_unpipelined"])
 def test_sequencer_issues_each_step_once_in_order_within_its_bound(tmp_path, name):
     _prove(tmp_path, name)

@@ -26,7 +26,7 @@ by default hw.datapath.lanes.choose_lanes(robot), chosen per robot within the DS
 (hw/datapath/lanes.py); units given in `lanes` override it.
 """
 from amaranth.hdl import Module, Mux, Signal, signed, unsigned
-from amaranth.lib import data, fifo, memory, stream, wiring
+from amaranth.lib import data, fifo, stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from golden.fixed.datapath.formats import FLAG_BITS, WORD
@@ -38,6 +38,7 @@ from hw.dataflow.force import ForceUnit
 from hw.datapath.lanes import dataflow_lanes
 from hw.dataflow.line_buffer import LineBuffer
 from hw.dataflow.pose import PoseUnit
+from hw.dataflow.scratchpad import Scratchpad
 from hw.dataflow.sequencer import Sequencer, states_layout
 from hw.datapath.sincos import SinCosUnit
 from hw.datapath.stream_fork import StreamFork
@@ -135,19 +136,15 @@ class Dataflow(wiring.Component):
         wiring.connect(m, lb.o, trq.i)
 
         # Scratchpad: link poses for the Jacobian / mass-matrix units (two banks by step).
-        m.submodules.scratchpad = sp = memory.Memory(
-            shape=data.ArrayLayout(signed(WORD), len(POSE_WORDS)), depth=2 * n, init=[])
-        spw, spr = sp.write_port(), sp.read_port()
-        pbank = Signal()
+        m.submodules.scratchpad = sp = Scratchpad(n, len(POSE_WORDS), WORD)
         pose_taken = pose.o.valid & pose.o.ready
-        keep = pose_taken & ((pose.o.payload.meta.mask & fields.MASK_JACOBIAN) != 0)
-        m.d.comb += [spw.addr.eq(pbank * n + pose.o.payload.meta.link), spw.en.eq(keep)]
+        m.d.comb += [sp.write.eq(pose_taken
+                                 & ((pose.o.payload.meta.mask & fields.MASK_JACOBIAN) != 0)),
+                     sp.link.eq(pose.o.payload.meta.link),
+                     self.poses_done.eq(sp.done), sp.addr.eq(self.pose_addr),
+                     self.pose_data.eq(sp.data)]
         for k, f in enumerate(POSE_WORDS):
-            m.d.comb += spw.data[k].eq(getattr(pose.o.payload, f))
-        with m.If(keep & (pose.o.payload.meta.link == n - 1)):
-            m.d.sync += pbank.eq(~pbank)
-        m.d.sync += self.poses_done.eq(keep & (pose.o.payload.meta.link == n - 1))
-        m.d.comb += [spr.addr.eq(self.pose_addr), spr.en.eq(1), self.pose_data.eq(spr.data)]
+            m.d.comb += sp.pose[k].eq(getattr(pose.o.payload, f))
 
         # End-effector results queue; h collector.
         m.d.comb += [fe.w_data.eq(ee.o.payload.as_value()), fe.w_en.eq(ee.o.valid),
