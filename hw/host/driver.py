@@ -82,7 +82,7 @@ class Corki:
 
     async def configure(self, kp=400.0, kv=40.0, damping=ts.DEFAULT_DAMPING, law="paper",
                         kn=0.0, gravity_free=False, rate_limit=None, gate=False,
-                        threshold=0.0, trajectory=False, run=True):
+                        threshold=0.0, trajectory=False, run=True, watchdog=None):
         """Gains (scalar or per task axis), damping, the law, Kn, the gravity-free output, a
         torque-rate limit (N m per step or None), the gate and its threshold, the targets'
         source (trajectory=True: the loaded segment at each step's tick). Refuses values
@@ -97,6 +97,8 @@ class Corki:
         await self._write("KN", opts.kn)
         await self._write("RATE_LIMIT", opts.rate)
         await self._write("THRESHOLD", opts.threshold)
+        if watchdog is not None:
+            await self._write("WATCHDOG", int(watchdog))
         ctl = self.reg["CONTROL"]
         value = ((int(run) << ctl.field("RUN").bit) | (int(gate) << ctl.field("GATE").bit)
                  | (int(trajectory) << ctl.field("TRAJECTORY").bit)
@@ -114,11 +116,12 @@ class Corki:
 
     async def counters(self) -> dict:
         """STEPS (read low word first: atomic), CYCLES_LAST / MAX, UPDATES / SKIPS per group,
-        DROPPED_FRAMES, BUS_ERRORS."""
+        DROPPED_FRAMES, BUS_ERRORS, WATCHDOG_TRIPS, LOST_STEPS."""
         lo = await self._read("STEPS")
         hi = await self._read("STEPS", 1)
         out = {"steps": hi << 32 | lo}
-        for name in ("CYCLES_LAST", "CYCLES_MAX", "DROPPED_FRAMES", "BUS_ERRORS"):
+        for name in ("CYCLES_LAST", "CYCLES_MAX", "DROPPED_FRAMES", "BUS_ERRORS",
+                     "WATCHDOG_TRIPS", "LOST_STEPS"):
             out[name.lower()] = await self._read(name)
         for name in ("UPDATES", "SKIPS"):
             out[name.lower()] = {g: await self._read(name, k) for k, g in enumerate(GROUP_NAMES)}

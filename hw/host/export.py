@@ -29,7 +29,42 @@ def registers_page(robot) -> str:
             "from hw/host/registers.py and hw/host/frames.py (do not edit by hand); "
             "`python -m hw.export --robot R --out DIR` writes the same page, the C header "
             "and the Verilog for any arm the loader accepts.\n\n")
-    return head + registers.markdown(regmap) + "\n" + frames.markdown(robot.n)
+    return (head + registers.markdown(regmap) + "\n" + frames.markdown(robot.n) + "\n"
+            + recovery_markdown(regmap))
+
+
+def recovery_markdown(regmap) -> str:
+    """The page's section on the watchdog and the resets: what the host sees."""
+    reset = next(r for r in regmap if r.name == "WATCHDOG").resets[0]
+    return "\n".join([
+        "## Watchdog and resets: what the host sees", "",
+        f"WATCHDOG (reset {reset} cycles, 0: off) bounds how long the accelerator may hold "
+        "work without progress. Work: a state frame whose header was taken, a step inside the "
+        "datapath, a result not yet framed. Progress: a state word taken, a step started, a "
+        "result taken by the frame output, a frame dropped. A cycle in which m_axis_tvalid is "
+        "high and m_axis_tready low does not count (the host is not reading). A step that "
+        "hangs (a frame cut short without TLAST and nothing after it, a TRAJECTORY frame with "
+        "no segment loaded, a stuck datapath) therefore trips it within WATCHDOG cycles of "
+        "the last progress.",
+        "",
+        "A trip does what SOFT_RESET does, by itself: the datapath, the frame input, the seq "
+        "queue and the segment hold are reset (the trajectory unit forgets its segment; "
+        "UPDATES / SKIPS restart), the registers and the other counters are kept, and a result "
+        "frame already begun ends with its TLAST. The host sees no result frame for the "
+        "discarded work, never a wrong or partial one; instead:",
+        "",
+        "- WATCHDOG_TRIPS + 1 and STATUS.WATCHDOG set (sticky, write 1 to clear);",
+        "- LOST_STEPS + the frames discarded: every step started whose result frame was not "
+        "begun, plus the frame the frame input was reading or holding (SOFT_RESET adds to "
+        "LOST_STEPS the same way);",
+        "- if the rest of a frame that was being read arrives afterwards, it is read as a "
+        "frame with a wrong magic and dropped (DROPPED_FRAMES + 1, STATUS.FRAME_ERROR).",
+        "",
+        "So after a trip every state frame sent and not answered is accounted for: the host "
+        "resends from its own last answered seq, with the model state of a reset (gate "
+        "references and the rate limit's previous torque back to zero). aresetn resets "
+        "everything, registers and counters included (WATCHDOG back to its reset value).",
+        ""])
 
 
 def export(robot_spec, out: Path, ee_frame=None) -> dict:

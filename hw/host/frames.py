@@ -84,6 +84,8 @@ class FrameIn(wiring.Component):
         trajectory  In  CONTROL.TRAJECTORY, sampled at each header
         run         In  CONTROL.RUN: 0 holds i.ready low (the host's stream stalls)
         dropped     Out one-cycle pulse per dropped (malformed) frame
+        busy        Out a frame is being read, drained or offered (a header was taken and
+                        the frame is neither offered-and-taken nor dropped yet)
     Timing: one word a cycle while i.ready; a complete frame is offered the cycle after its
     last word and i.ready stays low until `steps` takes it (one frame buffered: back-pressure
     reaches the host, nothing is lost or duplicated).
@@ -96,7 +98,7 @@ class FrameIn(wiring.Component):
                           "steps": Out(stream.Signature(step_layout)),
                           "seq": Out(SEQ_BITS), "mode": Out(1), "trajectory": In(1),
                           "run": In(1),
-                          "dropped": Out(1)})
+                          "dropped": Out(1), "busy": Out(1)})
 
     def elaborate(self, platform):
         m = Module()
@@ -150,7 +152,7 @@ class FrameIn(wiring.Component):
                 for j, (field, idx) in enumerate(state_words(n, mode)):
                     m.d.comb += getattr(out, field)[idx].eq(buf[j])
         m.d.comb += [self.steps.valid.eq(state == _In.OFFER), self.seq.eq(seq),
-                     self.mode.eq(traj)]
+                     self.mode.eq(traj), self.busy.eq(state != _In.HEADER)]
         with m.If(self.steps.valid & self.steps.ready):
             m.d.sync += state.eq(_In.HEADER)
         return m

@@ -32,7 +32,15 @@ ADDR_BITS = 12                     # byte address bits of the AXI4-Lite port: a 
 DATA_BITS = 32                     # bus word
 WORD_BYTES = DATA_BITS // 8
 ID_VALUE = 0x434F524B              # "CORK"
-VERSION = (1, 0)                   # (major, minor): VERSION reads major << 16 | minor
+VERSION = (1, 1)                   # (major, minor): VERSION reads major << 16 | minor
+# WATCHDOG's reset value, in cycles. Reason: at least WATCHDOG_MARGIN times the worst-case
+# step latency the design measures for itself (sim.step.cycles_by_update, every gate
+# pattern; tests/test_soak.py checks the margin against that measurement), so a host pausing
+# inside a frame or a full pipeline never trips it, and at most a tenth of a 1 kHz control
+# period at the 100 MHz fabric clock (100,000 cycles), so a hung step is caught long before
+# the robot misses its torque. A power of two: one comparator bit.
+WATCHDOG_RESET = 1 << 13
+WATCHDOG_MARGIN = 16
 FACTORS_BASE = 0x100               # the gate's impact factors, 3 x n words ...
 SEGMENT_BASE = 0x200               # ... must end below the segment's shadow registers
 ACCESS = ("ro", "rw", "w1c")
@@ -302,7 +310,7 @@ def register_map(robot) -> RegisterMap:
         Field("SOFT_RESET", 1, 1, "write 1: a one-cycle pulse that resets the datapath and the "
               "frame input (not the registers, the counters or a result frame already begun); "
               "the trajectory unit forgets its segment: write the last SEGMENT word again; "
-              "reads 0", "pulse"),
+              "the frames it discards count in LOST_STEPS; reads 0", "pulse"),
         Field("GATE", 2, 1, "the approximation gate's enable (0: every group recomputed)", "rw"),
         Field("TRAJECTORY", 3, 1, "1: state frames carry a tick and their targets come from "
               "the trajectory unit (a segment must be loaded, or the stream stalls); 0: frames "
@@ -312,14 +320,16 @@ def register_map(robot) -> RegisterMap:
               f"control law, an index into golden.fixed.taskspace.control_step.LAWS ({law_names})",
               "rw"),
         Field("CLEAR_COUNTERS", 6, 1, "write 1: a one-cycle pulse that clears STEPS, "
-              "CYCLES_LAST, CYCLES_MAX, DROPPED_FRAMES and BUS_ERRORS (not UPDATES / SKIPS: "
-              "SOFT_RESET clears those); reads 0", "pulse"),
+              "CYCLES_LAST, CYCLES_MAX, DROPPED_FRAMES, BUS_ERRORS, WATCHDOG_TRIPS and "
+              "LOST_STEPS (not UPDATES / SKIPS: SOFT_RESET clears those); reads 0", "pulse"),
     )
     status = (
         *_flag_fields(),
         Field("FRAME_ERROR", FLAG_BITS, 1, "sticky: a malformed state frame was dropped", "w1c"),
         Field("BUS_ERROR", FLAG_BITS + 1, 1, "sticky: a bus access was answered SLVERR or DECERR",
               "w1c"),
+        Field("WATCHDOG", FLAG_BITS + 2, 1, "sticky: the watchdog tripped (WATCHDOG_TRIPS "
+              "counts it; LOST_STEPS the steps it discarded)", "w1c"),
         Field("BUSY", 16, 1, "the accelerator holds work (read only, not sticky)", "ro"),
     )
     regs = [
@@ -348,6 +358,13 @@ def register_map(robot) -> RegisterMap:
                  doc=f"position gains per task axis (ts_gain, 2^-{cs.GAIN.frac}; reset 400)"),
         Register("KV", 0x040, "rw", cs.GAIN.width, kv, axes, signed=True,
                  doc=f"velocity gains per task axis (ts_gain, 2^-{cs.GAIN.frac}; reset 40)"),
+        Register("WATCHDOG", 0x060, "rw", WORD, WATCHDOG_RESET,
+                 doc="watchdog bound in cycles (0: off): work held without progress (no state "
+                     "word taken, no step started, no result frame begun) for this many cycles, "
+                     "output back-pressure not counted, trips it: the datapath and the frame "
+                     f"input reset as by SOFT_RESET, WATCHDOG_TRIPS and LOST_STEPS count it, "
+                     f"STATUS.WATCHDOG is set (reset {WATCHDOG_RESET}: >= {WATCHDOG_MARGIN} x "
+                     "the worst-case step, sim.step.cycles_by_update)"),
         Register("STEPS", 0x080, "ro", 2 * WORD, 0,
                  doc="control steps completed (64 bits: read the low word first)"),
         Register("CYCLES_LAST", 0x088, "ro", COUNTER_BITS, 0,
@@ -362,6 +379,12 @@ def register_map(robot) -> RegisterMap:
                  doc="malformed state frames dropped"),
         Register("BUS_ERRORS", 0x0B4, "ro", COUNTER_BITS, 0, source="slave",
                  doc="bus accesses answered SLVERR or DECERR (saturates)"),
+        Register("WATCHDOG_TRIPS", 0x0B8, "ro", COUNTER_BITS, 0,
+                 doc="watchdog trips (saturates)"),
+        Register("LOST_STEPS", 0x0BC, "ro", COUNTER_BITS, 0,
+                 doc="state frames discarded by a watchdog trip or SOFT_RESET without a result "
+                     "frame: steps started whose result frame was not begun, plus a frame "
+                     "being read or waiting in the frame input (saturates)"),
         Register("FACTORS", FACTORS_BASE, "rw", gate.FACTOR_BITS,
                  tuple(w for row in factors for w in row), groups * n,
                  elements=tuple(f"{g}_{i}" for g in gate.GROUP_NAMES for i in range(n)),

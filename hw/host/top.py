@@ -67,7 +67,10 @@ class CorkiAxi(wiring.Component):
         m.d.comb += [cd.clk.eq(self.aclk), cd.rst.eq(~self.aresetn)]
         m.submodules.regs = regs = AxiLiteRegisters(self.regmap)
         self._bus(m, regs)
-        soft = regs.soft_reset
+        # the internal reset: SOFT_RESET or a watchdog trip (the same recovery)
+        soft = Signal()
+        trip = self._trip = Signal()
+        m.d.comb += soft.eq(regs.soft_reset | trip)
         step = ControlStep(self.consts)
         fin = FrameIn(self.n, step_layout(self.n))
         fout = FrameOut(self.n)
@@ -80,6 +83,7 @@ class CorkiAxi(wiring.Component):
         self._streams(m, fin, step, fout, seqq, regs)
         self._configure(m, step, regs, soft)
         self._counters(m, fin, step, fout, seqq, regs)
+        self._watchdog(m, fin, step, seqq, regs, soft, trip)
         return m
 
     def _bus(self, m, regs):
@@ -149,9 +153,47 @@ class CorkiAxi(wiring.Component):
             with m.If(fin.dropped & (dropped != (1 << len(dropped)) - 1)):
                 m.d.sync += dropped.eq(dropped + 1)
         frame_error = self.regmap["STATUS"].field("FRAME_ERROR").bit
+        watchdog_bit = self.regmap["STATUS"].field("WATCHDOG").bit
         m.d.comb += [regs.steps.eq(steps), regs.cycles_last.eq(last),
                      regs.cycles_max.eq(most), regs.dropped_frames.eq(dropped),
                      regs.updates.eq(step.updates), regs.skips.eq(step.skips),
                      regs.flags_set.eq(Mux(taken, step.result.payload.flags, 0)
-                                       | (fin.dropped << frame_error)),
+                                       | (fin.dropped << frame_error)
+                                       | (self._trip << watchdog_bit)),
                      regs.busy.eq(step.busy | fin.steps.valid | fout.o.valid | seqq.r_rdy)]
+
+    def _watchdog(self, m, fin, step, seqq, regs, soft, trip):
+        """WATCHDOG: `age` counts the cycles the accelerator holds work (a frame begun in the
+        frame input, a step in ControlStep, a seq waiting for its result) without progress (a
+        state word taken, a step started, a result taken by the frame output, a frame
+        dropped); a cycle in which the result stream waits for the host (m_axis_tvalid and
+        not tready) does not count. age >= WATCHDOG (not 0) trips: a one-cycle internal
+        reset, the same as SOFT_RESET's. Every internal reset counts what it discards in
+        LOST_STEPS: the seqs queued whose result frame was not begun (minus one taken by the
+        frame output in that very cycle) and the frame the frame input holds (unless it is
+        dropped in that cycle: DROPPED_FRAMES has it). WATCHDOG_TRIPS counts trips, STATUS
+        .WATCHDOG is set. Both counters saturate and clear with CLEAR_COUNTERS."""
+        bound = regs.watchdog
+        age = Signal(32)
+        pending = fin.busy | step.busy | seqq.r_rdy
+        progress = ((fin.i.valid & fin.i.ready) | (step.steps.valid & step.steps.ready)
+                    | (step.result.valid & step.result.ready) | fin.dropped)
+        waiting_host = self.m_axis_tvalid & ~self.m_axis_tready
+        with m.If(~pending | progress | soft):
+            m.d.sync += age.eq(0)
+        with m.Elif(~waiting_host & (age != (1 << len(age)) - 1)):
+            m.d.sync += age.eq(age + 1)
+        m.d.comb += trip.eq((bound != 0) & (age >= bound))
+        trips, lost = Signal.like(regs.watchdog_trips), Signal.like(regs.lost_steps)
+        top = (1 << len(lost)) - 1
+        held = fin.busy & ~fin.dropped
+        lost_now = Signal(range(SEQ_DEPTH + 2))
+        m.d.comb += lost_now.eq(seqq.r_level - seqq.r_en + held)
+        with m.If(regs.clear_counters):
+            m.d.sync += [trips.eq(0), lost.eq(0)]
+        with m.Else():
+            with m.If(trip & (trips != top)):
+                m.d.sync += trips.eq(trips + 1)
+            with m.If(soft):
+                m.d.sync += lost.eq(Mux(lost + lost_now > top, top, lost + lost_now))
+        m.d.comb += [regs.watchdog_trips.eq(trips), regs.lost_steps.eq(lost)]
