@@ -3,7 +3,7 @@ PY      := .venv/bin/python
 STAMP   := .venv/.installed
 JOBS    ?= 2
 
-.PHONY: setup test test-all sim bench study speedup numerics synth bitstream sensitivity policy-sweep policy-sweep-late clean
+.PHONY: setup test test-all sim soak bench study speedup numerics synth bitstream sensitivity policy-sweep policy-sweep-late clean
 
 setup: $(STAMP)
 
@@ -21,6 +21,10 @@ test-all: $(STAMP)
 
 sim: $(STAMP)
 	$(PY) -m sim.run summary
+
+# 10,000 control steps through the bus with stalls, register writes, resets and injected faults
+soak: $(STAMP)
+	$(PY) -m sim.soak --steps 10000 --seed $(or $(SEED),1) --faults
 
 bench: $(STAMP)
 	$(PY) -m golden.bench
