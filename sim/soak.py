@@ -45,7 +45,8 @@ def phase_bounds(robot, key=None) -> tuple[int, int]:
     return out
 
 
-def run_soak(steps, seed, sim="verilator", faults=False, robot_spec="panda", progress=True):
+def run_soak(steps, seed, sim="verilator", faults=False, robot_spec="panda", progress=True,
+             fault_rate=None):
     """Build (cached) and run the soak -> its summary dict (sim/tb_soak.py writes it), plus
     "fails" (cocotb failures) and "wall_s"."""
     from golden.robot import load_robot
@@ -60,6 +61,8 @@ def run_soak(steps, seed, sim="verilator", faults=False, robot_spec="panda", pro
     env = {"CORKI_SEED": str(seed), "CORKI_SOAK_STEPS": str(steps),
            "CORKI_SOAK_FAULTS": str(int(bool(faults))), "CORKI_SOAK_PHASES": f"{poses},{h}",
            "CORKI_SOAK_OUT": str(out), "CORKI_SOAK_PROGRESS": str(prog)}
+    if fault_rate is not None:
+        env["CORKI_SOAK_FAULT_RATE"] = str(fault_rate)
     done = threading.Event()
     result = {}
 
@@ -109,13 +112,28 @@ def summary_line(s) -> str:
             f"wall={s.get('total_wall_s')}s | injected: {inj} | detected: {det}")
 
 
+def fault_table(s) -> str:
+    """A Markdown table of a summary's faults: kind, injected, how each showed (measured)."""
+    rows = ["| fault injected | count | what the host saw (count) |", "|---|---|---|"]
+    det = s.get("detected", {})
+    for kind, count in sorted(s.get("injected", {}).items()):
+        key = kind + ":"
+        seen = {k[len(key):]: v for k, v in det.items() if k.startswith(key)}
+        how = "; ".join(f"{k} ({v})" for k, v in sorted(seen.items()))
+        rows.append(f"| {kind.replace('_', ' ')} | {count} | {how} |")
+    return "\n".join(rows) + "\n"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m sim.soak", description=__doc__.split("\n")[0])
     ap.add_argument("--steps", type=int, default=10000, help="result frames to check")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--sim", default="verilator", choices=("verilator", "icarus"))
     ap.add_argument("--faults", action="store_true", help="inject faults (see sim/tb_soak.py)")
+    ap.add_argument("--fault-rate", type=float, default=None,
+                    help="probability that a batch carries a corrupted frame (default 0.35)")
     ap.add_argument("--json", help="also write the summary here")
+    ap.add_argument("--table", action="store_true", help="print the faults as a Markdown table")
     args = ap.parse_args(argv)
     from sim.runner import available_simulators
     if args.sim not in available_simulators():
@@ -126,12 +144,14 @@ def main(argv=None) -> int:
         return 2
     print(f"soak: seed={args.seed} steps={args.steps} sim={args.sim} faults={args.faults}",
           flush=True)
-    s = run_soak(args.steps, args.seed, args.sim, args.faults)
+    s = run_soak(args.steps, args.seed, args.sim, args.faults, fault_rate=args.fault_rate)
     print(summary_line(s), flush=True)
     for e in s.get("errors", [])[:20]:
         print(f"  error: {e}")
     if args.json:
         Path(args.json).write_text(json.dumps(s, indent=1, sort_keys=True))
+    if args.table:
+        print(fault_table(s))
     bad = any(s.get(k, 0) for k in ("lost", "duplicated", "reordered", "mismatches",
                                     "counter_errors"))
     return 1 if bad or s.get("fails") or s.get("steps", 0) < args.steps else 0

@@ -7,6 +7,7 @@ Driven by environment variables (set by sim/soak.py):
     CORKI_SOAK_FAULTS   1: inject faults (bit flips / stuck-at bits in q, dq, target and header
                         words, frames too short / too long / cut without TLAST, hangs, resets
                         in every phase of a step)
+    CORKI_SOAK_FAULT_RATE  probability that a batch carries a corrupted frame (0.35)
     CORKI_SOAK_PHASES   "poses,h": cycles after a step's acceptance at which its link poses are
                         done and the dataflow result (h) is valid (sim.timeline, measured)
     CORKI_SOAK_OUT      JSON summary written at the end; CORKI_SOAK_PROGRESS: a file the
@@ -61,6 +62,8 @@ class Soak:
         from hw.host.frames import result_words, state_words
         from hw.host.registers import register_map
         self.dut, self.seed, self.faults = dut, seed, faults
+        self.fault_rate = float(os.environ.get("CORKI_SOAK_FAULT_RATE", "0.35"))
+        self.hit = ""
         self.rng = random.Random(seed)
         self.nrng = np.random.default_rng(seed)
         self.ts, self.gate_model = ts, gate_model
@@ -78,6 +81,7 @@ class Soak:
         self.busy_bit = 1 << st.field("BUSY").bit
         self.seq = 0
         self.cycle = 0
+        self.frame_restart = False         # the frame input restarted (a trip): next beat a header
         self.q = None
         self.stats = dict(steps=0, frames_sent=0, lost=0, duplicated=0, reordered=0,
                           mismatches=0, counter_errors=0, soft_resets=0, aresets=0,
@@ -203,6 +207,7 @@ class Soak:
         if kind.startswith(("flip_", "stuck_")) and kind not in ("flip_seq", "flip_magic"):
             word = self.rng.choice(self.field_range(kind.split("_")[1]))
             bit = self.rng.randrange(32)
+            self.hit = f"{self.swords[word - 1][0]}:"        # the field, for the report
             if kind.startswith("flip"):
                 fr[word] ^= 1 << bit
             elif self.rng.random() < 0.5:
@@ -267,8 +272,9 @@ class Soak:
             if b and not bprev:
                 self.ev["b"].append(self.cycle)
             bprev = b
-            if not int(d.aresetn.value):
-                in_frame = out_frame = False
+            if not int(d.aresetn.value) or self.frame_restart:
+                in_frame = self.frame_restart = False
+                out_frame = out_frame and int(d.aresetn.value)
 
     def clear_events(self):
         for v in self.ev.values():
@@ -395,7 +401,7 @@ class Soak:
         sends = [[f] for f in frames]                  # beats lists per host frame
         reads = list(frames)                           # what the accelerator reads
         fault = None
-        if self.faults and self.rng.random() < 0.35:
+        if self.faults and self.rng.random() < self.fault_rate:
             fault = self.rng.choice(self.FRAME_FAULTS)
             k = self.rng.randrange(B)
             if fault == "cut_no_tlast":
@@ -424,6 +430,8 @@ class Soak:
                     await self.source.send(AxiStreamFrame(to_bytes(beats)))
         self.stats["frames_sent"] += B
         got = await self.collect(len(expect), 3000 + 1500 * B)
+        while not self.source.idle():      # a dropped frame at the end may still be going in
+            await ClockCycles(self.dut.aclk, 8)
         got += await self.settle()
         self.check(got, expect, f"batch of {B} ({fault or 'clean'})")
         drops = sum(1 for r in reads if r is None) - (1 if fault == "cut_no_tlast" else 0)
@@ -453,12 +461,13 @@ class Soak:
         clean, _ = self.model([f for f in frames], clean_carry)
         bad, good = expect[k], clean[k]
         fl = 1 + self.n
+        key = f"{fault}:{self.hit}"
         if bad[fl] & ~good[fl]:
-            self.count(self.detected, f"{fault}:result flag")
+            self.count(self.detected, f"{key}result flag")
         elif bad[1:fl] != good[1:fl] or bad[-1] != good[-1]:
-            self.count(self.detected, f"{fault}:undetectable (torque changed, no flag)")
+            self.count(self.detected, f"{key}undetectable (torque changed, no flag)")
         else:
-            self.count(self.detected, f"{fault}:masked (same result)")
+            self.count(self.detected, f"{key}masked (same result)")
 
     async def send_no_tlast(self, words):
         """Drive s_axis by hand (the source idle): the words, TLAST never set."""
@@ -574,6 +583,7 @@ class Soak:
             self.count(self.detected, f"{kind}:watchdog (trip, LOST_STEPS, STATUS.WATCHDOG)")
         self.c["trips"] = trips
         self.c["lost"] += 1
+        self.frame_restart = True          # a frame cut without TLAST ended by the trip
         self.sticky |= self.wd_bit
         self.new_epoch()
         await self.check_counters(f"after {kind}")
@@ -612,7 +622,12 @@ class Soak:
         before_frame = phase == "before the frame"
         if before_frame:                       # the step ran after the reset, from reset
             self.new_epoch()                   # (aresetn: areset() reset the mirror too)
-            expect, _ = self.model([frame], self.carry)
+            ran = self.ts.Carry(self.n)
+            expect, _ = self.model([frame], ran)
+            if arrived:
+                self.carry = ran
+            elif kind == "soft":
+                self.error("a SOFT_RESET before the frame's header lost the frame")
         if arrived:
             self.check(arrived[:1], expect, f"reset {kind} in {phase}")
             outcome = "result right"
