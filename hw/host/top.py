@@ -17,11 +17,14 @@ TRAJECTORY selects the frame length and, through each frame's own mode, the targ
 a write of the last SEGMENT word hands the segment to the trajectory unit (held until it takes
 it); SOFT_RESET resets ControlStep (its trajectory unit forgets the segment: write the last
 SEGMENT word again), the frame input, the seq queue and the segment hold, but not the
-registers, the counters below or a result frame already begun (it ends with its TLAST); a
-state frame cut by it is dropped as malformed, one complete but not yet taken is lost without
-a count; CLEAR_COUNTERS zeroes STEPS, CYCLES_LAST, CYCLES_MAX, DROPPED_FRAMES and BUS_ERRORS
-(UPDATES / SKIPS are the gate's own and clear with SOFT_RESET).
-STATUS collects every result's flags and FRAME_ERROR (a dropped frame). Latency added to a
+registers, the counters below or a result frame already begun (it ends with its TLAST); what
+it discards counts in LOST_STEPS (every step started whose result frame was not begun, and the
+frame the frame input holds; the rest of a frame cut by it is then dropped as malformed);
+WATCHDOG (a bound in cycles, 0: off) gives the same internal reset when work is held that long
+without progress (`_watchdog`), counted in WATCHDOG_TRIPS and flagged in STATUS.WATCHDOG;
+CLEAR_COUNTERS zeroes STEPS, CYCLES_LAST, CYCLES_MAX, DROPPED_FRAMES, BUS_ERRORS,
+WATCHDOG_TRIPS and LOST_STEPS (UPDATES / SKIPS are the gate's own and clear with SOFT_RESET).
+STATUS collects every result's flags, FRAME_ERROR (a dropped frame) and WATCHDOG. Latency added to a
 step by the framing: the state frame's words (one a cycle) before it, the result frame's
 (1 + n + 3) after it.
 """
