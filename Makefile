@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml
 	touch $@
 
 test: $(STAMP)
-	$(PY) -m pytest -q -n $(JOBS) -m "not slow" tests
+	$(PY) -m pytest -q -n $(JOBS) -m "not slow" --durations=25 tests
 
 test-all: $(STAMP)
 	$(PY) -m pytest -q -n $(JOBS) tests
