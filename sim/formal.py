@@ -284,26 +284,29 @@ def check_sink(m, s, name, ready=None):
     m.d.comb += Cover(waiting & s.valid & s.ready)
     return s.valid & s.ready
 
-def check_held(m, valid, ready, payload, name):
-    """The source side of a valid / ready channel (check_sink without driving ready)."""
+
+def _held(m, valid, ready, payload, name, rule):
+    """rule(valid) and rule(payload unchanged) in the cycle after valid & ~ready; returns the
+    waiting signal."""
     pv = Value.cast(payload)
     waiting = Signal(name=f"{name}_wait")
     held = Signal(len(pv), name=f"{name}_held")
     m.d.sync += [waiting.eq(valid & ~ready), held.eq(pv)]
     with m.If(waiting):
-        m.d.comb += [Assert(valid), Assert(pv == held)]
+        m.d.comb += [rule(valid), rule(pv == held)]
+    return waiting
+
+
+def check_held(m, valid, ready, payload, name):
+    """The source side of a valid / ready channel (check_sink without driving ready)."""
+    waiting = _held(m, valid, ready, payload, name, Assert)
     m.d.comb += Cover(waiting & valid & ready)
 
 
 def assume_held(m, valid, payload, ready, name):
     """An upstream channel obeys the protocol: once valid & ~ready, the next cycle has valid
     and the same payload (Assume)."""
-    pv = Value.cast(payload)
-    waiting = Signal(name=f"{name}_wait")
-    held = Signal(len(pv), name=f"{name}_held")
-    m.d.sync += [waiting.eq(valid & ~ready), held.eq(pv)]
-    with m.If(waiting):
-        m.d.comb += [Assume(valid), Assume(pv == held)]
+    _held(m, valid, ready, payload, name, Assume)
 
 
 def witness_order(m, written, wtag, read, rtag, empty, width, name):
