@@ -238,7 +238,11 @@ def main(argv=None):
     except ValueError as exc:
         print(f"hw.synth: error: {exc}", file=sys.stderr)
         return 2
-    res, out = synthesize(args.robot, args.top, yosys=args.yosys)
+    try:
+        res, out = synthesize(args.robot, args.top, yosys=args.yosys)
+    except RuntimeError as exc:         # yosys itself failed: its log is named in the message
+        print(f"hw.synth: error: {str(exc).splitlines()[0]}", file=sys.stderr)
+        return 1
     report(res)
     print(f"(details in {out})")
     if args.json:

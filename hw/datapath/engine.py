@@ -178,7 +178,7 @@ class DataflowUnit(wiring.Component):
         captured = {index[f"{f}@{b}"] for f in self.out_fields if f in sch.banked
                     for b in (0, 1)} | {index[f] for f in self.out_fields
                                         if f in spec.outputs and f not in sch.banked}
-        plan = (regfile.RegisterPlan.of(sch, self.lanes, sorted(captured))
+        plan = (regfile.RegisterPlan.of(sch, self.lanes)
                 if self.regfile == "ram" else None)
         ilay = instr_layout(reg_bits, sch.sat_widths, plan)
 

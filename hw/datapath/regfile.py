@@ -24,7 +24,7 @@ lane's operand register. `RegisterPlan` is plain Python (tests/test_regfile.py).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from amaranth.hdl import Array, Const, Mux, Signal, signed
 from amaranth.lib import memory
@@ -53,12 +53,11 @@ class RegisterPlan:
     loc: dict
     sel_bits: int = 1
     loc_bits: int = 1
-    outputs: list = field(default_factory=list)
 
     @classmethod
-    def of(cls, sched, mac_lanes: int, outputs=()):
+    def of(cls, sched, mac_lanes: int):
         """The plan of `sched` (made with single_writer) for `mac_lanes` MAC lanes (then its
-        reciprocal lanes); outputs: register indices the capture reads."""
+        reciprocal lanes)."""
         n_lanes = mac_lanes + len(sched.recip_formats)
         writer = {r: sched.writer_lane(r) for r in range(len(sched.registers))}
         banks = {w: [r for r in range(len(sched.registers)) if writer[r] == w]
@@ -82,7 +81,7 @@ class RegisterPlan:
         loc_bits = _bits(max([len(b) for b in banks.values()]
                              + [len(f) for f in ff_read.values()] + [1]))
         return cls(banks=banks, in_ff=in_ff, groups=groups, ff_read=ff_read, loc=loc,
-                   sel_bits=sel_bits, loc_bits=loc_bits, outputs=list(outputs))
+                   sel_bits=sel_bits, loc_bits=loc_bits)
 
     def fields(self, ins, lane: int, mac_lanes: int) -> dict:
         """The microcode fields a_sel, a_loc, b_sel, b_loc of `ins` on `lane`."""
