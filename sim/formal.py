@@ -138,6 +138,8 @@ SCRIPT = "memory_map\nopt -fast"
 
 @dataclass
 class Result:
+    """One proof run: its name, mode (bmc or cover), depth, whether it passed, wall seconds,
+    the solver's summary line when it did not, and the counterexample trace path."""
     name: str
     mode: str
     depth: int

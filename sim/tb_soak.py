@@ -55,6 +55,10 @@ def varying_pauses(rng, burst_max=48):
 
 
 class Soak:
+    """The soak's state: the DUT's bus masters, the seeded random sources, the model's carried
+    state and the counts (sent, checked, lost, faults by kind) the summary line reports; its
+    methods run batches, inject faults and compare every result frame with the model."""
+
     def __init__(self, dut, seed, faults, phases):
         from golden.fixed.taskspace import control_step as ts
         from golden.fixed.taskspace import gate as gate_model
