@@ -16,7 +16,6 @@ text around them is kept). Exit status 1 if SPEC §4 is not met.
 from __future__ import annotations
 
 import argparse
-import math
 from fractions import Fraction
 import sys
 import time
@@ -31,8 +30,8 @@ from golden.fixed.datapath import reciprocal as recip
 from golden.fixed.datapath import sincos
 from golden.fixed.taskspace import control_step as ts
 from golden.fixed.datapath.program import reciprocal_format
-from golden.fixed.datapath.formats import (ANGLE, FLAG_OVERFLOW, IMM_BITS, OUTPUT_FORMATS, TRIG, WORD,
-                                  QFormat, format_table_markdown)
+from golden.fixed.datapath.formats import (ANGLE, FLAG_OVERFLOW, IMM_BITS, OUTPUT_FORMATS, TRIG,
+                                           WORD, QFormat, dsp_cost, format_table_markdown)
 from golden.robot import load_robot
 from golden.tsctc import axis_rotation, clamp_torque, control, terms
 
@@ -53,17 +52,6 @@ ACC_STD = 1.0                    # m/s^2 and rad/s^2, per component of ddx_d
 
 
 # ---- DSP48E1 cost -------------------------------------------------------------------------
-
-def _pieces(width: int, port: int) -> int:
-    """Signed operand of `width` bits on a `port`-bit signed DSP input: the top limb is signed
-    (port bits), lower limbs unsigned (port - 1 bits)."""
-    return 1 if width <= port else 1 + math.ceil((width - port) / (port - 1))
-
-
-def dsp_cost(wa: int, wb: int) -> int:
-    """DSP48E1 slices of one signed wa x wb multiplier (25 x 18 ports, limbs tiled)."""
-    return min(_pieces(wa, 25) * _pieces(wb, 18), _pieces(wb, 25) * _pieces(wa, 18))
-
 
 def reciprocal_dsp() -> int:
     """DSP48E1 slices of the reciprocal unit, from its multiplier widths."""

@@ -94,6 +94,41 @@ def test_mac_lane_matches_model_rounding_and_saturation(const_only):
     assert [r - t for r, t in zip(result_at, last_at)] == [LATENCY] * len(runs)
 
 
+@pytest.mark.parametrize("wa,wb", [(48, 48), (48, 25), (32, 25), (32, 32), (35, 48)])
+def test_tiled_product_is_exact_and_takes_the_cost_models_dsp_count(wa, wb):
+    """hw.datapath.mac.tiled_product == a * b on random and extreme signed operands, and its
+    multipliers are dsp_cost(wa, wb) pieces that each fit a 25 x 18 DSP48E1 port pair."""
+    from amaranth.hdl import Module, Signal, signed
+    from golden.fixed.datapath.formats import DSP_A_BITS, DSP_B_BITS, dsp_cost
+    from hw.datapath.mac import limbs, tiled_product
+    rng = np.random.default_rng(SEED + wa + wb)
+    print(f"seed {SEED + wa + wb}")
+    a, b = Signal(signed(wa)), Signal(signed(wb))
+    prod = Signal(signed(wa + wb))
+    m = Module()
+    m.d.comb += prod.eq(tiled_product(a, b))
+    ext = lambda w: [-(1 << (w - 1)), (1 << (w - 1)) - 1, -1, 0, 1]
+    pairs = [(x, y) for x in ext(wa) for y in ext(wb)]
+    pairs += [(int(rng.integers(-(1 << (wa - 1)), 1 << (wa - 1))),
+               int(rng.integers(-(1 << (wb - 1)), 1 << (wb - 1)))) for _ in range(300)]
+    got = []
+
+    async def bench(ctx):
+        for x, y in pairs:
+            ctx.set(a, x)
+            ctx.set(b, y)
+            got.append(ctx.get(prod))
+    sim = Simulator(m)
+    sim.add_testbench(bench)
+    sim.run()
+    assert got == [x * y for x, y in pairs]
+    pieces = {(len(la), len(lb)) for big, small in ((a, b), (b, a))
+              for _, la in limbs(big, DSP_A_BITS) for _, lb in limbs(small, DSP_B_BITS)}
+    counts = [len(limbs(x, DSP_A_BITS)) * len(limbs(y, DSP_B_BITS)) for x, y in ((a, b), (b, a))]
+    assert min(counts) == dsp_cost(wa, wb)
+    assert all(pa <= DSP_A_BITS and pb <= DSP_B_BITS for pa, pb in pieces)
+
+
 def test_sincos_unit_matches_model_under_output_stalls():
     rng = np.random.default_rng(SEED + 1)
     angles = np.concatenate([rng.uniform(-2 * np.pi, 2 * np.pi, 300),

@@ -20,7 +20,8 @@ run.
 
 A constant lane (`const_only=True`) multiplies only by an immediate or 1: b fits IMM_BITS (25)
 bits (golden.fixed.datapath.formats), so its product is 25x18 DSP48E1 multiplies of b by 17-bit
-limbs of a side by side, added: two DSP48E1 for a 32-bit a instead of four.
+limbs of a side by side, added: two DSP48E1 for a 32-bit a instead of four. A 48-bit full lane
+is tiled the same way, 2 x 3 DSP48E1 instead of yosys' 3 x 3 (`tiled_product`).
 
 Timing: fully pipelined, one op per cycle; `result.valid` rises LATENCY cycles after the `last`
 op was presented. Every multiplier input and output is registered (a 32x32 product maps to four
@@ -39,13 +40,43 @@ from amaranth.hdl import Cat, Const, Module, Mux, Signal, signed, unsigned
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
-from golden.fixed.datapath.formats import IMM_BITS, WORD
+from golden.fixed.datapath.formats import DSP_A_BITS, DSP_B_BITS, IMM_BITS, WORD, dsp_cost, dsp_pieces
 from golden.fixed.datapath.reciprocal import MANT_FRAC
 
 LATENCY = 3
 SHL_BITS = 7
 SHIFT_BITS = 7
-LIMB = 17                       # unsigned limb of a on a constant lane (DSP48E1 18-bit port)
+
+
+def limbs(value, port):
+    """[(offset, limb)] of a signed value for a `port`-bit signed multiplier input: unsigned
+    limbs of port - 1 bits from the bottom, the top limb (at most `port` bits) signed, so that
+    value == sum(limb << offset). golden.fixed.datapath.formats.dsp_pieces counts them."""
+    out, k = [], 0
+    while len(value) - k > port:
+        out.append((k, value[k:k + port - 1]))
+        k += port - 1
+    return out + [(k, value[k:].as_signed())]
+
+
+def tiled_product(a, b):
+    """a * b in dsp_cost(len(a), len(b)) DSP48E1 (golden.fixed.datapath.formats). yosys'
+    synth_xilinx (0.23, measured on this lane) cuts both operands into 18-bit pieces: right for
+    32 x 32 (4 DSP48E1), but 3 x 3 = 9 for 48 x 48 and 4 for 32 x 25. Where that costs more,
+    the product is written as shifted limb products that each fit one 25 x 18 multiplier, the
+    operand that needs fewer limbs on the 25-bit port: 48 x 48 in 2 x 3 = 6, 32 x 25 in 2. The
+    limb sums are fabric adders in the same pipeline stage as the products."""
+    wa, wb = len(a), len(b)
+    if dsp_pieces(wa, DSP_B_BITS) * dsp_pieces(wb, DSP_B_BITS) <= dsp_cost(wa, wb):
+        return a * b
+    if dsp_cost(wa, wb) < dsp_pieces(wa, DSP_A_BITS) * dsp_pieces(wb, DSP_B_BITS):
+        a, b = b, a
+    total = None
+    for ka, la in limbs(a, DSP_A_BITS):
+        for kb, lb in limbs(b, DSP_B_BITS):
+            term = (la * lb) << (ka + kb)
+            total = term if total is None else total + term
+    return total
 
 
 def sat_bits(widths) -> int:
@@ -111,15 +142,7 @@ class MacLane(wiring.Component):
         # Stage 1: the product (DSP M/P registers).
         prod = Signal(signed(WD + b0.shape().width))
         v1, c1 = Signal(), Signal.like(op)
-        if self.const_only:     # b by a's 17-bit limbs (the top limb signed), shifted, added
-            limbs = [(k, a0[k:k + LIMB]) for k in range(0, WD - LIMB, LIMB)]
-            top = (WD - 1) // LIMB * LIMB
-            total = a0[top:].as_signed() * b0 << top
-            for k, limb in limbs:
-                total = total + ((limb * b0) << k)
-            m.d.sync += prod.eq(total)
-        else:
-            m.d.sync += prod.eq(a0 * b0)
+        m.d.sync += prod.eq(tiled_product(a0, b0))
         m.d.sync += [v1.eq(v0), c1.eq(c0)]
         # Stage 2: align the product to the statement's binary point and accumulate; a run
         # starts from the rounding half 2^(shift-1).

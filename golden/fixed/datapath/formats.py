@@ -19,6 +19,7 @@ limits, with margin; the numerics study (docs/NUMERICS.md, `make numerics`) meas
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -134,9 +135,24 @@ FORMATS = {f.name: f for f in (ANGLE, JOINT_VEL, TRIG, ROT, POS, LIN_VEL, ANG_VE
 # constant gets the finest binary point that fits it and the accumulation it feeds
 # (golden.fixed.datapath.program chooses it, at most CONST_GUARD bits finer than the destination's
 # binary point).
-IMM_BITS = 25
+DSP_A_BITS = 25                 # DSP48E1 multiplier ports, signed: 25 x 18
+DSP_B_BITS = 18
+IMM_BITS = DSP_A_BITS
 IMM_MAX = (1 << (IMM_BITS - 1)) - 1
 CONST_GUARD = 32
+
+
+def dsp_pieces(width: int, port: int) -> int:
+    """Signed operand of `width` bits on a `port`-bit signed DSP input: the top limb is signed
+    (port bits), lower limbs unsigned (port - 1 bits)."""
+    return 1 if width <= port else 1 + math.ceil((width - port) / (port - 1))
+
+
+def dsp_cost(wa: int, wb: int) -> int:
+    """DSP48E1 slices of one signed wa x wb multiplier (25 x 18 ports, limbs tiled)."""
+    return min(dsp_pieces(wa, DSP_A_BITS) * dsp_pieces(wb, DSP_B_BITS),
+               dsp_pieces(wb, DSP_A_BITS) * dsp_pieces(wa, DSP_B_BITS))
+
 
 # Output quantities of the dataflow part and their formats.
 OUTPUT_FORMATS = {
