@@ -6,7 +6,8 @@ Driven by environment variables (set by tests/test_host_registers.py):
                    ports driven as below), `kind` (0 rw, 1 ro, 2 w1c), `rw_mask`, `w1c_mask`;
                    `in_names` / `in_values` (hex strings): what to drive on the In ports;
                    `unmapped`: unmapped word offsets to probe; `steps`, `status`,
-                   `bus_errors`, `segment_last`: offsets; `bus_error_bit`
+                   `bus_errors`, `segment_last`: offsets; `bus_error_bit`; `robot`: its
+                   register map's Register.clamp gives what a limited register holds
     CORKI_SEED     seed of the pattern data and the pause generators (printed)
     CORKI_PAUSE    probability that a channel (AW, W, B, AR, R) pauses in a cycle
 Tests: walk (every reset value; writable bits per byte lane with WSTRB; ro -> SLVERR and
@@ -23,6 +24,8 @@ from cocotb.clock import Clock
 from cocotb.triggers import ReadOnly, RisingEdge
 from cocotbext.axi import AxiLiteBus, AxiLiteMaster, AxiResp
 
+from golden.robot import load_robot
+from hw.host.registers import register_map
 from sim.tb_common import pauses, seed_from_env, vectors
 
 OKAY, SLVERR, DECERR = int(AxiResp.OKAY), int(AxiResp.SLVERR), int(AxiResp.DECERR)
@@ -50,6 +53,13 @@ async def setup(dut):
     for _ in range(2):
         await RisingEdge(dut.clk)
     return vec, rng, master
+
+
+def clamps(vec):
+    """offset -> the function a written word goes through (Register.clamp: KP, KV, KN and
+    DAMPING saturate to their limits; the identity for the others)."""
+    regmap = register_map(load_robot(str(vec["robot"])))
+    return {w.offset: (lambda v, r=w.reg: r.clamp(v)[0]) for w in regmap.words()}
 
 
 async def watch(dut, signal, cycles):
@@ -85,6 +95,7 @@ async def walk(dut):
     commits = []                        # cycles with segment_commit high
     cocotb.start_soon(watch(dut, dut.segment_commit, commits))
     last = int(vec["segment_last"])
+    clamp = clamps(vec)
     for off, expect, kind, _ in words:
         assert await read(master, off) == (expect, OKAY), f"reset value of 0x{off:03X}"
     for off, expect, kind, mask in words:
@@ -95,10 +106,10 @@ async def walk(dut):
             pattern = rng.getrandbits(32)
             assert await write(master, off, pattern, (lane,)) == OKAY
             keep = mask & (0xFF << 8 * lane)
-            value = (value & ~keep) | (pattern & keep)
+            value = clamp[off]((value & ~keep) | (pattern & keep))
             assert await read(master, off) == (value, OKAY), f"0x{off:03X} lane {lane}"
         assert await write(master, off, 0xFFFFFFFF) == OKAY
-        assert await read(master, off) == (mask, OKAY), f"0x{off:03X} all ones"
+        assert await read(master, off) == (clamp[off](mask), OKAY), f"0x{off:03X} all ones"
         assert await write(master, off, expect) == OKAY
         assert await read(master, off) == (expect, OKAY)
         if off == last:                 # 6 writes of the last SEGMENT word: 6 commits
@@ -154,12 +165,13 @@ async def concurrent(dut):
     steps = int(vec["steps"])         # (two readers in any order: STEPS_HI's latch races)
     ro = [(o, e) for o, e in ro if o not in (int(vec["bus_errors"]), steps, steps + 4)]
     written = {}
+    clamp = clamps(vec)
 
     async def writer(part):
         for off, mask in part:
             value = rng.getrandbits(32)
             assert await write(master, off, value) == OKAY
-            written[off] = value & mask
+            written[off] = clamp[off](value & mask)
 
     async def reader(part):
         for _ in range(3):

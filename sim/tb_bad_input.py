@@ -8,9 +8,10 @@ Driven by environment variables (set by tests/test_bad_input.py):
                    frame, responses must be OKAY), `pre_addr`, `pre_value` (B, K) register
                    writes before frame b (address -1: none), `frames` (B, L) uint32 state-frame
                    words (header first), `status` (the STATUS offset)
-    CORKI_OUT      npz written: `frames` (B, W) the result frames' words, `status` (STATUS
-                   read after the last result frame)
-Test: raw_frames (one frame at a time: its register writes, the frame, its result frame).
+    CORKI_OUT      npz written: `frames` (B, W) the result frames' words, `statuses` (B,)
+                   STATUS read after each result frame (then cleared), `status` their OR
+Test: raw_frames (one frame at a time: its register writes, the frame, its result frame,
+STATUS read and cleared).
 """
 import os
 
@@ -29,7 +30,7 @@ async def raw_frames(dut):
     vec, rng, master, source, sink = await setup(dut)
     await configure(master, vec)
     frames = [[int(w) for w in row] for row in vec["frames"]]
-    got = []
+    got, statuses = [], []
     for b, frame in enumerate(frames):
         for addr, value in zip(vec["pre_addr"][b], vec["pre_value"][b]):
             if addr >= 0:
@@ -37,6 +38,9 @@ async def raw_frames(dut):
         await source.send(AxiStreamFrame(to_bytes(frame)))
         frame = await with_timeout(sink.recv(), TIMEOUT_US, "us")
         got.append(to_words(bytes(frame.tdata)))
-    status, _ = await read(master, vec["status"])
+        status, _ = await read(master, vec["status"])
+        statuses.append(status)
+        assert await write(master, vec["status"], 0xFFFFFFFF) == OKAY    # w1c: every bit
     np.savez(os.environ["CORKI_OUT"], frames=np.array(got, dtype=np.uint64),
-             status=np.int64(status))
+             statuses=np.array(statuses, dtype=np.int64),
+             status=np.int64(np.bitwise_or.reduce(statuses)))

@@ -65,7 +65,7 @@ def test_map_sizes_and_resets_come_from_the_robot_and_the_models(name):
     assert m["KP"].count == cs.TASK_AXES and m["KV"].offset == 0x40
     assert m["DAMPING"].resets == (int(cs.damping_fixed(cs.DEFAULT_DAMPING, 1)[0]),)
     assert m["THRESHOLD"].width == gate_model.THRESHOLD.width and m["THRESHOLD"].resets == (0,)
-    assert m["ID"].resets == (0x434F524B,) and m["VERSION"].resets == (0x00010001,)
+    assert m["ID"].resets == (0x434F524B,) and m["VERSION"].resets == (0x00010002,)
     assert m["CONTROL"].resets == (1,)                  # RUN only
     assert m["CONTROL"].field("LAW").width == max(1, (len(cs.LAWS) - 1).bit_length())
     seg = m["SEGMENT"]
@@ -125,6 +125,10 @@ def test_c_header_compiles_and_its_constants_equal_the_map(regmap, tmp_path):
                           f"{r.offset + 4 * (r.count - 1)}u, \"{r.name}\");")
         for f in r.fields:
             checks.append(f"_Static_assert({N}_{f.name}_MASK == {f.mask}u, \"{f.name}\");")
+        if r.limits is not None:
+            for end, v in zip(("LO", "HI"), r.limits):
+                checks.append(f"_Static_assert({N}_LIMIT_{end} == {v & 0xFFFFFFFF}u, "
+                              f"\"{end}\");")
     checks.append("_Static_assert(CORKI_STEPS_HI_OFFSET == 0x84u, \"hi\");")
     checks.append(f"_Static_assert(CORKI_SEGMENT_{list(SEGMENT_WORDS)[-1].upper()}_OFFSET == "
                   f"{0x200 + 4 * (len(SEGMENT_WORDS) - 1)}u, \"last\");")
@@ -154,6 +158,7 @@ class RegisterModel:
         self.status_off = st.offset
         self.sticky_mask = st.mask_of("w1c")
         self.bus_error_bit = st.field("BUS_ERROR").bit
+        self.config_sat_bit = st.field("CONFIG_SAT").bit
         self.busy_bit = st.field("BUSY").bit
         self.sticky = 0
         self.latch = {}                 # offset of a high word -> latched bits
@@ -199,6 +204,7 @@ class RegisterModel:
             rres = (data, resp)
             errs += resp != RESP_OKAY
         clear = 0
+        saturated = False
         pulses = {}
         if write is not None:
             off, data, strb = write
@@ -215,7 +221,8 @@ class RegisterModel:
                     clear = bits & self.sticky_mask
                 else:
                     keep = self.rw_mask[w.offset]
-                    self.value[w.offset] = (self.value[w.offset] & ~(lanes & keep)) | (bits & keep)
+                    merged = (self.value[w.offset] & ~(lanes & keep)) | (bits & keep)
+                    self.value[w.offset], saturated = w.reg.clamp(merged)
                     if w.offset == self.control_off:
                         for f in self.pulse_fields:
                             if bits >> f.bit & 1:
@@ -223,7 +230,8 @@ class RegisterModel:
                     if w.offset == self.segment_last:
                         pulses["segment_commit"] = 1
             errs += wres != RESP_OKAY
-        setting = inputs["flags_set"] | ((errs > 0) << self.bus_error_bit)
+        setting = (inputs["flags_set"] | ((errs > 0) << self.bus_error_bit)
+                   | (saturated << self.config_sat_bit))
         self.sticky = ((self.sticky & ~clear) | setting) & self.sticky_mask
         base = 0 if self.pulses.get("clear_counters") else self.bus_errors
         self.bus_errors = min(base + errs, (1 << 32) - 1)
@@ -433,14 +441,14 @@ def test_writable_bits_read_back_per_byte_lane_and_drive_the_ports(regmap):
                 resp, lat = await m.write(w.offset, pattern, 1 << lane)
                 assert resp == RESP_OKAY and lat == WRITE_LATENCY
                 keep = mask & (0xFF << 8 * lane)
-                expect = (expect & ~keep) | (pattern & keep)
+                expect, _ = w.reg.clamp((expect & ~keep) | (pattern & keep))
                 data, resp, _ = await m.read(w.offset)
                 assert (data, resp) == (expect, RESP_OKAY), f"{w.name} lane {lane}"
             for pattern in (0xFFFFFFFF, 0x00000000, rng.getrandbits(32)):
                 assert (await m.write(w.offset, pattern))[0] == RESP_OKAY
                 model.step({"flags_set": 0, "busy": 0}, write=(w.offset, pattern, 0xF))
                 data, _, _ = await m.read(w.offset)
-                assert data == pattern & mask, w.name
+                assert data == w.reg.clamp(pattern & mask)[0], w.name
                 assert m.get(getattr(dut, w.reg.port_name)) == model.port_value(w.reg), w.name
             assert (await m.write(w.offset, ~w.reset & 0xFFFFFFFF, 0))[0] == RESP_OKAY
             assert (await m.read(w.offset))[0] == data, "WSTRB 0 changed the register"
@@ -521,6 +529,50 @@ def test_status_flags_are_sticky_w1c_and_a_set_wins_over_a_clear_in_the_same_cyc
         assert (await m.read(off))[0] == 0b001
         await m.write(off, 0b001)
         assert (await m.read(off))[0] == 0
+    run(regmap, bench)
+
+
+def test_gain_and_damping_words_beyond_their_limits_are_saturated_and_set_config_sat(regmap):
+    """KP / KV / KN / DAMPING words the driver refuses, written raw: the register holds the
+    nearer limit (the datapath sees it), STATUS.CONFIG_SAT is set and w1c; a word within the
+    limits, one at a limit and a partial (byte-lane) write that stays within them do not set
+    it."""
+    st = regmap["STATUS"]
+    sat = 1 << st.field("CONFIG_SAT").bit
+    limited = [r for r in regmap if r.limits is not None]
+    assert {r.name for r in limited} == {"KP", "KV", "KN", "DAMPING"}
+    cases = []
+    for r in limited:
+        lo, hi = r.limits
+        mask = (1 << r.width) - 1
+        cases += [(r, lo - 1 & mask, lo, True), (r, r.value_range[0] & mask, lo, True),
+                  (r, hi & mask, hi, False), (r, lo & mask, lo, False),
+                  (r, (lo + hi) // 2 & mask, (lo + hi) // 2, False)]
+        if hi < r.value_range[1]:
+            cases.append((r, hi + 1 & mask, hi, True))
+
+    async def bench(ctx, dut, m):
+        for r, word, held, flagged in cases:
+            for k in (0, r.count - 1):
+                off = r.offset + 4 * k
+                assert (await m.write(off, word))[0] == RESP_OKAY
+                assert (await m.read(off))[0] == held & ((1 << r.width) - 1), (r.name, word)
+                port = m.get(getattr(dut, r.port_name))
+                element = port >> (r.width * k) & ((1 << r.width) - 1)
+                assert r.value_of(element) == held, (r.name, word)
+                status = (await m.read(st.offset))[0]
+                assert bool(status & sat) == flagged, (r.name, hex(word))
+                await m.write(st.offset, sat)                 # w1c
+                assert not (await m.read(st.offset))[0] & sat
+        # a byte-lane write merges first: KP's low byte 0xFF of 0 stays in range
+        kp = regmap["KP"]
+        await m.write(kp.offset, 0)
+        await m.write(kp.offset, 0xFFFFFFFF, strb=0b0001)
+        assert (await m.read(kp.offset))[0] == 0xFF
+        assert not (await m.read(st.offset))[0] & sat
+        await m.write(kp.offset, 0xFFFFFFFF, strb=0b1000)     # now negative: saturated to 0
+        assert (await m.read(kp.offset))[0] == 0
+        assert (await m.read(st.offset))[0] & sat
     run(regmap, bench)
 
 
@@ -708,14 +760,14 @@ def test_write_address_and_data_may_come_in_any_order(regmap, order):
 
 
 def test_responses_are_held_while_bready_and_rready_are_low(regmap):
-    reg = regmap["KN"]
+    reg = regmap["KN"]                     # a positive word: within its limits
 
     async def bench(ctx, dut, m):
         b = dut.axil
-        resp, lat = await m.write(reg.offset, 0xCAFEF00D, b_delay=20)
+        resp, lat = await m.write(reg.offset, 0x4AFEF00D, b_delay=20)
         assert (resp, lat) == (RESP_OKAY, WRITE_LATENCY)
         data, resp, lat = await m.read(reg.offset, r_delay=20)
-        assert (data, resp, lat) == (0xCAFEF00D, RESP_OKAY, READ_LATENCY)
+        assert (data, resp, lat) == (0x4AFEF00D, RESP_OKAY, READ_LATENCY)
         # while B waits, no new write is accepted but reads go on; the write is not repeated
         ctx.set(b.awaddr, reg.offset)
         ctx.set(b.wdata, 1)
@@ -965,7 +1017,7 @@ def axil_vectors(regmap, seed):
             "steps": regmap["STEPS"].offset, "status": st.offset,
             "bus_errors": regmap["BUS_ERRORS"].offset,
             "segment_last": regmap["SEGMENT"].offset + 4 * (regmap["SEGMENT"].count - 1),
-            "bus_error_bit": st.field("BUS_ERROR").bit}
+            "bus_error_bit": st.field("BUS_ERROR").bit, "robot": regmap.robot}
 
 
 def _sims():

@@ -43,7 +43,9 @@ previous response of that kind was taken (one read every 3 cycles, one write eve
 a master always ready; a read never waits for a write or the other way round). Responses are
 never dropped or duplicated; bvalid / rvalid never depend on a ready.
 
-Responses: OKAY; SLVERR for a write to a read-only register (nothing changes); DECERR for an
+A register with limits (KP, KV, KN, DAMPING: Register.limits) holds the written word saturated
+to them, and the write sets STATUS.CONFIG_SAT when it was outside (the merged word: byte lanes
+not written keep their bits first). Responses: OKAY; SLVERR for a write to a read-only register (nothing changes); DECERR for an
 unmapped word (a read returns 0, a write changes nothing). A sticky bit set by the hardware in
 the cycle a W1C write clears it stays set. WSTRB is honoured per byte lane (a pulse or w1c bit
 counts only if its lane is written; a SEGMENT commit happens on any write to the last word);
@@ -60,6 +62,7 @@ READ_LATENCY = 2                # AR handshake cycle -> rvalid high
 WRITE_LATENCY = 2               # later of the AW / W handshakes -> bvalid high
 RESP_OKAY, RESP_SLVERR, RESP_DECERR = 0b00, 0b10, 0b11
 BUS_ERROR_FIELD = "BUS_ERROR"   # STATUS field the slave sets on SLVERR / DECERR
+CONFIG_SAT_FIELD = "CONFIG_SAT" # STATUS field the slave sets when it saturates a written word
 BUS_ERROR_COUNTER = "BUS_ERRORS"  # the one register of source "slave"
 CLEAR_FIELD = "CLEAR_COUNTERS"  # pulse field that also clears BUS_ERRORS
 
@@ -87,6 +90,18 @@ def _port_shape(reg):
     if reg.count > 1:
         return data.ArrayLayout(_shape(reg), reg.count)
     return _shape(reg)
+
+
+def _limited_write(reg, store, merged, saturated):
+    """The write of `merged` (the word with its unwritten byte lanes kept) into `store`: as is,
+    or saturated to reg.limits with `saturated` high (-> STATUS.CONFIG_SAT)."""
+    if reg.limits is None:
+        return [("sync", store.eq(merged))]
+    value = merged.as_signed() if reg.signed else merged
+    lo, hi = (Const(v & ((1 << reg.width) - 1), reg.width) for v in reg.limits)
+    below, above = value < reg.limits[0], value > reg.limits[1]
+    return [("sync", store.eq(Mux(below, lo, Mux(above, hi, merged)))),
+            ("comb", saturated.eq(below | above))]
 
 
 def _stored(reg):
@@ -170,6 +185,7 @@ class AxiLiteRegisters(wiring.Component):
         #               write: None (read only: SLVERR) or [(domain, statement)]
         reads, writes = {}, {}
         errors = Signal(2)         # SLVERR / DECERR answered this cycle (read, write)
+        config_sat = Signal()      # a write to a register with limits was saturated
         bus_errors = self.bus_error_count
         pulses = []
         clear_counters = None
@@ -195,8 +211,8 @@ class AxiLiteRegisters(wiring.Component):
                           for k in range(reg.count)]
                 m.d.comb += getattr(self, name).eq(Cat(*stores))
                 for k, store in enumerate(stores):
-                    writes[first + k] = [("sync", store.eq((store & ~lanes[:reg.width])
-                                                           | wbits[:reg.width]))]
+                    merged = (store & ~lanes[:reg.width]) | wbits[:reg.width]
+                    writes[first + k] = _limited_write(reg, store, merged, config_sat)
                     reads[first + k] = (store, [])
                 if reg.commit:
                     commit = getattr(self, f"{name}_commit")
@@ -207,7 +223,9 @@ class AxiLiteRegisters(wiring.Component):
                 sticky = Signal(mask.bit_length(), name=f"{reg.name.lower()}_q")
                 clear = Signal.like(sticky, name=f"{reg.name.lower()}_clear")
                 bus_bit = Const(1 << reg.field(BUS_ERROR_FIELD).bit, len(sticky))
-                setting = getattr(self, name) | Mux(errors != 0, bus_bit, 0)
+                sat_bit = Const(1 << reg.field(CONFIG_SAT_FIELD).bit, len(sticky))
+                setting = (getattr(self, name) | Mux(errors != 0, bus_bit, 0)
+                           | Mux(config_sat, sat_bit, 0))
                 m.d.sync += sticky.eq(((sticky & ~clear) | setting) & mask)
                 value = sticky
                 for f in reg.fields:

@@ -32,7 +32,7 @@ ADDR_BITS = 12                     # byte address bits of the AXI4-Lite port: a 
 DATA_BITS = 32                     # bus word
 WORD_BYTES = DATA_BITS // 8
 ID_VALUE = 0x434F524B              # "CORK"
-VERSION = (1, 1)                   # (major, minor): VERSION reads major << 16 | minor
+VERSION = (1, 2)                   # (major, minor): VERSION reads major << 16 | minor
 # WATCHDOG's reset value, in cycles. Reason: at least WATCHDOG_MARGIN times the worst-case
 # step latency the design measures for itself (sim.step.cycles_by_update, every gate
 # pattern; tests/test_soak.py checks the margin against that measurement), so a host pausing
@@ -76,7 +76,9 @@ class Register:
     C header's and docs' names for them); signed: the value is two's complement (how the
     datapath reads it; the bus sees the bits); source: where a read-only value comes from
     (SOURCES); port: the slave's port for the register ("" = the name in lower case);
-    commit: writing the last element commits the whole array."""
+    commit: writing the last element commits the whole array; limits: (lo, hi), the values a
+    written word may hold (signed when the register is): the slave saturates a word outside
+    them to the nearer bound and sets STATUS.CONFIG_SAT (`clamp`)."""
     name: str
     offset: int
     access: str
@@ -90,6 +92,7 @@ class Register:
     source: str = "port"
     port: str = ""
     commit: bool = False
+    limits: tuple | None = None
 
     def __post_init__(self):
         if self.access not in ACCESS:
@@ -111,6 +114,14 @@ class Register:
         for r in resets:
             if not 0 <= r < (1 << self.width):
                 raise ValueError(f"{self.name}: reset {r:#x} does not fit {self.width} bits")
+        if self.limits is not None:
+            lo, hi = self.limits
+            if self.access != "rw" or self.fields or not (self.value_range[0] <= lo <= hi
+                                                          <= self.value_range[1]):
+                raise ValueError(f"{self.name}: limits {self.limits} (a plain rw register, "
+                                 f"within its {self.width} bits)")
+            if any(self.clamp(r)[1] for r in resets):
+                raise ValueError(f"{self.name}: a reset value is outside its limits")
         used = 0
         for f in self.fields:
             if f.access and f.access not in FIELD_ACCESS:
@@ -136,6 +147,28 @@ class Register:
     @property
     def words_per_element(self) -> int:
         return -(-self.width // DATA_BITS)
+
+    @property
+    def value_range(self) -> tuple:
+        """(smallest, largest) value the register's bits can hold."""
+        if self.signed:
+            return -(1 << (self.width - 1)), (1 << (self.width - 1)) - 1
+        return 0, (1 << self.width) - 1
+
+    def value_of(self, bits) -> int:
+        """The value a word's low `width` bits hold (two's complement when signed)."""
+        bits &= (1 << self.width) - 1
+        return bits - (1 << self.width) if self.signed and bits >> (self.width - 1) else bits
+
+    def clamp(self, bits) -> tuple:
+        """(the bits the register holds after `bits` is written, saturated?): the value
+        limited to `limits` (the identity without limits)."""
+        bits &= (1 << self.width) - 1
+        if self.limits is None:
+            return bits, False
+        v = self.value_of(bits)
+        c = min(max(v, self.limits[0]), self.limits[1])
+        return c & ((1 << self.width) - 1), c != v
 
     @property
     def size(self) -> int:
@@ -330,6 +363,9 @@ def register_map(robot) -> RegisterMap:
               "w1c"),
         Field("WATCHDOG", FLAG_BITS + 2, 1, "sticky: the watchdog tripped (WATCHDOG_TRIPS "
               "counts it; LOST_STEPS the steps it discarded)", "w1c"),
+        Field("CONFIG_SAT", FLAG_BITS + 3, 1, "sticky: a written KP, KV, KN or DAMPING word "
+              "was outside its limits and was saturated to the nearer one (read it back)",
+              "w1c"),
         Field("BUSY", 16, 1, "the accelerator holds work (read only, not sticky)", "ro"),
     )
     regs = [
@@ -348,16 +384,20 @@ def register_map(robot) -> RegisterMap:
                  doc=f"the gate's threshold (golden.fixed.taskspace.gate.THRESHOLD, "
                      f"2^-{gate.THRESHOLD.frac}: a relative change)"),
         Register("DAMPING", 0x014, "rw", cs.DAMPING.width, damping, signed=True,
+                 limits=cs.DAMPING_WORDS,
                  doc=f"damping of Lambda (ts_damping, 2^-{cs.DAMPING.frac}; reset "
-                     f"{cs.DEFAULT_DAMPING})"),
+                     f"{cs.DEFAULT_DAMPING}; saturated to [0, 1))"),
         Register("RATE_LIMIT", 0x018, "rw", TORQUE.width, 0, signed=True,
-                 doc=f"torque-rate limit per step (TORQUE, 2^-{TORQUE.frac} N m; 0: off)"),
-        Register("KN", 0x01C, "rw", cs.GAIN.width, 0, signed=True,
-                 doc=f"null-space damping gain (ts_gain, 2^-{cs.GAIN.frac})"),
-        Register("KP", 0x020, "rw", cs.GAIN.width, kp, axes, signed=True,
-                 doc=f"position gains per task axis (ts_gain, 2^-{cs.GAIN.frac}; reset 400)"),
-        Register("KV", 0x040, "rw", cs.GAIN.width, kv, axes, signed=True,
-                 doc=f"velocity gains per task axis (ts_gain, 2^-{cs.GAIN.frac}; reset 40)"),
+                 doc=f"torque-rate limit per step (TORQUE, 2^-{TORQUE.frac} N m; 0 or negative: "
+                     "off)"),
+        Register("KN", 0x01C, "rw", cs.GAIN.width, 0, signed=True, limits=cs.GAIN_WORDS,
+                 doc=f"null-space damping gain (ts_gain, 2^-{cs.GAIN.frac}; saturated at 0)"),
+        Register("KP", 0x020, "rw", cs.GAIN.width, kp, axes, signed=True, limits=cs.GAIN_WORDS,
+                 doc=f"position gains per task axis (ts_gain, 2^-{cs.GAIN.frac}; reset 400; "
+                     "saturated at 0)"),
+        Register("KV", 0x040, "rw", cs.GAIN.width, kv, axes, signed=True, limits=cs.GAIN_WORDS,
+                 doc=f"velocity gains per task axis (ts_gain, 2^-{cs.GAIN.frac}; reset 40; "
+                     "saturated at 0)"),
         Register("WATCHDOG", 0x060, "rw", WORD, WATCHDOG_RESET,
                  doc="watchdog bound in cycles (0: off): work held without progress (no state "
                      "word taken, no step started, no result frame begun) for this many cycles, "
@@ -436,7 +476,11 @@ def markdown(regmap: RegisterMap) -> str:
         else:
             reset = _hex(r.resets[0], r.width) + (" each" if r.count > 1 else "")
         access = r.access + (f" ({r.source})" if r.access == "ro" and r.source != "port" else "")
-        L.append(f"| {off} | {name} | {access} | {r.width} | {reset} | {_cell(r.doc)} |")
+        doc = r.doc
+        if r.limits is not None:
+            doc += (f". Limits [{r.limits[0]}, {r.limits[1]}]: a word outside is saturated to "
+                    "the nearer one and sets STATUS.CONFIG_SAT")
+        L.append(f"| {off} | {name} | {access} | {r.width} | {reset} | {_cell(doc)} |")
     for r in regmap:
         if not r.fields:
             continue
@@ -495,6 +539,10 @@ def c_header(regmap: RegisterMap, prefix="CORKI") -> str:
                  f"{r.access}: {r.doc.replace('*/', '* /')} */")
         L.append(f"#define {N}_OFFSET 0x{r.offset:03X}u")
         L.append(f"#define {N}_WIDTH {r.width}u")
+        if r.limits is not None:           # as the register's bits (two's complement)
+            mask = (1 << r.width) - 1
+            L.append(f"#define {N}_LIMIT_LO {_hex(r.limits[0] & mask)}u")
+            L.append(f"#define {N}_LIMIT_HI {_hex(r.limits[1] & mask)}u")
         if r.words_per_element > 1:
             for p in range(r.words_per_element):
                 part = _part_name(p, r.words_per_element)

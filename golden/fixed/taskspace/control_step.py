@@ -99,6 +99,10 @@ FORCE_TS = _f("ts_force", 48, 24, "N or N m",
 TAU_PART = _f("ts_tau_part", 48, 24, "N m",
               "c = J^T Lu (or J^T F) + Kn (J^T Jbar^T dq - dq): tau's part known before h")
 DAMPING = _f("ts_damping", 32, 30, "", "damping (register); damping^2 is added in A_TS")
+# The register words the driver writes and the hardware accepts (hw/host/registers.py: the bus
+# slave saturates a word outside them and sets STATUS.CONFIG_SAT): gains >= 0, damping in [0, 1).
+GAIN_WORDS = (0, GAIN.max_int)
+DAMPING_WORDS = (0, (1 << DAMPING.frac) - 1)
 
 TS_FORMATS = {f.name: f for f in (MOMENT1, IWORLD, COMP_INERTIA, MOMENTUM, MASS_TS, L_M,
                                   Y_J, Z_J, A_TS, L_A, LINV, W_TS, LAMBDA, G_M, GDQ_TS, BIAS_ACC,
@@ -817,6 +821,8 @@ def damping_fixed(damping, batch):
     if not np.all(np.isfinite(d)) or np.any(d < 0) or np.any(d >= 1.0):
         raise ValueError("damping must be finite and in [0, 1)")
     words = DAMPING.to_fixed(d)[0]
+    if np.any(words > DAMPING_WORDS[1]):
+        raise ValueError("damping must be finite and in [0, 1): it rounds to 1")
     if np.any((words <= 0) & (d > 0)):
         raise ValueError(f"damping {d[(words <= 0) & (d > 0)][0]:g} is below its word's "
                          f"resolution ({DAMPING.lsb:.3g}): give 0 or at least that")
