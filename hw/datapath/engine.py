@@ -47,7 +47,7 @@ from __future__ import annotations
 
 from dataclasses import asdict
 
-from amaranth.hdl import Array, Const, Module, Mux, Signal, signed, unsigned
+from amaranth.hdl import Array, Cat, Const, Module, Mux, Signal, signed, unsigned
 from amaranth.lib import data, memory, stream, wiring
 from amaranth.lib.wiring import In, Out
 
@@ -95,6 +95,7 @@ def instr_layout(reg_bits, sat_widths=(WORD,), plan=None):
         for name in ("a", "b"):
             extra[f"{name}_sel"] = unsigned(plan.sel_bits)
             extra[f"{name}_loc"] = unsigned(plan.loc_bits)
+        extra["dst_loc"] = unsigned(plan.loc_bits)      # the result's address in its bank
     return data.StructLayout({
         "valid": 1, "a": unsigned(reg_bits), "a_imm": 1, "b": unsigned(reg_bits),
         "b_mode": unsigned(2), "imm": signed(IMM_BITS), "neg": 1, "shl": unsigned(SHL_BITS),
@@ -192,7 +193,7 @@ class DataflowUnit(wiring.Component):
             prog_of_link[link] = k
         zero = asdict(IDLE)
         if plan is not None:
-            zero.update({f"{x}_{y}": 0 for x in "ab" for y in ("sel", "loc")})
+            zero.update({f"{x}_{y}": 0 for x in "ab" for y in ("sel", "loc")}, dst_loc=0)
 
         def word(ins, lane):
             if not ins:
@@ -214,15 +215,18 @@ class DataflowUnit(wiring.Component):
         regs = {k: Signal(signed(WORD if k in inputs else sch.width),
                           name=f"r_{sch.registers[k]}") for k in kept}
         has_vr = any(t.kind == "vr" for p in spec.programs for s in p.stmts for t in s.terms)
+        # A lane's result tag: the destination register's index, then (RAM file) its address
+        # in the lane's bank, which the bank's write port takes as is.
+        tag_bits = reg_bits + (plan.loc_bits if plan is not None else 0)
         lanes = []
         for lane in range(self.lanes):
-            mac = MacLane(acc_width=sch.acc_width, tag_bits=reg_bits,
+            mac = MacLane(acc_width=sch.acc_width, tag_bits=tag_bits,
                           const_only=lane >= self.full_lanes, width=sch.width,
                           sat_widths=sch.sat_widths, reciprocals=has_vr)
             m.submodules[f"mac{lane}"] = mac
             lanes.append(mac)
         for k, src in enumerate(sch.recip_formats):
-            rl = ReciprocalLane(src, sch.width, reg_bits)
+            rl = ReciprocalLane(src, sch.width, tag_bits)
             m.submodules[f"recip{k}"] = rl
             lanes.append(rl)
 
@@ -312,12 +316,12 @@ class DataflowUnit(wiring.Component):
             m.d.sync += [meta.eq(self.i.payload.meta), held.eq(self.i.payload),
                          pc.eq(start_of[link_in] + 1), count.eq(length_of[link_in] - 1)]
             if spec.program_inputs:             # each item writes its program's inputs only
-                with m.Switch(link_in):
-                    for k, link in enumerate(spec.link_order):
-                        with m.Case(link):
-                            for f in spec.inputs:
-                                if f in spec.program_inputs[k]:
-                                    m.d.sync += regs[index[f]].eq(getattr(self.i.payload, f))
+                for f in spec.inputs:           # (an enable per input: one data source each)
+                    writes = Array(Const(f in spec.program_inputs[prog_of_link[link]]
+                                         and link in spec.link_order, 1)
+                                   for link in range(1 << LINK_BITS))
+                    with m.If(writes[link_in]):
+                        m.d.sync += regs[index[f]].eq(getattr(self.i.payload, f))
             else:
                 for f in spec.inputs:
                     m.d.sync += regs[index[f]].eq(getattr(self.i.payload, f))
@@ -339,7 +343,8 @@ class DataflowUnit(wiring.Component):
         for lane, (rp, mac) in enumerate(zip(roms, lanes)):
             ins = rp.data
             op = mac.op.payload
-            m.d.comb += [mac.op.valid.eq(issued & ins.valid), op.dst.eq(ins.dst)]
+            tag = ins.dst if plan is None else Cat(ins.dst, ins.dst_loc)
+            m.d.comb += [mac.op.valid.eq(issued & ins.valid), op.dst.eq(tag)]
             if lane < self.lanes:
                 m.d.comb += [
                     op.a.eq(Mux(ins.a_imm, ins.imm, operand(lane, "a", ins))),
@@ -362,7 +367,7 @@ class DataflowUnit(wiring.Component):
                 continue
             for lane in ls:
                 res = lanes[lane].result
-                with m.If(res.valid & (res.payload.dst == k)):
+                with m.If(res.valid & (res.payload.dst[:reg_bits] == k)):
                     m.d.sync += regs[k].eq(res.payload.value)
         return m
 

@@ -84,8 +84,10 @@ class RegisterPlan:
                    sel_bits=sel_bits, loc_bits=loc_bits)
 
     def fields(self, ins, lane: int, mac_lanes: int) -> dict:
-        """The microcode fields a_sel, a_loc, b_sel, b_loc of `ins` on `lane`."""
-        out = {"a_sel": 0, "a_loc": 0, "b_sel": 0, "b_loc": 0}
+        """The microcode fields a_sel, a_loc, b_sel, b_loc of `ins` on `lane`, and dst_loc:
+        the address its result is written at in the lane's bank."""
+        out = {"a_sel": 0, "a_loc": 0, "b_sel": 0, "b_loc": 0,
+               "dst_loc": self.loc.get(ins.dst, 0) if ins.last else 0}
         for (l, name), reg in _reads(ins, lane, mac_lanes):
             group = FF if reg in self.ff_set else self.writer_of[reg]
             out[f"{name}_sel"] = self.groups[(l, name)].index(group)
@@ -108,11 +110,18 @@ def _reads(ins, lane, mac_lanes):
     return out
 
 
+def _bank_address(tag, loc_bits):
+    """The bank address in a lane result's tag (its top loc_bits bits)."""
+    return tag[len(tag) - loc_bits:]
+
+
 def build(m, plan: RegisterPlan, width: int, lanes, inputs: dict):
     """The banks and their ports in module m. lanes: the lane components (MAC, then
-    reciprocal; each has a `result` stream {value, dst}); inputs: register index -> its
-    flip-flop Signal. Returns operand(lane, name, ins) -> the operand value in the cycle the
-    microcode word `ins` (the lane's ROM data) is presented."""
+    reciprocal; each has a `result` stream {value, dst}, dst the tag the engine gave the op:
+    the register's index in its low reg_bits, its address in the bank (microcode dst_loc)
+    above); inputs: register index -> its flip-flop Signal. Returns operand(lane, name, ins)
+    -> the operand value in the cycle the microcode word `ins` (the lane's ROM data) is
+    presented."""
     mems = {}
     for w, regs in plan.banks.items():
         if not regs:
@@ -121,15 +130,14 @@ def build(m, plan: RegisterPlan, width: int, lanes, inputs: dict):
         m.submodules[f"bank{w}"] = mem
         res = lanes[w].result
         wp = mem.write_port()
-        where = Array(Const(plan.loc.get(r, 0), wp.addr.shape())
-                      for r in range(max(plan.loc, default=0) + 1))
-        m.d.comb += [wp.addr.eq(where[res.payload.dst]), wp.data.eq(res.payload.value),
-                     wp.en.eq(res.valid)]
+        # the address comes with the result (no decoder from register index to address)
+        m.d.comb += [wp.addr.eq(_bank_address(res.payload.dst, plan.loc_bits)),
+                     wp.data.eq(res.payload.value), wp.en.eq(res.valid)]
         mems[w] = mem
 
     def operand(lane, name, ins):
         port = (lane, name)
-        sel, loc, addr = getattr(ins, f"{name}_sel"), getattr(ins, f"{name}_loc"), getattr(ins, name)
+        sel, loc = getattr(ins, f"{name}_sel"), getattr(ins, f"{name}_loc")
         values = []
         for group in plan.groups.get(port, []):
             if group == FF:
@@ -140,8 +148,8 @@ def build(m, plan: RegisterPlan, width: int, lanes, inputs: dict):
             rp = mems[group].read_port(domain="comb")
             m.d.comb += rp.addr.eq(loc)
             res = lanes[group].result     # bypass: this bank's lane writing it this cycle
-            values.append(Mux(res.valid & (res.payload.dst == addr), res.payload.value,
-                              rp.data))
+            hit = _bank_address(res.payload.dst, plan.loc_bits) == loc
+            values.append(Mux(res.valid & hit, res.payload.value, rp.data))
         if not values:
             return Const(0, signed(width))
         out = Signal(signed(width), name=f"operand{lane}_{name}")
