@@ -161,8 +161,11 @@ class MacLane(wiring.Component):
         with m.Switch(c2.sat):
             for k, w in enumerate(self.sat_widths):
                 with m.Case(k):
-                    hi = rounded > (1 << (w - 1)) - 1
-                    lo = rounded < -(1 << (w - 1))
+                    # it fits w bits iff its bits w-1 and up are all equal (a reduction,
+                    # not a W-bit comparison: no carry chain on the operand path)
+                    upper = rounded[w - 1:]
+                    fits = upper.all() | ~upper.any()
+                    hi, lo = ~rounded[-1] & ~fits, rounded[-1] & ~fits
                     m.d.comb += [
                         value.eq(Mux(hi, Const((1 << (w - 1)) - 1, signed(WD)),
                                      Mux(lo, Const(-(1 << (w - 1)), signed(WD)),
