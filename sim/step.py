@@ -384,7 +384,8 @@ def gate_skips(robot) -> dict:
 
 
 def run_spaced(robot, words, **design):
-    """ControlStep (hw.taskspace.control_step, `design` options: pipelined, reuse, lanes) in amaranth.sim,
+    """ControlStep (hw.taskspace.control_step, `design` options: pipelined, reuse, lanes,
+    read_ports) in amaranth.sim,
     each step offered once the previous result is out (a control loop) -> (cycles, updated)
     per step: the latency of each step on its own."""
     from amaranth.sim import Simulator
@@ -413,8 +414,10 @@ def run_spaced(robot, words, **design):
 
 def whole_step_ablation(robot, seed=1) -> list:
     """[(configuration, cycles of one step)] in amaranth.sim: the dataflow part's switches
-    (no data reuse / no pipelining), the design, and the design with the gate reusing every
-    group (a repeated state: its second step) or recomputing only Lambda (damping changed)."""
+    (no data reuse / no pipelining), the design, the design with the gate reusing every group
+    (a repeated state: its second step), and the J^T copy's ablation: the task-space register
+    file's banks without copies (3 or 2 read ports each; one port cannot feed a product of two
+    registers of one bank)."""
     from golden.tsctc import terms
     rng = np.random.default_rng(seed)
     q, dq = robot.random_states(1, rng)
@@ -432,6 +435,14 @@ def whole_step_ablation(robot, seed=1) -> list:
         rows.append((name, run_spaced(robot, plain, **design)[0][0]))
     cyc, upd = run_spaced(robot, gated)
     rows.append(("the design, gate on, J, M and Lambda reused", cyc[1]))
+    # The J^T copy (hw.datapath.schedule read_ports): the design gives every operand port
+    # that reads a bank its own copy; without copies a bank is one memory with a few ports.
+    for name, ports in (("no copies: one LUT-RAM (RAM32M, 3 read ports) per bank", 3),
+                        ("no copies: one dual-ported memory per bank", 2)):
+        cyc, _ = run_spaced(robot, plain, read_ports=ports)
+        cyc_gated, _ = run_spaced(robot, gated, read_ports=ports)
+        rows.append((name, cyc[0]))
+        rows.append((f"{name}, gate on, J, M and Lambda reused", cyc_gated[1]))
     from golden.fixed.taskspace.gate import ALL_UPDATED
     assert upd == [ALL_UPDATED, 0], upd
     return rows

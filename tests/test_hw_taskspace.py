@@ -13,7 +13,7 @@ from golden.robot import load_robot
 from golden.tsctc import terms
 from hw.datapath.engine import DataflowUnit
 from hw.datapath.reciprocal import LATENCY, ReciprocalLane
-from hw.taskspace.control_step import ControlStep
+from hw.taskspace.control_step import ControlStep, TaskSpaceUnit
 from sim.step import model_step, sim_configure, sim_offer, step_words
 from sim.vectors import general_arm_urdf, light_wrist_urdf
 
@@ -259,3 +259,98 @@ def test_targets_from_the_trajectory_unit_are_bit_exact():
     assert [r["expired"] for r in got] == [int(x) for x in out.expired]
     for f in dut.tsu.out_fields:
         assert [r[f] for r in got] == [int(v) for v in out.regs[f]], f
+
+
+def _two_copy_reads(tsu):
+    """(slot, (port, register), (port, register)) of the FULL program: two operand ports read
+    two different J registers of one lane's bank in the same slot, both written well before
+    (no bypass), or None."""
+    from hw.datapath.regfile import RegisterPlan, _reads
+    sch = tsu.sched
+    plan = RegisterPlan.of(sch, tsu.lanes)
+    j_regs = {sch.registers.index(tsu.program.resolve(x)[0]) for x in tsu.program.outputs["J"]}
+    finish = sch.finish[ts.FULL]
+    for slot in range(sch.lengths[ts.FULL]):
+        by_bank = {}
+        for lane, prog in enumerate(sch.slots[ts.FULL]):
+            ins = prog[slot]
+            if ins is None:
+                continue
+            for port, reg in _reads(ins, lane, tsu.lanes):
+                name = sch.registers[reg]
+                if reg in j_regs and finish.get(name, slot) + 4 < slot:
+                    by_bank.setdefault(plan.writer_of[reg], []).append((port, reg))
+        for reads in by_bank.values():
+            if len({r for _, r in reads}) >= 2:
+                (p1, r1), (p2, r2) = reads[0], next(x for x in reads if x[1] != reads[0][1])
+                return slot, (p1, r1), (p2, r2), plan
+    return None
+
+
+def test_two_copies_of_a_j_bank_are_read_at_two_addresses_in_one_cycle():
+    """The separate J^T copy (paper Sec. 4.2), as the RAM register file builds it: every
+    operand port that reads a lane's bank has its own copy, written in the same pass. In the
+    FULL program two ports read two different J entries from one bank in the same slot; in the
+    RTL (amaranth.sim) both copies' read ports present those two addresses in that cycle and
+    deliver both values (== the J the step outputs). The scheduler's read_ports=1 (one port
+    per bank) cannot even feed a product of two registers of one bank (refused); with
+    read_ports=2 (a dual-ported memory per bank, the ablation) no slot reads more than two
+    registers of a bank."""
+    from hw.datapath.regfile import RegisterPlan, _reads
+    robot = load_robot("panda")
+    rng = np.random.default_rng(SEED + 5)
+    print(f"seed {SEED + 5}")
+    words = steps_for(robot, 1, rng)
+    probe = {}
+    dut = ControlStep(fixed_constants(robot))
+    found = _two_copy_reads(dut.tsu)
+    assert found is not None, "no slot reads two J entries of one bank"
+    slot, (p1, r1), (p2, r2), plan = found
+    seen = {}
+
+    async def bench(ctx):
+        sim_configure(ctx, dut, {**words, "opts": ts.Options()})
+        sim_offer(ctx, dut, words, 0)
+        ctx.set(dut.steps.valid, 1)
+        await ctx.tick().until(dut.steps.ready)
+        ctx.set(dut.steps.valid, 0)
+
+    async def watch(ctx):
+        tsu = dut.tsu
+        rp = {(b, p): r for b, p, r in tsu.bank_probes}
+        bank = plan.writer_of[r1]
+        ports = rp[(bank, p1)], rp[(bank, p2)]
+        accepted = None
+        for cycle in range(4000):
+            if accepted is None and ctx.get(tsu.i.valid) and ctx.get(tsu.i.ready) \
+                    and ctx.get(tsu.i.payload.meta.link) == ts.FULL:
+                accepted = cycle
+            if accepted is not None and cycle == accepted + 1 + slot:
+                seen["reads"] = [(ctx.get(p.addr), ctx.get(p.data)) for p in ports]
+            if ctx.get(dut.result.valid):
+                seen["J"] = {r: ctx.get(getattr(dut.result.payload.regs,
+                                                dut.tsu.sched.registers[r])) for r in (r1, r2)}
+                return
+            await ctx.tick()
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    sim.add_testbench(bench)
+    sim.add_testbench(watch)
+    sim.run()
+    assert seen["reads"] == [(plan.loc[r1], seen["J"][r1]), (plan.loc[r2], seen["J"][r2])]
+    assert seen["J"][r1] != seen["J"][r2]
+    with pytest.raises(ValueError, match="cannot fetch both"):
+        TaskSpaceUnit(robot, read_ports=1)._MustUse__silence = True
+    two = TaskSpaceUnit(robot, read_ports=2)
+    two._MustUse__silence = True
+    sch, plan2 = two.sched, RegisterPlan.of(two.sched, two.lanes)
+    for k, prog in enumerate(sch.slots):
+        for slot in range(sch.lengths[k]):
+            regs = {}
+            for lane, lane_slots in enumerate(prog):
+                if lane_slots[slot] is not None:
+                    for _, reg in _reads(lane_slots[slot], lane, two.lanes):
+                        if reg in plan2.writer_of:
+                            regs.setdefault(plan2.writer_of[reg], set()).add(reg)
+            assert all(len(v) <= 2 for v in regs.values()), (k, slot)

@@ -255,3 +255,40 @@ def test_a_gated_steps_tail_splits_at_h_and_leaves_less_after_it(panda):
             assert reads(st) & reached, (law, st.dst)
             reached.add(st.dst)
         assert sch.lengths[ts.TAIL_H + k] < sch.lengths[ts.TAIL + k], law
+
+
+def test_read_ports_bound_the_registers_read_from_each_bank_per_slot_and_still_replay():
+    """read_ports=k (the J^T-copy ablation): in every slot at most k distinct registers are
+    read from one lane's bank and the microcode still reads every operand at the right value;
+    read_ports=1 with a product of two registers of one bank is refused."""
+    from hw.datapath.regfile import RegisterPlan, _reads
+    rng = np.random.default_rng(78)
+    print("seed 78")
+    inputs = {f"i{k}": ROT for k in range(4)}
+    b = UnitBuilder(inputs)
+    names = list(inputs)
+    for k in range(60):
+        picks = rng.choice(names, size=(int(rng.integers(1, 4)), 2))
+        b.stmt(f"s{k}", ROT, [(str(x), str(y)) for x, y in picks])
+        names.append(f"s{k}")
+    outs = names[-3:]
+    spec = UnitSpec(name="r", inputs=inputs, outputs={x: ROT for x in outs}, carry={},
+                    carry_fmt={}, programs=[b.program(outs)], link_order=[0])
+    lengths = {}
+    for ports in (None, 3, 2):
+        sch = schedule(spec, 4, full=4, allocate=True, single_writer=True, read_ports=ports)
+        assert _check(spec, sch, (4, 0)) == [], ports
+        plan = RegisterPlan.of(sch, 4)
+        for slot in range(sch.lengths[0]):
+            per_bank = {}
+            for lane, lane_slots in enumerate(sch.slots[0]):
+                if lane_slots[slot] is not None:
+                    for _, reg in _reads(lane_slots[slot], lane, 4):
+                        if reg in plan.writer_of:
+                            per_bank.setdefault(plan.writer_of[reg], set()).add(reg)
+            if ports is not None:
+                assert all(len(v) <= ports for v in per_bank.values()), (ports, slot)
+        lengths[ports] = sch.lengths[0]
+    print("slots by read ports:", lengths)     # (a list schedule: not always monotone)
+    with pytest.raises(ValueError, match="cannot fetch both"):
+        schedule(spec, 4, full=4, allocate=True, single_writer=True, read_ports=1)

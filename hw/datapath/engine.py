@@ -112,14 +112,16 @@ class DataflowUnit(wiring.Component):
     UnitBuilder.recip: operands of several formats may share one, shifted onto its binary point).
     regfile: "ff" (flip-flops behind a multiplexer per operand) or "ram" (LUT-RAM banks, one per
     lane: hw/datapath/regfile.py; the scheduler then keeps one writer lane per register,
-    lane_priority telling it which programs choose the lanes first). The dataflow units keep
+    lane_priority telling it which programs choose the lanes first; read_ports: the scheduler's
+    limit on distinct registers read from one bank in a slot, the J^T-copy ablation: None, the
+    design, gives every reading port its own copy). The dataflow units keep
     "ff": their register files are small (18-54 words) and one writer lane per register costs
     their per-link programs cycles (up to +17 % on a UR arm's velocity pass); the task-space
     and trajectory units use "ram". Refuses a spec whose inputs are not all in the input stream, and (schedule)
     programs that break the carried-state rules."""
 
     def __init__(self, spec, n_links, in_fields, out_fields, lanes=1, overlap=True,
-                 allocate=False, regfile="ff", lane_priority=None):
+                 allocate=False, regfile="ff", lane_priority=None, read_ports=None):
         self.spec = spec
         self.n_links = n_links
         self.in_fields = list(in_fields)
@@ -138,17 +140,22 @@ class DataflowUnit(wiring.Component):
         self.regfile = regfile
         one = regfile == "ram"          # a RAM bank per lane: one writer lane per register
         self.overlap = False
+        if read_ports is not None and not one:
+            raise ValueError(f"{spec.name}: read_ports limits the RAM register file's banks")
         self.sched = schedule(spec, self.lanes, full=self.full_lanes, allocate=allocate,
-                              single_writer=one, lane_priority=lane_priority)
+                              single_writer=one, lane_priority=lane_priority,
+                              read_ports=read_ports)
         if overlap and not set(spec.inputs) & dsts:
             plain = sum(self.cycles_per_link)
             self.overlap = True
             self.sched = schedule(spec, self.lanes, overlap=True, full=self.full_lanes,
-                                  single_writer=one, lane_priority=lane_priority)
+                                  single_writer=one, lane_priority=lane_priority,
+                                  read_ports=read_ports)
             if sum(self.cycles_per_link) >= plain:
                 self.overlap, self.sched = False, schedule(spec, self.lanes, full=self.full_lanes,
                                                            single_writer=one,
-                                                           lane_priority=lane_priority)
+                                                           lane_priority=lane_priority,
+                                                           read_ports=read_ports)
         self.out_widths = {f: spec.outputs[f].width for f in self.out_fields
                            if f in spec.outputs}
         super().__init__({
@@ -338,8 +345,9 @@ class DataflowUnit(wiring.Component):
         # cycle is read from the lane's result (bypass), so a dependent statement issues
         # READ_SLOTS after its producer. The path is saturation -> mux -> operand register:
         # no multiplier on it.
+        self.bank_probes = []           # (bank, port, read port) of a RAM file, for tests
         operand = (self._ff_operands(regs, lanes) if plan is None else
-                   regfile.build(m, plan, sch.width, lanes, regs))
+                   regfile.build(m, plan, sch.width, lanes, regs, self.bank_probes))
         for lane, (rp, mac) in enumerate(zip(roms, lanes)):
             ins = rp.data
             op = mac.op.payload

@@ -115,13 +115,14 @@ def _bank_address(tag, loc_bits):
     return tag[len(tag) - loc_bits:]
 
 
-def build(m, plan: RegisterPlan, width: int, lanes, inputs: dict):
+def build(m, plan: RegisterPlan, width: int, lanes, inputs: dict, probes=None):
     """The banks and their ports in module m. lanes: the lane components (MAC, then
     reciprocal; each has a `result` stream {value, dst}, dst the tag the engine gave the op:
     the register's index in its low reg_bits, its address in the bank (microcode dst_loc)
     above); inputs: register index -> its flip-flop Signal. Returns operand(lane, name, ins)
     -> the operand value in the cycle the microcode word `ins` (the lane's ROM data) is
-    presented."""
+    presented. probes: a list that gets (bank lane, operand port, read port) for every bank
+    read port (tests watch them: two copies of one bank read in one cycle)."""
     mems = {}
     for w, regs in plan.banks.items():
         if not regs:
@@ -147,6 +148,8 @@ def build(m, plan: RegisterPlan, width: int, lanes, inputs: dict):
                 continue
             rp = mems[group].read_port(domain="comb")
             m.d.comb += rp.addr.eq(loc)
+            if probes is not None:
+                probes.append((group, port, rp))
             res = lanes[group].result     # bypass: this bank's lane writing it this cycle
             hit = _bank_address(res.payload.dst, plan.loc_bits) == loc
             values.append(Mux(res.valid & hit, res.payload.value, rp.data))

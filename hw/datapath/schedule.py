@@ -108,7 +108,8 @@ _PRIORITIES = (lambda start, chain, terms, k: (start, -chain, k),
 
 def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
              allocate: bool = False, single_writer: bool = False,
-             lane_priority=None, _lane_hint: dict | None = None) -> Schedule:
+             lane_priority=None, read_ports: int | None = None,
+             _lane_hint: dict | None = None) -> Schedule:
     """List-schedule each link's statements onto `lanes` lanes (one term per lane per slot).
 
     Lanes 0 .. full-1 multiply register by register; the others (constant lanes) only register
@@ -140,7 +141,15 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
     `lane_priority` (program indices) that writes it choosing, or, without lane_priority, the
     best (shortest in all) of: each program leading in turn (then the longest first), or the
     first program to place it choosing among the lanes every writer fits. Allocated
-    intermediates share registers only with results of the same lane."""
+    intermediates share registers only with results of the same lane.
+
+    read_ports (with single_writer; None: no limit): the distinct registers one lane's bank
+    may be read at in one slot. The RAM register file gives every operand port that reads a
+    bank a copy of it (hw/datapath/regfile.py), written in the same pass: the paper's separate
+    J^T copy, for every bank. The ablation: read_ports=3 is one LUT-RAM per bank and no copy
+    (a RAM32M has three read addresses beside its write address), 2 a dual-ported memory; a
+    term whose reads would exceed the limit waits, and a term that multiplies two registers
+    of one bank needs read_ports >= 2 (ValueError)."""
     if single_writer and lanes == 1:    # one MAC lane (reciprocals have their own): holds
         single_writer = False
     if single_writer and _lane_hint is None:
@@ -152,8 +161,10 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
         for order in orders:
             for relabel in (False, True):
                 hints.append(_lane_hint_of(free, order, lanes, full, relabel))
-        return min((schedule(spec, lanes, overlap, full, allocate, True, None, h)
+        return min((schedule(spec, lanes, overlap, full, allocate, True, None, read_ports, h)
                     for h in hints), key=lambda sch: sum(sch.lengths))
+    if read_ports is not None and (not single_writer or read_ports < 1):
+        raise ValueError(f"{spec.name}: read_ports={read_ports} needs single_writer and >= 1")
     full = lanes if full is None else full
     if not 1 <= full <= lanes:
         raise ValueError(f"{spec.name}: {full} full lanes of {lanes}")
@@ -274,6 +285,25 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
             terms = sorted(stmt.terms, key=ready)
             return tuple(terms), max(0, max(ready(t) - n for n, t in enumerate(terms)))
 
+        def banked_reads(st, placed):
+            """Per term of st: [(bank lane, register)] it reads from a lane's bank (inputs
+            live in flip-flops: none)."""
+            out = []
+            for t in st.terms:
+                syms = ([t.a] if st.op == "recip" else
+                        [x for x, used in ((t.a, t.kind in ("vv", "vc", "vr")),
+                                           (t.b, t.kind in ("vv", "vr"))) if used and x])
+                reads = []
+                for x in syms:
+                    if x in prod and x not in carried:
+                        reads.append((placed[prod[x]], x))
+                    else:
+                        name = regs[addr(x, kp)]
+                        if name in lane_of:
+                            reads.append((lane_of[name], name))
+                out.append(reads)
+            return out
+
         # Priority variants (the list scheduler is a heuristic): keep the shortest schedule.
         def place(key_of):
             lane_free = [0] * n_lanes
@@ -282,6 +312,13 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
             placed = {}                 # statement -> lane
             todo = set(range(len(stmts)))
             ready_at = {}
+            bank_reads = {}             # (bank lane, slot) -> registers read (read_ports)
+            reads_of, port_start = {}, {}     # statement -> its bank reads, earliest start
+
+            def fits_ports(reads, start):
+                return all(len(bank_reads.get((b, start + n), set()) | {r for bb, r in rs
+                                                                          if bb == b})
+                           <= read_ports for n, rs in enumerate(reads) for b, _ in rs)
             while todo:
                 best = None
                 for k in todo:
@@ -292,6 +329,20 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
                     terms, ready = ready_at[k]
                     lane = min(fits[k], key=lambda l: max(lane_free[l], ready))
                     start = max(lane_free[lane], ready)
+                    if read_ports is not None:  # (reads only grow: the start only rises)
+                        if k not in reads_of:
+                            reads_of[k] = banked_reads(replace(stmts[k], terms=terms), placed)
+                            for rs in reads_of[k]:
+                                for b, _ in rs:
+                                    if len({r for bb, r in rs if bb == b}) > read_ports:
+                                        raise ValueError(
+                                            f"{spec.name}: {stmts[k].dst} multiplies two "
+                                            f"registers of lane {b}'s bank: {read_ports} read "
+                                            "port(s) cannot fetch both in one slot")
+                        start = max(start, port_start.get(k, 0))
+                        while not fits_ports(reads_of[k], start):
+                            start += 1
+                        port_start[k] = start
                     key = key_of(start, chain[k], len(stmts[k].terms), k)
                     if best is None or key < best[0]:
                         best = (key, k, lane, start)
@@ -303,6 +354,10 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
                 sl.extend(instr(st, t, n, kp) for n, t in enumerate(st.terms))
                 lane_free[lane] = start + len(st.terms)
                 finish[k] = start + len(st.terms) - 1
+                if read_ports is not None:
+                    for n, rs in enumerate(reads_of[k]):
+                        for b, r in rs:
+                            bank_reads.setdefault((b, start + n), set()).add(r)
                 placed[k] = lane
             length = max(lane_free)
             for sl in lane_slots:

@@ -50,7 +50,7 @@ class TaskSpaceUnit(DataflowUnit):
     results). Latency of item k: sched.lengths[k] + LAT_SLOTS + 1 cycles from accept to o.valid; one
     item at a time. meta.flags gains FLAG_OVERFLOW (a statement saturated) and FLAG_PIVOT."""
 
-    def __init__(self, robot, lanes=DEFAULT_LANES, regfile="ram"):
+    def __init__(self, robot, lanes=DEFAULT_LANES, regfile="ram", read_ports=None):
         self.program = model.build_program(robot)
         spec = model.unit_spec(self.program)
         # The RAM register file's lanes (one writer lane per register) are chosen by the gated
@@ -60,7 +60,7 @@ class TaskSpaceUnit(DataflowUnit):
         super().__init__(spec, len(spec.programs), self.program.inputs,
                          model.output_registers(self.program),
                          lanes=lanes, overlap=False, allocate=True, regfile=regfile,
-                         lane_priority=priority)
+                         lane_priority=priority, read_ports=read_ports)
 
 
 def step_result_layout(tsu: TaskSpaceUnit):
@@ -194,13 +194,15 @@ class ControlStep(wiring.Component):
     updates / skips: its counters.
     """
 
-    def __init__(self, consts, lanes=None, ts_lanes=DEFAULT_LANES, pipelined=True, reuse=True):
+    def __init__(self, consts, lanes=None, ts_lanes=DEFAULT_LANES, pipelined=True, reuse=True,
+                 read_ports=None):
         self.consts = consts
         self.n = consts.n
         # pipelined / reuse: the dataflow part's ablation switches (hw/dataflow/top.py)
         self.dataflow = Dataflow(consts, lanes=step_lanes(consts.robot, lanes),
                                  pipelined=pipelined, reuse=reuse)
-        self.tsu = TaskSpaceUnit(consts.robot, ts_lanes)
+        # read_ports: the J^T-copy ablation of the task-space register file (TaskSpaceUnit)
+        self.tsu = TaskSpaceUnit(consts.robot, ts_lanes, read_ports=read_ports)
         super().__init__({
             "steps": In(stream.Signature(step_layout(self.n))),
             "result": Out(stream.Signature(step_result_layout(self.tsu))),
