@@ -229,7 +229,8 @@ class DataflowUnit(wiring.Component):
         for lane in range(self.lanes):
             mac = MacLane(acc_width=sch.acc_width, tag_bits=tag_bits,
                           const_only=lane >= self.full_lanes, width=sch.width,
-                          sat_widths=sch.sat_widths, reciprocals=has_vr)
+                          sat_widths=sch.sat_widths, reciprocals=has_vr,
+                          shift_range=(sch.shift_ranges or {}).get(lane))
             m.submodules[f"mac{lane}"] = mac
             lanes.append(mac)
         for k, src in enumerate(sch.recip_formats):

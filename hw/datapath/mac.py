@@ -79,6 +79,11 @@ def tiled_product(a, b):
     return total
 
 
+def _bits(value: int) -> int:
+    """Bits of an unsigned field holding 0 .. value."""
+    return max(1, value.bit_length())
+
+
 def sat_bits(widths) -> int:
     """Bits of the `sat` field that selects one of `widths`."""
     return max(1, (len(widths) - 1).bit_length())
@@ -102,8 +107,12 @@ class MacLane(wiring.Component):
     lane (b is an immediate or 1, never a reciprocal); reciprocals: build the "vr" path."""
 
     def __init__(self, acc_width=100, tag_bits=8, const_only=False, width=WORD,
-                 sat_widths=(WORD,), reciprocals=False):
+                 sat_widths=(WORD,), reciprocals=False, shift_range=None):
         self.acc_width = acc_width
+        # (largest shl, smallest, largest shift) the ops reach (hw.datapath.schedule
+        # Schedule.shift_ranges; None: the fields' whole range): the shifters span only that
+        self.shl_max, self.shift_lo, self.shift_hi = shift_range or (
+            (1 << SHL_BITS) - 1, 0, (1 << SHIFT_BITS) - 1)
         self.const_only = const_only
         self.reciprocals = reciprocals and not const_only
         self.width = width
@@ -148,15 +157,20 @@ class MacLane(wiring.Component):
         # starts from the rounding half 2^(shift-1).
         acc = Signal(signed(W))
         v2, c2 = Signal(), Signal.like(op)
-        aligned = (prod << c1.shl)[:W].as_signed()
-        half = Mux(c1.shift == 0, 0, Const(1, signed(W)) << (c1.shift - 1)[:SHIFT_BITS])
+        aligned = (prod << c1.shl[:_bits(self.shl_max)])[:W].as_signed()
+        lo, span = self.shift_lo, _bits(self.shift_hi - self.shift_lo)
+        offset = (c1.shift - lo)[:span]                     # shift = lo + offset
+        if lo >= 1:
+            half = Const(1 << (lo - 1), signed(W)) << offset
+        else:
+            half = Mux(c1.shift == 0, 0, Const(1, signed(W)) << (c1.shift - 1)[:SHIFT_BITS])
         base = Mux(c1.first, half, acc)
         with m.If(v1):
             m.d.sync += acc.eq(Mux(c1.neg, base - aligned, base + aligned))
         m.d.sync += [v2.eq(v1 & c1.last), c2.eq(c1)]
         # Output: drop the fraction (floor) and saturate to the statement's width.
         rounded = Signal(signed(W))
-        m.d.comb += rounded.eq(acc >> c2.shift)
+        m.d.comb += rounded.eq((acc >> self.shift_lo) >> (c2.shift - self.shift_lo)[:span])
         value, saturated = Signal(signed(WD)), Signal()
         with m.Switch(c2.sat):
             for k, w in enumerate(self.sat_widths):

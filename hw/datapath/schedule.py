@@ -68,6 +68,8 @@ class Schedule:
     finish: list = None             # per program: statement dst -> slot of its last term
     lanes_of: list = None           # per program: statement dst -> its lane
     writers: dict = None            # register index -> lanes whose results write it (sorted)
+    shift_ranges: dict = None       # MAC lane -> (largest shl, smallest, largest shift) its
+                                    # ops reach, reciprocal products' exponents included
 
     def writer_lane(self, reg: int) -> int | None:
         """The one lane writing register `reg` (None: written only at accept, an input).
@@ -406,12 +408,29 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
                     lo, hi = recip_exp_range(recip_src[t.b])
                     left = max(0, hi - st.shift)
                     acc = max(acc, width + recip_mant_bits() + left + 2, st.shift - lo + 2)
+    ranges = {}                         # what each MAC lane's shifters must cover
+    for kp, prog in enumerate(spec.programs):
+        for st in prog.stmts:
+            if st.op != "mac":
+                continue
+            shl, shift = ranges.setdefault(lanes_of[kp][st.dst], ([0], []))
+            for t in st.terms:
+                if t.kind == "vr":      # the lane shifts by shift - exp, left when negative
+                    lo, hi = recip_exp_range(recip_src[t.b])
+                    shift += [max(st.shift - hi, 0), max(st.shift - lo, 0)]
+                    shl += [max(lo - st.shift, 0), max(hi - st.shift, 0)]
+                else:
+                    shift.append(st.shift)
+                    shl.append(t.shl)
+    shift_ranges = {lane: (max(shl), min(shift), max(shift))
+                    for lane, (shl, shift) in ranges.items()}
     return Schedule(registers=regs, slots=all_slots, lengths=lengths, acc_width=acc,
                     banked=banked, width=width, sat_widths=sat_widths,
                     recip_formats=recip_formats,
                     reg_widths={r: fmt[r.split("@")[0]].width if r.split("@")[0] in fmt
                                 else width for r in regs},
-                    finish=finish_of, writers=writers, lanes_of=lanes_of)
+                    finish=finish_of, writers=writers, lanes_of=lanes_of,
+                    shift_ranges=shift_ranges)
 
 
 def _lane_hint_of(free, order, lanes, full, relabel):
