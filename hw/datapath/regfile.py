@@ -127,7 +127,11 @@ def build(m, plan: RegisterPlan, width: int, lanes, inputs: dict, probes=None):
     for w, regs in plan.banks.items():
         if not regs:
             continue
-        mem = memory.Memory(shape=signed(width), depth=len(regs), init=[])
+        # ram_style: yosys' memory_libmap otherwise maps some banks (measured: depths 9 to 39
+        # with 17 or 18 read ports) to flip-flops and a read multiplexer per port, its cost
+        # model preferring them to 6 quad-port LUT-RAM copies; those cost ~70k LUT more
+        mem = memory.Memory(shape=signed(width), depth=len(regs), init=[],
+                            attrs={"ram_style": "distributed"})
         m.submodules[f"bank{w}"] = mem
         res = lanes[w].result
         wp = mem.write_port()
