@@ -199,20 +199,26 @@ def test_refuses_shifts_outside_the_instruction_fields():
         schedule(spec, 1)
 
 
+def random_spec(rng, statements):
+    """A one-program unit of `statements` random sums of 1-3 register products over 4 inputs
+    and the earlier results; its last 3 results are the outputs."""
+    inputs = {f"i{k}": ROT for k in range(4)}
+    b = UnitBuilder(inputs)
+    names = list(inputs)
+    for k in range(statements):
+        picks = rng.choice(names, size=(int(rng.integers(1, 4)), 2))
+        b.stmt(f"s{k}", ROT, [(str(x), str(y)) for x, y in picks])
+        names.append(f"s{k}")
+    outs = names[-3:]
+    return UnitSpec(name="r", inputs=inputs, outputs={x: ROT for x in outs}, carry={},
+                    carry_fmt={}, programs=[b.program(outs)], link_order=[0])
+
+
 def test_seeded_random_programs_replay():
     rng = np.random.default_rng(77)
     print("seed 77")
     for trial in range(5):
-        inputs = {f"i{k}": ROT for k in range(4)}
-        b = UnitBuilder(inputs)
-        names = list(inputs)
-        for k in range(30):
-            picks = rng.choice(names, size=(int(rng.integers(1, 4)), 2))
-            b.stmt(f"s{k}", ROT, [(str(x), str(y)) for x, y in picks])
-            names.append(f"s{k}")
-        outs = names[-3:]
-        spec = UnitSpec(name="r", inputs=inputs, outputs={x: ROT for x in outs}, carry={},
-                        carry_fmt={}, programs=[b.program(outs)], link_order=[0])
+        spec = random_spec(rng, 30)
         for lanes, alloc in (((1, 0), True), ((3, 0), True), ((2, 0), False)):
             sch = schedule(spec, sum(lanes), full=lanes[0], allocate=alloc)
             assert _check(spec, sch, lanes) == [], (trial, lanes, alloc)
@@ -264,16 +270,7 @@ def test_read_ports_bound_the_registers_read_from_each_bank_per_slot_and_still_r
     from hw.datapath.regfile import RegisterPlan, _reads
     rng = np.random.default_rng(78)
     print("seed 78")
-    inputs = {f"i{k}": ROT for k in range(4)}
-    b = UnitBuilder(inputs)
-    names = list(inputs)
-    for k in range(60):
-        picks = rng.choice(names, size=(int(rng.integers(1, 4)), 2))
-        b.stmt(f"s{k}", ROT, [(str(x), str(y)) for x, y in picks])
-        names.append(f"s{k}")
-    outs = names[-3:]
-    spec = UnitSpec(name="r", inputs=inputs, outputs={x: ROT for x in outs}, carry={},
-                    carry_fmt={}, programs=[b.program(outs)], link_order=[0])
+    spec = random_spec(rng, 60)
     lengths = {}
     for ports in (None, 3, 2):
         sch = schedule(spec, 4, full=4, allocate=True, single_writer=True, read_ports=ports)
