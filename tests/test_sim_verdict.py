@@ -75,6 +75,8 @@ def test_summary_exit_code_follows_the_si_bounds(monkeypatch, capsys, offset, ex
 
     import sim.step
     monkeypatch.setattr(sim.step, "run_step", fake_run_step)
+    # the ablation's nine amaranth.sim runs decide no exit code (make sim measures them)
+    monkeypatch.setattr(sim.step, "whole_step_ablation", lambda robot: [("the design", 553)])
     monkeypatch.setattr(sim.chain, "run_chain", fake_run_chain)
     monkeypatch.setattr(sim.runner, "available_simulators", lambda: ["icarus"])
     monkeypatch.setattr(sim.runner, "simulator_version", lambda s: "fake")
