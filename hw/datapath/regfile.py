@@ -17,7 +17,14 @@ Operand port p (lane, "a" | "b") reads its microcode's `<p>_sel` group (the flip
 of the banks it ever reads, numbered per port) at `<p>_loc` (the address in the bank, or the
 position among the flip-flop registers the port reads): the multiplexers span only what the
 port reads. A bank's read takes its lane's result being written in the same cycle (bypass), as
-the flip-flop file did, so every cycle of the schedule is unchanged.
+the flip-flop file did, so every cycle of the schedule is unchanged. A lane's result carries
+its bank address (microcode `dst_loc`) to the bank's write port.
+
+Each (bank, reading port) read port is a copy of the bank in LUT-RAM (yosys replicates a
+quad-port RAM32M / RAM64M per three read ports), all written in the same cycle: the paper's
+separate J^T copy, generalised, so any two reads of one bank happen in one cycle (the
+scheduler's `read_ports` limit is the ablation without copies; docs/RESULTS.md). The banks
+carry ram_style "distributed": without it yosys mapped some of them to flip-flops.
 
 Timing: microcode register -> RAM read (LUT, MUXF) -> bypass and group multiplexers -> the
 lane's operand register. `RegisterPlan` is plain Python (tests/test_regfile.py).
