@@ -345,8 +345,13 @@ def main(argv=None) -> int:
                      plot_long_tail(series, FIGURES / TAIL_FIGURE)):
             print(f"wrote {path}")
         from golden.report import write_section
-        write_section("System speed-up model", "Command: `make speedup` (`python -m "
-                      "sim.speedup --write`); the model and its assumptions: sim/speedup.py. "
+        command = ("`make speedup` (`python -m sim.speedup --write`)" if adap is None else
+                   f"`make speedup POLICY_RESULTS={args.policy_results}` (`python -m "
+                   f"sim.speedup --write --policy-results {args.policy_results}`; the results "
+                   "of `make policy-sweep`, which can also train Corki-ADAP alone: "
+                   "`python -m policy.sweep --variants corki_adap --no-write --threads 1`)")
+        write_section("System speed-up model", f"Command: {command}; the model and its "
+                      "assumptions: sim/speedup.py. "
                       "CPU times are medians on this machine as it was loaded when the "
                       "command ran; the accelerator's clock is an assumption until "
                       "place-and-route measures one."
