@@ -499,10 +499,12 @@ def report_programs(robot) -> int:
               f"{critical_path(prog):14d}")
     print(f"registers after allocation: {len(sch.registers)} for "
           f"{len({s.dst for p in tsp.programs for s in p.stmts}) + len(tsp.inputs)} values")
-    from golden.numerics import dsp_cost, reciprocal_dsp
+    from golden.fixed.datapath.formats import IMM_BITS, dsp_cost
+    from golden.numerics import reciprocal_dsp
     dsp = (tsu.full_lanes * dsp_cost(sch.width, sch.width)
-           + tsu.const_lanes * dsp_cost(sch.width, 25) + len(sch.recip_formats) * reciprocal_dsp())
-    print(f"DSP48E1 by lane count (golden.numerics.dsp_cost): {dsp}")
+           + tsu.const_lanes * dsp_cost(sch.width, IMM_BITS)
+           + len(sch.recip_formats) * reciprocal_dsp())
+    print(f"DSP48E1 by lane count (golden.fixed.datapath.formats.dsp_cost): {dsp}")
     print("words sized for this robot: " + (", ".join(
         f"{k} Q{f.width - 1 - f.frac}.{f.frac}" for k, f in sorted(tsp.sized.items()))
         or "the table as it is"))

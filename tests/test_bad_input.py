@@ -417,8 +417,9 @@ def raw_register_run():
         regs = {**restore, **case}
         pre.append([(reg[name].offset + 4 * k, v) for name, v in regs.items()
                     for k in range(reg[name].count)])
-        held = {name: reg[name].value_of(reg[name].clamp(v)[0]) for name, v in regs.items()}
-        saturated.append(any(reg[name].clamp(v)[1] for name, v in regs.items()))
+        clamped = {name: reg[name].clamp(v) for name, v in regs.items()}
+        held = {name: reg[name].value_of(bits) for name, (bits, _) in clamped.items()}
+        saturated.append(any(sat for _, sat in clamped.values()))
         w = {**base, "kp": np.full(6, held["KP"], np.int64), "kv": np.full(6, held["KV"],
                                                                             np.int64),
              "damping": held["DAMPING"]}

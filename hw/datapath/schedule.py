@@ -288,21 +288,21 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
             return tuple(terms), max(0, max(ready(t) - n for n, t in enumerate(terms)))
 
         def banked_reads(st, placed):
-            """Per term of st: [(bank lane, register)] it reads from a lane's bank (inputs
+            """Per term of st: {bank lane: registers} it reads from the lanes' banks (inputs
             live in flip-flops: none)."""
             out = []
             for t in st.terms:
                 syms = ([t.a] if st.op == "recip" else
                         [x for x, used in ((t.a, t.kind in ("vv", "vc", "vr")),
                                            (t.b, t.kind in ("vv", "vr"))) if used and x])
-                reads = []
+                reads = {}
                 for x in syms:
                     if x in prod and x not in carried:
-                        reads.append((placed[prod[x]], x))
+                        reads.setdefault(placed[prod[x]], set()).add(x)
                     else:
                         name = regs[addr(x, kp)]
                         if name in lane_of:
-                            reads.append((lane_of[name], name))
+                            reads.setdefault(lane_of[name], set()).add(name)
                 out.append(reads)
             return out
 
@@ -318,9 +318,8 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
             reads_of, port_start = {}, {}     # statement -> its bank reads, earliest start
 
             def fits_ports(reads, start):
-                return all(len(bank_reads.get((b, start + n), set()) | {r for bb, r in rs
-                                                                          if bb == b})
-                           <= read_ports for n, rs in enumerate(reads) for b, _ in rs)
+                return all(len(bank_reads.get((b, start + n), set()) | rs) <= read_ports
+                           for n, term in enumerate(reads) for b, rs in term.items())
             while todo:
                 best = None
                 for k in todo:
@@ -334,9 +333,9 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
                     if read_ports is not None:  # (reads only grow: the start only rises)
                         if k not in reads_of:
                             reads_of[k] = banked_reads(replace(stmts[k], terms=terms), placed)
-                            for rs in reads_of[k]:
-                                for b, _ in rs:
-                                    if len({r for bb, r in rs if bb == b}) > read_ports:
+                            for term in reads_of[k]:
+                                for b, rs in term.items():
+                                    if len(rs) > read_ports:
                                         raise ValueError(
                                             f"{spec.name}: {stmts[k].dst} multiplies two "
                                             f"registers of lane {b}'s bank: {read_ports} read "
@@ -357,9 +356,9 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
                 lane_free[lane] = start + len(st.terms)
                 finish[k] = start + len(st.terms) - 1
                 if read_ports is not None:
-                    for n, rs in enumerate(reads_of[k]):
-                        for b, r in rs:
-                            bank_reads.setdefault((b, start + n), set()).add(r)
+                    for n, term in enumerate(reads_of[k]):
+                        for b, rs in term.items():
+                            bank_reads.setdefault((b, start + n), set()).update(rs)
                 placed[k] = lane
             length = max(lane_free)
             for sl in lane_slots:
