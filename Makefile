@@ -3,7 +3,7 @@ PY      := .venv/bin/python
 STAMP   := .venv/.installed
 JOBS    ?= 2
 
-.PHONY: setup test test-all sim soak bench study speedup numerics synth bitstream sensitivity policy-sweep policy-sweep-late formal clean
+.PHONY: setup test test-all sim soak bench study speedup numerics synth bitstream sensitivity policy-sweep policy-sweep-late policy-loop formal clean
 
 setup: $(STAMP)
 
@@ -59,6 +59,11 @@ policy-sweep: $(STAMP)
 # a separate, named condition: observations reach the policy 5 frames (167 ms) late
 policy-sweep-late: $(STAMP)
 	$(PY) -m policy.sweep --obs-delay 5 --variants baseline,corki1,corki5,corki9,corki_adap
+
+# the trained policies in the loop: the sweep's checkpoints, their plans tracked by the float
+# controller on the MuJoCo Panda, beside the kinematic world (docs/RESULTS.md, Closed loop)
+policy-loop: $(STAMP)
+	$(PY) -m sim.policy_loop --checkpoint runs/policy/sweep --split both --per-family 4 --out runs/policy/loop.json --write
 
 # formal proofs at their full depths (sim/formal.py; make test runs the fast depths)
 formal: $(STAMP)

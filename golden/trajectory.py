@@ -58,7 +58,10 @@ class Segment:
 
     def __post_init__(self):
         for name, shape in LAYOUT:
-            value = np.asarray(getattr(self, name), dtype=float)
+            # an own C-ordered copy: BLAS rounds a product by its operands' memory layout, so a
+            # segment built by fit_segment (transposed arrays) and the same one read back from a
+            # file would otherwise evaluate a last bit apart
+            value = np.array(getattr(self, name), dtype=float, order="C")
             if value.shape != shape:
                 raise ValueError(f"segment field {name} must have shape {shape}, got {value.shape}")
             if not np.all(np.isfinite(value)):
@@ -133,6 +136,8 @@ def fit_segment(t0, duration, p0, R0, times, positions, rotations) -> Segment:
     The start pose anchors tau = 0. The axis is the principal direction of the waypoints'
     rotation vectors relative to R0; the angle cubic fits their projection on it. For waypoints
     that rotate about one axis (what the policy's short segments do, nearly) the fit is exact.
+    With fewer than three waypoints the polynomials stop at the degree they determine (one
+    waypoint: a straight line at constant speed), not at a minimum-norm cubic.
     """
     times = np.asarray(times, dtype=float)
     positions = np.asarray(positions, dtype=float)
@@ -143,6 +148,7 @@ def fit_segment(t0, duration, p0, R0, times, positions, rotations) -> Segment:
     R0 = np.asarray(R0, dtype=float)
     tau = np.concatenate([[0.0], times / duration])
     V = tau[:, None] ** np.arange(DEGREE + 1)
+    V[:, min(DEGREE, len(times)) + 1:] = 0.0     # lstsq's minimum norm sets those terms to 0
     dp = np.concatenate([np.zeros((1, 3)), positions - p0])
     pos = np.linalg.lstsq(V, dp, rcond=None)[0].T
     phi = rotation_log(np.asarray(rotations) @ R0.T)

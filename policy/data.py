@@ -303,20 +303,29 @@ def ik_reachable(robot, positions, rotations, valid, iters_first=60, iters=5, da
     ok = np.ones(B, bool)
     zero = np.zeros_like(q)
     for k in range(K):
-        for _ in range(iters_first if k == 0 else iters):
-            lp = link_pass(robot, q, zero)
-            R, p = end_effector(robot, lp)
-            J = jacobian(robot, lp, p)
-            e = np.concatenate([positions[:, k] - p, orientation_error(R, rotations[:, k])], 1)
-            JJt = J @ J.transpose(0, 2, 1) + damping ** 2 * np.eye(6)
-            dq = np.einsum("bji,bj->bi", J, np.linalg.solve(JJt, e[..., None])[..., 0])
-            q = np.clip(q + dq, robot.q_min, robot.q_max)
+        q = ik_solve(robot, positions[:, k], rotations[:, k], q,
+                     iters_first if k == 0 else iters, damping)
         lp = link_pass(robot, q, zero)
         R, p = end_effector(robot, lp)
         pe = np.linalg.norm(positions[:, k] - p, axis=1)
         oe = np.linalg.norm(orientation_error(R, rotations[:, k]), axis=1)
         ok &= ~valid[:, k] | ((pe < IK_POS_TOL) & (oe < IK_ROT_TOL))
     return ok
+
+
+def ik_solve(robot, positions, rotations, q, iters, damping=0.05):
+    """`iters` damped-least-squares steps from joint angles q (B, n) towards tool poses (B, 3),
+    (B, 3, 3), the joints clamped to [q_min, q_max] after each -> q (B, n)."""
+    zero = np.zeros_like(q)
+    for _ in range(iters):
+        lp = link_pass(robot, q, zero)
+        R, p = end_effector(robot, lp)
+        J = jacobian(robot, lp, p)
+        e = np.concatenate([positions - p, orientation_error(R, rotations)], 1)
+        JJt = J @ J.transpose(0, 2, 1) + damping ** 2 * np.eye(6)
+        dq = np.einsum("bji,bj->bi", J, np.linalg.solve(JJt, e[..., None])[..., 0])
+        q = np.clip(q + dq, robot.q_min, robot.q_max)
+    return q
 
 
 def targets(actions, length):

@@ -124,12 +124,16 @@ class Planner:
 
 
 def rollout(model, seq_tasks: list, init_p, init_R, seed=0, feedback=True, max_steps=MAX_STEPS,
-            record_segments=False, run_to=None) -> Rollout:
+            record_segments=False, run_to=None, executor=None) -> Rollout:
     """Roll out B scenes through the task list seq_tasks (K Tasks of B each), batched.
 
     run_to (B,) steps, single tasks only (K = 1): a scene that succeeds earlier keeps running
     (the policy acting as before) until run_to or max_steps; success, steps and inferences
-    are those at the first success, positions go on."""
+    are those at the first success, positions go on.
+    executor: None, the tool follows the actions exactly (World.step); else an object with
+    plan(b, p0, R0, actions (L, 7)) (scene b's new plan from its pose now) and
+    step(world, actions (B, 7), active) (carry this step out and World.move the tool to where
+    it got): a robot in the loop (sim/policy_loop.py)."""
     B, K = len(seq_tasks[0]), len(seq_tasks)
     if run_to is not None and K != 1:
         raise ValueError("run_to is for single tasks (one task list)")
@@ -182,6 +186,8 @@ def rollout(model, seq_tasks: list, init_p, init_R, seed=0, feedback=True, max_s
                 plan[b, :L, :6] = steps6[j, :L]
                 plan[b, :L, 6] = np.where(grip[j, :L] > 0.5, OPEN, CLOSED)
                 plan_len[b], plan_pos[b] = L, 0
+                if executor is not None:
+                    executor.plan(b, world.ee_p[b], world.ee_R[b], plan[b, :L])
                 cl_step[b] = (int(cl_rng.integers(1, L)) if planner.feedback and L >= 2
                               and cl_rng.random() < 0.5 else -1)
                 if task[b] == 0 and not post[b]:
@@ -190,7 +196,10 @@ def rollout(model, seq_tasks: list, init_p, init_R, seed=0, feedback=True, max_s
                     segments[b].append([int(t_task[b]), world.ee_p[b].copy(), world.ee_R[b].copy(),
                                         [], []])
         act = plan[np.arange(B), np.minimum(plan_pos, P - 1)]
-        world.step(act, active=active)
+        if executor is None:
+            world.step(act, active=active)
+        else:
+            executor.step(world, act, active)
         plan_pos[active] += 1
         t_task[active] += 1
         if record_segments:
@@ -245,24 +254,26 @@ def path_distance(executed, demo):
     return 0.5 * (np.mean(_point_polyline(executed, demo)) + np.mean(_point_polyline(demo, executed)))
 
 
-def trajectory_errors(positions, ds: demos.DemoSet, success_steps, end_steps):
+def trajectory_errors(positions, ds: demos.DemoSet, success_steps, end_steps, episodes=None):
     """Per-episode metrics (mm) of rollout positions vs the demonstrations (module docstring):
     {"rmse", "max", "rmse_full", "path"}. positions (E, >= 1 + steps, 3) as recorded by rollout
     (with run_to = the demonstrations' lengths); success_steps (E,) the step of each episode's
-    success (>= the horizon: none); end_steps (E,) the steps each was rolled out for."""
-    E = ds.n_episodes
+    success (>= the horizon: none); end_steps (E,) the steps each was rolled out for.
+    episodes (E,): the demonstrations of ds the rows are (default: all of them, in order)."""
+    episodes = np.arange(ds.n_episodes) if episodes is None else np.asarray(episodes)
+    E = len(episodes)
     out = {k: np.zeros(E) for k in ("rmse", "max", "rmse_full", "path")}
-    for e in range(E):
+    for row, e in enumerate(episodes):
         gt = ds.trajectory(e)
-        run = positions[e, :len(gt)]
-        s = int(success_steps[e])
+        run = positions[row, :len(gt)]
+        s = int(success_steps[row])
         held = run.copy()
         if s + 1 < len(held):
-            held[s + 1:] = positions[e, s]
+            held[s + 1:] = positions[row, s]
         d = np.linalg.norm(held - gt, axis=1) * 1e3
-        out["rmse"][e], out["max"][e] = np.sqrt(np.mean(d ** 2)), d.max()
-        out["rmse_full"][e] = np.sqrt(np.mean(np.sum((run - gt) ** 2, axis=1))) * 1e3
-        out["path"][e] = path_distance(positions[e, :int(end_steps[e]) + 1], gt) * 1e3
+        out["rmse"][row], out["max"][row] = np.sqrt(np.mean(d ** 2)), d.max()
+        out["rmse_full"][row] = np.sqrt(np.mean(np.sum((run - gt) ** 2, axis=1))) * 1e3
+        out["path"][row] = path_distance(positions[row, :int(end_steps[row]) + 1], gt) * 1e3
     return out
 
 

@@ -1,7 +1,8 @@
-"""Write measured blocks into the policy section of docs/RESULTS.md, and only there.
+"""Write measured blocks into one section of docs/RESULTS.md (the policy section unless told),
+and only there.
 
 `update_results(name, text)` replaces the block between `<!-- name:begin -->` and
-`<!-- name:end -->` inside the section headed SECTION (adding the block at the section's end,
+`<!-- name:end -->` inside the section headed SECTION (or `section`; adding the block at the section's end,
 in place of a "(pending)" placeholder, the first time). Other sections are never touched; a file
 without the section is an error, not a silent append.
 
@@ -17,12 +18,12 @@ SECTION = "## Policy (synthetic tasks, not CALVIN)"
 RESULTS = Path(__file__).resolve().parent.parent / "docs" / "RESULTS.md"
 
 
-def update_results(name: str, text: str, path: Path = RESULTS) -> None:
+def update_results(name: str, text: str, path: Path = RESULTS, section: str = SECTION) -> None:
     doc = Path(path).read_text()
-    start = doc.find(SECTION + "\n")
+    start = doc.find(section + "\n")
     if start < 0:
-        raise ValueError(f"{path}: no section {SECTION!r}")
-    body_at = start + len(SECTION) + 1
+        raise ValueError(f"{path}: no section {section!r}")
+    body_at = start + len(section) + 1
     nxt = re.search(r"^## ", doc[body_at:], flags=re.M)
     end = body_at + nxt.start() if nxt else len(doc)
     body = doc[body_at:end]

@@ -118,14 +118,26 @@ class World:
         actions = np.asarray(actions, dtype=float)
         if actions.shape != (len(self), 7) or not np.all(np.isfinite(actions)):
             raise ValueError(f"World.step: actions must be finite ({len(self)}, 7), got {actions.shape}")
-        act = np.ones(len(self), bool) if active is None else np.asarray(active, bool)
         p_new, R_new = apply(self.ee_p, self.ee_R, actions[:, :6])
+        self.move(p_new, R_new, actions[:, 6], active)
+
+    def move(self, p_new, R_new, gripper_action, active=None):
+        """Put the tool at poses (B, 3), (B, 3, 3) (lifted to TABLE_Z if below it) with the
+        gripper commands (B,) (> 0 open) on the scenes where `active` is True, and let the
+        objects follow. `step` moves it to where its actions say; a robot in the loop moves it
+        to where the robot's tool is (sim/policy_loop.py)."""
+        p_new, R_new = np.array(p_new, dtype=float), np.asarray(R_new, dtype=float)
+        if (p_new.shape != (len(self), 3) or R_new.shape != (len(self), 3, 3)
+                or not (np.all(np.isfinite(p_new)) and np.all(np.isfinite(R_new)))):
+            raise ValueError(f"World.move: poses must be finite ({len(self)}, 3), "
+                             f"({len(self)}, 3, 3), got {p_new.shape}, {R_new.shape}")
+        act = np.ones(len(self), bool) if active is None else np.asarray(active, bool)
         p_new[:, 2] = np.maximum(p_new[:, 2], TABLE_Z)
         dp = np.where(act[:, None], p_new - self.ee_p, 0.0)
         dyaw = np.where(act, wrap(yaw_of(R_new) - yaw_of(self.ee_R)), 0.0)
         self.ee_p = np.where(act[:, None], p_new, self.ee_p)
         self.ee_R = np.where(act[:, None, None], R_new, self.ee_R)
-        grip_new = np.where(actions[:, 6] > 0, OPEN, CLOSED)
+        grip_new = np.where(np.asarray(gripper_action) > 0, OPEN, CLOSED)
         grip_new = np.where(act, grip_new, self.gripper)
         closing = (self.gripper == OPEN) & (grip_new == CLOSED)
         opening = (self.gripper == CLOSED) & (grip_new == OPEN)

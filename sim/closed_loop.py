@@ -111,17 +111,32 @@ class GoldenController:
         self.segments = ep.segment_list()
         self.segment = None
 
+    def add_segment(self, seg) -> int:
+        """Append a golden.trajectory.Segment (a plan made during the episode) -> its index."""
+        self.segments.append(seg)
+        return len(self.segments) - 1
+
     async def load(self, i):
         self.segment = self.segments[i]
 
-    async def step(self, q, dq, k) -> StepOut:
-        from golden.tsctc import clamp_torque, control
-        ep, seg = self.ep, self.segment
-        t = k * ep.period
+    def setpoint(self, k):
+        """(p_d, R_d, dx_d, ddx_d) of the loaded segment at tick k (its start pose at rest
+        before its start)."""
+        seg, t = self.segment, k * self.ep.period
         sp = seg.evaluate(max(t, seg.t0))
         dx, ddx = (sp.dx[0], sp.ddx[0]) if t >= seg.t0 else (np.zeros(6), np.zeros(6))
-        tau = control(self.robot, q, dq, sp.p[0], sp.R[0], dx, ddx, ep.kp, ep.kv,
-                      ep.damping, ep.kn, ep.law)
+        return sp.p[0], sp.R[0], dx, ddx
+
+    async def step(self, q, dq, k) -> StepOut:
+        from golden.tsctc import control
+        ep, target = self.ep, self.setpoint(k)
+        tau = control(self.robot, q, dq, *target, ep.kp, ep.kv, ep.damping, ep.kn, ep.law)
+        return self.finish(tau, target)
+
+    def finish(self, tau, target) -> StepOut:
+        """What follows the control law: the clamp and the rate limit, with their flags."""
+        from golden.tsctc import clamp_torque
+        ep = self.ep
         tau, clamped = clamp_torque(self.robot, tau)
         flags = formats.FLAG_TAU_CLAMPED if clamped else 0
         if ep.rate_limit is not None:
@@ -129,7 +144,7 @@ class GoldenController:
             flags |= formats.FLAG_RATE_LIMITED if np.any(limited != tau) else 0
             tau = limited
         self.last = tau
-        return StepOut(tau, int(flags), 0, (True,) * len(GROUP_NAMES), sp.p[0], sp.R[0])
+        return StepOut(tau, int(flags), 0, (True,) * len(GROUP_NAMES), target[0], target[1])
 
 
 class FixedController:
@@ -144,6 +159,12 @@ class FixedController:
         self.packed = [pack_segment(s, ep.period) for s in ep.segment_list()]
         self.carry = Carry(robot.n)
         self.segment = None
+
+    def add_segment(self, seg) -> int:
+        """Append a golden.trajectory.Segment (packed as the host would) -> its index."""
+        from golden.fixed.taskspace.trajectory import pack_segment
+        self.packed.append(pack_segment(seg, self.ep.period))
+        return len(self.packed) - 1
 
     async def load(self, i):
         self.segment = self.packed[i]
