@@ -2,8 +2,8 @@
 and only there.
 
 `update_results(name, text)` replaces the block between `<!-- name:begin -->` and
-`<!-- name:end -->` inside the section headed SECTION (or `section`; adding the block at the section's end,
-in place of a "(pending)" placeholder, the first time). Other sections are never touched; a file
+`<!-- name:end -->` inside the section headed SECTION (or `section`; adding the block at the
+section's end, in place of a "(pending)" placeholder, the first time). Other sections are never touched; a file
 without the section is an error, not a silent append.
 
 `python -m policy.report RUN_DIR ...` prints `seed_table`: the sweeps' results.json side by side

@@ -264,9 +264,14 @@ def metrics(res) -> dict:
                       if np.any(flags & bit)}}
 
 
+def flag_text(flags: dict) -> str:
+    """metrics()'s flag counts as "name xN, ..." (or "none")."""
+    return ", ".join(f"{k} x{v}" for k, v in flags.items()) or "none"
+
+
 def report(ep: Episode, m: dict) -> str:
     skipped = ", ".join(f"{g} {100 * v:.1f} %" for g, v in m["skipped"].items())
-    flags = ", ".join(f"{k} x{v}" for k, v in m["flags"].items()) or "none"
+    flags = flag_text(m["flags"])
     return (f"{ep.controller} on {ep.robot} ({ep.plant} plant, law {ep.law}, gate "
             f"{'on' if ep.gate else 'off'}), {m['steps']} steps at {ep.rate:g} Hz\n"
             f"  position error: RMSE {m['pos_rmse_mm']:.4f} mm, max {m['pos_max_mm']:.4f} mm\n"

@@ -50,7 +50,9 @@ from pathlib import Path
 import numpy as np
 
 from golden.trajectory import WIDTH, fit_segment, save_segments
-from sim.closed_loop import (FLAG_NAMES, Episode, FixedController, GoldenController, metrics,
+from policy.actions import RATE_HZ, apply
+from policy.sim import TABLE_Z
+from sim.closed_loop import (Episode, FixedController, GoldenController, flag_text, metrics,
                              with_poses)
 
 CONTROLLERS = {"golden": GoldenController, "fixed": FixedController}
@@ -113,7 +115,7 @@ class PlantExecutor:
     def __init__(self, robot, ep: Episode, q0):
         from sim.plant import Plant
         self.robot, self.ep = robot, ep
-        self.ticks_per_frame = Fraction(ep.rate) / Fraction(_policy_rate())
+        self.ticks_per_frame = Fraction(ep.rate) / Fraction(RATE_HZ)
         self.scenes = []
         for q in np.atleast_2d(q0):
             plant = Plant(robot, ep.plant, ep.period)
@@ -125,8 +127,6 @@ class PlantExecutor:
         return math.ceil(frame * self.ticks_per_frame)
 
     def plan(self, b, p0, R0, actions):
-        from policy.actions import apply
-        from policy.sim import TABLE_Z
         sc = self.scenes[b]
         poses, rots, p, R = [], [], np.array(p0, float), np.array(R0, float)
         for a in actions:                  # where the kinematic world would put the tool
@@ -147,8 +147,8 @@ class PlantExecutor:
         frames = {sc.frame for sc in live}
         if len(frames) > 1:               # rollout steps every live scene each frame
             raise RuntimeError(f"scenes at different frames {sorted(frames)}")
-        for k in range(self.tick_of(live[0].frame), self.tick_of(live[0].frame + 1)) \
-                if live else ():
+        ticks = range(self.tick_of(live[0].frame), self.tick_of(live[0].frame + 1)) if live else ()
+        for k in ticks:
             states = [(sc.plant.q, sc.plant.dq) for sc in live]
             for sc, (q, dq), out in zip(live, states, self._control(live, states, k)):
                 sc.plant.step(out.tau)
@@ -185,11 +185,6 @@ class PlantExecutor:
         return with_poses(self.robot, res)
 
 
-def _policy_rate():
-    from policy.actions import RATE_HZ
-    return RATE_HZ
-
-
 def evaluate_split(model, ds, episodes, robot, ep: Episode, seed=0, progress=False,
                    max_steps=None):
     """The scenes `episodes` of DemoSet ds on the plant and in the kinematic world, each for at
@@ -207,7 +202,7 @@ def evaluate_split(model, ds, episodes, robot, ep: Episode, seed=0, progress=Fal
     t_kin = time.perf_counter() - t
     ex = PlantExecutor(robot, ep, q0)
     if progress:
-        ex = _with_progress(ex, len(idx))
+        ex = _Progress(ex)
     t = time.perf_counter()
     dyn = rollout(model, tasks, p0, R0, seed=seed, run_to=run_to, max_steps=max_steps,
                   executor=ex)
@@ -247,7 +242,6 @@ def _tracking(robot, ex: PlantExecutor) -> dict:
     cat = {k: np.concatenate([r[k] for r in res]) for k in ("p", "p_d", "R", "R_d", "updated",
                                                             "flags", "dq", "tau", "q")}
     m = metrics(cat)
-    from golden.tsctc import pose
     return {"ticks": int(len(cat["q"])),
             "tracking_pos_rmse_mm": m["pos_rmse_mm"], "tracking_pos_max_mm": m["pos_max_mm"],
             "tracking_ori_rmse_mrad": m["ori_rmse_mrad"],
@@ -258,10 +252,10 @@ def _tracking(robot, ex: PlantExecutor) -> dict:
             "lowest_tool_z_m": float(cat["p"][:, 2].min())}
 
 
-class _with_progress:
-    """A PlantExecutor wrapper that advances a tqdm bar by frames executed."""
+class _Progress:
+    """A PlantExecutor wrapper that advances a tqdm bar by the frames executed."""
 
-    def __init__(self, inner, scenes):
+    def __init__(self, inner):
         from tqdm import tqdm
         self.inner = inner
         self.bar = tqdm(desc="frames on the plant", unit="frame", file=sys.stderr,
@@ -316,7 +310,7 @@ def choose_episodes(ds, per_family=None, episode=None):
 
 def report(name, split, res) -> str:
     d, k = res["plant"], res["kinematic"]
-    fl = ", ".join(f"{a} x{b}" for a, b in d["flags"].items()) or "none"
+    fl = flag_text(d["flags"])
     return (f"{name} on {split} ({len(res['episodes'])} scenes)\n"
             f"  success: plant {d['success']:.2f}, kinematic {k['success']:.2f}\n"
             f"  steps / inference: plant {d['steps_per_inference']:.2f}, kinematic "
@@ -359,7 +353,7 @@ def table(results) -> str:
                 continue
             k, d = r[split]["kinematic"], r[split]["plant"]
             fam = " ".join(f"{v:.2f}" for v in d["success_per_task"].values())
-            fl = ", ".join(f"{a} x{b}" for a, b in d["flags"].items()) or "none"
+            fl = flag_text(d["flags"])
             out.append(
                 f"| {r['name']} | {'seen' if split == 'test' else split} | "
                 f"{len(r[split]['episodes'])} | {k['success']:.2f} / {d['success']:.2f} | {fam} | "

@@ -76,36 +76,34 @@ def test_the_world_tool_is_the_plants_tool(setup):
     assert res["plant"]["tracking_pos_rmse_mm"] < 2.0
 
 
+def replay(setup, controller, tmp_path):
+    """Run scene 1 in the loop with `controller`, record it, replay its segments from its q0
+    through sim.closed_loop -> (the record, the replay)."""
+    import asyncio
+    _, ex, _ = run_one(setup, controller)
+    path, = policy_loop.record(ex, tmp_path, "test", [1])
+    rec = np.load(path)
+    ep = closed_loop.Episode(robot="panda", segments=rec["segments"], controller=controller,
+                             law="joint-bias", q0=rec["q0"])
+    robot = setup[2]
+    make = {"golden": closed_loop.GoldenController, "fixed": closed_loop.FixedController}
+    return rec, asyncio.run(closed_loop.run_episode(ep, robot, make[controller](robot, ep)))
+
+
 def test_replaying_the_recorded_segments_reproduces_the_episode_bit_for_bit(setup, tmp_path):
     """The argument for the RTL in the policy's loop: the segments depend on the plant's path
     only, so replaying them (sim.closed_loop, where --controller rtl is bit-exact with fixed)
     from q0 gives the same path."""
-    import asyncio
-    _, ex, _ = run_one(setup)
-    path, = policy_loop.record(ex, tmp_path, "test", [1])
-    rec = np.load(path)
-    ep = closed_loop.Episode(robot="panda", segments=rec["segments"], controller="golden",
-                             law="joint-bias", q0=rec["q0"])
-    robot = setup[2]
-    again = asyncio.run(closed_loop.run_episode(ep, robot, closed_loop.GoldenController(robot, ep)))
-    K = len(rec["q"])
+    rec, again = replay(setup, "golden", tmp_path)
     for name in ("q", "dq", "tau", "p_d"):
-        assert np.array_equal(again[name][:K], rec[name]), name
+        assert np.array_equal(again[name][:len(rec["q"])], rec[name]), name
 
 
 @pytest.mark.slow
 def test_the_fixed_controller_in_the_loop_replays_bit_for_bit(setup, tmp_path):
-    import asyncio
-    _, ex, _ = run_one(setup, "fixed")
-    path, = policy_loop.record(ex, tmp_path, "test", [1])
-    rec = np.load(path)
-    ep = closed_loop.Episode(robot="panda", segments=rec["segments"], controller="fixed",
-                             law="joint-bias", q0=rec["q0"])
-    robot = setup[2]
-    again = asyncio.run(closed_loop.run_episode(ep, robot, closed_loop.FixedController(robot, ep)))
-    K = len(rec["q"])
+    rec, again = replay(setup, "fixed", tmp_path)
     for name in ("q", "dq", "tau", "flags", "updated"):
-        assert np.array_equal(again[name][:K], rec[name]), name
+        assert np.array_equal(again[name][:len(rec["q"])], rec[name]), name
 
 
 @pytest.mark.parametrize("extra, message", [
