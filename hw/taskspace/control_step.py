@@ -25,6 +25,7 @@ from hw.dataflow.top import POSE_WORDS, Dataflow
 from hw.datapath.engine import DataflowUnit
 from hw.datapath.lanes import step_lanes
 from hw.taskspace.gate import COUNTER_BITS, GateUnit, factors_layout
+from hw.taskspace.step_sequencer import StepSequencer
 from hw.dataflow.sequencer import clamp
 # TARGET_WORDS: a step's target words, those of the trajectory unit's output (one list)
 from hw.taskspace.trajectory import TARGET_WORDS, TrajectoryUnit, segment_layout
@@ -249,16 +250,15 @@ class ControlStep(wiring.Component):
         now = Signal(32)
         m.d.sync += now.eq(now + 1)
 
-        # Admission: at most one step waits for its poses (scratchpad banks) at a time.
-        waiting = Signal()                  # a step is in the dataflow part, not yet gathered
+        # The sequencing (admission, the pose gather, the items, the step's end) is its own
+        # unit; here only the data: the words of each item, the targets, the stamps.
+        m.submodules.sequencer = seq = StepSequencer(n)
         st = self.steps.payload
-        from_traj = self.targets_from
-        room = dfl.states.ready & tq.w_rdy & sq.w_rdy & ~waiting & gate.q.ready
-        # (the trajectory unit's tick.ready follows its valid: offer the tick on `room`)
-        ok = room & (~from_traj | traj.tick.ready)
-        m.d.comb += [self.steps.ready.eq(ok), dfl.states.valid.eq(self.steps.valid & ok),
-                     tq.w_en.eq(self.steps.valid & ok), gate.q.valid.eq(self.steps.valid & ok),
-                     traj.tick.valid.eq(self.steps.valid & room & from_traj),
+        m.d.comb += [seq.steps_valid.eq(self.steps.valid), seq.from_traj.eq(self.targets_from),
+                     seq.room.eq(dfl.states.ready & tq.w_rdy & sq.w_rdy & gate.q.ready),
+                     seq.tick_ready.eq(traj.tick.ready), self.steps.ready.eq(seq.steps_ready),
+                     dfl.states.valid.eq(seq.accept), tq.w_en.eq(seq.accept),
+                     gate.q.valid.eq(seq.accept), traj.tick.valid.eq(seq.tick_valid),
                      traj.tick.payload.tick.eq(st.tick[0])]
         for i in range(n):
             m.d.comb += [dfl.states.payload.q[i].eq(st.q[i]), dfl.states.payload.dq[i].eq(st.dq[i]),
@@ -268,47 +268,27 @@ class ControlStep(wiring.Component):
         for k in TARGET_WORDS:
             m.d.comb += getattr(tin, k).eq(getattr(st, k))
         m.d.comb += tin.dq.eq(st.dq)
-        accepted = self.steps.valid & ok
 
-        # Gather: as soon as the step's link poses are in the scratchpad (poses_done), read
-        # links 0 .. n-1 of its bank (one per cycle, 1-cycle read) for program 0.
-        bank = Signal()
-        pending = Signal()                  # poses_done seen, gather not started
-        reading = Signal()
-        link = Signal(range(n + 1))
-        got = Signal(range(n + 1))
+        # Gather: the sequencer reads links 0 .. n-1 of the step's bank (1-cycle read); each
+        # link's pose words are latched here for the first item.
         poses = [[Signal(signed(WORD), name=f"pose{i}_{w}") for w in POSE_WORDS]
                  for i in range(n)]
-        item0 = Signal()                    # poses gathered: the step's first item is due
-        segments = Signal(len(model.SEGMENTS))   # programs 1 + k still to run (bit k)
-        item1_due = Signal()                # every poses-time item accepted: the tail is next
-        whole = Signal()                    # ... in one item (a FULL step), else split at h
-        ee_done = Signal()                  # the split tail's part before h is accepted
-        step_decision = Signal.like(gate.decision.payload)   # the gate's, for the stamp
-        step_law = Signal.like(self.law)    # the law, sampled at the step's first item
         accepted_at = Signal(32)
-        m.d.comb += dfl.pose_addr.eq(bank * n + link)
-        use_traj = Signal()                 # this step's targets come from the trajectory unit
-        held = Signal(traj.targets.payload.shape())     # ... they are here when have_traj
-        have_traj = Signal()
-        m.d.comb += traj.targets.ready.eq(~have_traj)
+        m.d.comb += [dfl.pose_addr.eq(seq.pose_addr), seq.poses_done.eq(dfl.poses_done)]
+        use_traj = seq.use_traj             # this step's targets come from the trajectory unit
+        held = Signal(traj.targets.payload.shape())     # ... they are here once taken
+        m.d.comb += [traj.targets.ready.eq(seq.targets_ready),
+                     seq.targets_valid.eq(traj.targets.valid)]
         with m.If(traj.targets.valid & traj.targets.ready):
-            m.d.sync += [held.eq(traj.targets.payload), have_traj.eq(1)]
-        with m.If(accepted):                # (only while ~waiting: one step in the dataflow)
-            m.d.sync += [waiting.eq(1), accepted_at.eq(now), use_traj.eq(from_traj)]
-        with m.If(dfl.poses_done):
-            m.d.sync += pending.eq(1)
-        with m.If(pending & ~reading):
-            m.d.sync += [pending.eq(0), reading.eq(1), link.eq(1), got.eq(0)]
-        with m.If(reading):
-            with m.Switch(got):
+            m.d.sync += held.eq(traj.targets.payload)
+        with m.If(seq.accept):
+            m.d.sync += accepted_at.eq(now)
+        with m.If(seq.gather):
+            with m.Switch(seq.gather_link):
                 for i in range(n):
                     with m.Case(i):
                         m.d.sync += [poses[i][k].eq(dfl.pose_data[k])
                                      for k in range(len(POSE_WORDS))]
-            m.d.sync += [got.eq(got + 1), link.eq(link + 1)]
-            with m.If(got == n - 1):
-                m.d.sync += [reading.eq(0), item0.eq(1), link.eq(0)]
 
         # The task-space items: 0 {link poses, damping}; 1 {dx, dJdq, h, targets, gains}.
         res, tout = dfl.result.payload, tlay(tq.r_data)
@@ -334,50 +314,19 @@ class ControlStep(wiring.Component):
         words["damping"], words["kn"] = self.damping, self.kn
         for f in tsu.in_fields:
             m.d.comb += getattr(ip, f).eq(words[f])
-        # Items: the gate's decision picks FULL (every group) or "always", the updated groups'
-        # segments and "post" (golden.fixed.taskspace.control_step.step_programs); then the law's
-        # tail.
-        decision = gate.decision.payload
-        first_seg = Signal(len(model.SEGMENTS))
-        seg = {name: k for k, name in enumerate(model.SEGMENTS)}
-        m.d.comb += first_seg.eq((1 << seg["post"]) | sum(
-            decision[g] << seg[name] for g, name in enumerate(GROUP_BITS)))
-        full = decision == gate_model.ALL_UPDATED
-        next_seg = Signal(range(len(model.SEGMENTS)))
-        for k in reversed(range(len(model.SEGMENTS))):     # the lowest pending segment
-            with m.If(segments[k]):
-                m.d.comb += next_seg.eq(k)
-        first = item0 & gate.decision.valid
-        # The tail (golden.fixed.taskspace.control_step.step_programs), which takes the step's
-        # targets (so they may come from the trajectory unit after the poses): a FULL step's in
-        # one item once the dataflow's result is valid; a gated step's part before h as soon as
-        # the end-effector words are (dfl.ee_valid), the rest with h.
-        targets_in = ~use_traj | have_traj
-        item_ee = item1_due & ~whole & ~ee_done & dfl.ee_valid & targets_in
-        item1 = item1_due & (whole | ee_done) & dfl.result.valid & targets_in
-        tail = Mux(item_ee, model.TAIL_EE, Mux(whole, model.TAIL, model.TAIL_H)) + step_law
-        m.d.comb += [ip.meta.link.eq(Mux(first, Mux(full, model.FULL, 1 + seg["always"]),
-                                         Mux(segments.any(), 1 + next_seg, tail))),
+        # Items (the sequencer picks the program: golden.fixed.taskspace.control_step.
+        # step_programs); the tail item that takes the dataflow's result carries its flags.
+        wiring.connect(m, gate.decision, seq.decision)
+        item1 = seq.item.payload.last
+        m.d.comb += [seq.law.eq(self.law), seq.ee_valid.eq(dfl.ee_valid),
+                     seq.result_valid.eq(dfl.result.valid),
+                     ip.meta.link.eq(seq.item.payload.link),
                      ip.meta.flags.eq(Mux(item1, res.flags | Mux(use_traj, held.flags, 0), 0)),
-                     tsu.i.valid.eq(first | segments.any() | item_ee | item1)]
-        taken = tsu.i.valid & tsu.i.ready
-        with m.If(taken & first):
-            m.d.comb += gate.decision.ready.eq(1)
-            m.d.sync += [item0.eq(0), segments.eq(Mux(full, 0, first_seg)),
-                         item1_due.eq(full), whole.eq(full), step_decision.eq(decision),
-                         step_law.eq(self.law)]
-        with m.If(taken & ~first & segments.any()):
-            rest = segments & ~(1 << next_seg)
-            m.d.sync += [segments.eq(rest), item1_due.eq(~rest.any())]
-        with m.If(taken & item_ee):
-            m.d.sync += ee_done.eq(1)
-        with m.If(taken & item1):
-            m.d.comb += [dfl.result.ready.eq(1), tq.r_en.eq(1), sq.w_en.eq(1),
-                         sq.w_data.eq(Cat(accepted_at, step_decision, use_traj & held.expired,
-                                          use_traj & held.early))]
-            m.d.sync += [item1_due.eq(0), ee_done.eq(0), bank.eq(~bank), waiting.eq(0)]
-            with m.If(use_traj):
-                m.d.sync += have_traj.eq(0)
+                     tsu.i.valid.eq(seq.item.valid), seq.item.ready.eq(tsu.i.ready),
+                     dfl.result.ready.eq(seq.result_ready), tq.r_en.eq(seq.result_ready),
+                     sq.w_en.eq(seq.result_ready),
+                     sq.w_data.eq(Cat(accepted_at, seq.updated, use_traj & held.expired,
+                                      use_traj & held.early))]
 
         # Task-space result (program 1's; program 0's output item is dropped) -> output stage
         # -> result stream (cycles, updated added here).
@@ -406,9 +355,8 @@ class ControlStep(wiring.Component):
                      ost.o.ready.eq(self.result.ready & sq.r_rdy)]
         with m.If(self.result.valid & self.result.ready):
             m.d.comb += sq.r_en.eq(1)
-        m.d.comb += self.busy.eq(dfl.busy | waiting | tsu.busy | ost.o.valid | pending
-                                 | reading | item0 | segments.any() | item1_due
-                                 | gate.q.valid | ~gate.q.ready | traj.busy | have_traj)
+        m.d.comb += self.busy.eq(dfl.busy | seq.busy | tsu.busy | ost.o.valid
+                                 | gate.q.valid | ~gate.q.ready | traj.busy)
         return m
 
     @staticmethod
