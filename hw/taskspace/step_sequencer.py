@@ -66,10 +66,14 @@ class StepSequencer(wiring.Component):
     targets when use_traj) -> idle, the bank flipped. Bound: the gather starts 2 cycles after
     poses_done and latches one link a cycle; every item is offered in the cycle after the
     previous one is taken, or as soon as what it waits for (decision, ee_valid, result_valid,
-    targets) arrives; so a step ends within max(poses + n + 2, decision) + max(ee, result,
-    targets) + (len(segments) + 2) (stall + 1) cycles of its acceptance when its environment
-    answers within those numbers of cycles and item.ready is low at most `stall` cycles in a
-    row (proved by sim/formal.py step_seq). One step at a time: a step is accepted only
+    targets) arrives. So, when poses_done, the decision, ee_valid & the targets and
+    result_valid come within P, D, E, R cycles of the acceptance and item.ready is low at
+    most s cycles in a row, a step ends (its result taken) within max(A + I (s + 1),
+    E + 2 (s + 1), R + s + 1) - 1 cycles of its acceptance, where A = max(P + n + 2, D) is
+    when its first item can be offered and I = len(segments) + 1 the most items a step
+    issues (a gated step updating all groups but one; one updating all runs FULL and its
+    tail, 2 items); the bound is reached (proved tight by sim/formal.py
+    step_seq, step_seq_n3). One step at a time: a step is accepted only
     while none is in flight (at the result's cycle at the earliest).
     """
 
