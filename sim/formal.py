@@ -1009,6 +1009,214 @@ def reset_idle():
     return m
 
 
+# -- the whole step's sequencer (hw/taskspace/step_sequencer.py, inside ControlStep)
+
+# The environment's answer bounds in the step_seq harnesses (cycles after a step's acceptance,
+# or in a row): each is the harness' fairness assumption, not a figure of the design's own
+# units (whose latencies are far longer; the sequencer holds no counter, so its order does
+# not depend on them).
+SEQ_ENV = dict(poses=2, decision=3, ee=3, result=4, targets=3, stall=1)
+
+
+def step_seq_bound(n, segments, env=SEQ_ENV):
+    """The liveness bound StepSequencer's docstring states, in cycles from acceptance: the
+    first item at A = max(P + n + 2, D), then at most segments + 1 items of stall + 1 cycles
+    each, or the tail's wait for ee_valid & the targets / result_valid."""
+    s = env["stall"] + 1
+    first = max(env["poses"] + n + 2, env["decision"])
+    return max(first + (segments + 1) * s, max(env["ee"], env["targets"]) + 2 * s,
+               env["result"] + s) - 1
+
+
+def _step_seq(n, env=SEQ_ENV, reset=False, sequencer=None):
+    """StepSequencer harness (see step_seq's docstring); `sequencer` replaces the class (the
+    broken-sequencer test)."""
+    from golden.fixed.taskspace import control_step as model
+    from hw.taskspace.step_sequencer import StepSequencer
+    m = Module()
+    if reset:
+        rst, after = free_reset(m)
+    else:
+        no_reset(m)
+    m.submodules.dut = sq = (sequencer or StepSequencer)(n)
+    S, G = len(sq.segments), len(sq.groups)
+    L = step_seq_bound(n, S, env)
+    law_bits = len(sq.law)
+    m.d.comb += [sq.steps_valid.eq(AnySeq(1)), sq.from_traj.eq(AnySeq(1)),
+                 sq.room.eq(AnySeq(1)), sq.tick_ready.eq(AnySeq(1)),
+                 sq.law.eq(AnySeq(law_bits)), Assume(sq.law < sq.laws),
+                 sq.poses_done.eq(AnySeq(1)), sq.targets_valid.eq(AnySeq(1)),
+                 sq.decision.valid.eq(AnySeq(1)), sq.decision.payload.eq(AnySeq(G)),
+                 sq.ee_valid.eq(AnySeq(1)), sq.result_valid.eq(AnySeq(1)),
+                 sq.item.ready.eq(AnySeq(1))]
+    item = sq.item.payload
+    taken = sq.item.valid & sq.item.ready
+    finish = sq.result_ready
+
+    # the reference: one step in flight (open_) from acceptance to its result taken
+    open_, age = Signal(), Signal(range(L + 2))
+    poses, ps = Signal(), Signal(range(n + 3))      # poses_done seen; cycles since
+    dec, d_r, law_r = Signal(), Signal(G), Signal(law_bits)   # decision taken, its value, law
+    ut, tgt = Signal(), Signal()                    # targets from the trajectory; taken
+    bank, gmask, pos = Signal(), Signal(n), Signal(range(S + 3))
+    prev_addr = Signal.like(sq.pose_addr)
+    m.d.sync += prev_addr.eq(sq.pose_addr)
+    with m.If(open_ & (age <= L)):
+        m.d.sync += age.eq(age + 1)
+    with m.If(poses & (ps <= n + 1)):
+        m.d.sync += ps.eq(ps + 1)
+    with m.If(sq.poses_done):
+        m.d.sync += [poses.eq(1), ps.eq(1)]
+    with m.If(sq.targets_valid & sq.targets_ready):
+        m.d.sync += tgt.eq(1)
+    with m.If(sq.gather):
+        m.d.sync += gmask.eq(gmask | (1 << sq.gather_link))
+    with m.If(taken):
+        m.d.sync += pos.eq(pos + 1)
+        with m.If(pos == 0):
+            m.d.sync += [dec.eq(1), d_r.eq(sq.decision.payload), law_r.eq(sq.law)]
+    with m.If(finish):
+        m.d.sync += [open_.eq(0), age.eq(0), poses.eq(0), ps.eq(0), dec.eq(0), tgt.eq(0),
+                     gmask.eq(0), pos.eq(0), bank.eq(~bank)]
+    with m.If(sq.accept):
+        m.d.sync += [open_.eq(1), age.eq(1), ut.eq(sq.from_traj)]
+
+    # the environment (the dataflow part, the gate, the trajectory and task-space units):
+    # each answers only an accepted step, once, within its bound (SEQ_ENV)
+    m.d.comb += [Assume(~sq.poses_done | (open_ & ~poses)),
+                 Assume(~(open_ & ~poses & (age >= env["poses"])) | sq.poses_done),
+                 Assume(~sq.decision.valid | (open_ & ~dec)),
+                 Assume(~(open_ & ~dec & (age >= env["decision"])) | sq.decision.valid),
+                 Assume(~sq.ee_valid | open_),
+                 Assume(~(open_ & (age >= env["ee"])) | sq.ee_valid),
+                 Assume(~sq.result_valid | sq.ee_valid),
+                 Assume(~(open_ & (age >= env["result"])) | sq.result_valid),
+                 Assume(~sq.targets_valid | (open_ & ut & ~tgt)),
+                 Assume(~(open_ & ut & ~tgt & (age >= env["targets"])) | sq.targets_valid)]
+    assume_held(m, sq.decision.valid, sq.decision.payload, sq.decision.ready, "decision")
+    assume_held(m, sq.targets_valid, Const(0, 1), sq.targets_ready, "targets")
+    assume_held(m, sq.ee_valid, Const(0, 1), finish, "ee")
+    assume_held(m, sq.result_valid, Const(0, 1), finish, "result")
+    stall = Signal(range(env["stall"] + 2))
+    m.d.sync += stall.eq(Mux(sq.item.valid & ~sq.item.ready, stall + 1, 0))
+    m.d.comb += Assume(~(sq.item.valid & (stall >= env["stall"])) | sq.item.ready)
+
+    # (c) admission: one step at a time, accepted whenever none is in flight and room
+    m.d.comb += [Assert(sq.steps_ready == (~open_ & sq.room & (~sq.from_traj | sq.tick_ready))),
+                 Assert(sq.accept == (sq.steps_valid & sq.steps_ready)),
+                 Assert(sq.tick_valid == (sq.steps_valid & ~open_ & sq.room & sq.from_traj)),
+                 Assert(sq.busy == open_), Assert(~open_ | (sq.use_traj == ut)),
+                 Assert(sq.targets_ready == ~tgt)]
+    # (c) the gather: links 0 .. n-1 of the step's bank, each once, in the n cycles from 2
+    # after poses_done, each latched the cycle after its address (the 1-cycle read)
+    m.d.comb += Assert(sq.gather == (poses & (ps >= 2) & (ps <= n + 1)))
+    with m.If(sq.gather):
+        m.d.comb += [Assert(sq.gather_link == ps - 2),
+                     Assert(prev_addr == bank * n + sq.gather_link)]
+    # (d) the items: exactly golden.fixed.taskspace.control_step.step_programs(decision, law),
+    # in order, the first one taking the decision, the last one the result (the step's end)
+    seqs = {(k, d): model.step_programs(d, law)
+            for k, law in enumerate(model.LAWS) for d in range(1 << G)}
+    width = max(len(s) for s in seqs.values())
+    assert width == S + 1, (width, S)       # the bound's most items per step
+    top_program = max(max(s) for s in seqs.values())
+    table = Array(Const(s[p] if p < len(s) else 0, range(top_program + 1))
+                  for k in range(1 << law_bits) for d in range(1 << G)
+                  for s in [seqs.get((k, d), [])] for p in range(width))
+    lengths = Array(Const(len(seqs.get((k, d), [])), range(width + 1))
+                    for k in range(1 << law_bits) for d in range(1 << G))
+    d_now = Mux(pos == 0, sq.decision.payload, d_r)
+    k_now = Mux(pos == 0, sq.law, law_r)
+    length = lengths[k_now * (1 << G) + d_now]
+    want = table[(k_now * (1 << G) + d_now) * width + pos]
+    check_held(m, sq.item.valid, sq.item.ready, sq.item.payload, "item")
+    m.d.comb += [Assert(~sq.item.valid | (open_ & (gmask == (1 << n) - 1) & (pos < length))),
+                 Assert(~sq.item.valid | (pos > 0) | sq.decision.valid),
+                 Assert(sq.decision.ready == (taken & (pos == 0))),
+                 Assert(finish == (taken & item.last))]
+    with m.If(sq.item.valid):
+        m.d.comb += [Assert(item.link == want), Assert(item.last == (pos == length - 1))]
+        with m.If(item.link >= sq.tail):            # a tail item: the targets are in
+            m.d.comb += Assert(~ut | tgt)
+        with m.If((item.link >= sq.tail_ee) & (item.link < sq.tail_h)):
+            m.d.comb += Assert(sq.ee_valid)
+        with m.If(item.last):
+            m.d.comb += Assert(sq.result_valid)
+    with m.If(finish):
+        m.d.comb += [Assert(sq.updated == d_r), Assert(sq.use_traj == ut)]
+    # (a) bounded liveness: the step ends within L cycles of its acceptance (and the bound
+    # is tight: a step that ends at L is covered)
+    m.d.comb += [Assert(~open_ | (age <= L)), Cover(finish & (age == L))]
+
+    # (e) covers: a FULL step ends, a gated step ends (its tail split, two segments skipped
+    # and two run), a step with trajectory targets ends, the next step gathers bank 1
+    full = (1 << G) - 1
+    m.d.comb += [Cover(finish & (d_r == full)), Cover(finish & (d_r == 0b001)),
+                 Cover(finish & ut & tgt), Cover(sq.gather & bank)]
+    if reset:
+        # (b) reset returns it to idle: nothing in flight, no item, a step accepted at once
+        busy_at_rst = Signal(reset_less=True)
+        m.d.sync += busy_at_rst.eq(rst & sq.busy & (pos != 0))
+        with m.If(after):
+            m.d.comb += [Assert(~sq.busy), Assert(~sq.item.valid), Assert(~sq.gather),
+                         Assert(~finish), Assert(~sq.decision.ready), Assert(sq.targets_ready),
+                         Assert(sq.pose_addr == 0),
+                         Assert(sq.steps_ready == (sq.room & (~sq.from_traj | sq.tick_ready)))]
+        m.d.comb += Cover(after & busy_at_rst)
+    return m
+
+
+@proof("step_seq", depth=30, fast=12, fast_cover=20)
+def step_seq():
+    """StepSequencer (hw/taskspace/step_sequencer.py: ControlStep's sequencing), 2 joints,
+    the design's programs (golden.fixed.taskspace.control_step: 5 segments, 2 laws).
+
+    Proves: (a) bounded liveness: an accepted step's last item is taken (its result taken,
+    the step ended) within step_seq_bound = 17 cycles of its acceptance (reached); (c) steps_ready ==
+    no step in flight & room & (the tick taken if needed): never two steps in the dataflow
+    part, the next one accepted as soon as the last has ended; no item, gather or result
+    read without an accepted step; the gather latches links 0 .. n-1, each exactly once, in
+    the n cycles from 2 after poses_done, from the step's bank (flipped per step) one cycle
+    after its address; (d) the items are exactly golden.fixed.taskspace.control_step.
+    step_programs(decision, law) in order (FULL then TAIL + law, or "always", the updated
+    groups' segments, "post", TAIL_EE + law, TAIL_H + law: nothing duplicated or skipped),
+    the first one takes the decision, a tail item waits for the trajectory targets, TAIL_EE
+    for ee_valid, the last for result_valid and ends the step (result_ready); item is a
+    stream source; the stamp's updated and use_traj are the step's.
+    Assumes (SEQ_ENV): poses_done, the decision (held until taken), ee_valid and
+    result_valid (held until the result is taken; result only with ee), the trajectory
+    targets (held until taken, only for a step that sent a tick) each answer only an
+    accepted step, once, within 2, 3, 3, 4, 3 cycles of its acceptance; item.ready is low
+    at most 1 cycle in a row while an item waits. Steps, room, tick_ready, from_traj, law
+    and the decision's bits are free.
+    Covers: a FULL step ends; a gated step (J only) ends with its split tail; a step with
+    trajectory targets ends; the next step gathers bank 1."""
+    return _step_seq(2)
+
+
+@proof("step_seq_reset", depth=24, fast=12, fast_cover=20)
+def step_seq_reset():
+    """StepSequencer as step_seq, 2 joints, the reset free (any cycles; the environment
+    resets with it).
+
+    Proves: everything step_seq proves, across resets; in the cycle after a reset nothing
+    is in flight (busy low), no item, gather, decision or result taken, trajectory targets
+    taken at once, the gather's address back at bank 0, link 0, and a step accepted at once
+    (steps_ready == room & (the tick taken if needed)). Covers: a reset while a step's items
+    were being issued."""
+    return _step_seq(2, reset=True)
+
+
+@proof("step_seq_n3", depth=36, fast=12, fast_cover=29)
+def step_seq_n3():
+    """StepSequencer as step_seq with 3 joints and a slower environment where the result
+    comes last: poses_done, the decision, ee_valid, result_valid and the trajectory targets
+    within 3, 4, 6, 24, 8 cycles of acceptance, item.ready low at most 2 cycles in a row.
+    Proves and covers as step_seq; the bound is then step_seq_bound = 26 (the result's wait,
+    not the items'), reached."""
+    return _step_seq(3, dict(poses=3, decision=4, ee=6, result=24, targets=8, stall=2))
+
+
 # ---- a harness that must fail ------------------------------------------------------------------
 
 def broken_source(drop=True):

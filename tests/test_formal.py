@@ -74,6 +74,33 @@ def test_reset_returns_the_unit_to_idle(tmp_path, name):
     _prove(tmp_path, name)
 
 
+@pytest.mark.parametrize("name", ["step_seq", "step_seq_n3"])
+def test_step_sequencer_issues_each_steps_programs_once_in_order_within_its_bound(tmp_path,
+                                                                                  name):
+    _prove(tmp_path, name)
+
+
+def test_step_sequencer_reset_returns_it_to_idle(tmp_path):
+    _prove(tmp_path, "step_seq_reset")
+
+
+@pytest.mark.parametrize("fault", ["groups_miswired", "tail_repeated"])
+def test_step_sequencer_proof_fails_when_a_segment_is_skipped_or_the_tail_repeated(tmp_path,
+                                                                                  fault):
+    """The step_seq proof can fail: a sequencer whose decision bits pick the wrong groups'
+    segments (J's bit runs M: one segment skipped, another run) or whose split tail issues
+    TAIL_EE twice (TAIL_H's index made TAIL_EE's) is caught by its item-order check."""
+    from golden.fixed.taskspace import control_step as model
+    from golden.fixed.taskspace.gate import GROUP_NAMES as g
+    from hw.taskspace.step_sequencer import StepSequencer
+    broken = {"groups_miswired": lambda n: StepSequencer(n, groups=(g[1], g[0], *g[2:])),
+              "tail_repeated": lambda n: StepSequencer(n, tail_h=model.TAIL_EE)}[fault]
+    d = formal.write_il(formal._step_seq(2, sequencer=broken), fault, tmp_path)
+    r = formal.run_sby(d, fault, "bmc", formal.PROOFS["step_seq"].fast)
+    assert not r.ok and r.detail.startswith("FAIL"), r.detail
+    assert "Assert failed" in r.detail, r.detail
+
+
 def test_axi_lite_answers_each_request_once_within_its_latency(tmp_path):
     _prove(tmp_path, "axi_lite")
 
