@@ -7,7 +7,8 @@
                     FLAG_NEAR_SINGULAR (max_k Lambda_kk > LAMBDA_SINGULAR); one register stage
     ControlStep     the top: Dataflow -> gather (link poses from the scratchpad) ->
                     TaskSpaceUnit -> OutputStage, time-stamped; the approximation gate
-                    (hw/taskspace/gate.py) picks the programs each step runs
+                    (hw/taskspace/gate.py) picks the programs each step runs; its
+                    sequencing is hw/taskspace/step_sequencer.py's StepSequencer
 
 Bit-accurate model: golden.fixed.taskspace.control_step.run_taskspace on golden.fixed.dataflow.top's
 outputs (the same program: a mismatch is a hardware bug, never a drift between two copies).
@@ -175,8 +176,8 @@ class ControlStep(wiring.Component):
         targets_from In  0: a step's targets are its own words; 1: the trajectory unit's at
                      the step's tick (sampled at acceptance; the tail waits for them)
         busy     Out work in flight
-    Flow (the sequencer): a step enters the dataflow part (hw/dataflow/top.py) while no earlier
-    step is still in it; its targets and dq wait in a FIFO, and its clamped q goes to the gate
+    Flow (StepSequencer, hw/taskspace/step_sequencer.py; ControlStep muxes the data): a step
+    enters the dataflow part (hw/dataflow/top.py) while no earlier step is still in it; its targets and dq wait in a FIFO, and its clamped q goes to the gate
     (decision 3 n + 3 cycles later). As soon as its link poses are in the scratchpad
     (Dataflow.poses_done, ~70 cycles before h) they are read (n + 1 cycles) and the first
     item {poses, damping, dq, gains, kn} starts FULL (every group updated) or
