@@ -177,8 +177,9 @@ class ControlStep(wiring.Component):
                      the step's tick (sampled at acceptance; the tail waits for them)
         busy     Out work in flight
     Flow (StepSequencer, hw/taskspace/step_sequencer.py; ControlStep muxes the data): a step
-    enters the dataflow part (hw/dataflow/top.py) while no earlier step is still in it; its targets and dq wait in a FIFO, and its clamped q goes to the gate
-    (decision 3 n + 3 cycles later). As soon as its link poses are in the scratchpad
+    enters the dataflow part (hw/dataflow/top.py) while no earlier step is still in it; its
+    targets and dq wait in a FIFO, and its clamped q goes to the gate (decision 3 n + 3 cycles
+    later). As soon as its link poses are in the scratchpad
     (Dataflow.poses_done, ~70 cycles before h) they are read (n + 1 cycles) and the first
     item {poses, damping, dq, gains, kn} starts FULL (every group updated) or
     "always", then the updated groups' segments and "post", one item after the other (the
