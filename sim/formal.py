@@ -1172,10 +1172,10 @@ def step_seq():
     the design's programs (golden.fixed.taskspace.control_step: 5 segments, 2 laws).
 
     Proves: (a) bounded liveness: an accepted step's last item is taken (its result taken,
-    the step ended) within step_seq_bound = 17 cycles of its acceptance (reached); (c) steps_ready ==
-    no step in flight & room & (the tick taken if needed): never two steps in the dataflow
-    part, the next one accepted as soon as the last has ended; no item, gather or result
-    read without an accepted step; the gather latches links 0 .. n-1, each exactly once, in
+    the step ended) within step_seq_bound = 17 cycles of its acceptance (reached); (c)
+    steps_ready == no step in flight & room & (the tick taken if needed): never two steps in
+    the dataflow part, the next one accepted as soon as the last has ended; no item, gather
+    or result read without an accepted step; the gather latches links 0 .. n-1, each exactly once, in
     the n cycles from 2 after poses_done, from the step's bank (flipped per step) one cycle
     after its address; (d) the items are exactly golden.fixed.taskspace.control_step.
     step_programs(decision, law) in order (FULL then TAIL + law, or "always", the updated
@@ -1190,7 +1190,7 @@ def step_seq():
     at most 1 cycle in a row while an item waits. Steps, room, tick_ready, from_traj, law
     and the decision's bits are free.
     Covers: a FULL step ends; a gated step (J only) ends with its split tail; a step with
-    trajectory targets ends; the next step gathers bank 1."""
+    trajectory targets ends; the next step gathers bank 1; a step ends at the bound."""
     return _step_seq(2)
 
 
