@@ -1175,9 +1175,9 @@ def step_seq():
     the step ended) within step_seq_bound = 17 cycles of its acceptance (reached); (c)
     steps_ready == no step in flight & room & (the tick taken if needed): never two steps in
     the dataflow part, the next one accepted as soon as the last has ended; no item, gather
-    or result read without an accepted step; the gather latches links 0 .. n-1, each exactly once, in
-    the n cycles from 2 after poses_done, from the step's bank (flipped per step) one cycle
-    after its address; (d) the items are exactly golden.fixed.taskspace.control_step.
+    or result read without an accepted step; the gather latches links 0 .. n-1, each exactly
+    once, in the n cycles from 2 after poses_done, from the step's bank (flipped per step)
+    one cycle after its address; (d) the items are exactly golden.fixed.taskspace.control_step.
     step_programs(decision, law) in order (FULL then TAIL + law, or "always", the updated
     groups' segments, "post", TAIL_EE + law, TAIL_H + law: nothing duplicated or skipped),
     the first one takes the decision, a tail item waits for the trajectory targets, TAIL_EE
