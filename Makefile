@@ -64,6 +64,7 @@ policy-sweep-late: $(STAMP)
 # controller on the MuJoCo Panda, beside the kinematic world (docs/RESULTS.md, Closed loop)
 policy-loop: $(STAMP)
 	$(PY) -m sim.policy_loop --checkpoint runs/policy/sweep --split both --per-family 4 --out runs/policy/loop.json --write
+	$(PY) -m sim.policy_loop --checkpoint runs/policy/sweep/corki5/model.pt --episode 0 --figure docs/figures/policy_loop.png
 
 # formal proofs at their full depths (sim/formal.py; make test runs the fast depths)
 formal: $(STAMP)

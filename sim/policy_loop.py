@@ -51,7 +51,7 @@ import numpy as np
 
 from golden.trajectory import WIDTH, fit_segment, save_segments
 from policy.actions import RATE_HZ, apply
-from policy.sim import TABLE_Z
+from policy.sim import FAMILIES, TABLE_Z
 from sim.closed_loop import (Episode, FixedController, GoldenController, flag_text, metrics,
                              with_poses)
 
@@ -217,7 +217,6 @@ def evaluate_split(model, ds, episodes, robot, ep: Episode, seed=0, progress=Fal
 
 def _policy_metrics(r, ds, idx, max_steps) -> dict:
     from policy.evaluate import trajectory_errors
-    from policy.sim import FAMILIES
     fam = ds.ep_family[idx]
     if r.positions.shape[1] > ds.length[idx].max():
         err = trajectory_errors(r.positions, ds, np.where(r.success, r.steps, max_steps),
@@ -283,6 +282,33 @@ def record(ex: PlantExecutor, directory, split, episodes) -> list:
         save_segments(d / f"{split}_{e}_segments.npz", ex.scenes[b].segments)
         paths.append(path)
     return paths
+
+
+def plot_scene(ex: PlantExecutor, b: int, title: str, path) -> None:
+    """Figure of scene b: the tool's position on the plant against the controller's target
+    (per axis, over time), and the tracking error, with a mark at each new plan."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    res = ex.result(b)
+    t = res["t"]
+    fig, (ax, ax_err) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for i, axis in enumerate("xyz"):
+        line, = ax.plot(t, res["p"][:, i], label=f"tool {axis} (plant)")
+        ax.plot(t, res["p_d"][:, i], "--", color=line.get_color(), label=f"target {axis}")
+    err = np.linalg.norm(res["p"] - res["p_d"], axis=1) * 1e3
+    ax_err.plot(t, err, color="k", lw=0.8)
+    for seg in ex.scenes[b].segments:
+        ax_err.axvline(seg.t0, color="0.8", lw=0.5, zorder=0)
+    ax.set_ylabel("position (m)")
+    ax.legend(ncol=3, fontsize=7)
+    ax_err.set_ylabel("|tool - target| (mm)")
+    ax_err.set_xlabel("time (s); grey: a new plan (segment) starts")
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 def replay_command(path, args) -> str:
@@ -391,6 +417,7 @@ def main(argv=None) -> int:
     ap.add_argument("--max-steps", type=int, help="frames per scene (default 300)")
     ap.add_argument("--out", help="OUT.json")
     ap.add_argument("--record", help="DIR for per-scene arrays and segments")
+    ap.add_argument("--figure", help="PNG of the first policy's first scene on the plant")
     ap.add_argument("--write", action="store_true",
                     help="put the table into docs/RESULTS.md (block policy-loop)")
     args = ap.parse_args(argv)
@@ -466,6 +493,11 @@ def run(args) -> list:
                 for path in record(ex, Path(args.record) / model.cfg.name, split, idx):
                     print(f"wrote {path}; replay: {replay_command(path, args)}")
             entry[split] = res
+            if args.figure and not results and split == splits[0]:
+                plot_scene(ex, 0, f"{model.cfg.name}, {split} scene {idx[0]} "
+                           f"({FAMILIES[ds.ep_family[idx[0]]]}), {args.controller} controller, "
+                           f"{args.plant} plant, law {args.law}", args.figure)
+                print(f"wrote {args.figure}")
         results.append(entry)
     return results
 
