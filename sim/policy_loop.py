@@ -23,6 +23,11 @@ Beside each run: the same scenes in the kinematic world (the tool exactly where 
 say, policy.evaluate's figures), from the same start pose and perception noise, so the two
 differ only by the robot's dynamics and its controller.
 
+The null-space damping defaults to Kn = 10 N m s/rad (sim.closed_loop's default is 0): a
+scene runs up to 10 s and every new plan is a velocity step, and with Kn = 0 the 7-DoF arm's
+self-motion gathers speed until joints pass their velocity limits (measured: Corki-1, unseen
+scene 80, joint 3 at 11.75 rad/s after 9 s, its limit 2.175; docs/RESULTS.md).
+
 Controllers: golden (float TS-CTC, clamped) and fixed (the accelerator's bit-accurate model,
 with its gate). The RTL is bit-exact with fixed on any segment sequence (sim.closed_loop,
 tests/test_closed_loop.py), and here the segments are a function of the plant's path alone, so
@@ -32,8 +37,9 @@ on the RTL; a policy inside the cocotb process is not offered.
 
 OUT.json: per split, for the plant and the kinematic world: success (all, per family),
 inferences and steps per inference, the trajectory metrics (mm); for the plant also the
-controller's tracking error (tool vs its own target, mm / mrad), the largest |dq| (rad/s) and
-|tau| / effort limit, flags raised, skips per group, and the tool's lowest height (the world
+controller's tracking error (tool vs its own target, mm / mrad), the largest |dq| (rad/s and
+as a fraction of its URDF limit), the share of ticks with a joint over its velocity limit (the
+plant does not stop it), the largest |tau| / effort limit, flags raised, skips per group, and the tool's lowest height (the world
 lifts a tool below its table). A bad option or file gives one line on stderr and exit 2.
 """
 from __future__ import annotations
@@ -246,6 +252,8 @@ def _tracking(robot, ex: PlantExecutor) -> dict:
             "tracking_ori_rmse_mrad": m["ori_rmse_mrad"],
             "tracking_ori_max_mrad": m["ori_max_mrad"],
             "max_abs_dq": float(np.abs(cat["dq"]).max()),
+            "max_dq_over_limit": float(np.max(np.abs(cat["dq"]) / robot.dq_max)),
+            "ticks_over_dq_limit": float(np.mean(np.any(np.abs(cat["dq"]) > robot.dq_max, 1))),
             "max_tau_over_limit": float(np.max(np.abs(cat["tau"]) / robot.tau_max)),
             "flags": m["flags"], "skipped": m["skipped"],
             "lowest_tool_z_m": float(cat["p"][:, 2].min())}
@@ -345,8 +353,9 @@ def report(name, split, res) -> str:
             f"{k['path_mm']:.2f} mm\n"
             f"  controller tracking: RMSE {d['tracking_pos_rmse_mm']:.4f} mm (max "
             f"{d['tracking_pos_max_mm']:.3f}), {d['tracking_ori_rmse_mrad']:.4f} mrad; max |dq| "
-            f"{d['max_abs_dq']:.3f} rad/s; max |tau| / limit {d['max_tau_over_limit']:.3f}; "
-            f"flags: {fl}")
+            f"{d['max_abs_dq']:.3f} rad/s ({d['max_dq_over_limit']:.2f} of its limit, "
+            f"{100 * d['ticks_over_dq_limit']:.1f} % of ticks over one); max |tau| / limit "
+            f"{d['max_tau_over_limit']:.3f}; flags: {fl}")
 
 
 LOOP_SECTION = "## Closed loop (`sim/closed_loop.py`, MuJoCo plant)"
@@ -371,8 +380,9 @@ def table(results) -> str:
     """Markdown: one row per policy and split, the plant beside the kinematic world."""
     out = ["| policy | split | scenes | success kinematic / plant | per family (plant) | "
            "steps / inference kin. / plant | path mm kin. / plant | RMSE run-on mm kin. / "
-           "plant | tracking RMSE / max mm | max abs dq rad/s | max tau / limit | flags |",
-           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+           "plant | tracking RMSE / max mm | max abs dq / limit | ticks over a dq limit | "
+           "max tau / limit | flags |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         for split in ("test", "unseen"):
             if split not in r:
@@ -387,7 +397,8 @@ def table(results) -> str:
                 f"{k['path_mm']:.1f} / {d['path_mm']:.1f} | "
                 f"{k['rmse_full_mm']:.1f} / {d['rmse_full_mm']:.1f} | "
                 f"{d['tracking_pos_rmse_mm']:.3f} / {d['tracking_pos_max_mm']:.2f} | "
-                f"{d['max_abs_dq']:.2f} | {d['max_tau_over_limit']:.2f} | {fl} |")
+                f"{d['max_dq_over_limit']:.2f} | {100 * d['ticks_over_dq_limit']:.1f} % | "
+                f"{d['max_tau_over_limit']:.2f} | {fl} |")
     return "\n".join(out)
 
 
@@ -408,7 +419,8 @@ def main(argv=None) -> int:
     ap.add_argument("--law", default="joint-bias", choices=("paper", "joint-bias"))
     ap.add_argument("--kp", type=float, default=400.0)
     ap.add_argument("--kv", type=float, default=40.0)
-    ap.add_argument("--kn", type=float, default=0.0)
+    ap.add_argument("--kn", type=float, default=10.0,
+                    help="null-space damping, N m s/rad (default 10: see the module docstring)")
     ap.add_argument("--damping", type=float, default=0.01)
     ap.add_argument("--gate", default="off", choices=("on", "off"))
     ap.add_argument("--threshold", type=float, default=0.0)
