@@ -90,12 +90,7 @@ def payload_layout(fields, widths=None):
 def instr_layout(reg_bits, sat_widths=(WORD,), plan=None):
     """Microcode word layout (one field per Instr field; with a RAM register file's plan,
     hw.datapath.regfile.RegisterPlan, the operands' group and address fields too)."""
-    extra = {}
-    if plan is not None:
-        for name in ("a", "b"):
-            extra[f"{name}_sel"] = unsigned(plan.sel_bits)
-            extra[f"{name}_loc"] = unsigned(plan.loc_bits)
-        extra["dst_loc"] = unsigned(plan.loc_bits)      # the result's address in its bank
+    extra = {} if plan is None else plan.field_shapes()
     return data.StructLayout({
         "valid": 1, "a": unsigned(reg_bits), "a_imm": 1, "b": unsigned(reg_bits),
         "b_mode": unsigned(2), "imm": signed(IMM_BITS), "neg": 1, "shl": unsigned(SHL_BITS),
@@ -200,7 +195,7 @@ class DataflowUnit(wiring.Component):
             prog_of_link[link] = k
         zero = asdict(IDLE)
         if plan is not None:
-            zero.update({f"{x}_{y}": 0 for x in "ab" for y in ("sel", "loc")}, dst_loc=0)
+            zero.update(plan.fields(None, 0, self.lanes))
 
         def word(ins, lane):
             if not ins:

@@ -33,12 +33,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from amaranth.hdl import Array, Const, Mux, Signal, signed
+from amaranth.hdl import Array, Const, Mux, Signal, signed, unsigned
 from amaranth.lib import memory
 
 from hw.datapath.schedule import B_REG
 
 FF = "ff"                     # the flip-flop group of a port (inputs)
+# The microcode fields a RAM register file adds to each word, the one place they are named:
+# each operand's group (FF or a lane's bank) and address in it, the result's bank address.
+PLAN_FIELDS = ("a_sel", "a_loc", "b_sel", "b_loc", "dst_loc")
 
 
 def _bits(n: int) -> int:
@@ -90,11 +93,18 @@ class RegisterPlan:
         return cls(banks=banks, in_ff=in_ff, groups=groups, ff_read=ff_read, loc=loc,
                    sel_bits=sel_bits, loc_bits=loc_bits)
 
+    def field_shapes(self) -> dict:
+        """{PLAN_FIELDS name: its unsigned shape} (hw.datapath.engine.instr_layout)."""
+        return {name: unsigned(self.sel_bits if name.endswith("_sel") else self.loc_bits)
+                for name in PLAN_FIELDS}
+
     def fields(self, ins, lane: int, mac_lanes: int) -> dict:
-        """The microcode fields a_sel, a_loc, b_sel, b_loc of `ins` on `lane`, and dst_loc:
-        the address its result is written at in the lane's bank."""
-        out = {"a_sel": 0, "a_loc": 0, "b_sel": 0, "b_loc": 0,
-               "dst_loc": self.loc.get(ins.dst, 0) if ins.last else 0}
+        """The PLAN_FIELDS of `ins` on `lane` (None: an idle word, all 0): a_sel, a_loc, b_sel,
+        b_loc, and dst_loc, the address its result is written at in the lane's bank."""
+        out = dict.fromkeys(PLAN_FIELDS, 0)
+        if ins is None:
+            return out
+        out["dst_loc"] = self.loc.get(ins.dst, 0) if ins.last else 0
         for (l, name), reg in _reads(ins, lane, mac_lanes):
             group = FF if reg in self.ff_set else self.writer_of[reg]
             out[f"{name}_sel"] = self.groups[(l, name)].index(group)
