@@ -3,7 +3,7 @@ PY      := .venv/bin/python
 STAMP   := .venv/.installed
 JOBS    ?= 2
 
-.PHONY: setup test test-all sim soak bench study speedup numerics synth bitstream sensitivity policy-sweep policy-sweep-late policy-loop formal clean
+.PHONY: setup test test-all sim soak bench study speedup numerics synth bitstream sensitivity policy-sweep policy-sweep-late policy-loop study-policy formal clean
 
 setup: $(STAMP)
 
@@ -65,6 +65,12 @@ policy-sweep-late: $(STAMP)
 policy-loop: $(STAMP)
 	$(PY) -m sim.policy_loop --checkpoint runs/policy/sweep --split both --per-family 4 --out runs/policy/loop.json --write
 	$(PY) -m sim.policy_loop --checkpoint runs/policy/sweep/corki5/model.pt --episode 0 --figure docs/figures/policy_loop.png
+
+# the approximation study on a trained policy's trajectory: Corki-5's test scene 40 (pick and
+# place) recorded in the loop, then every threshold on it (docs/APPROXIMATION_POLICY.md)
+study-policy: $(STAMP)
+	$(PY) -m sim.policy_loop --checkpoint runs/policy/sweep/corki5/model.pt --episode 40 --record runs/policy/scene
+	$(PY) -m sim.study --scene runs/policy/scene/Corki-5/test_40.npz --jobs $(JOBS) --doc docs/APPROXIMATION_POLICY.md
 
 # formal proofs at their full depths (sim/formal.py; make test runs the fast depths)
 formal: $(STAMP)

@@ -2,6 +2,8 @@
 
     python -m sim.study [--robot panda] [--jobs 2] [--quick] [--doc docs/APPROXIMATION.md]
                                                                                (make study)
+    python -m sim.study --scene REC.npz [--jobs 2] [--doc docs/APPROXIMATION_POLICY.md]
+                                                                        (make study-policy)
 
 The gate's threshold is swept over its range on hand-written trajectories (sim.trajectories
 circles), each run by the accelerator's bit-accurate model in closed loop on the MuJoCo plant
@@ -15,6 +17,11 @@ no tracking loss at the chosen threshold), `paper` with null-space damping Kn = 
 it. The mismatch plant (armature and damping the controller does not know) at the chosen
 threshold. Which joints decide: each group's score is sum_i F_i |q_i - q_ref,i|, so joint i's
 share over a run is F_i times its path length, normalised.
+
+With --scene, the trajectory is instead a trained policy's: the segments a scene of
+`python -m sim.policy_loop --record DIR` produced, replayed from that scene's q0 (the policy
+does not react to the gate here: every threshold runs the same trajectory), joint-bias law,
+exact plant; the figure is then docs/figures/approximation_study_policy.png.
 
 Writes the figure docs/figures/approximation_study.png and the tables (--doc), and prints them.
 """
@@ -38,13 +45,14 @@ TRAJECTORIES = {"circle 5 cm in 2.4 s": dict(radius=0.05, period=2.4),
                 "circle 5 cm in 1.2 s (fast)": dict(radius=0.05, period=1.2)}
 LAWS = (("joint-bias", 0.0), ("paper", KN), ("paper", 0.0))
 FIGURE = ROOT / "docs" / "figures" / "approximation_study.png"
+POLICY_FIGURE = ROOT / "docs" / "figures" / "approximation_study_policy.png"
 TARGET_SKIP, TARGET_LOSS = 0.51, 0.01
 
 
 @dataclass(frozen=True)
 class Run:
     """One closed-loop run of the study."""
-    trajectory: str
+    trajectory: str              # a TRAJECTORIES name, or "policy: REC.npz" (--scene)
     law: str
     kn: float
     threshold: float = None      # None: gate off
@@ -69,14 +77,34 @@ def plan(quick=False) -> list:
     return runs
 
 
+POLICY = "policy: "
+
+
+def policy_plan(scene) -> list:
+    """--scene's runs: joint-bias law, exact plant, gate off and every threshold."""
+    name = POLICY + str(scene)
+    return [Run(name, "joint-bias", 0.0)] + [Run(name, "joint-bias", 0.0, t) for t in THRESHOLDS]
+
+
+def trajectory(robot, name):
+    """(flat segments, q0 or None) of a run's trajectory."""
+    if name.startswith(POLICY):
+        rec = np.load(name[len(POLICY):])
+        if "segments" not in rec or "q0" not in rec:
+            raise ValueError(f"{name[len(POLICY):]} is not a sim.policy_loop --record scene "
+                             "(no segments / q0)")
+        return rec["segments"], rec["q0"]
+    from sim.trajectories import circle
+    return np.array([s.to_array() for s in circle(robot, **TRAJECTORIES[name])]), None
+
+
 def execute(robot_name, run: Run) -> dict:
     """One run -> metrics plus the per-step updated bits and the per-joint path lengths."""
     from golden.robot import load_robot
     from sim.closed_loop import Episode, metrics, run as run_episode
-    from sim.trajectories import circle
     robot = load_robot(robot_name)
-    segs = circle(robot, **TRAJECTORIES[run.trajectory])
-    ep = Episode(robot=robot_name, segments=np.array([s.to_array() for s in segs]),
+    segments, q0 = trajectory(robot, run.trajectory)
+    ep = Episode(robot=robot_name, segments=segments, q0=q0,
                  controller="fixed", plant=run.plant, gate=run.threshold is not None,
                  threshold=run.threshold or 0.0, law=run.law, kn=run.kn)
     res = run_episode(ep)
@@ -129,7 +157,7 @@ def deciding_joints(robot, result) -> dict:
     return out
 
 
-def markdown(robot, rows, results, command) -> str:
+def markdown(robot, rows, results, command, figure_path=FIGURE) -> str:
     from golden.fixed.taskspace.gate import GROUP_NAMES
     head = ("| trajectory / law / plant | threshold | skipped " + " / ".join(GROUP_NAMES)
             + " (%) | all (%) | RMSE (mm) | vs off | max (mm) | max dq (rad/s) | cycles/step "
@@ -154,7 +182,7 @@ def markdown(robot, rows, results, command) -> str:
             "matches it bit for bit in closed loop); plant: MuJoCo, RK4 at 1 kHz; kp 400, "
             "kv 40, damping 0.01. Cycles per step: the RTL's latency for each combination "
             "of recomputed groups (ControlStep in amaranth.sim), averaged over the run.\n\n"
-            f"![approximation study](figures/{FIGURE.name})\n\n"
+            f"![approximation study](figures/{figure_path.name})\n\n"
             "## Against the target (>= 51 % of matrix updates skipped, tracking RMSE at most "
             "1 % above gate off)\n\n" + "\n".join(verdict)
             + "\n\n## Which joints decide (share of each group's score, "
@@ -192,6 +220,7 @@ def _verdicts(rows) -> list:
 
 
 def figure(rows, path=FIGURE):
+    """Skip rate and tracking loss against the threshold, one curve per trajectory and law."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -225,20 +254,28 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--doc", help="write the tables to this markdown file")
+    ap.add_argument("--scene", help="a sim.policy_loop --record scene .npz: the study on it")
     args = ap.parse_args(argv)
     from golden.robot import load_robot
     from tqdm import tqdm
     robot = load_robot(args.robot)
-    runs = plan(args.quick)
+    if args.scene:
+        try:
+            trajectory(robot, POLICY + args.scene)
+        except (OSError, ValueError) as exc:
+            print(f"sim.study: error: cannot use --scene {args.scene}: {exc}", file=sys.stderr)
+            return 2
+    runs = policy_plan(args.scene) if args.scene else plan(args.quick)
     with ProcessPoolExecutor(max(args.jobs, 1)) as pool:
         futures = {r: pool.submit(execute, args.robot, r) for r in runs}
         results = {r: f.result() for r, f in tqdm(futures.items(), desc="study runs",
                                                  file=sys.stderr)}
     rows = summarise(robot, runs, results)
-    figure(rows)
+    fig = POLICY_FIGURE if args.scene else FIGURE
+    figure(rows, fig)
     cmd = "python -m sim.study" + (f" --robot {args.robot}" if args.robot != "panda" else "") \
-        + (" --quick" if args.quick else "")
-    text = markdown(robot, rows, results, cmd)
+        + (" --quick" if args.quick else "") + (f" --scene {args.scene}" if args.scene else "")
+    text = markdown(robot, rows, results, cmd, fig)
     print(text)
     if args.doc:
         (ROOT / args.doc if not args.doc.startswith("/") else __import__("pathlib").Path(

@@ -124,3 +124,16 @@ def test_a_file_that_is_not_a_checkpoint_is_refused_in_one_line(tmp_path, capsys
     assert policy_loop.main(["--checkpoint", str(bad), "--data", str(tmp_path / "d.npz")]) == 2
     err = capsys.readouterr().err.strip()
     assert "cannot load a checkpoint" in err and len(err.splitlines()) == 1
+
+
+def test_the_study_reads_a_recorded_scene_as_its_trajectory(setup, tmp_path, capsys):
+    from sim import study
+    _, ex, _ = run_one(setup)
+    path, = policy_loop.record(ex, tmp_path, "test", [1])
+    segments, q0 = study.trajectory(setup[2], study.POLICY + str(path))
+    assert np.array_equal(segments, np.array([s.to_array() for s in ex.scenes[0].segments]))
+    assert np.array_equal(q0, ex.scenes[0].record["q"][0])
+    not_a_scene = tmp_path / "segments_only.npz"
+    np.savez(not_a_scene, segments=segments)
+    assert study.main(["--scene", str(not_a_scene)]) == 2
+    assert "not a sim.policy_loop --record scene" in capsys.readouterr().err
