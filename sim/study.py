@@ -89,8 +89,11 @@ def policy_plan(scene) -> list:
 def trajectory(robot, name):
     """(flat segments, q0 or None) of a run's trajectory."""
     if name.startswith(POLICY):
-        rec = np.load(name[len(POLICY):])
-        if "segments" not in rec or "q0" not in rec:
+        try:
+            rec = np.load(name[len(POLICY):])
+        except ValueError:                  # not a .npz (np.load's message is about pickles)
+            raise ValueError(f"{name[len(POLICY):]} is not a .npz file") from None
+        if not hasattr(rec, "files") or "segments" not in rec or "q0" not in rec:
             raise ValueError(f"{name[len(POLICY):]} is not a sim.policy_loop --record scene "
                              "(no segments / q0)")
         return rec["segments"], rec["q0"]
