@@ -212,6 +212,27 @@ class DriverController:
         return StepOut(res.tau, res.flags, res.cycles, res.updated, sp.p[0], sp.R[0])
 
 
+class Record:
+    """An episode's per-step values as they come (q, dq and each StepOut), turned into the
+    OUT.npz arrays (module docstring) by `arrays`."""
+    FIELDS = ("q", "dq", "tau", "flags", "cycles", "updated", "p_d", "R_d")
+
+    def __init__(self):
+        self.lists = {k: [] for k in self.FIELDS}
+
+    def add(self, q, dq, out: StepOut):
+        for name, v in zip(self.FIELDS, (q, dq, out.tau, out.flags, out.cycles, out.updated,
+                                         out.p_d, out.R_d)):
+            self.lists[name].append(v)
+
+    def arrays(self, robot, period) -> dict:
+        """{field: array} plus t and the plant's end-effector pose (with_poses)."""
+        res = {k: np.array(v) for k, v in self.lists.items()}
+        res["updated"] = res["updated"].astype(bool).reshape(len(res["q"]), len(GROUP_NAMES))
+        res["t"] = np.arange(len(res["q"])) * period
+        return with_poses(robot, res)
+
+
 async def run_episode(ep: Episode, robot, controller, progress=False) -> dict:
     """Run the episode on a fresh plant -> the OUT.npz arrays (module docstring)."""
     from sim.plant import Plant
@@ -219,7 +240,7 @@ async def run_episode(ep: Episode, robot, controller, progress=False) -> dict:
     plant.reset(robot.q_home if ep.q0 is None else ep.q0)
     starts = np.array([s.t0 for s in ep.segment_list()])
     K, active = ep.ticks(), None
-    rec = {k: [] for k in ("q", "dq", "tau", "flags", "cycles", "updated", "p_d", "R_d")}
+    rec = Record()
     steps = range(K)
     if progress:
         from tqdm import tqdm
@@ -232,14 +253,8 @@ async def run_episode(ep: Episode, robot, controller, progress=False) -> dict:
         q, dq = plant.q, plant.dq
         out = await controller.step(q, dq, k)
         plant.step(out.tau)
-        for name, v in (("q", q), ("dq", dq), ("tau", out.tau), ("flags", out.flags),
-                        ("cycles", out.cycles), ("updated", out.updated), ("p_d", out.p_d),
-                        ("R_d", out.R_d)):
-            rec[name].append(v)
-    res = {k: np.array(v) for k, v in rec.items()}
-    res["updated"] = res["updated"].astype(bool)
-    res["t"] = np.arange(K) * ep.period
-    return with_poses(robot, res)
+        rec.add(q, dq, out)
+    return rec.arrays(robot, ep.period)
 
 
 def with_poses(robot, res) -> dict:
@@ -335,6 +350,15 @@ def start_angles(text, robot) -> np.ndarray:
     return q0
 
 
+def check_nonnegative(args, names):
+    """ValueError unless each option given (not None) is finite and >= 0 (rate: > 0)."""
+    for name in names:
+        v = getattr(args, name)
+        if v is not None and (not np.isfinite(v) or v < 0 or (name == "rate" and v == 0)):
+            raise ValueError(f"--{name.replace('_', '-')} must be finite and "
+                             f"{'> 0' if name == 'rate' else '>= 0'}, got {v}")
+
+
 def load_episode(args) -> Episode:
     """The command line -> a checked Episode (ValueError with one clear line otherwise)."""
     from golden.fixed.taskspace.control_step import build_program
@@ -349,11 +373,7 @@ def load_episode(args) -> Episode:
     if not segs:
         raise ValueError(f"{args.segments} holds no segment")
     q0 = None if args.q0 is None else start_angles(args.q0, robot)
-    for name in ("kp", "kv", "kn", "damping", "rate", "hold", "threshold"):
-        v = getattr(args, name)
-        if v is not None and (not np.isfinite(v) or v < 0 or (name == "rate" and v == 0)):
-            raise ValueError(f"--{name.replace('_', '-')} must be finite and "
-                             f"{'> 0' if name == 'rate' else '>= 0'}, got {v}")
+    check_nonnegative(args, ("kp", "kv", "kn", "damping", "rate", "hold", "threshold"))
     if args.threshold is not None and args.gate != "on":
         raise ValueError("--threshold needs --gate on")
     if not 0.0 <= args.pause < 1.0:           # (NaN fails too) 1: the bus would never move

@@ -58,8 +58,8 @@ import numpy as np
 from golden.trajectory import WIDTH, fit_segment, save_segments
 from policy.actions import RATE_HZ, apply
 from policy.sim import FAMILIES, TABLE_Z
-from sim.closed_loop import (Episode, FixedController, GoldenController, flag_text, metrics,
-                             with_poses)
+from sim.closed_loop import (Episode, FixedController, GoldenController, Record,
+                             check_nonnegative, flag_text, metrics)
 
 CONTROLLERS = {"golden": GoldenController, "fixed": FixedController}
 IK_ITERS = (60, 0.05), (40, 1e-4)     # (steps, damping): converge, then refine without bias
@@ -101,8 +101,7 @@ class _Scene:
     controller: object
     frame: int = 0
     segments: list = field(default_factory=list)
-    record: dict = field(default_factory=lambda: {k: [] for k in (
-        "q", "dq", "tau", "flags", "cycles", "updated", "p_d", "R_d")})
+    record: Record = field(default_factory=Record)
 
 
 class PlantExecutor:
@@ -158,10 +157,7 @@ class PlantExecutor:
             states = [(sc.plant.q, sc.plant.dq) for sc in live]
             for sc, (q, dq), out in zip(live, states, self._control(live, states, k)):
                 sc.plant.step(out.tau)
-                for name, v in (("q", q), ("dq", dq), ("tau", out.tau), ("flags", out.flags),
-                                ("cycles", out.cycles), ("updated", out.updated),
-                                ("p_d", out.p_d), ("R_d", out.R_d)):
-                    sc.record[name].append(v)
+                sc.record.add(q, dq, out)
         p, R = world.ee_p.copy(), world.ee_R.copy()
         for b in np.flatnonzero(active):
             self.scenes[b].frame += 1
@@ -185,10 +181,7 @@ class PlantExecutor:
 
     def result(self, b) -> dict:
         """Scene b's per-tick arrays in sim.closed_loop's OUT.npz layout (with the tool pose)."""
-        res = {k: np.array(v) for k, v in self.scenes[b].record.items()}
-        res["updated"] = res["updated"].astype(bool).reshape(len(res["q"]), -1)
-        res["t"] = np.arange(len(res["q"])) * self.ep.period
-        return with_poses(self.robot, res)
+        return self.scenes[b].record.arrays(self.robot, self.ep.period)
 
 
 def evaluate_split(model, ds, episodes, robot, ep: Episode, seed=0, progress=False,
@@ -463,11 +456,7 @@ def run(args) -> list:
     from policy.model import load_checkpoint
     from policy.train import load_sets
     torch.set_num_threads(1)
-    for name in ("kp", "kv", "kn", "damping", "threshold", "rate"):
-        v = getattr(args, name)
-        if not np.isfinite(v) or v < 0 or (name == "rate" and v == 0):
-            raise ValueError(f"--{name} must be finite and {'> 0' if name == 'rate' else '>= 0'}"
-                             f", got {v}")
+    check_nonnegative(args, ("kp", "kv", "kn", "damping", "threshold", "rate"))
     if args.max_steps is not None and args.max_steps < 1:
         raise ValueError(f"--max-steps must be >= 1, got {args.max_steps}")
     if args.per_family < 1:

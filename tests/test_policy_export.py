@@ -4,21 +4,15 @@ import pytest
 import torch
 
 from golden.trajectory import load_segments, save_segments
-from policy import data
 from policy.evaluate import rollout
 from policy.export import segments_of
-from policy.model import PolicyConfig, TrajectoryPolicy
 
 SEED = 11
 
 
 @pytest.fixture(scope="module")
-def scene():
-    print(f"data seed {SEED}, torch seed {SEED}")
-    ds = data.generate(SEED, {"test": 1})["test"]
-    torch.manual_seed(SEED)
-    model = TrajectoryPolicy(PolicyConfig(take=5, token_dim=16, hidden=32, layers=1,
-                                          head_hidden=32)).eval()
+def scene(tiny_policy):
+    ds, model = tiny_policy(SEED)
     with torch.no_grad():     # turn about world z only, as the demonstrations (and so the
         model.pose_heads.weights[-1][3:5] = 0.0    # trained policies) do: a fixed-axis segment
         model.pose_heads.biases[-1][3:5] = 0.0     # then represents the rotation exactly

@@ -2,12 +2,9 @@
 (sim/policy_loop.py)."""
 import numpy as np
 import pytest
-import torch
 
 from golden.robot import load_robot
 from golden.trajectory import WIDTH
-from policy import data
-from policy.model import PolicyConfig, TrajectoryPolicy
 from sim import closed_loop, policy_loop
 
 SEED = 13
@@ -15,12 +12,8 @@ FRAMES = 12
 
 
 @pytest.fixture(scope="module")
-def setup():
-    print(f"data seed {SEED}, torch seed {SEED}")
-    ds = data.generate(SEED, {"test": 1})["test"]
-    torch.manual_seed(SEED)
-    model = TrajectoryPolicy(PolicyConfig(take=5, token_dim=16, hidden=32, layers=1,
-                                          head_hidden=32)).eval()
+def setup(tiny_policy):
+    ds, model = tiny_policy(SEED)
     return ds, model, load_robot("panda")
 
 
@@ -59,8 +52,8 @@ def test_each_plan_is_one_segment_from_the_tool_pose_to_the_next_plan(setup):
     for a, b in zip(sc.segments[:-1], sc.segments[1:]):
         assert a.t_end == pytest.approx(b.t0, abs=1e-12)    # the next plan starts as one ends
     # frame f's ticks are ceil(f * 1000 / 30) ..: 12 frames are 400 ticks
-    assert len(sc.record["q"]) == ex.tick_of(FRAMES) == 400
-    assert np.array_equal(sc.record["q"][0], policy_loop.start_angles(
+    assert len(sc.record.lists["q"]) == ex.tick_of(FRAMES) == 400
+    assert np.array_equal(sc.record.lists["q"][0], policy_loop.start_angles(
         setup[2], setup[0].init_p[[1]], setup[0].init_R[[1]])[0])
 
 
@@ -132,7 +125,7 @@ def test_the_study_reads_a_recorded_scene_as_its_trajectory(setup, tmp_path, cap
     path, = policy_loop.record(ex, tmp_path, "test", [1])
     segments, q0 = study.trajectory(setup[2], study.POLICY + str(path))
     assert np.array_equal(segments, np.array([s.to_array() for s in ex.scenes[0].segments]))
-    assert np.array_equal(q0, ex.scenes[0].record["q"][0])
+    assert np.array_equal(q0, ex.scenes[0].record.lists["q"][0])
     not_a_scene = tmp_path / "segments_only.npz"
     np.savez(not_a_scene, segments=segments)
     assert study.main(["--scene", str(not_a_scene)]) == 2
