@@ -892,12 +892,16 @@ def sincos():
 
 @proof("frame_out", depth=24, fast=14)
 def frame_out():
-    """FrameOut (hw/host/frames.py) for a 1-joint arm (a frame of 1 + 1 + 3 = 5 words; the
-    Panda's is 11: the same RTL with W = 1 + n + 3).
+    """FrameOut (hw/host/frames.py) for a 1-joint arm (a frame of 1 + 1 + 3 + 1 = 6 words;
+    the Panda's is 12: the same RTL with W = 1 + n + 3 + 1).
 
     Proves: o (m_axis) is a stream source; every result taken becomes exactly one frame of W
     beats, TLAST on the last beat only, its header word RESULT_MAGIC << 16 | the seq taken
-    with it; result and seq are taken together and only between frames.
+    with it, its last word the CRC register of FrameOut's lib.crc Processor (CHECKSUM),
+    which is restarted when the result is taken and fed every beat before the last, as sent;
+    result and seq are taken together and only between frames. (The CRC arithmetic is
+    lib.crc's, checked against zlib.crc32 in tests/test_host_frames.py: a second Processor
+    in the harness made the solver prove two XOR networks equal, 20-30 s a step.)
     Assumes: result and seq are protocol-abiding sources; o.ready free.
     Covers: two frames out; a stall inside a frame."""
     from hw.host.frames import MAGIC_SHIFT, RESULT_MAGIC, FrameOut
@@ -905,6 +909,7 @@ def frame_out():
     no_reset(m)
     m.submodules.dut = f = FrameOut(1)
     W = f.words
+    crc = f.crc_unit
     taken_r, _ = drive_source(m, f.result, "result")
     taken_s, seqv = drive_source(m, f.seq, "seq")
     taken_o = check_sink(m, f.o, "o")
@@ -919,9 +924,13 @@ def frame_out():
         m.d.comb += [Assert(sending), Assert(f.o.payload.last == (beat == W - 1))]
         with m.If(beat == 0):
             m.d.comb += Assert(f.o.payload.data == ((RESULT_MAGIC << MAGIC_SHIFT) | seq))
+        with m.If(beat == W - 1):
+            m.d.comb += Assert(f.o.payload.data == crc.crc)
         m.d.sync += beat.eq(beat + 1)
         with m.If(beat == W - 1):
             m.d.sync += [sending.eq(0), frames.eq(frames + 1)]
+    m.d.comb += [Assert(crc.start == taken_r), Assert(crc.data == f.o.payload.data),
+                 Assert(crc.valid == (taken_o & (beat != W - 1)))]
     m.d.comb += Assert(f.o.valid == sending)
     m.d.comb += Cover(taken_o & f.o.payload.last & (frames == 1))
     return m
@@ -930,20 +939,33 @@ def frame_out():
 @proof("frame_in", depth=12, fast=9)
 def frame_in():
     """FrameIn (hw/host/frames.py) for a 1-joint arm, the mode (CONTROL.TRAJECTORY) free per
-    frame: frames of 1 + 3 words (trajectory) and 1 + 26 (host targets; at the depth here only
-    the short frames complete, the long ones are read part way).
+    frame: frames of 1 + 3 + 1 words (trajectory) and 1 + 26 + 1 (host targets; at the depth
+    here only the short frames complete, the long ones are read part way).
 
     Proves: steps is a stream source (valid holds, the whole step payload, seq and mode
-    stable while it waits); a step is offered only right after a beat with TLAST; while a
-    step is offered no beat is taken (i.ready low: back-pressure reaches the host).
+    stable while it waits); a step is offered only right after a beat with TLAST whose word
+    equalled the CRC register of FrameIn's lib.crc Processor (CHECKSUM), which is restarted
+    at each frame's first beat and fed every beat taken (the CRC arithmetic itself is
+    lib.crc's, checked against zlib.crc32 in tests/test_host_frames.py, as in frame_out);
+    while a step is offered no beat is taken (i.ready low: back-pressure reaches the host).
     Assumes: i is a protocol-abiding source; trajectory and run free.
-    Covers: a step offered, stalled and taken; a dropped frame."""
+    Covers: a step offered, stalled and taken; a dropped frame; a frame dropped for its
+    checksum."""
     from hw.host.frames import FrameIn
     from hw.taskspace.control_step import step_layout
     m = Module()
     no_reset(m)
     m.submodules.dut = f = FrameIn(1, step_layout(1))
     taken_i, _ = drive_source(m, f.i, "i")
+    crc = f.crc_unit
+    first = Signal(init=1)                  # the next beat starts a frame
+    matched = Signal()                      # the last TLAST beat was its frame's CRC
+    with m.If(taken_i):
+        m.d.sync += first.eq(f.i.payload.last)
+        with m.If(f.i.payload.last):
+            m.d.sync += matched.eq(~first & (f.i.payload.data == crc.crc))
+    m.d.comb += [Assert(crc.start == (taken_i & first)), Assert(crc.valid == taken_i),
+                 Assert(crc.data == f.i.payload.data)]
     m.d.comb += [f.trajectory.eq(AnySeq(1)), f.run.eq(AnySeq(1))]
     steps = f.steps
     m.d.comb += steps.ready.eq(AnySeq(1))
@@ -957,8 +979,9 @@ def frame_in():
     rose = Signal()
     m.d.sync += rose.eq(steps.valid)
     with m.If(steps.valid & ~rose):
-        m.d.comb += Assert(last_beat)
-    m.d.comb += [Cover(steps.valid & steps.ready & rose), Cover(f.dropped)]
+        m.d.comb += [Assert(last_beat), Assert(matched)]
+    m.d.comb += [Cover(steps.valid & steps.ready & rose), Cover(f.dropped),
+                 Cover(f.bad_checksum)]
     return m
 
 

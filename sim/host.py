@@ -11,7 +11,8 @@ import numpy as np
 from golden.fixed.taskspace import control_step as ts
 from golden.robot import load_robot
 from hw.build import verilog
-from hw.host.frames import RESULT_MAGIC, STATE_MAGIC, groups_word, result_words, state_words
+from hw.host.frames import (groups_word, result_body, result_frame_length, result_words,
+                            state_frame)
 from sim.runner import run_testbench
 from sim.step import factor_registers, model_step
 
@@ -20,27 +21,30 @@ MASK = (1 << 32) - 1
 
 
 def state_frames(words, trajectory=False) -> np.ndarray:
-    """Steps (sim.step.step_words) -> (B, L) state-frame words, header seq = step index."""
+    """Steps (sim.step.step_words) -> (B, L) state-frame words (checksum last), header seq =
+    step index."""
     B, n = words["q"].shape
-    rows = []
-    for b in range(B):
-        row = [(STATE_MAGIC << 16) | (b & 0xFFFF)]
-        for f, i in state_words(n, trajectory):
-            row.append(int(np.asarray(words[f][b]).reshape(-1)[i]) & MASK)
-        rows.append(row)
-    return np.array(rows, dtype=np.uint64)
+    return np.array([state_frame(b, _fields(words, b), n, trajectory) for b in range(B)],
+                    dtype=np.uint64)
+
+
+def _fields(words, b):
+    """Step b of sim.step.step_words' words as {field: flat words}."""
+    return {f: np.asarray(v[b]).reshape(-1) for f, v in words.items()
+            if f in ("q", "dq", "p_d", "R_d", "dx_d", "ddx_d", "tick")}
 
 
 def result_frames(robot, words) -> np.ndarray:
-    """The model's result frames for the steps (B, 1 + n + 3), the cycles word 0."""
+    """The model's result frames for the steps without their checksums (B, 1 + n + 3), the
+    cycles word 0 (the testbenches check a received frame's checksum, then compare the rest
+    with the cycles word zeroed)."""
     _, out = model_step(robot, words)
     B = len(out.tau)
     z = np.zeros(B, dtype=bool)
     expired = z if out.expired is None else out.expired
     early = z if out.early is None else out.early
-    rows = [[(RESULT_MAGIC << 16) | (b & 0xFFFF)] + [int(x) & MASK for x in out.tau[b]]
-            + [int(out.flags[b]), 0, groups_word(out.updated[b], expired[b], early[b])]
-            for b in range(B)]
+    rows = [result_body(b, out.tau[b], out.flags[b], 0,
+                        groups_word(out.updated[b], expired[b], early[b])) for b in range(B)]
     return np.array(rows, dtype=np.uint64)
 
 
@@ -177,10 +181,8 @@ class SimBus:
 
 
 def state_beats(words, b, trajectory, seq):
-    """Step b of `words` (sim.step.step_words) as a state frame's beats."""
-    fields = [(STATE_MAGIC << 16) | seq]
-    for f, i in state_words(len(words["q"][b]), trajectory):
-        fields.append(int(np.asarray(words[f][b]).reshape(-1)[i]))
+    """Step b of `words` (sim.step.step_words) as a state frame's beats (data, last)."""
+    fields = state_frame(seq, _fields(words, b), len(words["q"][b]), trajectory)
     return [(x, int(k == len(fields) - 1)) for k, x in enumerate(fields)]
 
 
@@ -204,7 +206,7 @@ def bus_timing(robot, seed=1) -> dict:
     dut = CorkiAxi(fixed_constants(robot))
     bus = SimBus(dut, random.Random(seed))
     beats = state_beats(words, 0, False, 0)
-    W = 1 + len(result_words(robot.n))
+    W = result_frame_length(robot.n)
     got = {}
 
     async def host(ctx):

@@ -5,7 +5,7 @@ s_axis_*, AxiStreamSink on m_axis_*, random pauses on every channel.
 Driven by environment variables (set by sim/host.py, which computes the model's answers):
     CORKI_VECTORS  npz: `config_addr`, `config_value` (register writes before the first
                    frame), `frames` (B, L) uint32 state-frame words (header first), `expect`
-                   (B, W) the result frames' words with the cycles word set to 0, `cycles_word`
+                   (B, W) the result frames' words, no checksum, the cycles word 0, `cycles_word`
                    (its index), `poll_addr` (registers read at random while frames flow),
                    `idle_addr` (a register written at random meanwhile: THRESHOLD, gate off),
                    `steps_lo`, `dropped`, `bus_errors`, `status`, `kp0` (offsets),
@@ -84,12 +84,23 @@ async def configure(master, vec):
         assert await write(master, addr, int(value)) == OKAY, f"config write {int(addr):#x}"
 
 
+def opened(words, n):
+    """A received result frame's words without its checksum (hw.host.frames.open_result: the
+    length, magic and checksum must be right, or the test fails saying which)."""
+    from hw.host.frames import open_result
+    try:
+        return open_result(words, n)
+    except ValueError as e:
+        raise AssertionError(f"{e}: {[hex(w) for w in words]}") from None
+
+
 async def receive(sink, count, cycles_word):
-    """`count` result frames -> (frames with the cycles word zeroed, their cycles words)."""
+    """`count` result frames -> (frames without their checksums (checked) and with the cycles
+    word zeroed, their cycles words)."""
     got, cyc = [], []
     for _ in range(count):
         frame = await sink.recv()
-        words = to_words(bytes(frame.tdata))
+        words = opened(to_words(bytes(frame.tdata)), cycles_word - 2)   # header, tau, flags
         cyc.append(words[cycles_word] if len(words) > cycles_word else None)
         if len(words) > cycles_word:
             words[cycles_word] = 0
@@ -173,7 +184,9 @@ async def bad_input(dut):
     bad_frames = [good[0][:-3],                             # too short
                   good[0] + [0x12345678, 0x9ABCDEF0],       # too long
                   [0xDEAD0000 | 1] + good[0][1:],           # wrong magic
-                  good[0][:1]]                              # a header alone
+                  good[0][:1],                              # a header alone
+                  good[0][:-1] + [good[0][-1] ^ 1],         # a wrong checksum
+                  [good[0][0]] + [good[0][1] ^ 1 << 7] + good[0][2:]]    # a flipped q bit
     k = 0
     for bad in bad_frames:
         await source.send(AxiStreamFrame(to_bytes(bad)))

@@ -63,7 +63,7 @@ class Soak:
         from golden.fixed.taskspace import control_step as ts
         from golden.fixed.taskspace import gate as gate_model
         from golden.robot import load_robot
-        from hw.host.frames import result_words, state_words
+        from hw.host.frames import open_result, result_frame_length, state_words
         from hw.host.registers import register_map
         self.dut, self.seed, self.faults = dut, seed, faults
         self.fault_rate = float(os.environ.get("CORKI_SOAK_FAULT_RATE", "0.35"))
@@ -76,7 +76,8 @@ class Soak:
         self.regmap = register_map(self.robot)
         self.reg = {r.name: r for r in self.regmap}
         self.swords = state_words(self.n, False)
-        self.W = 1 + len(result_words(self.n))
+        self.W = result_frame_length(self.n)      # a received frame, checksum included
+        self.open_result = open_result
         self.cw = 1 + self.n + 1                  # the cycles word
         self.poses, self.h = phases
         st = self.reg["STATUS"]
@@ -165,10 +166,10 @@ class Soak:
         return w
 
     def frame_of(self, w, b, seq):
-        row = [(0x5354 << 16) | (seq & 0xFFFF)]
-        for f, i in self.swords:
-            row.append(int(np.asarray(w[f][b]).reshape(-1)[i]) & MASK)
-        return row
+        """Step b of the words w as a state frame, sealed with its checksum."""
+        from hw.host.frames import state_frame
+        return state_frame(seq, {f: np.asarray(w[f][b]).reshape(-1) for f in ("q", "dq", "p_d",
+                                 "R_d", "dx_d", "ddx_d")}, self.n, False)
 
     def words_of(self, frames):
         """State frames (as the accelerator reads them) -> the model's words dict."""
@@ -185,20 +186,20 @@ class Soak:
     def model(self, frames, carry):
         """The model's result frames (cycles word 0) for state frames run in order from
         `carry` (updated in place)."""
-        from hw.host.frames import groups_word
+        from hw.host.frames import groups_word, result_body
         from sim.step import model_step
         if not frames:
             return [], None
         _, out = model_step(self.robot, self.words_of(frames), carry)
         res = []
         for b, fr in enumerate(frames):
-            res.append([(0x5245 << 16) | (fr[0] & 0xFFFF)] + [int(x) & MASK for x in out.tau[b]]
-                       + [int(out.flags[b]), 0, groups_word(out.updated[b], 0, 0)])
+            res.append(result_body(fr[0], out.tau[b], out.flags[b], 0,
+                                   groups_word(out.updated[b], 0, 0)))
         return res, out
 
     # ---- faults --------------------------------------------------------------------------
     FRAME_FAULTS = ("flip_q", "flip_dq", "flip_target", "stuck_q", "stuck_dq", "stuck_target",
-                    "flip_seq", "flip_magic", "short", "long", "cut_no_tlast")
+                    "flip_seq", "flip_checksum", "flip_magic", "short", "long", "cut_no_tlast")
 
     def field_range(self, which):
         idx = [1 + j for j, (f, _) in enumerate(self.swords)
@@ -206,8 +207,21 @@ class Soak:
         return idx
 
     def corrupt(self, frame, kind):
-        """-> (list of beats lists to send, the frame the accelerator reads or None (dropped))."""
+        """-> (list of beats lists to send, the frame the accelerator reads or None (dropped)).
+        A frame of the right length and magic is read when its checksum word is the CRC of
+        its other words (hw.host.frames.checksum: what FrameIn computes), else dropped."""
+        from hw.host.frames import checksum
+        sends, fr = self._corrupted(frame, kind)
+        if fr is not None and checksum(fr[:-1]) != fr[-1]:
+            fr = None
+        return sends, fr
+
+    def _corrupted(self, frame, kind):
         fr = list(frame)
+        self.hit = ""
+        if kind == "flip_checksum":
+            fr[-1] ^= 1 << self.rng.randrange(32)
+            return [fr], fr
         if kind.startswith(("flip_", "stuck_")) and kind not in ("flip_seq", "flip_magic"):
             word = self.rng.choice(self.field_range(kind.split("_")[1]))
             bit = self.rng.randrange(32)
@@ -311,10 +325,13 @@ class Soak:
         seqs_exp = [e[0] & 0xFFFF for e in expect]
         seqs_got = [g[0] & 0xFFFF if g else None for g in got]
         ok = 0
-        for g in got:
-            if len(g) != self.W:
+        for idx, g in enumerate(got):       # length, magic and checksum; then without it
+            try:
+                got[idx] = self.open_result(g, self.n)
+            except ValueError as e:
                 self.stats["mismatches"] += 1
-                self.error(f"{what}: a result frame of {len(g)} words")
+                self.error(f"{what}: {e}")
+                got[idx] = g[:-1]
         # positional match on the seq order
         k = 0
         matched = []
@@ -453,10 +470,13 @@ class Soak:
         if fault in ("flip_magic", "short", "long", "cut_no_tlast"):
             self.count(self.detected, f"{fault}:FRAME_ERROR (dropped, counted)")
             return
+        if any(r is None for r in reads):       # a value fault the checksum caught
+            self.count(self.detected, f"{fault}:{self.hit}checksum (dropped, counted)")
+            return
         if fault == "flip_seq":
             self.count(self.detected, f"{fault}:seq check (host)")
             return
-        # a value fault: the step the accelerator ran vs the clean one
+        # a value fault past the checksum: the step the accelerator ran vs the clean one
         k = next(j for j, (f, r) in enumerate(zip(frames, reads)) if r is not None and f != r) \
             if any(r is not None and f != r for f, r in zip(frames, reads)) else None
         if k is None:
@@ -565,7 +585,9 @@ class Soak:
         else:
             await self.soft_reset()                    # the segment is forgotten
             await self.wr("CONTROL", self.control_word(trajectory=True))
-            traj = frame[:1 + 2 * self.n] + [0]
+            from hw.host.frames import state_frame
+            traj = state_frame(frame[0] & 0xFFFF, {"q": w["q"][0], "dq": w["dq"][0],
+                                                  "tick": [0]}, self.n, True)
             await self.source.send(AxiStreamFrame(to_bytes(traj)))
         start = self.cycle
         self.stats["frames_sent"] += 1

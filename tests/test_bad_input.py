@@ -252,7 +252,9 @@ def test_driver_sends_states_beyond_the_joint_limits_for_the_hardware_to_clamp_a
     from hw.host.driver import Corki
     drv = Corki(PANDA, RecordingBackend())
     frame = drv.state_frame(PANDA.q_max + 0.5, 3 * PANDA.dq_max, *_targets())
-    assert len(frame) == 1 + 2 * PANDA.n + 3 + 9 + 6 + 6
+    from hw.host.frames import checksum
+    assert len(frame) == 1 + 2 * PANDA.n + 3 + 9 + 6 + 6 + 1      # header, words, checksum
+    assert frame[-1] == checksum(frame[:-1])
 
 
 @pytest.mark.parametrize("tick", [None, 1.5, NAN, 1 << 31, -(1 << 31) - 1])
@@ -293,7 +295,7 @@ needs_verilator = pytest.mark.skipif("verilator" not in available_simulators(),
 def run_raw(words, pre=None, seed=SEED, statuses=False):
     """corki_axi on Verilator: the registers set for `words` (sim.host.config_writes), then for
     each frame b its raw register writes pre[b] [(offset, value)], the frame, its result, STATUS
-    read and cleared -> (result frames (B, W) ints, the OR of the STATUS reads; or with
+    read and cleared -> (result frames (B, W) ints, checksums checked and left off, the OR of the STATUS reads; or with
     statuses=True, each frame's STATUS (B,))."""
     from hw.build import verilog
     from hw.host.registers import register_map
@@ -317,7 +319,8 @@ def run_raw(words, pre=None, seed=SEED, statuses=False):
                         "sim.tb_bad_input", vec, {"CORKI_SEED": str(seed),
                                                    "CORKI_PAUSE": "0.3"}, "raw_frames", "badin")
     assert res["tests"] == 1 and res["fails"] == 0, f"cocotb failures, see {res['results']}"
-    frames = res["rtl"]["frames"].astype(np.int64)
+    from hw.host.frames import open_result      # each checksum checked, then left off
+    frames = np.array([open_result(row, PANDA.n) for row in res["rtl"]["frames"]], np.int64)
     if statuses:
         return frames, res["rtl"]["statuses"].astype(np.int64)
     return frames, int(res["rtl"]["status"])
@@ -326,11 +329,11 @@ def run_raw(words, pre=None, seed=SEED, statuses=False):
 def model_frames(words, seqs):
     """The model's result frames for `words` (each from reset: gate and rate limit off, so
     every step stands alone), the cycles word 0."""
-    from hw.host.frames import RESULT_MAGIC, groups_word
+    from hw.host.frames import groups_word, result_body
     from sim.step import model_step
     _, out = model_step(PANDA, words)
-    return np.array([[(RESULT_MAGIC << 16) | s] + [int(x) & MASK for x in out.tau[b]]
-                     + [int(out.flags[b]), 0, groups_word(out.updated[b], 0, 0)]
+    return np.array([result_body(s, out.tau[b], out.flags[b], 0,
+                                 groups_word(out.updated[b], 0, 0))
                      for b, s in enumerate(seqs)], np.int64), out
 
 

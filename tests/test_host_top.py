@@ -13,7 +13,8 @@ from golden.fixed.taskspace import control_step as ts
 from golden.fixed.taskspace.trajectory import SEGMENT_WORDS, pack_segment
 from golden.robot import load_robot
 from golden.tsctc import terms
-from hw.host.frames import RESULT_MAGIC, STATE_MAGIC, groups_word, result_words, state_words
+from hw.host.frames import (RESULT_MAGIC, STATE_MAGIC, groups_word, open_result,
+                            result_frame_length, state_words)
 from hw.host.top import CorkiAxi
 from sim.host import SimBus as Bus, state_beats
 from sim.step import model_step, step_words, with_trajectory
@@ -29,7 +30,7 @@ def run_top(robot, frames, setup=None, expect=None, stall_out=0.3, cycles=20000)
     rng = random.Random(SEED)
     bus = Bus(dut, rng)
     frames_out, cur = [], []
-    W = 1 + len(result_words(robot.n))
+    W = result_frame_length(robot.n)
     expect = len(frames) if expect is None else expect
     state = {}
 
@@ -79,7 +80,9 @@ def expected_frames(robot, words, seqs):
 
 
 def without_cycles(frame, n):
-    """A result frame without its cycles word (the model has no clock)."""
+    """A result frame without its checksum (checked: open_result raises on a wrong one) and
+    its cycles word (the model has no clock)."""
+    frame = open_result(frame, n)
     return frame[:1 + n + 1] + frame[1 + n + 2:]
 
 
@@ -179,7 +182,7 @@ def test_soft_reset_during_a_result_frame_lets_it_end_with_its_tlast():
     words = random_steps(robot, 1, np.random.default_rng(SEED + 3))
     dut = CorkiAxi(fixed_constants(robot))
     bus = Bus(dut, random.Random(SEED))
-    W = 1 + len(result_words(robot.n))
+    W = result_frame_length(robot.n)
     beats_out = []
     ctl = bus.regs["CONTROL"]
 

@@ -36,7 +36,7 @@ from golden.fixed.datapath.formats import TORQUE
 from golden.fixed.taskspace import control_step as ts
 from golden.fixed.taskspace.gate import GROUP_NAMES
 from golden.fixed.taskspace.trajectory import SEGMENT_WORDS, pack_segment
-from hw.host.frames import RESULT_MAGIC, STATE_MAGIC, SEQ_BITS, result_words, state_words
+from hw.host.frames import SEQ_BITS, open_result, state_frame
 from hw.host.registers import register_map
 
 MASK = (1 << 32) - 1
@@ -190,14 +190,17 @@ class Corki:
             words.update(p_d=pd[0], R_d=Rd[0].reshape(-1), dx_d=dxd[0], ddx_d=ddxd[0])
         seq = self.seq
         self.seq = (self.seq + 1) % (1 << SEQ_BITS)
-        return [(STATE_MAGIC << 16) | seq] + [
-            int(np.asarray(words[f]).reshape(-1)[i]) & MASK
-            for f, i in state_words(self.n, self.trajectory)]
+        return state_frame(seq, {f: np.asarray(v).reshape(-1) for f, v in words.items()},
+                           self.n, self.trajectory)
 
     def decode(self, words) -> StepResult:
-        """A result frame's words -> StepResult (a malformed one raises)."""
-        if len(words) != 1 + len(result_words(self.n)) or words[0] >> 16 != RESULT_MAGIC:
-            raise RuntimeError(f"malformed result frame: {[hex(w) for w in words]}")
+        """A result frame's words -> StepResult (a malformed one, or one whose checksum is
+        wrong, raises RuntimeError)."""
+        try:
+            words = open_result(words, self.n)
+        except ValueError as e:
+            raise RuntimeError(f"malformed result frame ({e}): {[hex(w) for w in words]}") \
+                from None
         n, G = self.n, len(GROUP_NAMES)
         tau = np.array([_signed(w) for w in words[1:1 + n]], dtype=np.int64)
         flags, cycles, groups = words[1 + n:]

@@ -1,7 +1,9 @@
 """AXI4-Stream frames between the host and the accelerator: state frames in, result frames out.
 
 The frame format (docs/REGISTERS.md is generated from `markdown`): 32-bit words, TLAST on the
-last word of a frame.
+last word of a frame, and that last word is the frame's checksum: CRC-32 (CHECKSUM, the
+Ethernet / zlib CRC) of every word before it, each word least-significant byte first, so a
+host computes it with zlib.crc32 of the words as little-endian bytes (`checksum`).
 
     state frame  header (STATE_MAGIC << 16 | seq), q[n] (ANGLE words), dq[n] (JOINT_VEL), then
                  with CONTROL.TRAJECTORY = 0 the targets p_d[3] (POS), R_d[9] (ROT, row-major),
@@ -11,18 +13,23 @@ last word of a frame.
                  the clamp and the rate limit), flags (golden.fixed.datapath.formats FLAG_*),
                  cycles (state accepted -> tau valid), groups (bit g: matrix group g recomputed,
                  golden.fixed.taskspace.gate.GROUP_NAMES; then expired, early)
+    both         then the checksum word (TLAST)
 
-A state frame with a wrong magic, or whose TLAST comes before or after its last word, is
-dropped whole (the words up to its TLAST are consumed) and reported on `dropped` (one pulse per
+A state frame with a wrong magic, a wrong checksum, or whose TLAST comes before or after its
+checksum word, is dropped whole (the words up to its TLAST are consumed) and reported on `dropped` (one pulse per
 frame: the top counts them and sets STATUS.FRAME_ERROR); the next frame is read from its header
-on. The word count is fixed by the mode sampled at the frame's header, so a host that changes
+on. The checksum makes any corruption of up to 32 bits in a row of a frame (every single or
+double bit flip, every stuck-at bit that changes a word) a dropped frame instead of a step on
+wrong values. The word count is fixed by the mode sampled at the frame's header, so a host that changes
 CONTROL.TRAJECTORY between frames gets the new length from the next header on, and the step
 uses the frame's mode (FrameIn.mode), whatever the register says by the time it runs.
 """
 from __future__ import annotations
 
+import zlib
+
 from amaranth.hdl import Array, Module, Mux, Signal, unsigned
-from amaranth.lib import data, enum, stream, wiring
+from amaranth.lib import crc, data, enum, stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from golden.fixed.datapath.formats import FLAG_BITS, WORD
@@ -33,6 +40,10 @@ STATE_MAGIC = 0x5354        # "ST"
 RESULT_MAGIC = 0x5245       # "RE"
 SEQ_BITS = 16               # the header's low half: the host's frame number, echoed
 MAGIC_SHIFT = 16
+WORD_MASK = (1 << WORD) - 1
+#: the frames' checksum: CRC-32 with the Ethernet parameters over 32-bit words (reflected
+#: input, so a word goes in least-significant byte first: zlib.crc32 of little-endian bytes)
+CHECKSUM = crc.catalog.CRC32_ETHERNET(WORD)
 
 #: an AXI4-Stream beat of a 32-bit stream with TLAST (TKEEP / TSTRB all ones, not carried)
 BEAT = data.StructLayout({"data": unsigned(WORD), "last": 1})
@@ -51,6 +62,56 @@ def result_words(n) -> list:
     return [f"tau{i}" for i in range(n)] + ["flags", "cycles", "groups"]
 
 
+def state_frame_length(n, trajectory) -> int:
+    """Words in a state frame: header, state_words, checksum."""
+    return 1 + len(state_words(n, trajectory)) + 1
+
+
+def result_frame_length(n) -> int:
+    """Words in a result frame: header, result_words, checksum."""
+    return 1 + len(result_words(n)) + 1
+
+
+def checksum(words) -> int:
+    """The checksum word of a frame whose words before it are `words` (CHECKSUM's CRC-32;
+    zlib's, which is the same CRC, computes it fast)."""
+    return zlib.crc32(b"".join((int(w) & WORD_MASK).to_bytes(4, "little") for w in words))
+
+
+def sealed(words) -> list:
+    """A frame's words (header first, no checksum) with its checksum word appended."""
+    words = [int(w) & WORD_MASK for w in words]
+    return words + [checksum(words)]
+
+
+def state_frame(seq, fields, n, trajectory) -> list:
+    """A state frame's words, header to checksum. fields: {name: words (ints, any sign: the
+    low 32 bits are sent)} holding every state_words(n, trajectory) field."""
+    return sealed([(STATE_MAGIC << MAGIC_SHIFT) | (int(seq) & ((1 << SEQ_BITS) - 1))]
+                  + [int(list(fields[f])[i]) for f, i in state_words(n, trajectory)])
+
+
+def result_body(seq, tau, flags, cycles, groups) -> list:
+    """A result frame's words without its checksum (what the RTL's frame says before it)."""
+    return ([(RESULT_MAGIC << MAGIC_SHIFT) | (int(seq) & ((1 << SEQ_BITS) - 1))]
+            + [int(x) & WORD_MASK for x in tau] + [int(flags), int(cycles), int(groups)])
+
+
+def open_result(words, n) -> list:
+    """A received result frame -> its words without the checksum; ValueError (saying which)
+    if its length, magic or checksum is wrong."""
+    words = [int(w) for w in words]
+    if len(words) != result_frame_length(n):
+        raise ValueError(f"a result frame of {len(words)} words, not {result_frame_length(n)}")
+    if words[0] >> MAGIC_SHIFT != RESULT_MAGIC:
+        raise ValueError(f"a result frame with header {words[0]:#010x} (magic not "
+                         f"{RESULT_MAGIC:#06x})")
+    if checksum(words[:-1]) != words[-1]:
+        raise ValueError(f"a result frame whose checksum {words[-1]:#010x} is not its words' "
+                         f"{checksum(words[:-1]):#010x}")
+    return words[:-1]
+
+
 def result_layout(n):
     """What FrameOut serialises (ControlStep's result minus the exposed registers)."""
     return data.StructLayout({"tau": data.ArrayLayout(unsigned(WORD), n),
@@ -63,11 +124,12 @@ def groups_word(updated, expired, early):
     return int(updated) | int(expired) << len(GROUP_NAMES) | int(early) << (len(GROUP_NAMES) + 1)
 
 
-class _In(enum.Enum, shape=2):
+class _In(enum.Enum, shape=3):
     HEADER = 0
     WORDS = 1
-    DRAIN = 2                   # a malformed frame: consume up to its TLAST
-    OFFER = 3                   # a whole frame waits for the step stream
+    CHECKSUM = 2                # the payload is in: the next word must be its checksum, TLAST
+    DRAIN = 3                   # a malformed frame: consume up to its TLAST
+    OFFER = 4                   # a whole frame waits for the step stream
 
 
 class FrameIn(wiring.Component):
@@ -84,24 +146,31 @@ class FrameIn(wiring.Component):
         trajectory  In  CONTROL.TRAJECTORY, sampled at each header
         run         In  CONTROL.RUN: 0 holds i.ready low (the host's stream stalls)
         dropped     Out one-cycle pulse per dropped (malformed) frame
+        bad_checksum Out one-cycle pulse when the frame dropped had the right length and a
+                        wrong checksum (with `dropped`)
         busy        Out a frame is being read, drained or offered (a header was taken and
                         the frame is neither offered-and-taken nor dropped yet)
+    Checksum: a lib.crc Processor (CHECKSUM) takes every word from the header on; at the last
+    word its register holds the CRC of the words before, compared with the word.
     Timing: one word a cycle while i.ready; a complete frame is offered the cycle after its
-    last word and i.ready stays low until `steps` takes it (one frame buffered: back-pressure
+    checksum word and i.ready stays low until `steps` takes it (one frame buffered: back-pressure
     reaches the host, nothing is lost or duplicated).
     """
 
     def __init__(self, n, step_layout):
         self.n = n
         self.lengths = {t: len(state_words(n, t)) for t in (False, True)}
+        #: the lib.crc Processor of the frame's words (made here so a proof can name its register)
+        self.crc_unit = CHECKSUM.create()
         super().__init__({"i": In(stream.Signature(BEAT)),
                           "steps": Out(stream.Signature(step_layout)),
                           "seq": Out(SEQ_BITS), "mode": Out(1), "trajectory": In(1),
                           "run": In(1),
-                          "dropped": Out(1), "busy": Out(1)})
+                          "dropped": Out(1), "bad_checksum": Out(1), "busy": Out(1)})
 
     def elaborate(self, platform):
         m = Module()
+        m.submodules.checksum = check = self.crc_unit
         n = self.n
         longest = max(self.lengths.values())
         state = Signal(_In)
@@ -115,6 +184,8 @@ class FrameIn(wiring.Component):
         m.d.comb += last_k.eq(Mux(traj, self.lengths[True] - 1, self.lengths[False] - 1))
 
         m.d.comb += self.i.ready.eq(self.run & (state != _In.OFFER))
+        m.d.comb += [check.start.eq(take & (state == _In.HEADER)), check.valid.eq(take),
+                     check.data.eq(beat.data)]
         with m.If(take):
             with m.Switch(state):
                 with m.Case(_In.HEADER):
@@ -133,12 +204,18 @@ class FrameIn(wiring.Component):
                             with m.Case(j):
                                 m.d.sync += buf[j].eq(beat.data)
                     m.d.sync += k.eq(k + 1)
-                    with m.If((k == last_k) & beat.last):
-                        m.d.sync += state.eq(_In.OFFER)
-                    with m.Elif(k == last_k):       # too long: no TLAST on the last word
-                        m.d.sync += state.eq(_In.DRAIN)
-                    with m.Elif(beat.last):         # too short
+                    with m.If(beat.last):           # too short: no checksum word
                         m.d.comb += self.dropped.eq(1)
+                        m.d.sync += state.eq(_In.HEADER)
+                    with m.Elif(k == last_k):
+                        m.d.sync += state.eq(_In.CHECKSUM)
+                with m.Case(_In.CHECKSUM):
+                    with m.If(~beat.last):          # too long: no TLAST on the checksum word
+                        m.d.sync += state.eq(_In.DRAIN)
+                    with m.Elif(beat.data == check.crc):
+                        m.d.sync += state.eq(_In.OFFER)
+                    with m.Else():
+                        m.d.comb += [self.dropped.eq(1), self.bad_checksum.eq(1)]
                         m.d.sync += state.eq(_In.HEADER)
                 with m.Case(_In.DRAIN):
                     with m.If(beat.last):
@@ -164,23 +241,27 @@ class FrameOut(wiring.Component):
     Ports:
         result  In  stream result_layout(n) (ControlStep's result, the registers left out)
         seq     In  stream unsigned(SEQ_BITS): the seq of the result's state frame (in order)
-        o       Out stream BEAT (m_axis): 1 + n + 3 words, last on the final one
+        o       Out stream BEAT (m_axis): result_frame_length(n) = 1 + n + 3 + 1 words, the
+                        last the checksum (a lib.crc Processor over the words as they go out)
     Timing: a result and its seq are taken together when no frame is being sent, then one
-    word a cycle while o.ready (a frame of the Panda: 11 cycles); nothing is taken while a
+    word a cycle while o.ready (a frame of the Panda: 12 cycles); nothing is taken while a
     frame is out, so back-pressure on m_axis reaches ControlStep's result stream.
     """
 
     def __init__(self, n):
         self.n = n
-        self.words = 1 + len(result_words(n))
+        self.words = result_frame_length(n)
+        #: the lib.crc Processor of the words sent (made here so a proof can name its register)
+        self.crc_unit = CHECKSUM.create()
         super().__init__({"result": In(stream.Signature(result_layout(n))),
                           "seq": In(stream.Signature(unsigned(SEQ_BITS))),
                           "o": Out(stream.Signature(BEAT))})
 
     def elaborate(self, platform):
         m = Module()
+        m.submodules.checksum = check = self.crc_unit
         n, W = self.n, self.words
-        frame = [Signal(WORD, name=f"word{j}") for j in range(W)]
+        frame = [Signal(WORD, name=f"word{j}") for j in range(W - 1)]
         k = Signal(range(W + 1))
         sending = Signal()
         r = self.result.payload
@@ -193,8 +274,13 @@ class FrameOut(wiring.Component):
                      + [r.flags, r.cycles, r.updated | (r.expired << G) | (r.early << (G + 1))])
             m.d.sync += [w.eq(v) for w, v in zip(frame, words)]
             m.d.sync += [sending.eq(1), k.eq(0)]
-        m.d.comb += [self.o.valid.eq(sending), self.o.payload.data.eq(Array(frame)[k]),
-                     self.o.payload.last.eq(k == W - 1)]
+        # The checksum word is the CRC of the words sent before it (the Processor's register
+        # is updated the cycle after each one goes, so it is ready at k = W - 1).
+        m.d.comb += [self.o.valid.eq(sending),
+                     self.o.payload.data.eq(Mux(k == W - 1, check.crc, Array(frame)[k])),
+                     self.o.payload.last.eq(k == W - 1),
+                     check.start.eq(load), check.data.eq(self.o.payload.data),
+                     check.valid.eq(self.o.valid & self.o.ready & (k != W - 1))]
         with m.If(self.o.valid & self.o.ready):
             m.d.sync += k.eq(k + 1)
             with m.If(k == W - 1):
@@ -206,9 +292,9 @@ def markdown(n) -> str:
     """The frame-format section of docs/REGISTERS.md for an arm with n joints."""
     def table(words):
         return "\n".join(f"| {j} | {w} |" for j, w in enumerate(words))
-    host = ["header"] + [f"{f}[{i}]" for f, i in state_words(n, False)]
-    traj = ["header"] + [f"{f}[{i}]" for f, i in state_words(n, True)]
-    res = ["header"] + result_words(n)
+    host = ["header"] + [f"{f}[{i}]" for f, i in state_words(n, False)] + ["checksum"]
+    traj = ["header"] + [f"{f}[{i}]" for f, i in state_words(n, True)] + ["checksum"]
+    res = ["header"] + result_words(n) + ["checksum"]
     return "\n".join([
         "## Frames (AXI4-Stream, 32-bit words, TLAST on the last)",
         "",
@@ -222,6 +308,9 @@ def markdown(n) -> str:
         "", "| word | field |", "|---|---|", table(res), "",
         "`groups`: bit g = matrix group g recomputed (" + ", ".join(GROUP_NAMES)
         + f"), bit {len(GROUP_NAMES)} expired, bit {len(GROUP_NAMES) + 1} early.",
-        "A state frame with a wrong magic or a TLAST before or after its last word is dropped "
-        "whole (DROPPED_FRAMES counts it, STATUS.FRAME_ERROR is set); the next frame is read "
-        "from its header on.", ""])
+        "`checksum`: CRC-32 (Ethernet parameters, as zlib.crc32) of the frame's words before "
+        "it, each word least-significant byte first; the accelerator checks it on state frames "
+        "and sends it on result frames (`hw.host.frames.checksum`).",
+        "A state frame with a wrong magic, a wrong checksum or a TLAST before or after its "
+        "checksum word is dropped whole (DROPPED_FRAMES counts it, STATUS.FRAME_ERROR is set); "
+        "the next frame is read from its header on.", ""])

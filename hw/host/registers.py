@@ -358,7 +358,8 @@ def register_map(robot) -> RegisterMap:
     )
     status = (
         *_flag_fields(),
-        Field("FRAME_ERROR", FLAG_BITS, 1, "sticky: a malformed state frame was dropped", "w1c"),
+        Field("FRAME_ERROR", FLAG_BITS, 1,
+              "sticky: a state frame was dropped (malformed or its checksum wrong)", "w1c"),
         Field("BUS_ERROR", FLAG_BITS + 1, 1, "sticky: a bus access was answered SLVERR or DECERR",
               "w1c"),
         Field("WATCHDOG", FLAG_BITS + 2, 1, "sticky: the watchdog tripped (WATCHDOG_TRIPS "
@@ -416,7 +417,7 @@ def register_map(robot) -> RegisterMap:
         Register("SKIPS", 0x0A0, "ro", COUNTER_BITS, 0, groups, elements=gate.GROUP_NAMES,
                  doc=f"steps that reused each matrix group ({group_names})"),
         Register("DROPPED_FRAMES", 0x0B0, "ro", COUNTER_BITS, 0,
-                 doc="malformed state frames dropped"),
+                 doc="state frames dropped (malformed or a wrong checksum)"),
         Register("BUS_ERRORS", 0x0B4, "ro", COUNTER_BITS, 0, source="slave",
                  doc="bus accesses answered SLVERR or DECERR (saturates)"),
         Register("WATCHDOG_TRIPS", 0x0B8, "ro", COUNTER_BITS, 0,
