@@ -257,6 +257,27 @@ def test_driver_sends_states_beyond_the_joint_limits_for_the_hardware_to_clamp_a
     assert frame[-1] == checksum(frame[:-1])
 
 
+def test_driver_decodes_a_sealed_result_frame_and_refuses_one_with_any_bit_flipped():
+    """A result frame changed on the way (any one bit of any word, the checksum's included)
+    is refused in one line naming the fault; the same frame unchanged decodes to its words."""
+    import random
+    from hw.host.driver import Corki
+    from hw.host.frames import result_body, sealed
+    drv = Corki(PANDA, RecordingBackend())
+    tau = [5, -7, 1 << 20, 0, -1, 3, 2][:PANDA.n]
+    frame = sealed(result_body(9, tau, 0x41, 376, 0b101))
+    got = drv.decode(frame)
+    assert list(got.tau_words) == tau and (got.flags, got.cycles, got.seq) == (0x41, 376, 9)
+    rng = random.Random(77)
+    print("seed=77")
+    for word in range(len(frame)):
+        bad = list(frame)
+        bad[word] ^= 1 << rng.randrange(32)
+        with pytest.raises(RuntimeError) as exc:
+            drv.decode(bad)
+        assert "malformed result frame" in one_line(exc.value)
+
+
 @pytest.mark.parametrize("tick", [None, 1.5, NAN, 1 << 31, -(1 << 31) - 1])
 def test_driver_refuses_a_trajectory_step_without_a_32_bit_integer_tick(tick):
     from hw.host.driver import Corki
