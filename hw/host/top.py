@@ -25,8 +25,8 @@ without progress (`_watchdog`), counted in WATCHDOG_TRIPS and flagged in STATUS.
 CLEAR_COUNTERS zeroes STEPS, CYCLES_LAST, CYCLES_MAX, DROPPED_FRAMES, BUS_ERRORS,
 WATCHDOG_TRIPS and LOST_STEPS (UPDATES / SKIPS are the gate's own and clear with SOFT_RESET).
 STATUS collects every result's flags, FRAME_ERROR (a dropped frame) and WATCHDOG. Latency added to a
-step by the framing: the state frame's words (one a cycle) before it, the result frame's
-(1 + n + 3) after it.
+step by the framing: the state frame's words (one a cycle, its checksum last) before it, the
+result frame's (1 + n + 3 + 1, hw.host.frames.result_frame_length) after it.
 """
 from __future__ import annotations
 
