@@ -150,8 +150,9 @@ class FrameIn(wiring.Component):
                         wrong checksum (with `dropped`)
         busy        Out a frame is being read, drained or offered (a header was taken and
                         the frame is neither offered-and-taken nor dropped yet)
-    Checksum: a lib.crc Processor (CHECKSUM) takes every word from the header on; at the last
-    word its register holds the CRC of the words before, compared with the word.
+    Checksum: a lib.crc Processor (CHECKSUM, the attribute `crc_unit`) takes every word from
+    the header on; at the last word its register holds the CRC of the words before, compared
+    with the word.
     Timing: one word a cycle while i.ready; a complete frame is offered the cycle after its
     checksum word and i.ready stays low until `steps` takes it (one frame buffered: back-pressure
     reaches the host, nothing is lost or duplicated).
@@ -242,7 +243,8 @@ class FrameOut(wiring.Component):
         result  In  stream result_layout(n) (ControlStep's result, the registers left out)
         seq     In  stream unsigned(SEQ_BITS): the seq of the result's state frame (in order)
         o       Out stream BEAT (m_axis): result_frame_length(n) = 1 + n + 3 + 1 words, the
-                        last the checksum (a lib.crc Processor over the words as they go out)
+                        last the checksum (a lib.crc Processor, `crc_unit`, over the words
+                        as they go out)
     Timing: a result and its seq are taken together when no frame is being sent, then one
     word a cycle while o.ready (a frame of the Panda: 12 cycles); nothing is taken while a
     frame is out, so back-pressure on m_axis reaches ControlStep's result stream.
