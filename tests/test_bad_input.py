@@ -316,8 +316,8 @@ needs_verilator = pytest.mark.skipif("verilator" not in available_simulators(),
 def run_raw(words, pre=None, seed=SEED, statuses=False):
     """corki_axi on Verilator: the registers set for `words` (sim.host.config_writes), then for
     each frame b its raw register writes pre[b] [(offset, value)], the frame, its result, STATUS
-    read and cleared -> (result frames (B, W) ints, checksums checked and left off, the OR of the STATUS reads; or with
-    statuses=True, each frame's STATUS (B,))."""
+    read and cleared -> (result frames (B, W) ints, checksums checked and left off, the OR of
+    the STATUS reads; or with statuses=True, each frame's STATUS (B,))."""
     from hw.build import verilog
     from hw.host.registers import register_map
     from sim.host import config_writes, state_frames

@@ -16,13 +16,14 @@ host computes it with zlib.crc32 of the words as little-endian bytes (`checksum`
     both         then the checksum word (TLAST)
 
 A state frame with a wrong magic, a wrong checksum, or whose TLAST comes before or after its
-checksum word, is dropped whole (the words up to its TLAST are consumed) and reported on `dropped` (one pulse per
-frame: the top counts them and sets STATUS.FRAME_ERROR); the next frame is read from its header
-on. The checksum makes any corruption of up to 32 bits in a row of a frame (every single or
-double bit flip, every stuck-at bit that changes a word) a dropped frame instead of a step on
-wrong values. The word count is fixed by the mode sampled at the frame's header, so a host that changes
-CONTROL.TRAJECTORY between frames gets the new length from the next header on, and the step
-uses the frame's mode (FrameIn.mode), whatever the register says by the time it runs.
+checksum word, is dropped whole (the words up to its TLAST are consumed) and reported on
+`dropped` (one pulse per frame: the top counts them and sets STATUS.FRAME_ERROR); the next
+frame is read from its header on. The checksum makes any corruption of up to 32 bits in a row
+of a frame (every single or double bit flip, every stuck-at bit that changes a word) a dropped
+frame instead of a step on wrong values. The word count is fixed by the mode sampled at the
+frame's header, so a host that changes CONTROL.TRAJECTORY between frames gets the new length
+from the next header on, and the step uses the frame's mode (FrameIn.mode), whatever the
+register says by the time it runs.
 """
 from __future__ import annotations
 
