@@ -241,10 +241,23 @@ def bus_timing(robot, seed=1) -> dict:
             "step_cycles": step_cycles, "overhead": total - step_cycles}
 
 
-if __name__ == "__main__":
+def main(argv=None) -> int:
+    """python -m sim.host [ROBOT]: the cycles one step takes through the bus (frames included);
+    an arm the loader cannot serve is refused in one line, exit 2."""
     import sys
-    spec = sys.argv[1] if len(sys.argv) > 1 else "panda"
-    r = bus_timing(load_robot(spec))
+    argv = sys.argv[1:] if argv is None else argv
+    spec = argv[0] if argv else "panda"
+    try:
+        robot = load_robot(spec)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    r = bus_timing(robot)
     print(f"{spec}: state frame {r['frame_in_words']} words, result frame {r['frame_out_words']}"
           f" words; first state beat -> last result beat {r['total']} cycles, the step itself "
           f"{r['step_cycles']}: bus overhead {r['overhead']} cycles")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -129,6 +129,16 @@ def test_synth_refuses_an_unknown_robot_or_an_unreadable_stat_with_one_line(args
     assert says in one_line(capsys.readouterr().err)
 
 
+@pytest.mark.parametrize("spec, says", [("no_such_arm", "unknown robot 'no_such_arm'"),
+                                         ("GARBAGE", "cannot parse URDF")])
+def test_bus_timing_refuses_an_arm_the_loader_cannot_serve_with_one_line(spec, says, tmp_path,
+                                                                          capsys):
+    from sim.host import main
+    (tmp_path / "garbage.urdf").write_text("not xml at all")
+    assert main([str(tmp_path / "garbage.urdf") if spec == "GARBAGE" else spec]) == 2
+    assert says in one_line(capsys.readouterr().err)
+
+
 @pytest.mark.parametrize("cli, args, says", [
     ("export", ["--checkpoint", "MISSING", "--out", "OUT"], "cannot load a checkpoint"),
     ("export", ["--checkpoint", "GARBAGE", "--out", "OUT"], "cannot load a checkpoint"),
