@@ -12,7 +12,7 @@ from golden.fixed.taskspace import control_step as ts
 from golden.robot import load_robot
 from hw.build import verilog
 from hw.host.frames import (groups_word, result_body, result_frame_length, result_words,
-                            state_frame)
+                            state_frame, state_words)
 from sim.runner import run_testbench
 from sim.step import factor_registers, model_step
 
@@ -29,9 +29,11 @@ def state_frames(words, trajectory=False) -> np.ndarray:
 
 
 def _fields(words, b):
-    """Step b of sim.step.step_words' words as {field: flat words}."""
-    return {f: np.asarray(v[b]).reshape(-1) for f, v in words.items()
-            if f in ("q", "dq", "p_d", "R_d", "dx_d", "ddx_d", "tick")}
+    """Step b of sim.step.step_words' words as {field: flat words}, the frame fields of both
+    modes only (hw.host.frames.state_words names them)."""
+    n = len(words["q"][b])
+    names = {f for mode in (False, True) for f, _ in state_words(n, mode)}
+    return {f: np.asarray(words[f][b]).reshape(-1) for f in names if f in words}
 
 
 def result_frames(robot, words) -> np.ndarray:

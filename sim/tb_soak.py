@@ -168,8 +168,8 @@ class Soak:
     def frame_of(self, w, b, seq):
         """Step b of the words w as a state frame, sealed with its checksum."""
         from hw.host.frames import state_frame
-        return state_frame(seq, {f: np.asarray(w[f][b]).reshape(-1) for f in ("q", "dq", "p_d",
-                                 "R_d", "dx_d", "ddx_d")}, self.n, False)
+        return state_frame(seq, {f: np.asarray(w[f][b]).reshape(-1) for f, _ in self.swords},
+                           self.n, False)
 
     def words_of(self, frames):
         """State frames (as the accelerator reads them) -> the model's words dict."""
