@@ -1,7 +1,8 @@
 """The formal proofs of sim/formal.py at their fast depths (make formal runs the full ones).
 
-Each test runs one harness through yowasp-sby (bmc, then cover: every Cover reached, so the
-assertions are not vacuous). The last tests show that a harness can fail: a source that drops
+Each test runs one harness through yowasp-sby in each of its modes: bmc (to its fast depth)
+or, for the harnesses with an inductive invariant, prove (k-induction: unbounded), then cover
+(every Cover reached, so the assertions are not vacuous). The last tests show that a harness can fail: a source that drops
 valid before ready fails the stream-protocol proof, the same source made correct passes it.
 """
 import pytest
@@ -103,6 +104,24 @@ def test_step_sequencer_proof_fails_when_a_segment_is_skipped_or_the_tail_repeat
 
 def test_axi_lite_answers_each_request_once_within_its_latency(tmp_path):
     _prove(tmp_path, "axi_lite")
+
+
+def test_axi_lite_proof_fails_when_a_write_is_answered_twice(tmp_path, monkeypatch):
+    """The unbounded AXI-Lite proof can fail: a slave that offers B again after an OKAY was
+    taken (one request, two responses) is caught by the induction's base case."""
+    from hw.host import axi_lite
+
+    class Twice(axi_lite.AxiLiteRegisters):
+        def elaborate(self, platform):
+            m = super().elaborate(platform)
+            bus = self.axil
+            with m.If(bus.bvalid & bus.bready & (bus.bresp == axi_lite.RESP_OKAY)):
+                m.d.sync += bus.bvalid.eq(1)
+            return m
+    monkeypatch.setattr(axi_lite, "AxiLiteRegisters", Twice)
+    d = formal.write_il(formal.PROOFS["axi_lite"].build(), "axi_twice", tmp_path)
+    r = formal.run_sby(d, "axi_twice", "prove", formal.PROOFS["axi_lite"].fast)
+    assert not r.ok and r.detail.startswith("FAIL"), r.detail
 
 
 def test_a_source_that_drops_valid_before_ready_fails_the_stream_proof(tmp_path):

@@ -53,16 +53,19 @@ class Sequencer(wiring.Component):
             "can_accept": In(1),
             "idle": In(1),
         })
+        # the control registers (not ports; made here so that sim/formal.py's k-induction
+        # can tie its reference model to them): a state is held, its next link and pass
+        self.have = Signal(name="have")
+        self.link = Signal(range(max(2, self.n)), name="link")
+        self.pass_index = Signal(range(max(2, len(self.passes))), name="pas")
 
     def elaborate(self, platform):
         m = Module()
         n, K = self.n, self.consts
         q = Signal(states_layout(n).members["q"])
         dq = Signal(states_layout(n).members["dq"])
-        have = Signal()
-        link = Signal(range(max(2, n)))
+        have, link, pas = self.have, self.link, self.pass_index
         npass = len(self.passes)
-        pas = Signal(range(max(2, npass)))
         masks = Array(Const(x, 5) for x in self.passes)
 
         m.d.comb += self.states.ready.eq(~have & self.can_accept)

@@ -22,10 +22,13 @@ class StreamFork(wiring.Component):
             "need_a": In(1),
             "need_b": In(1),
         })
+        # the waiting item went to a / to b already (not ports; made here so that the formal
+        # proof's k-induction can tie its per-item counts to them)
+        self.done_a, self.done_b = Signal(name="done_a"), Signal(name="done_b")
 
     def elaborate(self, platform):
         m = Module()
-        done_a, done_b = Signal(), Signal()
+        done_a, done_b = self.done_a, self.done_b
         ok_a = ~self.need_a | done_a | self.a.ready
         ok_b = ~self.need_b | done_b | self.b.ready
         m.d.comb += [

@@ -142,6 +142,9 @@ class AxiLiteRegisters(wiring.Component):
         super().__init__(members)
         # BUS_ERRORS, kept here (not a port; a testbench may preset it to see it saturate)
         self.bus_error_count = Signal(DATA_BITS, name="bus_errors")
+        # the channel holding registers: a request taken and not yet performed (not ports;
+        # the formal proof ties its outstanding-request counts to them)
+        self.aw_held, self.w_held, self.ar_held = Signal(), Signal(), Signal()
 
     def elaborate(self, platform):
         m = Module()
@@ -149,7 +152,7 @@ class AxiLiteRegisters(wiring.Component):
         regmap = self.regmap
 
         # ---- channel holding registers and responses ------------------------------------
-        aw_held, w_held, ar_held = Signal(), Signal(), Signal()
+        aw_held, w_held, ar_held = self.aw_held, self.w_held, self.ar_held
         aw_addr, ar_addr = Signal(ADDR_BITS), Signal(ADDR_BITS)
         w_data, w_strb = Signal(DATA_BITS), Signal(DATA_BITS // 8)
         m.d.comb += [bus.awready.eq(~aw_held & ~bus.bvalid),

@@ -20,6 +20,23 @@ def item_layout(programs):
     return data.StructLayout({"link": range(programs), "last": 1})
 
 
+class SequencerState:
+    """StepSequencer's control registers, made in its constructor so that a proof can see
+    them (sim/formal.py's k-induction ties its reference model to them); not ports, and
+    driven only by StepSequencer.elaborate. Each is described where elaborate uses it."""
+
+    def __init__(self, n, segments, groups, laws):
+        self.waiting, self.bank, self.pending, self.reading = (
+            Signal(name=x) for x in ("waiting", "bank", "pending", "reading"))
+        self.link, self.got = Signal(range(n + 1), name="link"), Signal(range(n + 1), name="got")
+        self.item0, self.item1_due, self.whole, self.ee_done = (
+            Signal(name=x) for x in ("item0", "item1_due", "whole", "ee_done"))
+        self.segments = Signal(segments, name="segments")
+        self.step_decision = Signal(groups, name="step_decision")
+        self.step_law = Signal(range(laws), name="step_law")
+        self.use_traj, self.have_traj = Signal(name="use_traj"), Signal(name="have_traj")
+
+
 class StepSequencer(wiring.Component):
     """Sequencing of one whole TS-CTC step (ControlStep's "Flow").
 
@@ -99,6 +116,7 @@ class StepSequencer(wiring.Component):
             "updated": Out(len(self.groups)),
             "busy": Out(1),
         })
+        self.state = SequencerState(n, len(self.segments), len(self.groups), laws)
 
     def elaborate(self, platform):
         m = Module()
@@ -106,7 +124,8 @@ class StepSequencer(wiring.Component):
         S = len(self.segments)
 
         # Admission: at most one step waits for its poses (scratchpad banks) at a time.
-        waiting = Signal()                  # a step is in the dataflow part, not yet gathered
+        st = self.state
+        waiting = st.waiting                # a step is in the dataflow part, not yet gathered
         room = self.room & ~waiting
         # (the trajectory unit's tick.ready follows its valid: offer the tick on `room`)
         ok = room & (~self.from_traj | self.tick_ready)
@@ -116,22 +135,21 @@ class StepSequencer(wiring.Component):
 
         # Gather: as soon as the step's link poses are in the scratchpad (poses_done), read
         # links 0 .. n-1 of its bank (one per cycle, 1-cycle read) for program 0.
-        bank = Signal()
-        pending = Signal()                  # poses_done seen, gather not started
-        reading = Signal()
-        link = Signal(range(n + 1))
-        got = Signal(range(n + 1))
-        item0 = Signal()                    # poses gathered: the step's first item is due
-        segments = Signal(S)                # programs 1 + k still to run (bit k)
-        item1_due = Signal()                # every poses-time item accepted: the tail is next
-        whole = Signal()                    # ... in one item (a FULL step), else split at h
-        ee_done = Signal()                  # the split tail's part before h is accepted
-        step_decision = Signal.like(self.decision.payload)   # the gate's, for the stamp
-        step_law = Signal.like(self.law)    # the law, sampled at the step's first item
+        bank = st.bank
+        pending = st.pending                # poses_done seen, gather not started
+        reading = st.reading
+        link, got = st.link, st.got
+        item0 = st.item0                    # poses gathered: the step's first item is due
+        segments = st.segments              # programs 1 + k still to run (bit k)
+        item1_due = st.item1_due            # every poses-time item accepted: the tail is next
+        whole = st.whole                    # ... in one item (a FULL step), else split at h
+        ee_done = st.ee_done                # the split tail's part before h is accepted
+        step_decision = st.step_decision    # the gate's, for the stamp
+        step_law = st.step_law              # the law, sampled at the step's first item
         m.d.comb += [self.pose_addr.eq(bank * n + link), self.gather.eq(reading),
                      self.gather_link.eq(got), self.updated.eq(step_decision)]
-        use_traj = Signal()                 # this step's targets come from the trajectory unit
-        have_traj = Signal()                # ... and they are held (ControlStep's `held`)
+        use_traj = st.use_traj              # this step's targets come from the trajectory unit
+        have_traj = st.have_traj            # ... and they are held (ControlStep's `held`)
         m.d.comb += [self.targets_ready.eq(~have_traj), self.use_traj.eq(use_traj)]
         with m.If(self.targets_valid & self.targets_ready):
             m.d.sync += have_traj.eq(1)
