@@ -397,33 +397,40 @@ def stream_fork():
     return m
 
 
-class SeenFIFO(Elaboratable):
-    """A lib.fifo.SyncFIFO elaborated by the harness so that the proof sees inside it: every
-    storage word (one extra asynchronous read port per address; the storage is a few 4-bit
-    words) and the read pointer. Used as the FIFO itself (m.submodules.dut = SeenFIFO(..));
-    the queue's RTL is SyncFIFO's, unchanged (its own formal-platform invariants included).
-    Reaches the storage through the module SyncFIFO.elaborate returns (its submodule
-    "storage"), which lib.fifo does not promise: a renamed submodule makes this fail loudly."""
+class Seen(Elaboratable):
+    """A unit elaborated by the harness so that the proof sees its storage: every word of its
+    lib.memory submodule `memory` (one extra asynchronous read port per address; the
+    harnesses' memories are a few narrow words) and, with read_pointer, the address of the
+    memory's first read port. Used as the unit itself (m.submodules.dut = Seen(unit, ..):
+    its ports are the unit's); the unit's RTL is unchanged. Reaches the memory through the
+    module unit.elaborate returns, which the unit does not promise: a renamed submodule makes
+    this fail loudly."""
 
-    def __init__(self, width, depth):
-        from amaranth.lib.fifo import SyncFIFO
-        self.fifo = SyncFIFO(width=width, depth=depth)
-        self.fifo._MustUse__silence = True      # elaborated through this object, not alone
-        self.width, self.depth = width, depth
+    def __init__(self, unit, memory, depth, width, read_pointer=False):
+        self.unit, self.memory = unit, memory
+        unit._MustUse__silence = True               # elaborated through this object
+        self.depth, self.width = depth, width
         self.words = [Signal(width, name=f"word{i}") for i in range(depth)]
-        self.consume = Signal(range(max(2, depth)), name="consume")
+        self.consume = Signal(range(max(2, depth)), name="consume") if read_pointer else None
 
-    def __getattr__(self, name):                 # the FIFO's ports: w_en, r_data, level, ..
-        return getattr(self.__dict__["fifo"], name)
+    def __getattr__(self, name):                     # the unit's ports and attributes
+        return getattr(self.__dict__["unit"], name)
 
     def elaborate(self, platform):
-        m = self.fifo.elaborate(platform)
-        storage, _ = m._named_submodules["storage"]            # (submodule, src_loc)
+        m = self.unit.elaborate(platform)
+        storage, _ = m._named_submodules[self.memory]         # (submodule, src_loc)
         for addr, word in enumerate(self.words):
             port = storage.read_port(domain="comb")
             m.d.comb += [port.addr.eq(addr), word.eq(port.data)]
-        m.d.comb += self.consume.eq(storage.read_ports[0].addr)
+        if self.consume is not None:
+            m.d.comb += self.consume.eq(storage.read_ports[0].addr)
         return m
+
+
+def seen_fifo(width, depth):
+    """A lib.fifo.SyncFIFO under Seen: its storage words and read pointer (`consume`)."""
+    from amaranth.lib.fifo import SyncFIFO
+    return Seen(SyncFIFO(width=width, depth=depth), "storage", depth, width, read_pointer=True)
 
 
 def fifo_invariant(m, q, a, b, wa, wb, ra, rb):
@@ -447,7 +454,7 @@ def _fifo(depth, width=4):
     """SyncFIFO witness harness of one depth (see fifo_d2's docstring)."""
     m = Module()
     no_reset(m)
-    m.submodules.dut = q = SeenFIFO(width, depth)
+    m.submodules.dut = q = seen_fifo(width, depth)
     m.d.comb += [q.w_en.eq(AnySeq(1)), q.w_data.eq(AnySeq(width)), q.r_en.eq(AnySeq(1))]
     check_held(m, q.r_rdy, q.r_en, q.r_data, "r")
     a, b, wa, wb, ra, rb = witness_order(m, q.w_en & q.w_rdy, q.w_data, q.r_en & q.r_rdy,
@@ -468,7 +475,7 @@ def fifo_d1():
     Proves (two-witness technique, witness_order): nothing lost, duplicated or reordered for
     any pattern of writes and reads (w_en, r_en free), and the read side is a stream source
     (r_rdy holds until r_en, r_data stable). Unbounded (k-induction): fifo_invariant over
-    the storage words SeenFIFO shows closes it. The width is reduced to 4 bits (the queue's
+    the storage words seen_fifo shows closes it. The width is reduced to 4 bits (the queue's
     control does not depend on it; the design's words are wider).
     Assumes: the two witness tags are distinct and each written at most once, a before b.
     Covers: both witnesses read; a full queue holding both (depth >= 2) or a."""
@@ -503,73 +510,126 @@ def fifo_d8():
 # -- the line buffer
 
 def _line_buffer(n):
-    """LineBuffer order / loss harness for n links (see line_buffer_n2's docstring)."""
+    """LineBuffer order / loss / drain harness for n links, closed for k-induction (see
+    line_buffer_n2's docstring)."""
     from hw.dataflow.line_buffer import LineBuffer
     m = Module()
     no_reset(m)
-    m.submodules.dut = lb = LineBuffer(n, ["x"])
+    lb = LineBuffer(n, ["x"])
+    m.submodules.dut = dut = Seen(lb, "mem", 2 * n, lb.layout.size)
     taken_i, pv = drive_source(m, lb.i, "i")
-    link_in = Signal(range(max(2, n)))
+    taken_o = check_sink(m, lb.o, "o")
+    ov = Value.cast(lb.o.payload)
+    # the reference: the step being written (mod 4) and its next link, the step at the head of
+    # the read side (mod 4), and d, the whole steps written and not yet read out (0 .. 2)
+    link_in = Signal(range(max(2, n)), name="link_in")
+    step_in, step_out = Signal(2, name="step_in"), Signal(2, name="step_out")
     m.d.comb += Assume(lb.i.payload.meta.link == link_in)     # the contract: 0 .. n-1
     last_in = taken_i & (link_in == n - 1)
+    head = lb.addressing | lb.reading | lb.o.valid              # the read side is on a step
+    last_out = taken_o & (lb.k == 0)
     with m.If(taken_i):
         m.d.sync += link_in.eq(Mux(link_in == n - 1, 0, link_in + 1))
-    taken_o = check_sink(m, lb.o, "o")
-    nin, nout, nfull = Signal(6), Signal(6), Signal(4)
-    m.d.sync += [nin.eq(nin + taken_i), nout.eq(nout + taken_o), nfull.eq(nfull + last_in)]
-    # witness: input item number W = s n + j must leave as output item number s n + n-1-j
-    s, j = Signal(2), Signal(range(max(2, n)))
-    m.d.comb += [s.eq(AnyConst(2)), j.eq(AnyConst(len(j))), Assume(j < n)]
-    W, P = Signal(6), Signal(6)
-    m.d.comb += [W.eq(s * n + j), P.eq(s * n + (n - 1) - j)]
-    rec, got = Signal(len(pv)), Signal()
-    with m.If(taken_i & (nin == W)):
+    m.d.sync += [step_in.eq(step_in + last_in), step_out.eq(step_out + last_out)]
+    d = Signal(2)
+    m.d.comb += d.eq(step_in - step_out)
+    # witness: step s (mod 4), link j; each of its rounds is recorded when written and must
+    # leave once, bit-exact, as that step's item n-1-j, i.e. while the read side is at k = j
+    s_, j = Signal(2, name="s"), Signal(range(max(2, n)), name="j")
+    m.d.comb += [s_.eq(AnyConst(2)), j.eq(AnyConst(len(j))), Assume(j < n)]
+    rec, got = Signal(len(pv), name="rec"), Signal(name="got")
+    with m.If(taken_o & (step_out == s_) & (lb.k == j)):
+        m.d.comb += [Assert(got), Assert(ov == rec)]
+        m.d.sync += got.eq(0)
+    with m.If(taken_i & (step_in == s_) & (link_in == j)):
+        m.d.comb += Assert(~got)                 # the last round of the witness has left
         m.d.sync += [rec.eq(pv), got.eq(1)]
-    with m.If(taken_o & (nout == P)):
-        m.d.comb += [Assert(got), Assert(Value.cast(lb.o.payload) == rec)]
-    m.d.comb += Assert(nout <= nin)
-    # no loss: with the output ready and nothing offered for K cycles, every whole step is out
-    K = 6 * n                           # n = 2: tight (the last cover reaches K - 1 busy)
-    drained = Signal(range(K + 1))
+    m.d.comb += [Assert(lb.o.valid == lb.presenting), Assert(lb.k < n), Assert(link_in < n)]
+    # liveness: a whole step at the head leaves within 3n + 1 cycles that are not a stall of
+    # o (its last link is read first, 3 cycles a link: address, read, present), so nothing is
+    # lost. rank = the head's cycles to go; age + rank stays at most 3n + 1 (the ranking
+    # function: each counted cycle takes one off the rank)
+    rank = Signal(range(3 * n + 2))
+    m.d.comb += rank.eq(Mux(lb.addressing, 3, Mux(lb.reading, 2, Mux(lb.o.valid, 1, 3 * n + 1)))
+                        + Mux(head, 3 * lb.k, 0))
+    age = Signal(range(3 * n + 2))
+    with m.If(last_out | (d == 0)):
+        m.d.sync += age.eq(0)
+    with m.Elif(~(lb.o.valid & ~lb.o.ready)):
+        m.d.sync += age.eq(age + 1)
+    m.d.comb += Assert((d == 0) | (age + rank <= 3 * n + 1))
+    # the whole buffer's drain: with o.ready high and nothing offered for K = 6n cycles every
+    # whole step written has left and busy is low. Its ranking: the drain's cycles so far plus
+    # what is left (the head's rank, and 3n + 1 more for a second whole step) stay within K,
+    # which holds because a second step can only be complete once the head is under way:
+    # while the next step is written (link_in links in) the head's rank falls with each link
+    # unless it is stalled presenting (true for n <= 4: the harnesses' n are 2 and 3)
+    assert n <= 4, "the drain's ranking invariant below is shown for n <= 4"
+    K = 6 * n
+    drained = Signal(range(K + 1), name="drained")
     with m.If(lb.o.ready & ~lb.i.valid):
         m.d.sync += drained.eq(Mux(drained == K, K, drained + 1))
     with m.Else():
         m.d.sync += drained.eq(0)
     with m.If(drained == K):
-        m.d.comb += [Assert(nout == nfull * n), Assert(~lb.busy)]
-    m.d.comb += [Cover(taken_o & (nout == 2 * n - 1)),           # two whole steps out
-                 Cover(taken_i & taken_o),                       # fill one bank, drain the other
-                 Cover((drained == K) & (nfull == 2))]
+        m.d.comb += [Assert(d == 0), Assert(~lb.busy)]
+    m.d.comb += [Assert((d != 1) | lb.presenting | (rank + link_in <= 3 * n + 1)),
+                 Assert((d != 2) | (rank <= 3 * n - 1)),
+                 Assert((d == 0) | (drained + rank + Mux(d == 2, 3 * n + 1, 0) <= K))]
+    # the invariant that closes the induction: the reference's banks, steps and witness are
+    # the line buffer's own
+    full_r = Mux(lb.rbank, lb.full[1], lb.full[0])
+    full_w = Mux(lb.rbank, lb.full[0], lb.full[1])
+    out_past = (step_out == s_) & head & (lb.k < j)        # its round already left
+    written = (((step_in == s_) & (link_in > j))
+               | ((s_ - step_out)[:2] < d) & ~out_past)
+    m.d.comb += [Assert(lb.wbank == step_in[0]), Assert(lb.rbank == step_out[0]),
+                 Assert(d <= 2), Assert(full_r == (d >= 1)), Assert(full_w == (d == 2)),
+                 Assert((d != 2) | (link_in == 0)),      # both banks full: no step written
+                 Assert((d != 0) | ~head), Assert(got == written)]
+    with m.If(got):
+        m.d.comb += Assert(Array(dut.words)[s_[0] * n + j] == rec)
+    with m.If(lb.o.valid & (step_out == s_) & (lb.k == j)):
+        m.d.comb += Assert(ov == rec)
+    m.d.comb += [Cover(taken_o & (step_out == 1) & (lb.k == 0)),     # two whole steps out
+                 Cover(taken_i & taken_o),                             # both banks in use
+                 Cover((d == 2) & (age + rank == 3 * n + 1) & lb.o.valid),
+                 Cover(last_out & (age == 3 * n))]                     # the bound reached
     if n == 2:
-        m.d.comb += Cover((drained == K - 1) & lb.busy)
+        m.d.comb += Cover((drained == K - 1) & lb.busy)          # the drain bound is tight
     return m
 
 
-@proof("line_buffer_n2", depth=20, fast=10, cover_depth=22, fast_cover=22)
+@inductive("line_buffer_n2", k=4, cover_depth=22, fast_cover=22)
 def line_buffer_n2():
     """LineBuffer (hw/dataflow/line_buffer.py), n = 2 links, one data word (the design's is
     n = 6 or 7 links of the force unit's words: the same RTL, the bank addressing wbank*n +
-    link and the k countdown parameterised by n).
+    link and the k countdown parameterised by n). Unbounded (k-induction).
 
     Proves: every output item is the input item of the same step at the mirrored link
-    (input item s n + j leaves as output item s n + n-1-j, payload bit-exact): nothing
-    reordered, duplicated or corrupted, for any stalls on either side; an item leaves only
-    after it was written (so a step's first item out only once the whole step is in); with
-    o.ready high and nothing offered for 6n cycles (12: both banks full when the drain starts,
-    3 cycles a link) every whole step written has left and busy is low (nothing lost), a
-    bound that is tight for n = 2 (a cover reaches busy one cycle before it); o is a stream
-    source (valid holds, payload stable).
+    (step s's link j leaves as that step's item n-1-j, payload bit-exact, once per round of
+    the witness): nothing reordered, duplicated or corrupted, for any stalls on either side
+    and any number of steps; an item leaves only after it was written; a whole step at the
+    head of the read side leaves within 3n + 1 cycles that are not a stall of o (nothing
+    lost; the bound is reached); with o.ready high and nothing offered for 6n cycles (12:
+    both banks full when the drain starts, 3 cycles a link) every whole step written has left
+    and busy is low, a bound that is tight for n = 2 (a cover reaches busy one cycle before
+    it); o is a stream source (valid holds, payload stable).
+    The invariant: the reference's banks, steps in flight (at most 2) and witness are the
+    line buffer's full / wbank / rbank / k and the witness's storage word (seen through Seen),
+    and two ranking functions (the head's cycles to go; the drain's) bound the liveness.
     Assumes: i is a protocol-abiding source whose meta.link counts 0 .. n-1 per step.
-    Covers: two whole steps out; a write and a read in the same cycle (two banks); the drain
-    of two steps; busy one cycle before the bound."""
+    Covers: two whole steps out; a write and a read in the same cycle (two banks); both
+    banks full at the head's start; a step leaving at the bound; busy one cycle before the
+    drain bound."""
     return _line_buffer(2)
 
 
-@proof("line_buffer_n3", depth=22, fast=9, cover_depth=28, fast_cover=28)
+@inductive("line_buffer_n3", k=4, cover_depth=28, fast_cover=28)
 def line_buffer_n3():
     """LineBuffer with n = 3 links (not a power of two: bank 1 starts at address 3). Proves,
-    assumes and covers as line_buffer_n2; the drain bound is 6n = 18 cycles (the longest
-    busy drain a cover found within 34 cycles is 17)."""
+    assumes and covers as line_buffer_n2 (per-step bound 3n + 1 = 10, drain bound 6n = 18;
+    the longest busy drain a cover found within 34 cycles is 17)."""
     return _line_buffer(3)
 
 

@@ -32,6 +32,14 @@ class LineBuffer(wiring.Component):
             "o": Out(stream.Signature(self.layout)),
             "busy": Out(1),
         })
+        # the control state (not ports; made here so that sim/formal.py's k-induction can tie
+        # its reference model to it): a bank holds a whole step (bit per bank), the banks being
+        # written and read, the link being read, and the read side's phase
+        self.full = Signal(2, name="full")
+        self.wbank, self.rbank = Signal(name="wbank"), Signal(name="rbank")
+        self.k = Signal(range(max(2, n_links)), name="k")
+        self.addressing, self.reading, self.presenting = (
+            Signal(name=x) for x in ("addressing", "reading", "presenting"))
 
     def elaborate(self, platform):
         m = Module()
@@ -39,8 +47,7 @@ class LineBuffer(wiring.Component):
         width = self.layout.size
         m.submodules.mem = mem = memory.Memory(shape=width, depth=2 * n, init=[])
         wp, rp = mem.write_port(), mem.read_port()
-        full = Signal(2)
-        wbank, rbank = Signal(), Signal()
+        full, wbank, rbank = self.full, self.wbank, self.rbank
         link = self.i.payload.meta.link
 
         # Write side.
@@ -54,7 +61,7 @@ class LineBuffer(wiring.Component):
             m.d.sync += wbank.eq(~wbank)
 
         # Read side.
-        k = Signal(range(n))
+        k = self.k
         out_valid = Signal()
         out_data = Signal(width)
         m.d.comb += [rp.addr.eq(rbank * n + k), rp.en.eq(1),
@@ -62,7 +69,7 @@ class LineBuffer(wiring.Component):
         # The last link of a step is the first one out: when the read side is waiting for
         # this very bank, it goes straight to the output (no memory round trip).
         last_in = self.i.valid & self.i.ready & (link == n - 1)
-        with m.FSM():
+        with m.FSM() as fsm:
             with m.State("IDLE"):
                 with m.If(full.bit_select(rbank, 1)):
                     m.d.sync += k.eq(n - 1)
@@ -86,6 +93,9 @@ class LineBuffer(wiring.Component):
                     with m.Else():
                         m.d.sync += k.eq(k - 1)
                         m.next = "ADDRESS"
+        m.d.comb += [self.addressing.eq(fsm.ongoing("ADDRESS")),
+                     self.reading.eq(fsm.ongoing("READ")),
+                     self.presenting.eq(fsm.ongoing("PRESENT"))]
         m.d.sync += full.eq((full | set_full) & ~clr_full)
         m.d.comb += self.busy.eq(full.any() | out_valid)
         return m
