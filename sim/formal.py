@@ -634,48 +634,53 @@ def line_buffer_n3():
 
 
 def _scratchpad(n, width=4):
-    """Scratchpad order / loss harness (see scratchpad's docstring)."""
+    """Scratchpad order / loss harness, closed for k-induction (see scratchpad's docstring)."""
     from hw.dataflow.scratchpad import Scratchpad
     m = Module()
     no_reset(m)
-    m.submodules.dut = sp = Scratchpad(n, 1, width)
+    sp = Scratchpad(n, 1, width)
+    m.submodules.dut = dut = Seen(sp, "mem", 2 * n, width)
     write, pose, addr = Signal(), Signal(signed(width)), Signal(range(2 * n))
     m.d.comb += [write.eq(AnySeq(1)), pose.eq(AnySeq(width)), addr.eq(AnySeq(len(addr))),
                  sp.write.eq(write), sp.pose[0].eq(pose), sp.addr.eq(addr)]
-    link = Signal(range(max(2, n)))             # the contract: links 0 .. n-1 in order
+    link = Signal(range(max(2, n)), name="link")    # the contract: links 0 .. n-1 in order
+    step = Signal(2, name="step")                   # the step being written, mod 4
     m.d.comb += sp.link.eq(link)
     with m.If(write):
         m.d.sync += link.eq(Mux(link == n - 1, 0, link + 1))
-    nw = Signal(6)                              # items written so far
-    m.d.sync += nw.eq(nw + write)
-    # done pulses exactly the cycle after a step's last link was written
     last = Signal()
-    m.d.sync += last.eq(write & (link == n - 1))
+    m.d.sync += [last.eq(write & (link == n - 1)), step.eq(step + (write & (link == n - 1)))]
+    # done pulses exactly the cycle after a step's last link was written
     m.d.comb += Assert(sp.done == last)
-    # witness: item W = s n + j, kept at (s % 2) n + j until item (s + 2) n + j overwrites it
-    s_, j = Signal(2), Signal(range(max(2, n)))
+    # witness: step s (mod 4), link j, kept at (s % 2) n + j until step s + 2 overwrites it;
+    # each round of s records it again
+    s_, j = Signal(2, name="s"), Signal(range(max(2, n)), name="j")
     m.d.comb += [s_.eq(AnyConst(2)), j.eq(AnyConst(len(j))), Assume(j < n)]
-    W = Signal(6)
-    m.d.comb += W.eq(s_ * n + j)
-    rec, got, over = Signal(signed(width)), Signal(), Signal()
-    with m.If(write & (nw == W)):
-        m.d.sync += [rec.eq(pose), got.eq(1)]
-    with m.If(write & (nw == W + 2 * n)):
+    cell = s_[0] * n + j
+    rec, got, over = Signal(signed(width), name="rec"), Signal(name="got"), Signal(name="over")
+    with m.If(write & (link == j) & (step == s_)):
+        m.d.sync += [rec.eq(pose), got.eq(1), over.eq(0)]
+    with m.If(write & (link == j) & (step == (s_ + 2)[:2])):
         m.d.sync += over.eq(1)
     # a read of its cell while it is there (written before, not yet overwritten: a cell
     # written in the cycle it is read gives the old value) returns it the next cycle
-    check, seen = Signal(), Signal()
-    m.d.sync += check.eq(got & ~over & (addr == (s_[0] * n + j)))
+    check, seen, expect = Signal(), Signal(), Signal(signed(width))
+    m.d.sync += [check.eq(got & ~over & (addr == cell)), expect.eq(rec)]
     with m.If(check):
-        m.d.comb += Assert(sp.data[0] == rec)
+        m.d.comb += Assert(sp.data[0] == expect)
         m.d.sync += seen.eq(1)
+    # the invariant that closes the induction: the reference's bank is the scratchpad's and
+    # the witness is in its cell while it is there
+    m.d.comb += [Assert(sp.bank == step[0]), Assert(link < n)]
+    with m.If(got & ~over):
+        m.d.comb += Assert(Array(dut.words)[cell] == rec.as_unsigned())
     m.d.comb += [Cover(check & (s_ == 1) & write),        # read step 1 while the next writes
                  Cover(check & (s_ == 2)),                # both banks reused
                  Cover(seen & over)]
     return m
 
 
-@proof("scratchpad", depth=24, fast=12)
+@inductive("scratchpad", k=4, cover_depth=24, fast_cover=12)
 def scratchpad():
     """Scratchpad (hw/dataflow/scratchpad.py), n = 2 links, one 4-bit word (the design's is
     n links of 12 words: the same RTL, its bank addressing bank n + link and the bank flip
@@ -684,7 +689,9 @@ def scratchpad():
     Proves: the pose written as step s's link j is what a read of its cell (s % 2) n + j
     returns, bit-exact, from the cycle after it was written until step s + 2 writes that
     cell: nothing lost, overwritten early or mixed between steps, for any pattern of writes
-    and reads; `done` pulses exactly the cycle after each step's last link.
+    and reads and any number of steps (steps counted mod 4; unbounded, k-induction: the
+    reference's bank is the scratchpad's and the witness is in its storage word, seen through
+    Seen); `done` pulses exactly the cycle after each step's last link.
     Assumes: links are written 0 .. n-1 in order (the pose unit's contract).
     Covers: a read of step 1 while step 2 writes the other bank; step 2's cell read (the
     banks reused); a cell read and later overwritten."""
@@ -1129,7 +1136,7 @@ def frame_in():
 
 # -- reset of the buffering units
 
-@proof("reset_idle", depth=20, fast=8, cover_depth=20, fast_cover=20)
+@inductive("reset_idle", k=2, cover_depth=20, fast_cover=20)
 def reset_idle():
     """Reset of the units that buffer items: LineBuffer (n = 2), SinCosUnit (the real one),
     SyncFIFO (depths 2 and 4, 4-bit words) and StreamFork, side by side, the reset and every
@@ -1139,7 +1146,7 @@ def reset_idle():
     o.valid low, the sin/cos unit's busy and o.valid low, each FIFO's r_rdy low (level 0),
     the fork offers an item only if i offers one now and owes no branch (a.valid == i.valid
     & need_a, the same for b). (The sequencer's and the program unit's reset: seq_reset,
-    unit_reset.)
+    unit_reset.) Unbounded: the property depends only on the reset values (k = 2).
     Covers: a reset while each unit held an item."""
     from amaranth.lib.fifo import SyncFIFO
     from hw.dataflow.line_buffer import LineBuffer

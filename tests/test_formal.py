@@ -57,7 +57,8 @@ def test_scratchpad_proof_fails_when_the_bank_does_not_flip(tmp_path, monkeypatc
             return m
     monkeypatch.setattr(sp_mod, "Scratchpad", Stuck)
     results = formal.run(["scratchpad"], fast=True, out=tmp_path, quiet=True)
-    assert any(r.mode == "bmc" and not r.ok for r in results)
+    # FAIL, not UNKNOWN: the base case found a real trace (not only the induction step)
+    assert any(r.mode == "prove" and r.detail.startswith("FAIL") for r in results)
 
 
 @pytest.mark.parametrize("name", ["seq_reuse", "seq_no_reuse", "seq_unpipelined"])

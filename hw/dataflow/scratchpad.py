@@ -30,13 +30,16 @@ class Scratchpad(wiring.Component):
             "done": Out(1),
             "addr": In(range(2 * n)), "data": Out(layout),
         })
+        # the bank being written (not a port; made here so that sim/formal.py's k-induction
+        # can tie its reference to it)
+        self.bank = Signal(name="bank")
 
     def elaborate(self, platform):
         m = Module()
         n = self.n
         m.submodules.mem = mem = memory.Memory(shape=self.pose.shape(), depth=2 * n, init=[])
         wp, rp = mem.write_port(), mem.read_port()
-        bank = Signal()
+        bank = self.bank
         last = self.write & (self.link == n - 1)
         m.d.comb += [wp.addr.eq(bank * n + self.link), wp.data.eq(self.pose),
                      wp.en.eq(self.write)]
