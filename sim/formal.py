@@ -433,21 +433,28 @@ def seen_fifo(width, depth):
     return Seen(SyncFIFO(width=width, depth=depth), "storage", depth, width, read_pointer=True)
 
 
-def fifo_invariant(m, q, a, b, wa, wb, ra, rb):
-    """The invariant that closes a FIFO witness proof's induction: a witness written and not
-    yet read is in exactly one occupied storage word (read or never written: in none), b is
-    written only once a was, and with both inside, a is nearer the read pointer than b."""
-    D = q.depth
+def queue_invariant(m, slots, a, b, wa, wb, ra, rb):
+    """The invariant that closes a witness proof's induction on a queue: a witness written and
+    not yet read is in exactly one occupied slot (read or never written: in none), b is
+    written only once a was, and with both inside, a is nearer the output than b. slots:
+    (occupied, tag, place) per slot, place counting from the output (a Value)."""
     m.d.comb += Assert((wb == 0) | (wa != 0))
-    offset = [Mux(i >= q.consume, i - q.consume, i + D - q.consume) for i in range(D)]
-    occupied = [off < q.level for off in offset]
     for tag, w, r in ((a, wa, ra), (b, wb, rb)):
-        copies = sum(Mux(occ & (word == tag), 1, 0) for occ, word in zip(occupied, q.words))
+        copies = sum(Mux(occ & (t == tag), 1, 0) for occ, t, _ in slots)
         m.d.comb += Assert(copies == w - r)
-    for i in range(D):
-        for j in range(D):
-            with m.If(occupied[i] & occupied[j] & (q.words[i] == a) & (q.words[j] == b)):
-                m.d.comb += Assert(offset[i] < offset[j])
+    for occ_a, tag_a, place_a in slots:
+        for occ_b, tag_b, place_b in slots:
+            with m.If(occ_a & occ_b & (tag_a == a) & (tag_b == b)):
+                m.d.comb += Assert(place_a < place_b)
+
+
+def fifo_invariant(m, q, a, b, wa, wb, ra, rb):
+    """queue_invariant over a seen SyncFIFO's storage words: a word is occupied when its
+    offset from the read pointer is below the level."""
+    D = q.depth
+    offset = [Mux(i >= q.consume, i - q.consume, i + D - q.consume) for i in range(D)]
+    queue_invariant(m, [(off < q.level, word, off) for off, word in zip(offset, q.words)],
+                    a, b, wa, wb, ra, rb)
 
 
 def _fifo(depth, width=4):
@@ -1018,14 +1025,15 @@ def axi_lite():
 
 # -- the sin/cos unit and the host frames
 
-@proof("sincos", depth=22, fast=19, cover_depth=22, fast_cover=22)
+@inductive("sincos", k=4, cover_depth=22, fast_cover=22)
 def sincos():
     """SinCosUnit (hw/datapath/sincos.py), the real unit (STAGES = 16 register stages, 32-bit
     CORDIC).
 
     Proves: o is a stream source (valid holds, s / c / dq / meta stable while stalled);
     items (tag: meta.link, 3 bits) leave in order, once each, none lost (witness_order,
-    empty = not busy), for any stalls.
+    empty = not busy), for any stalls. Unbounded (k-induction): queue_invariant over the
+    stages' valid bits and meta (every stage advances together) closes it.
     Assumes: i is a protocol-abiding source.
     Covers: a stall that ends in a transfer; both witnesses out."""
     from hw.datapath.sincos import SinCosUnit
@@ -1034,15 +1042,21 @@ def sincos():
     m.submodules.dut = u = SinCosUnit()
     taken_i, _ = drive_source(m, u.i, "i")
     taken_o = check_sink(m, u.o, "o")
-    witness_order(m, taken_i, u.i.payload.meta.link[:3], taken_o, u.o.payload.meta.link[:3],
-                  ~u.busy, 3, "s")
+    tags = witness_order(m, taken_i, u.i.payload.meta.link[:3], taken_o,
+                         u.o.payload.meta.link[:3], ~u.busy, 3, "s")
+    # the invariant that closes the induction: the witnesses are in the stages' valid items,
+    # in stage order (every stage advances together)
+    last = len(u.stage_valid) - 1
+    queue_invariant(m, [(v, meta.link[:3], Const(last - k, range(last + 1)))
+                        for k, (v, meta) in enumerate(zip(u.stage_valid, u.stage_meta))], *tags)
     return m
 
 
-@proof("frame_out", depth=24, fast=14)
+@inductive("frame_out", k=4, cover_depth=24, fast_cover=14)
 def frame_out():
     """FrameOut (hw/host/frames.py) for a 1-joint arm (a frame of 1 + 1 + 3 + 1 = 6 words;
-    the Panda's is 12: the same RTL with W = 1 + n + 3 + 1).
+    the Panda's is 12: the same RTL with W = 1 + n + 3 + 1). Unbounded (k-induction: the
+    reference's beat is FrameOut's, the header waiting to go carries the seq taken).
 
     Proves: o (m_axis) is a stream source; every result taken becomes exactly one frame of W
     beats, TLAST on the last beat only, its header word RESULT_MAGIC << 16 | the seq taken
@@ -1081,15 +1095,23 @@ def frame_out():
     m.d.comb += [Assert(crc.start == taken_r), Assert(crc.data == f.o.payload.data),
                  Assert(crc.valid == (taken_o & (beat != W - 1)))]
     m.d.comb += Assert(f.o.valid == sending)
+    # the invariant that closes the induction: the reference's beat is FrameOut's, and the
+    # header waiting to go is the seq taken with the result
+    m.d.comb += [Assert(f.sending == sending), Assert(~sending | (f.k == beat)),
+                 Assert(~sending | (beat < W))]
+    with m.If(sending & (beat == 0)):
+        m.d.comb += Assert(f.o.payload.data == ((RESULT_MAGIC << MAGIC_SHIFT) | seq))
     m.d.comb += Cover(taken_o & f.o.payload.last & (frames == 1))
     return m
 
 
-@proof("frame_in", depth=12, fast=9)
+@inductive("frame_in", k=7, cover_depth=12, fast_cover=9)
 def frame_in():
     """FrameIn (hw/host/frames.py) for a 1-joint arm, the mode (CONTROL.TRAJECTORY) free per
-    frame: frames of 1 + 3 + 1 words (trajectory) and 1 + 26 + 1 (host targets; at the depth
-    here only the short frames complete, the long ones are read part way).
+    frame: frames of 1 + 3 + 1 words (trajectory) and 1 + 26 + 1 (host targets). Unbounded
+    (k-induction: the reference's frame boundary is the reader's state, a frame on offer came
+    in whole with its checksum), so frames of both lengths and any sequence of them are
+    covered; the covers' depth reaches the short frames only.
 
     Proves: steps is a stream source (valid holds, the whole step payload, seq and mode
     stable while it waits); a step is offered only right after a beat with TLAST whose word
@@ -1129,6 +1151,15 @@ def frame_in():
     m.d.sync += rose.eq(steps.valid)
     with m.If(steps.valid & ~rose):
         m.d.comb += [Assert(last_beat), Assert(matched)]
+    # the invariant that closes the induction: the reference's frame boundary is the reader's,
+    # and a frame on offer came in whole with its checksum
+    from hw.host.frames import _In
+    offer = f.state == _In.OFFER
+    m.d.comb += [Assert(f.state.as_value() <= max(s.value for s in _In)),
+                 Assert(first == ((f.state == _In.HEADER) | offer)),
+                 Assert(~offer | (last_beat & matched))]
+    with m.If(f.state == _In.WORDS):
+        m.d.comb += Assert(f.k <= Mux(f.traj, f.lengths[True] - 1, f.lengths[False] - 1))
     m.d.comb += [Cover(steps.valid & steps.ready & rose), Cover(f.dropped),
                  Cover(f.bad_checksum)]
     return m

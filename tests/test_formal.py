@@ -103,6 +103,28 @@ def test_step_sequencer_proof_fails_when_a_segment_is_skipped_or_the_tail_repeat
     assert "Assert failed" in r.detail, r.detail
 
 
+def test_sincos_unit_keeps_order_and_loses_nothing_under_any_stalls(tmp_path):
+    _prove(tmp_path, "sincos")
+
+
+def test_frame_in_offers_a_step_only_for_a_whole_frame_with_its_checksum(tmp_path):
+    _prove(tmp_path, "frame_in")
+
+
+def test_frame_out_sends_each_result_as_one_sealed_frame(tmp_path):
+    _prove(tmp_path, "frame_out")
+
+
+def test_every_proof_is_run_by_a_test():
+    """make test runs every harness sim/formal.py registers (at its fast depth)."""
+    import re
+    from pathlib import Path
+    text = Path(__file__).read_text()
+    named = set(re.findall(r'"([a-z0-9_]+)"', text))
+    named |= {f"fifo_d{d}" for d in (1, 2, 4, 8)} | {f"line_buffer_n{n}" for n in (2, 3)}
+    assert set(formal.PROOFS) <= named, sorted(set(formal.PROOFS) - named)
+
+
 def test_axi_lite_answers_each_request_once_within_its_latency(tmp_path):
     _prove(tmp_path, "axi_lite")
 

@@ -36,12 +36,15 @@ class SinCosUnit(wiring.Component):
             "o": Out(stream.Signature(payload_layout(fields.POSE_IN))),
             "busy": Out(1),
         })
+        # each stage's valid bit and meta (not ports; made here so that sim/formal.py's
+        # k-induction can see which items the pipeline holds, in which order)
+        self.stage_valid = [Signal(name=f"valid{k}") for k in range(CORDIC_STAGES + 1)]
+        self.stage_meta = [Signal(META, name=f"meta{k}") for k in range(CORDIC_STAGES + 1)]
 
     def elaborate(self, platform):
         m = Module()
         n = CORDIC_STAGES
-        valid = [Signal(name=f"valid{k}") for k in range(n + 1)]
-        meta = [Signal(META, name=f"meta{k}") for k in range(n + 1)]
+        valid, meta = self.stage_valid, self.stage_meta
         dq = [Signal(signed(WORD), name=f"dq{k}") for k in range(n + 1)]
         x = [Signal(signed(WORD), name=f"x{k}") for k in range(n + 1)]
         y = [Signal(signed(WORD), name=f"y{k}") for k in range(n + 1)]
