@@ -866,16 +866,39 @@ def _unit(overlap, reset=False):
     taken_o = check_sink(m, u.o, "o")
     tag_in = Cat(u.i.payload.t[:2], u.i.payload.meta.link)
     tag_out = Cat(u.o.payload.t[:2], u.o.payload.meta.link)
-    witness_order(m, taken_i, tag_in, taken_o, tag_out, ~u.busy, 3, "u")
+    tags = witness_order(m, taken_i, tag_in, taken_o, tag_out, ~u.busy, 3, "u")
     # bounded liveness: the output ready and nothing offered for K cycles -> idle
     K = max(u.sched.lengths) + LAT_SLOTS + 1
-    quiet = Signal(range(K + 1))
+    quiet = Signal(range(K + 1), name="quiet")
     with m.If(u.o.ready & ~u.i.valid):
         m.d.sync += quiet.eq(Mux(quiet == K, K, quiet + 1))
     with m.Else():
         m.d.sync += quiet.eq(0)
     with m.If(quiet == K):
         m.d.comb += Assert(~u.busy)
+    # the invariant that closes the induction: the unit holds at most three items, oldest
+    # first: the output register, the draining (or complete) one, the issuing one; a draining
+    # item is captured before the issuing one ends (so neither overwrites another), and the
+    # cycles left (the ranking function of the liveness bound) fit in what quiet has left
+    draining = (u.drain != 0) | u.pending
+    tag_d = Cat(u.d_held.t[:2], u.d_meta.link)
+    tag_r = Cat(u.held.t[:2], u.meta.link)
+    queue_invariant(m, [(u.o.valid, tag_out, Const(0, 2)), (draining, tag_d, Const(1, 2)),
+                        (u.run, tag_r, Const(2, 2))], *tags)
+    longest = max(u.sched.lengths)
+    m.d.comb += [Assert((u.drain == 0) | ~u.pending), Assert(u.drain <= LAT_SLOTS),
+                 Assert(~u.run | ((u.count >= 1) & (u.count < longest))),
+                 Assert(u.meta.link < 2), Assert(u.d_meta.link < 2)]
+    if overlap:
+        m.d.comb += [Assert(~(u.run & draining) | ~u.o.valid),
+                     Assert(~(u.run & (u.drain != 0)) | (u.count > u.drain))]
+    else:
+        m.d.comb += Assert(~(u.run & draining))
+    left = Signal(range(K + 3), name="left")        # cycles until busy falls, o always ready
+    m.d.comb += left.eq(Mux(u.run, u.count + LAT_SLOTS + 2,
+                            Mux(u.drain != 0, u.drain + 2,
+                                Mux(u.pending, 2, Mux(u.o.valid, 1, 0)))))
+    m.d.comb += Assert(quiet + left <= K)
     if reset:
         busy_at_rst = Signal(reset_less=True)
         m.d.sync += busy_at_rst.eq(rst & u.busy)
@@ -887,7 +910,7 @@ def _unit(overlap, reset=False):
     return m
 
 
-@proof("unit_overlap", depth=16, fast=10, fast_cover=16)
+@inductive("unit_overlap", k=4, cover_depth=16, fast_cover=16)
 def unit_overlap():
     """DataflowUnit (hw/datapath/engine.py), the program units' engine, overlap=True, on a
     tiny UnitSpec (tiny_spec: a 1-slot and a 4-slot program, one MAC lane): the same control
@@ -899,20 +922,23 @@ def unit_overlap():
     leave in the order they came, each once, and none is lost (witness_order, empty = not
     busy); bounded liveness: with o.ready high and nothing offered for max(slots) + LAT_SLOTS
     + 1 cycles (9: issue, drain, capture, output) the unit is idle (busy low), and the
-    bound is tight (a cover reaches busy one cycle before it).
+    bound is tight (a cover reaches busy one cycle before it). Unbounded (k-induction): the
+    unit's issue / drain / capture registers (DataflowUnit._control_state) hold at most three
+    items in age order (queue_invariant), a draining item is captured before the issuing one
+    ends, and the cycles left fit in what the quiet count has left (a ranking function).
     Assumes: i is a protocol-abiding source whose meta.link is a program (0 or 1).
     Covers: an item accepted while the previous one drains; busy one cycle before the bound."""
     return _unit(True)
 
 
-@proof("unit_plain", depth=16, fast=10, fast_cover=16)
+@inductive("unit_plain", k=4, cover_depth=16, fast_cover=16)
 def unit_plain():
     """DataflowUnit, overlap=False (the task-space unit's and the unpipelined build's
     mode), the tiny spec. Proves, assumes and covers as unit_overlap."""
     return _unit(False)
 
 
-@proof("unit_reset", depth=12, fast=8, cover_depth=16, fast_cover=16)
+@inductive("unit_reset", k=4, cover_depth=16, fast_cover=16)
 def unit_reset():
     """DataflowUnit, overlap=True, the tiny spec, the reset free. Proves everything
     unit_overlap proves across resets, and that the cycle after a reset the unit is idle

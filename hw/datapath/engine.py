@@ -158,6 +158,26 @@ class DataflowUnit(wiring.Component):
             "o": Out(stream.Signature(payload_layout(self.out_fields, self.out_widths))),
             "busy": Out(1),
         })
+        self._control_state()
+
+    def _control_state(self):
+        """The issue / drain / capture control registers (not ports; made here so that
+        sim/formal.py's k-induction can tie its reference to them; elaborate drives them):
+        run (an item is issuing), count (its slots still to issue), drain (write-back cycles
+        left), pending (results complete, waiting for the output register), meta / held (the
+        issuing item's meta and pass-through copy) and d_meta / d_held (the draining item's:
+        the same registers unless the unit overlaps)."""
+        self.run, self.pending = Signal(name="run"), Signal(name="pending")
+        self.count = Signal(range(max(self.sched.lengths) + 1), name="count")
+        self.drain = Signal(range(LAT_SLOTS + 1), name="drain")
+        self.meta = Signal(META, name="meta")
+        self.held = Signal(payload_layout(self.in_fields), name="held")
+        through = [f for f in self.out_fields if f not in self.spec.outputs]
+        if self.overlap:
+            self.d_meta = Signal(META, name="d_meta")
+            self.d_held = Signal(payload_layout(through), name="d_held")
+        else:
+            self.d_meta, self.d_held = self.meta, self.held
 
     @property
     def cycles_per_link(self):
@@ -238,20 +258,13 @@ class DataflowUnit(wiring.Component):
         # the next item is accepted while the current one drains (module docstring).
         overlap = self.overlap
         pc = Signal(range(max(2, total + 1)))
-        run = Signal()                          # an item is issuing
-        count = Signal(range(max(sch.lengths) + 1))
-        drain = Signal(range(LAT_SLOTS + 1))
-        pending = Signal()                      # results complete, waiting for the output
-        meta = Signal(META)
+        run, count, drain, pending = self.run, self.count, self.drain, self.pending
+        meta = self.meta
         saturated = Signal()
         pivot = Signal()                        # a reciprocal lane saw an operand <= 0
-        held = Signal(payload_layout(self.in_fields))        # pass-through copy of the item
+        held = self.held                        # pass-through copy of the item
         through = [f for f in self.out_fields if f not in spec.outputs]
-        if overlap:
-            d_meta = Signal(META)
-            d_held = Signal(payload_layout(through))
-        else:
-            d_meta, d_held = meta, held
+        d_meta, d_held = self.d_meta, self.d_held
         start_of = Array(Const(starts[prog_of_link[l]], pc.shape()) for l in range(1 << LINK_BITS))
         bank_of = Array(Const(prog_of_link[l] % 2, 1) for l in range(1 << LINK_BITS))
         length_of = Array(Const(sch.lengths[prog_of_link[l]], count.shape())
