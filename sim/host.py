@@ -95,6 +95,7 @@ def run_axi(robot_spec, words, sim="verilator", seed=1, tests="steps", ee_frame=
                steps_lo=np.int64(reg["STEPS"].offset),
                cycles_last=np.int64(reg["CYCLES_LAST"].offset),
                dropped=np.int64(reg["DROPPED_FRAMES"].offset),
+               checksum_errors=np.int64(reg["CHECKSUM_ERRORS"].offset),
                bus_errors=np.int64(reg["BUS_ERRORS"].offset),
                status=np.int64(reg["STATUS"].offset), kp0=np.int64(reg["KP"].offset),
                unmapped=np.array(unmapped, np.int64),

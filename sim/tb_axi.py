@@ -196,6 +196,8 @@ async def bad_input(dut):
         k += 1
     dropped, _ = await read(master, vec["dropped"])
     assert dropped == len(bad_frames), f"DROPPED_FRAMES {dropped} for {len(bad_frames)}"
+    bad_sums, _ = await read(master, vec["checksum_errors"])     # the last two frames only
+    assert bad_sums == 2, f"CHECKSUM_ERRORS {bad_sums} for 2 frames with a wrong checksum"
     status, _ = await read(master, vec["status"])
     fe, be = 1 << int(vec["frame_error_bit"]), 1 << int(vec["bus_error_bit"])
     assert status & fe and status & be, f"STATUS {status:#x}"

@@ -65,7 +65,7 @@ def test_map_sizes_and_resets_come_from_the_robot_and_the_models(name):
     assert m["KP"].count == cs.TASK_AXES and m["KV"].offset == 0x40
     assert m["DAMPING"].resets == (int(cs.damping_fixed(cs.DEFAULT_DAMPING, 1)[0]),)
     assert m["THRESHOLD"].width == gate_model.THRESHOLD.width and m["THRESHOLD"].resets == (0,)
-    assert m["ID"].resets == (0x434F524B,) and m["VERSION"].resets == (0x00010002,)
+    assert m["ID"].resets == (0x434F524B,) and m["VERSION"].resets == (0x00010003,)
     assert m["CONTROL"].resets == (1,)                  # RUN only
     assert m["CONTROL"].field("LAW").width == max(1, (len(cs.LAWS) - 1).bit_length())
     seg = m["SEGMENT"]
@@ -82,10 +82,11 @@ def test_map_sizes_and_resets_come_from_the_robot_and_the_models(name):
     assert lo.reg is hi.reg is m["STEPS"] and (lo.part, hi.part) == (0, 1)
     offsets = {0x88: "CYCLES_LAST", 0x8C: "CYCLES_MAX", 0x90: "UPDATES", 0xA0: "SKIPS",
                0xB0: "DROPPED_FRAMES", 0xB4: "BUS_ERRORS", 0x60: "WATCHDOG",
-               0xB8: "WATCHDOG_TRIPS", 0xBC: "LOST_STEPS"}
+               0xB8: "WATCHDOG_TRIPS", 0xBC: "LOST_STEPS",
+               0xC0: "CHECKSUM_ERRORS"}
     for off, reg in offsets.items():
         assert m.word_at(off).reg.name == reg
-    assert m.word_at(0x0C0) is None and m.word_at(0xFFC) is None
+    assert m.word_at(0x0C4) is None and m.word_at(0xFFC) is None
     print(f"{name}: {len(m.words())} mapped words, FACTORS {f.count}, SEGMENT {seg.count}")
 
 

@@ -45,7 +45,8 @@ def run_top(robot, frames, setup=None, expect=None, stall_out=0.3, cycles=20000)
                 break
             await ctx.tick("sync")
         state["regs"] = {name: await bus.read(ctx, bus.addr(name))
-                         for name in ("STATUS", "DROPPED_FRAMES", "STEPS", "CYCLES_LAST")}
+                         for name in ("STATUS", "DROPPED_FRAMES", "CHECKSUM_ERRORS", "STEPS",
+                                      "CYCLES_LAST")}
 
     async def sink(ctx):
         while True:
@@ -94,9 +95,11 @@ def random_steps(robot, count, rng, kp=400.0, kv=40.0):
 
 
 def test_steps_through_the_bus_are_bit_exact_and_a_bad_frame_is_dropped_and_counted():
-    """Register defaults (kp 400, kv 40), then gains written over AXI4-Lite; four frames with
-    a too-short one among them: three results equal to the model's, in order, with their seq;
-    DROPPED_FRAMES = 1, STATUS.FRAME_ERROR set, STEPS = 3, CYCLES_LAST the last cycles word."""
+    """Register defaults (kp 400, kv 40), then gains written over AXI4-Lite; five frames with
+    a too-short one and one with a word changed (its checksum wrong) among them: three results
+    equal to the model's, in order, with their seq; DROPPED_FRAMES = 2, CHECKSUM_ERRORS = 1
+    (the changed word only), STATUS.FRAME_ERROR set, STEPS = 3, CYCLES_LAST the last cycles
+    word."""
     robot = load_robot("panda")
     rng = np.random.default_rng(SEED)
     words = random_steps(robot, 3, rng, kp=250.0, kv=30.0)
@@ -109,10 +112,12 @@ def test_steps_through_the_bus_are_bit_exact_and_a_bad_frame_is_dropped_and_coun
 
     good = [state_beats(words, b, False, 10 + b) for b in range(3)]
     short = good[1][:5] + [(good[1][5][0], 1)]
-    frames, regs, dut = run_top(robot, [good[0], short, good[1], good[2]], setup, expect=3)
+    changed = [(w ^ (1 << 3) if j == 2 else w, last) for j, (w, last) in enumerate(good[1])]
+    frames, regs, dut = run_top(robot, [good[0], short, changed, good[1], good[2]], setup,
+                                expect=3)
     exp = expected_frames(robot, words, [10, 11, 12])
     assert [without_cycles(f, robot.n) for f in frames] == exp
-    assert regs["DROPPED_FRAMES"] == 1
+    assert regs["DROPPED_FRAMES"] == 2 and regs["CHECKSUM_ERRORS"] == 1
     assert regs["STATUS"] >> dut.regmap["STATUS"].field("FRAME_ERROR").bit & 1
     assert regs["STEPS"] == 3
     assert regs["CYCLES_LAST"] == frames[-1][1 + robot.n + 1]

@@ -15,7 +15,7 @@ Ports (`regs.<name>`; a register's port is its name in lower case, Register.port
     segment_commit Out one-cycle pulse: the last SEGMENT word was written; `segment` holds
                   every word in that cycle (take them then: the next SEGMENT write changes them)
     ro registers  In the datapath's values: steps (64 bits), cycles_last, cycles_max, updates,
-                  skips (ArrayLayout per matrix group), dropped_frames
+                  skips (ArrayLayout per matrix group), dropped_frames, checksum_errors
     flags_set     In  STATUS sticky bits to set (bit k sets STATUS bit k: the result flags,
                   FRAME_ERROR; BUS_ERROR is also set by the slave itself)
     busy          In  STATUS.BUSY (read as is, not sticky)

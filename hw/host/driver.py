@@ -135,12 +135,12 @@ class Corki:
 
     async def counters(self) -> dict:
         """STEPS (read low word first: atomic), CYCLES_LAST / MAX, UPDATES / SKIPS per group,
-        DROPPED_FRAMES, BUS_ERRORS, WATCHDOG_TRIPS, LOST_STEPS."""
+        DROPPED_FRAMES, CHECKSUM_ERRORS, BUS_ERRORS, WATCHDOG_TRIPS, LOST_STEPS."""
         lo = await self._read("STEPS")
         hi = await self._read("STEPS", 1)
         out = {"steps": hi << 32 | lo}
-        for name in ("CYCLES_LAST", "CYCLES_MAX", "DROPPED_FRAMES", "BUS_ERRORS",
-                     "WATCHDOG_TRIPS", "LOST_STEPS"):
+        for name in ("CYCLES_LAST", "CYCLES_MAX", "DROPPED_FRAMES", "CHECKSUM_ERRORS",
+                     "BUS_ERRORS", "WATCHDOG_TRIPS", "LOST_STEPS"):
             out[name.lower()] = await self._read(name)
         for name in ("UPDATES", "SKIPS"):
             out[name.lower()] = {g: await self._read(name, k) for k, g in enumerate(GROUP_NAMES)}

@@ -32,7 +32,7 @@ ADDR_BITS = 12                     # byte address bits of the AXI4-Lite port: a 
 DATA_BITS = 32                     # bus word
 WORD_BYTES = DATA_BITS // 8
 ID_VALUE = 0x434F524B              # "CORK"
-VERSION = (1, 2)                   # (major, minor): VERSION reads major << 16 | minor
+VERSION = (1, 3)                   # (major, minor): VERSION reads major << 16 | minor
 # WATCHDOG's reset value, in cycles. Reason: at least WATCHDOG_MARGIN times the worst-case
 # step latency the design measures for itself (sim.step.cycles_by_update, every gate
 # pattern; tests/test_soak.py checks the margin against that measurement), so a host pausing
@@ -353,8 +353,9 @@ def register_map(robot) -> RegisterMap:
               f"control law, an index into golden.fixed.taskspace.control_step.LAWS ({law_names})",
               "rw"),
         Field("CLEAR_COUNTERS", 6, 1, "write 1: a one-cycle pulse that clears STEPS, "
-              "CYCLES_LAST, CYCLES_MAX, DROPPED_FRAMES, BUS_ERRORS, WATCHDOG_TRIPS and "
-              "LOST_STEPS (not UPDATES / SKIPS: SOFT_RESET clears those); reads 0", "pulse"),
+              "CYCLES_LAST, CYCLES_MAX, DROPPED_FRAMES, CHECKSUM_ERRORS, BUS_ERRORS, "
+              "WATCHDOG_TRIPS and LOST_STEPS (not UPDATES / SKIPS: SOFT_RESET clears those); "
+              "reads 0", "pulse"),
     )
     status = (
         *_flag_fields(),
@@ -426,6 +427,10 @@ def register_map(robot) -> RegisterMap:
                  doc="state frames discarded by a watchdog trip or SOFT_RESET without a result "
                      "frame: steps started whose result frame was not begun, plus a frame "
                      "being read or waiting in the frame input (saturates)"),
+        Register("CHECKSUM_ERRORS", 0x0C0, "ro", COUNTER_BITS, 0,
+                 doc="state frames dropped for a wrong checksum word (a word changed on the "
+                     "way; each also counts in DROPPED_FRAMES, which adds the malformed ones; "
+                     "saturates)"),
         Register("FACTORS", FACTORS_BASE, "rw", gate.FACTOR_BITS,
                  tuple(w for row in factors for w in row), groups * n,
                  elements=tuple(f"{g}_{i}" for g in gate.GROUP_NAMES for i in range(n)),

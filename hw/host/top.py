@@ -22,8 +22,8 @@ it discards counts in LOST_STEPS (every step started whose result frame was not 
 frame the frame input holds; the rest of a frame cut by it is then dropped as malformed);
 WATCHDOG (a bound in cycles, 0: off) gives the same internal reset when work is held that long
 without progress (`_watchdog`), counted in WATCHDOG_TRIPS and flagged in STATUS.WATCHDOG;
-CLEAR_COUNTERS zeroes STEPS, CYCLES_LAST, CYCLES_MAX, DROPPED_FRAMES, BUS_ERRORS,
-WATCHDOG_TRIPS and LOST_STEPS (UPDATES / SKIPS are the gate's own and clear with SOFT_RESET).
+CLEAR_COUNTERS zeroes STEPS, CYCLES_LAST, CYCLES_MAX, DROPPED_FRAMES, CHECKSUM_ERRORS,
+BUS_ERRORS, WATCHDOG_TRIPS and LOST_STEPS (UPDATES / SKIPS are the gate's own and clear with SOFT_RESET).
 STATUS collects every result's flags, FRAME_ERROR (a dropped frame) and WATCHDOG. Latency added to a
 step by the framing: the state frame's words (one a cycle, its checksum last) before it, the
 result frame's (1 + n + 3 + 1, hw.host.frames.result_frame_length) after it.
@@ -140,25 +140,29 @@ class CorkiAxi(wiring.Component):
             m.d.sync += waiting.eq(0)
 
     def _counters(self, m, fin, step, fout, seqq, regs):
-        """STEPS, CYCLES_LAST / MAX, DROPPED_FRAMES (cleared by CLEAR_COUNTERS), the gate's
-        UPDATES / SKIPS, STATUS's sticky flags and BUSY."""
+        """STEPS, CYCLES_LAST / MAX, DROPPED_FRAMES, CHECKSUM_ERRORS (cleared by
+        CLEAR_COUNTERS), the gate's UPDATES / SKIPS, STATUS's sticky flags and BUSY."""
         taken = step.result.valid & step.result.ready
         cycles = step.result.payload.cycles
         steps = Signal.like(regs.steps)
         last, most, dropped = (Signal.like(regs.cycles_last), Signal.like(regs.cycles_max),
                                Signal.like(regs.dropped_frames))
+        bad_sums = Signal.like(regs.checksum_errors)
         with m.If(regs.clear_counters):
-            m.d.sync += [steps.eq(0), last.eq(0), most.eq(0), dropped.eq(0)]
+            m.d.sync += [steps.eq(0), last.eq(0), most.eq(0), dropped.eq(0), bad_sums.eq(0)]
         with m.Else():
             with m.If(taken):
                 m.d.sync += [steps.eq(steps + 1), last.eq(cycles),
                              most.eq(Mux(cycles > most, cycles, most))]
             with m.If(fin.dropped & (dropped != (1 << len(dropped)) - 1)):
                 m.d.sync += dropped.eq(dropped + 1)
+            with m.If(fin.bad_checksum & (bad_sums != (1 << len(bad_sums)) - 1)):
+                m.d.sync += bad_sums.eq(bad_sums + 1)
         frame_error = self.regmap["STATUS"].field("FRAME_ERROR").bit
         watchdog_bit = self.regmap["STATUS"].field("WATCHDOG").bit
         m.d.comb += [regs.steps.eq(steps), regs.cycles_last.eq(last),
                      regs.cycles_max.eq(most), regs.dropped_frames.eq(dropped),
+                     regs.checksum_errors.eq(bad_sums),
                      regs.updates.eq(step.updates), regs.skips.eq(step.skips),
                      regs.flags_set.eq(Mux(taken, step.result.payload.flags, 0)
                                        | (fin.dropped << frame_error)
