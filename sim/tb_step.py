@@ -70,6 +70,7 @@ class Harness:
         self.cycle = 0
         self.results = []          # (cycle, result dict)
         self.accepted = []         # cycle each step was accepted
+        self.held_checks = 0       # cycles the result stream was seen holding through a stall
 
     async def start(self):
         dut, vec = self.dut, self.vec
@@ -119,7 +120,7 @@ class Harness:
         """Offer steps (indices) with random gaps while taking results with random stalls,
         until `expect` results arrived or max_cycles passed. One loop turn = one cycle."""
         dut = self.dut
-        idx, offering = 0, False
+        idx, offering, stalled = 0, False, None
         for _ in range(max_cycles):
             free = not self.spaced or len(self.results) == idx
             if (not offering and idx < len(steps) and free
@@ -134,9 +135,19 @@ class Harness:
                 self.accepted.append(self.cycle)
                 idx += 1
                 offering = False
-            if out_ready and int(dut.result__valid.value):
-                self.results.append((self.cycle,
-                                     unpack(self.vec, dut.result__payload.value.to_unsigned())))
+            valid = int(dut.result__valid.value)
+            payload = dut.result__payload.value.to_unsigned() if valid else None
+            # the stream contract of the result port (ControlStep's, not proved: too large for
+            # the solver): a result offered and not taken is offered again, unchanged
+            if stalled is not None:
+                if payload != stalled:
+                    raise AssertionError(f"cycle {self.cycle}: the result stream "
+                                         f"{'dropped valid' if not valid else 'changed its payload'}"
+                                         " while stalled")
+                self.held_checks += 1
+            stalled = payload if valid and not out_ready else None
+            if out_ready and valid:
+                self.results.append((self.cycle, unpack(self.vec, payload)))
             await RisingEdge(dut.clk)
             self.cycle += 1
             if len(self.results) >= expect:
@@ -197,6 +208,9 @@ async def steps(dut):
     got = [r for _, r in h.results]
     await expect_no_result(dut, 2000, "a result beyond the number of steps (duplicate)")
     assert len(got) == B, f"{len(got)} results for {B} steps"
+    dut._log.info(f"the result stream held through {h.held_checks} stalled cycles")
+    if h.stall_out > 0 and B >= 8:          # the hold check ran (it is not vacuous)
+        assert h.held_checks, "no result was stalled: the stream-hold check did not run"
     out = os.environ.get("CORKI_OUT")
     if out:
         np.savez(out, **{f: np.array([r[f] for r in got], dtype=np.int64) for f in got[0]},
