@@ -108,7 +108,10 @@ def summary_line(s) -> str:
             f"duplicated={s.get('duplicated', 0)} reordered={s.get('reordered', 0)} "
             f"mismatches={s.get('mismatches', 0)} counter_errors={s.get('counter_errors', 0)} "
             f"soft_resets={s.get('soft_resets', 0)} aresets={s.get('aresets', 0)} "
-            f"config_writes={s.get('config_writes', 0)} cycles={s.get('cycles', 0)} "
+            f"config_writes={s.get('config_writes', 0)} "
+            f"trajectory_steps={s.get('trajectory_steps', 0)} (expired "
+            f"{s.get('expired_steps', 0)}, early {s.get('early_steps', 0)}) "
+            f"cycles={s.get('cycles', 0)} "
             f"wall={s.get('total_wall_s')}s | injected: {inj} | detected: {det}")
 
 

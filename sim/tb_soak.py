@@ -14,13 +14,16 @@ Driven by environment variables (set by sim/soak.py):
                         progress count is written to (sim/soak.py shows it with tqdm)
 
 The test runs events until enough steps were checked: batches of 1-8 state frames sent back to
-back (at most one of them faulty with --faults), register writes between batches (gains,
+back (at most one of them faulty with --faults), in host-target mode or (about one batch in five)
+in trajectory mode (a new segment through the SEGMENT registers, frames of q, dq and a tick,
+the segment sometimes ending or starting within the batch; faults then hit the tick word where
+host mode's hit a target, reported as traj_<fault>), register writes between batches (gains,
 damping, threshold, gate, rate limit, Kn, law, gravity-free: the model follows them), SOFT_RESET
 and aresetn pulses between batches, and with faults hangs (the watchdog must trip) and resets
 timed into a step. Every result frame is compared (==) with the model's (the cycles word
 aside); the seqs give lost / duplicated / reordered; the counters (STEPS, DROPPED_FRAMES,
-LOST_STEPS, WATCHDOG_TRIPS, UPDATES / SKIPS, CYCLES_LAST) and STATUS are read after every
-batch and compared with the testbench's own counts.
+CHECKSUM_ERRORS, LOST_STEPS, WATCHDOG_TRIPS, UPDATES / SKIPS, CYCLES_LAST) and STATUS are read
+after every batch and compared with the testbench's own counts.
 """
 import copy
 import dataclasses
@@ -75,7 +78,10 @@ class Soak:
         self.n = self.robot.n
         self.regmap = register_map(self.robot)
         self.reg = {r.name: r for r in self.regmap}
-        self.swords = state_words(self.n, False)
+        self.state_words = state_words
+        self.trajectory = False                   # the batch being sent is trajectory mode
+        self.segment = None                       # its packed segment (loaded for the batch)
+        self.tick = self.rng.randrange(1 << 20)   # the host's control tick (trajectory mode)
         self.W = result_frame_length(self.n)      # a received frame, checksum included
         self.open_result = open_result
         self.cw = 1 + self.n + 1                  # the cycles word
@@ -90,7 +96,8 @@ class Soak:
         self.q = None
         self.stats = dict(steps=0, frames_sent=0, lost=0, duplicated=0, reordered=0,
                           mismatches=0, counter_errors=0, soft_resets=0, aresets=0,
-                          config_writes=0, batches=0)
+                          config_writes=0, batches=0, trajectory_batches=0,
+                          trajectory_steps=0, expired_steps=0, early_steps=0)
         self.injected, self.detected = {}, {}
         self.phase_hits = {}
         self.errors = []
@@ -109,7 +116,7 @@ class Soak:
         self.new_epoch()
 
     def reset_counts(self):
-        self.c = dict(steps=0, dropped=0, lost=0, trips=0)
+        self.c = dict(steps=0, dropped=0, checksum=0, lost=0, trips=0)
         self.sticky = 0
         self.last_cycles = 0
 
@@ -118,6 +125,11 @@ class Soak:
         self.carry = self.ts.Carry(self.n)
         self.upd = [0] * 3
         self.skp = [0] * 3
+
+    @property
+    def swords(self):
+        """(field, index) of each state-frame word after the header, in the batch's mode."""
+        return self.state_words(self.n, self.trajectory)
 
     def signed(self, x):
         x &= MASK
@@ -163,13 +175,16 @@ class Soak:
         p_d, R_d, dx_d, ddx_d = make_targets(robot, t, self.nrng)
         from sim.step import step_words
         w = step_words(robot, q, dq, p_d, R_d, dx_d, ddx_d, 400.0, 40.0, 0.01)[0]
+        if self.trajectory:                            # one tick a step, as a controller's
+            w["tick"] = np.arange(self.tick, self.tick + B, dtype=np.int64).reshape(B, 1)
+            self.tick += B
         return w
 
     def frame_of(self, w, b, seq):
         """Step b of the words w as a state frame, sealed with its checksum."""
         from hw.host.frames import state_frame
         return state_frame(seq, {f: np.asarray(w[f][b]).reshape(-1) for f, _ in self.swords},
-                           self.n, False)
+                           self.n, self.trajectory)
 
     def words_of(self, frames):
         """State frames (as the accelerator reads them) -> the model's words dict."""
@@ -178,7 +193,10 @@ class Soak:
         for j, (f, i) in enumerate(self.swords):
             fields.setdefault(f, []).append([self.signed(fr[1 + j]) for fr in frames])
         out = {f: np.array(v, dtype=np.int64).T for f, v in fields.items()}
-        out["tick"] = np.zeros((B, 1), dtype=np.int64)
+        if self.trajectory:                 # the targets: the segment's at each frame's tick
+            out.update(targets_from=1, segment=self.segment)
+        else:
+            out["tick"] = np.zeros((B, 1), dtype=np.int64)
         out.update(kp=np.array(self.kp, np.int64), kv=np.array(self.kv, np.int64),
                    damping=self.damping, opts=self.opts)
         return out
@@ -194,7 +212,7 @@ class Soak:
         res = []
         for b, fr in enumerate(frames):
             res.append(result_body(fr[0], out.tau[b], out.flags[b], 0,
-                                   groups_word(out.updated[b], 0, 0)))
+                                   groups_word(out.updated[b], out.expired[b], out.early[b])))
         return res, out
 
     # ---- faults --------------------------------------------------------------------------
@@ -214,6 +232,7 @@ class Soak:
         sends, fr = self._corrupted(frame, kind)
         if fr is not None and checksum(fr[:-1]) != fr[-1]:
             fr = None
+            self.c["checksum"] += 1            # CHECKSUM_ERRORS counts it (and DROPPED_FRAMES)
         return sends, fr
 
     def _corrupted(self, frame, kind):
@@ -382,6 +401,7 @@ class Soak:
         lo = await self.rd("STEPS")
         hi = await self.rd("STEPS", 1)
         regs = {"steps": hi << 32 | lo, "dropped": await self.rd("DROPPED_FRAMES"),
+                "checksum": await self.rd("CHECKSUM_ERRORS"),
                 "lost": await self.rd("LOST_STEPS"), "trips": await self.rd("WATCHDOG_TRIPS")}
         for k, v in regs.items():
             if v != self.c[k]:
@@ -438,11 +458,15 @@ class Soak:
                 reads[k] = reads[k + 1] = None         # merged into one malformed frame
             else:
                 sends[k], reads[k] = self.corrupt(frames[k], fault)
-            self.count(self.injected, fault)
+            self.count(self.injected, self.label(fault))
         clean_carry = copy.deepcopy(self.carry) if fault and fault.startswith(
             ("flip_q", "flip_dq", "flip_t", "stuck")) else None
         live = [r for r in reads if r is not None]
-        expect, _ = self.model(live, self.carry)
+        expect, out = self.model(live, self.carry)
+        if self.trajectory and out is not None:        # how the segment's time was hit
+            self.stats["trajectory_steps"] += len(live)
+            self.stats["expired_steps"] += int(np.sum(out.expired))
+            self.stats["early_steps"] += int(np.sum(out.early))
         for s in sends:
             for beats in s:
                 if isinstance(beats, tuple):
@@ -465,33 +489,90 @@ class Soak:
         await self.check_counters(f"after batch {self.stats['batches']}",
                                   full=self.stats["batches"] % 4 == 0)
 
+    def label(self, fault):
+        """A fault's name in the report: trajectory-mode ones prefixed traj_ (a target fault
+        then hits the tick word: traj_flip_tick, traj_stuck_tick)."""
+        if not self.trajectory:
+            return fault
+        return "traj_" + fault.replace("_target", "_tick")
+
     def classify(self, fault, frames, reads, live, expect, clean_carry):
         """How the fault showed (the testbench's expectation was already checked)."""
+        name = self.label(fault)
         if fault in ("flip_magic", "short", "long", "cut_no_tlast"):
-            self.count(self.detected, f"{fault}:FRAME_ERROR (dropped, counted)")
+            self.count(self.detected, f"{name}:FRAME_ERROR (dropped, counted)")
             return
         if any(r is None for r in reads):       # a value fault the checksum caught
-            self.count(self.detected, f"{fault}:{self.hit}checksum (dropped, counted)")
+            self.count(self.detected, f"{name}:{self.hit}checksum (dropped, counted)")
             return
         if fault == "flip_seq":
-            self.count(self.detected, f"{fault}:seq check (host)")
+            self.count(self.detected, f"{name}:seq check (host)")
             return
         # a value fault past the checksum: the step the accelerator ran vs the clean one
         k = next(j for j, (f, r) in enumerate(zip(frames, reads)) if r is not None and f != r) \
             if any(r is not None and f != r for f, r in zip(frames, reads)) else None
         if k is None:
-            self.count(self.detected, f"{fault}:no change (stuck bit already there)")
+            self.count(self.detected, f"{name}:no change (stuck bit already there)")
             return
         clean, _ = self.model([f for f in frames], clean_carry)
         bad, good = expect[k], clean[k]
         fl = 1 + self.n
-        key = f"{fault}:{self.hit}"
+        key = f"{name}:{self.hit}"
         if bad[fl] & ~good[fl]:
             self.count(self.detected, f"{key}result flag")
         elif bad[1:fl] != good[1:fl] or bad[-1] != good[-1]:
             self.count(self.detected, f"{key}undetectable (torque changed, no flag)")
         else:
             self.count(self.detected, f"{key}masked (same result)")
+
+    def new_segment(self):
+        """A packed segment from near the arm's pose, timed against the host's tick: usually
+        live through the next batch, sometimes ending inside it (expired) or starting after
+        its first ticks (early). None if pack_segment refused ten tries."""
+        from golden.fixed.taskspace.trajectory import CONTROL_PERIOD, pack_segment
+        from golden.numerics import make_targets
+        from golden.trajectory import Segment
+        from golden.tsctc import axis_rotation, terms
+        robot = self.robot
+        q = self.q if self.q is not None else robot.random_states(1, self.nrng)[0][0]
+        p0, R0, _, _ = make_targets(robot, terms(robot, q[None], np.zeros((1, self.n))),
+                                    self.nrng)
+        for _ in range(10):
+            T = self.rng.uniform(0.05, 0.5)
+            ticks = T / CONTROL_PERIOD
+            start = self.rng.choice((self.rng.uniform(0, ticks - 8),        # live
+                                     ticks - self.rng.uniform(0, 8),        # ends inside
+                                     -self.rng.uniform(0, 4)))              # starts later
+            axis = self.nrng.normal(size=3)
+            try:
+                return pack_segment(Segment(
+                    t0=(self.tick - start) * CONTROL_PERIOD, duration=T, p0=p0[0], R0=R0[0],
+                    pos=self.nrng.normal(scale=0.1 * T, size=(3, 4)),
+                    axis=axis / np.linalg.norm(axis),
+                    angle=self.nrng.normal(scale=0.3 * T, size=4)))
+            except ValueError:
+                continue
+        return None
+
+    async def trajectory_batch(self):
+        """A batch in trajectory mode: a new segment through the SEGMENT registers, CONTROL.
+        TRAJECTORY set, then state frames of (q, dq, tick) (faults as in host mode: the tick
+        word takes a target fault's place), the model's targets the fixed trajectory model's
+        at each tick; CONTROL back to host targets after."""
+        from golden.fixed.taskspace.trajectory import SEGMENT_WORDS
+        self.segment = self.new_segment()
+        if self.segment is None:
+            return await self.batch()
+        for k, name in enumerate(SEGMENT_WORDS):    # the last word commits the segment
+            await self.wr("SEGMENT", self.segment[name], k)
+        await self.wr("CONTROL", self.control_word(trajectory=True))
+        self.trajectory = True
+        try:
+            await self.batch()
+        finally:
+            self.trajectory = False
+        await self.wr("CONTROL", self.control_word())
+        self.stats["trajectory_batches"] += 1
 
     async def send_no_tlast(self, words):
         """Drive s_axis by hand (the source idle): the words, TLAST never set."""
@@ -672,6 +753,9 @@ class Soak:
                 self.error(f"reset in {phase}: LOST_STEPS +{dl}, DROPPED_FRAMES +{dd} for "
                            f"{unanswered} unanswered")
             self.c["lost"], self.c["dropped"] = lost, dropped
+            # the rest of a cut frame is read as a new one: a header-like word could make it
+            # a checksum error, so the testbench takes the count rather than predicting it
+            self.c["checksum"] = await self.rd("CHECKSUM_ERRORS")
             if dd:
                 self.sticky |= self.fe_bit
             how = "+".join(x for x, d in (("LOST_STEPS", dl), ("DROPPED_FRAMES", dd)) if d)
@@ -741,13 +825,15 @@ async def soak(dut):
     dut.aresetn.value = 1
     await ClockCycles(dut.aclk, 2)
     t0 = time.time()
-    events = ["batch"] * 14 + ["config"] * 3 + ["soft", "areset"]
+    events = ["batch"] * 11 + ["trajectory"] * 3 + ["config"] * 3 + ["soft", "areset"]
     if faults:
         events += ["hang", "timed_reset", "timed_reset"]
     while S.stats["steps"] < steps:
         ev = rng.choice(events)
         if ev == "batch":
             await S.batch()
+        elif ev == "trajectory":
+            await S.trajectory_batch()
         elif ev == "config":
             await S.config()
         elif ev == "soft":

@@ -23,12 +23,14 @@ def _check(s, steps):
 @pytest.mark.skipif("verilator" not in SIMS, reason="Verilator not available")
 def test_a_short_soak_with_faults_is_bit_exact_and_every_fault_is_seen_or_contained():
     """200 steps, seed 1234: random stalls, register writes, resets, and injected faults of
-    every kind; 0 lost, duplicated, reordered, mismatched; counters consistent."""
+    every kind, in host-target and trajectory mode (segments ending or starting within a
+    batch among them); 0 lost, duplicated, reordered, mismatched; counters consistent."""
     from sim.soak import run_soak, summary_line
     s = run_soak(200, SEED, "verilator", faults=True, progress=False)
     print(summary_line(s))
     _check(s, 200)
     assert sum(s["injected"].values()) > 0
+    assert s["trajectory_steps"] > 0, "no step ran in trajectory mode"
 
 
 @pytest.mark.slow
