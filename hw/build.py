@@ -119,7 +119,7 @@ def make_design(robot, top="dataflow", **options):
         return UnitWrapper({name: make_design(robot, name)
                             for name in registry.names("datapath", "dataflow")})
     cls = registry.UNITS[top].rtl_class()
-    if top in ("sincos", "trajectory"):          # the same for every robot
+    if top in ("sincos", "sincos_iterative", "trajectory"):    # the same for every robot
         return cls(**options)
     return cls(robot, **options)
 

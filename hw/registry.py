@@ -6,8 +6,9 @@ unit lists from here (nothing else spells them out).
                        joins them)
     block "taskspace"  the yellow blocks, the gate and the sequencer: hw/taskspace/
                        (control_step.py, gate.py, trajectory.py)
-    block "datapath"   shared arithmetic used inside the others: hw/datapath/ (CORDIC sin/cos
-                       is the unit listed here; the engine, lanes and reciprocal are parts)
+    block "datapath"   shared arithmetic used inside the others: hw/datapath/ (CORDIC sin/cos,
+                       pipelined and iterative, are the units listed here; the engine, lanes
+                       and reciprocal are parts)
 Models: golden/fixed/ in the same folders, the same file names.
 
 Lanes: (full, constant) multiply-accumulate lanes (hw/datapath/mac.py): a full 32-bit lane is
@@ -55,6 +56,9 @@ class UnitEntry:
 
 UNITS = {u.name: u for u in (
     UnitEntry("sincos", "datapath", "hw.datapath.sincos:SinCosUnit",
+              "golden.fixed.datapath.sincos", ("sincos_in", "pose_in"), None),
+    # the same CORDIC folded onto one stage, one angle at a time (the trajectory unit's)
+    UnitEntry("sincos_iterative", "datapath", "hw.datapath.sincos:IterativeSinCosUnit",
               "golden.fixed.datapath.sincos", ("sincos_in", "pose_in"), None),
     UnitEntry("pose", "dataflow", "hw.dataflow.pose:PoseUnit",
               "golden.fixed.dataflow.pose", ("pose_in", "pose_out"), (2, 1)),

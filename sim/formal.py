@@ -1078,6 +1078,31 @@ def sincos():
     return m
 
 
+@inductive("sincos_iterative", k=4, cover_depth=40, fast_cover=40)
+def sincos_iterative():
+    """IterativeSinCosUnit (hw/datapath/sincos.py), the real unit (the CORDIC folded onto one
+    stage: 15 steps of 2 iterations, one angle at a time; the trajectory unit's).
+
+    Proves: o is a stream source (valid holds, s / c / dq / meta stable while stalled);
+    items (tag: meta.link, 3 bits) leave in order, once each, none lost (witness_order,
+    empty = not busy), for any stalls; never running and holding a result at once, and the
+    step count at 0 when not running. Unbounded (k-induction): queue_invariant over its one
+    slot (running or done, its meta) closes it.
+    Assumes: i is a protocol-abiding source.
+    Covers: a stall that ends in a transfer; both witnesses out."""
+    from hw.datapath.sincos import IterativeSinCosUnit
+    m = Module()
+    no_reset(m)
+    m.submodules.dut = u = IterativeSinCosUnit()
+    taken_i, _ = drive_source(m, u.i, "i")
+    taken_o = check_sink(m, u.o, "o")
+    tags = witness_order(m, taken_i, u.i.payload.meta.link[:3], taken_o,
+                         u.o.payload.meta.link[:3], ~u.busy, 3, "s")
+    m.d.comb += [Assert(~(u.running & u.done)), Assert(u.running | (u.step == 0))]
+    queue_invariant(m, [(u.running | u.done, u.meta.link[:3], Const(0, 1))], *tags)
+    return m
+
+
 @inductive("frame_out", k=4, cover_depth=24, fast_cover=14)
 def frame_out():
     """FrameOut (hw/host/frames.py) for a 1-joint arm (a frame of 1 + 1 + 3 + 1 = 6 words;
@@ -1195,40 +1220,43 @@ def frame_in():
 
 @inductive("reset_idle", k=2, cover_depth=20, fast_cover=20)
 def reset_idle():
-    """Reset of the units that buffer items: LineBuffer (n = 2), SinCosUnit (the real one),
-    SyncFIFO (depths 2 and 4, 4-bit words) and StreamFork, side by side, the reset and every
+    """Reset of the units that buffer items: LineBuffer (n = 2), SinCosUnit and
+    IterativeSinCosUnit (the real ones), SyncFIFO (depths 2 and 4, 4-bit words) and StreamFork,
+    side by side, the reset and every
     input free (no protocol assumed: the property must hold whatever the neighbours did).
 
     Proves: in the cycle after any reset cycle each is empty: the line buffer's busy and
-    o.valid low, the sin/cos unit's busy and o.valid low, each FIFO's r_rdy low (level 0),
+    o.valid low, each sin/cos unit's busy and o.valid low, each FIFO's r_rdy low (level 0),
     the fork offers an item only if i offers one now and owes no branch (a.valid == i.valid
     & need_a, the same for b). (The sequencer's and the program unit's reset: seq_reset,
     unit_reset.) Unbounded: the property depends only on the reset values (k = 2).
     Covers: a reset while each unit held an item."""
     from amaranth.lib.fifo import SyncFIFO
     from hw.dataflow.line_buffer import LineBuffer
-    from hw.datapath.sincos import SinCosUnit
+    from hw.datapath.sincos import IterativeSinCosUnit, SinCosUnit
     from hw.datapath.stream_fork import StreamFork
     m = Module()
     rst, after = free_reset(m)
     m.submodules.lb = lb = LineBuffer(2, ["x"])
     m.submodules.sc = sc = SinCosUnit()
+    m.submodules.si = si = IterativeSinCosUnit()
     m.submodules.f2 = f2 = SyncFIFO(width=4, depth=2)
     m.submodules.f4 = f4 = SyncFIFO(width=4, depth=4)
     m.submodules.fork = fk = StreamFork(4)
-    for s in (lb.i, sc.i, fk.i):
+    for s in (lb.i, sc.i, si.i, fk.i):
         m.d.comb += [s.valid.eq(AnySeq(1)),
                      Value.cast(s.payload).eq(AnySeq(len(Value.cast(s.payload))))]
-    for s in (lb.o, sc.o, fk.a, fk.b):
+    for s in (lb.o, sc.o, si.o, fk.a, fk.b):
         m.d.comb += s.ready.eq(AnySeq(1))
     for q in (f2, f4):
         m.d.comb += [q.w_en.eq(AnySeq(1)), q.w_data.eq(AnySeq(4)), q.r_en.eq(AnySeq(1))]
     m.d.comb += [fk.need_a.eq(AnySeq(1)), fk.need_b.eq(AnySeq(1))]
-    held = {"lb": lb.busy, "sc": sc.busy, "f2": f2.r_rdy, "f4": f4.r_rdy,
+    held = {"lb": lb.busy, "sc": sc.busy, "si": si.busy, "f2": f2.r_rdy, "f4": f4.r_rdy,
             "fork": fk.i.valid & ~fk.i.ready & (fk.a.valid ^ (fk.i.valid & fk.need_a))}
     with m.If(after):
         m.d.comb += [Assert(~lb.busy), Assert(~lb.o.valid), Assert(~sc.busy),
-                     Assert(~sc.o.valid), Assert(~f2.r_rdy), Assert(~f4.r_rdy),
+                     Assert(~sc.o.valid), Assert(~si.busy), Assert(~si.o.valid),
+                     Assert(~f2.r_rdy), Assert(~f4.r_rdy),
                      Assert(fk.a.valid == (fk.i.valid & fk.need_a)),
                      Assert(fk.b.valid == (fk.i.valid & fk.need_b))]
     for name, sig in held.items():

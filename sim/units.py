@@ -47,7 +47,7 @@ def unit_vectors(robot, name, states, seed):
     qf, dqf, _ = quantize_states(q, dq)
     consts = fixed_constants(robot)
     out = run_dataflow(consts, qf, dqf)
-    if name == "sincos":
+    if registry.UNITS[name].model == "golden.fixed.datapath.sincos":    # either CORDIC
         in_f, out_f = fields.SINCOS_IN, fields.POSE_IN
         items = [(i, {"q": int(out["q_clamped"][b, i]), "dq": int(out["dq_clamped"][b, i])})
                  for b in range(states) for i in range(robot.n)]

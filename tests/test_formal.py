@@ -107,6 +107,10 @@ def test_sincos_unit_keeps_order_and_loses_nothing_under_any_stalls(tmp_path):
     _prove(tmp_path, "sincos")
 
 
+def test_iterative_sincos_unit_holds_one_angle_and_loses_nothing_under_any_stalls(tmp_path):
+    _prove(tmp_path, "sincos_iterative")
+
+
 def test_frame_in_offers_a_step_only_for_a_whole_frame_with_its_checksum(tmp_path):
     _prove(tmp_path, "frame_in")
 

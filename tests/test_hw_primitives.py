@@ -14,7 +14,7 @@ from hw.datapath import fields
 from hw.datapath.engine import payload_layout
 from hw.dataflow.line_buffer import LineBuffer
 from hw.datapath.mac import LATENCY, MacLane
-from hw.datapath.sincos import SinCosUnit
+from hw.datapath.sincos import STAGES, IterativeSinCosUnit, SinCosUnit
 from hw.datapath.stream_fork import StreamFork
 
 SEED = 4405
@@ -129,13 +129,16 @@ def test_tiled_product_is_exact_and_takes_the_cost_models_dsp_count(wa, wb):
     assert all(pa <= DSP_A_BITS and pb <= DSP_B_BITS for pa, pb in pieces)
 
 
-def test_sincos_unit_matches_model_under_output_stalls():
+@pytest.mark.parametrize("unit", [SinCosUnit, IterativeSinCosUnit])
+def test_sincos_unit_matches_model_under_output_stalls(unit):
+    """Both sin/cos units: every result == the model's, in order, none lost or duplicated,
+    with random output stalls (the iterative one takes its angles one at a time)."""
     rng = np.random.default_rng(SEED + 1)
     angles = np.concatenate([rng.uniform(-2 * np.pi, 2 * np.pi, 300),
                              [0, np.pi, -np.pi, np.pi / 2, -np.pi / 2, 2 * np.pi, -2 * np.pi]])
     qf, _ = ANGLE.to_fixed(angles)
     s, c = sincos_model.sincos(qf)
-    dut = SinCosUnit()
+    dut = unit()
     got = []
 
     async def drive(ctx):
@@ -157,9 +160,38 @@ def test_sincos_unit_matches_model_under_output_stalls():
             if ready and valid:
                 got.append((s_, c_, dq))
 
-    _sim(dut, drive, take, cycles=2000)
+    _sim(dut, drive, take, cycles=2000 if unit is SinCosUnit else 12000)
     assert [g[2] for g in got] == list(range(len(qf))), "lost, duplicated or reordered"
     assert [g[0] for g in got] == list(s) and [g[1] for g in got] == list(c)
+
+
+@pytest.mark.parametrize("unit", [SinCosUnit, IterativeSinCosUnit])
+def test_both_sincos_units_answer_stages_cycles_after_acceptance(unit):
+    """The iterative unit keeps the pipelined one's latency (the trajectory unit's latency
+    counts STAGES): o.valid STAGES cycles after the accepting one, for back-to-back
+    angles too (the iterative one takes the next as its result is taken, so one every STAGES
+    cycles)."""
+    dut = unit()
+    seen = {"accepted": [], "out": []}
+
+    async def bench(ctx):
+        ctx.set(dut.o.ready, 1)
+        ctx.set(dut.i.valid, 1)
+        for cycle in range(120):
+            accepted = ctx.get(dut.i.ready)
+            if ctx.get(dut.o.valid):
+                seen["out"].append(cycle)
+            await ctx.tick()
+            if accepted:
+                seen["accepted"].append(cycle)
+
+    _sim(dut, bench, cycles=130)
+    out = seen["out"]
+    lat = [o - a for a, o in zip(seen["accepted"], out)]
+    print(unit.__name__, "accepted", seen["accepted"][:4], "out", out[:4])
+    assert lat and set(lat) == {STAGES}, lat
+    spacing = 1 if unit is SinCosUnit else STAGES
+    assert all(b - a == spacing for a, b in zip(out, out[1:])), out[:6]
 
 
 @pytest.mark.parametrize("n", [6, 7])

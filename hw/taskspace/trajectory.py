@@ -3,12 +3,14 @@
 Bit-accurate model: golden/fixed/taskspace/trajectory.py (time stage, three statement programs, the
 CORDIC); the engine below runs those very programs (hw.datapath.engine.DataflowUnit), so a mismatch
 is a hardware bug. DSP48E1: the engine's lanes only (default one full 32 x 32 lane: 4); the
-time stage and the CORDIC have no multiplier.
+time stage and the CORDIC have no multiplier. The CORDIC is the iterative one (one angle at a
+time, the pipelined unit's latency and bits: hw/datapath/sincos.py): one theta per tick, one
+tick in flight, so a pipeline of 15 stages would stand idle but for one angle.
 
     segment ─► time registers (t0_tick, t0_frac, dur) ─┐
             └► engine item 0 (program 0: C, D, A) ─────┤ (its output item is dropped)
     tick ──► time stage (e, live, early, expired) ─► engine item 1 (program 1) ─► theta
-                                                         SinCosUnit ◄───────────┘
+                                             IterativeSinCosUnit ◄───────────┘
              engine item 2 (program 2: R_d) ◄── s, c ──┘ ─► targets
 
 One tick is in flight at a time (from its acceptance until its targets are taken): the
@@ -23,8 +25,7 @@ from golden.fixed.datapath.formats import FLAG_BITS, TRAJ_ELAPSED, WORD
 from hw import registry
 from hw.datapath.engine import DataflowUnit
 from hw.datapath.schedule import LAT_SLOTS
-from hw.datapath.sincos import STAGES as SINCOS_STAGES
-from hw.datapath.sincos import SinCosUnit
+from hw.datapath.sincos import STAGES as SINCOS_STAGES, IterativeSinCosUnit
 
 DEFAULT_LANES = registry.UNITS["trajectory"].lanes    # (1, 0): 4 DSP48E1 (hw/datapath/mac.py)
 TARGET_WORDS = {k: len(v) for k, v in model.TARGET_REGS.items()}   # p_d 3, R_d 9, dx_d 6, ddx_d 6
@@ -92,7 +93,7 @@ class TrajectoryUnit(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         m.submodules.engine = eng = self.engine
-        m.submodules.sincos = sc = SinCosUnit()
+        m.submodules.sincos = sc = IterativeSinCosUnit()
         inflight, expired, early = Signal(), Signal(), Signal()
         e, live, is_early, is_expired, loaded = self._time_stage(m)
 

@@ -1,7 +1,8 @@
 """Sin/cos unit model: range reduction + 30-iteration rotation-mode CORDIC, bit-accurate.
 
-RTL: hw/datapath/sincos.py (one angle per cycle; its register stages hold
-hw.datapath.sincos.PER_STAGE of the iterations below each). Input: angle q in ANGLE (Q3.28), |q| <=
+RTL: hw/datapath/sincos.py (SinCosUnit: one angle per cycle, its register stages holding
+hw.datapath.sincos.PER_STAGE of the iterations below each; IterativeSinCosUnit: the same
+iterations from one stage, one angle at a time). Input: angle q in ANGLE (Q3.28), |q| <=
 3*pi (the sequencer clamps q to the joint limits first, and every supported limit is within +-2*pi).
 Output: s = sin q, c = cos q in TRIG (Q1.30).
 
