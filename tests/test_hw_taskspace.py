@@ -20,12 +20,13 @@ from sim.vectors import general_arm_urdf, light_wrist_urdf
 SEED = 8080
 
 
-def run_control_step(robot, words, cycles=4000, options=None, counters=False):
+def run_control_step(robot, words, cycles=4000, options=None, counters=False, **design):
     """Drive ControlStep in amaranth.sim with every step back to back -> results (dicts;
     counters: with the gate's update / skip counters as they are when the result is out).
-    words["targets_from"] 1: words["segment"] is loaded first and the ticks select targets."""
+    words["targets_from"] 1: words["segment"] is loaded first and the ticks select targets.
+    design: ControlStep's constructor options (e.g. taps=False)."""
     opts = options or ts.Options()
-    dut = ControlStep(fixed_constants(robot))
+    dut = ControlStep(fixed_constants(robot), **design)
     B = len(words["q"])
     got = []
 
@@ -93,6 +94,26 @@ def test_control_step_is_bit_exact_in_amaranth_sim(arm, tmp_path):
         for f in dut.tsu.out_fields:
             assert r[f] == int(out.regs[f][b]), f
     assert got[0]["cycles"] > dut.tsu.sched.lengths[0]     # at least the task-space program
+
+
+def test_a_step_without_taps_gives_the_same_results_and_cycles_gated_or_not():
+    """taps=False (the host top's build: result.regs only what the output stage reads) gives
+    the torques, flags, cycles and decisions of the default build, == the model, on gated
+    steps (J, M, Lambda reused from their registers) and full ones; and it exposes only tau,
+    gravity and Lambda's diagonal."""
+    from hw.taskspace.control_step import output_stage_registers
+    from sim.step import smooth_words
+    robot = load_robot("panda")
+    words = smooth_words(robot, 6, gate_on=True, threshold=0.004)
+    _, out = model_step(robot, words)
+    assert len(set(out.updated.tolist())) > 1, "no gated step among them"
+    full, _ = run_control_step(robot, words, options=words["opts"])
+    bare, dut = run_control_step(robot, words, options=words["opts"], taps=False)
+    keys = ("tau", "flags", "cycles", "updated", "expired", "early")
+    assert [{k: r[k] for k in keys} for r in bare] == [{k: r[k] for k in keys} for r in full]
+    assert [r["tau"] for r in bare] == [[int(x) for x in row] for row in out.tau]
+    assert set(dut.tsu.out_fields) == set(output_stage_registers(dut.tsu.program))
+    print("cycles", [r["cycles"] for r in bare], "updated", [r["updated"] for r in bare])
 
 
 def test_torque_clamp_flags_and_holds_the_limit():

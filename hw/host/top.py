@@ -74,7 +74,7 @@ class CorkiAxi(wiring.Component):
         soft = Signal()
         trip = self._trip = Signal()
         m.d.comb += soft.eq(regs.soft_reset | trip)
-        step = ControlStep(self.consts)
+        step = ControlStep(self.consts, taps=False)    # the frames carry no J, M, Lambda
         fin = FrameIn(self.n, step_layout(self.n))
         fout = FrameOut(self.n)
         seqq = fifo.SyncFIFO(width=SEQ_BITS, depth=SEQ_DEPTH)

@@ -52,17 +52,36 @@ class TaskSpaceUnit(DataflowUnit):
     results). Latency of item k: sched.lengths[k] + LAT_SLOTS + 1 cycles from accept to o.valid; one
     item at a time. meta.flags gains FLAG_OVERFLOW (a statement saturated) and FLAG_PIVOT."""
 
-    def __init__(self, robot, lanes=DEFAULT_LANES, regfile="ram", read_ports=None):
+    def __init__(self, robot, lanes=DEFAULT_LANES, regfile="ram", read_ports=None, taps=True):
         self.program = model.build_program(robot)
         spec = model.unit_spec(self.program)
+        # taps: every exposed register leaves in o (the testbenches compare J, M, Lambda, hx,
+        # F with the model); without, only what the OutputStage reads, so the others are not
+        # copied into flip-flops, an output register and the result (the schedule, the
+        # register file and every result bit are the same either way)
+        outs = model.output_registers(self.program)
+        if not taps:
+            needed = set(output_stage_registers(self.program))
+            outs = [r for r in outs if r in needed]
         # The RAM register file's lanes (one writer lane per register) are chosen by the gated
         # step's programs first: FULL repeats their statements, and runs beside the dataflow's
         # later passes where a few slots more cost no cycle of the step.
         priority = [k for k in range(len(spec.programs)) if k != model.FULL] + [model.FULL]
-        super().__init__(spec, len(spec.programs), self.program.inputs,
-                         model.output_registers(self.program),
+        super().__init__(spec, len(spec.programs), self.program.inputs, outs,
                          lanes=lanes, overlap=False, allocate=True, regfile=regfile,
                          lane_priority=priority, read_ports=read_ports)
+
+
+def lambda_diagonal(prog) -> list:
+    """The registers of Lambda's diagonal (Lambda is TASK_AXES x TASK_AXES, row-major)."""
+    lam = prog.outputs["Lambda"]
+    return [prog.resolve(lam[(model.TASK_AXES + 1) * k])[0] for k in range(model.TASK_AXES)]
+
+
+def output_stage_registers(prog) -> list:
+    """The task-space registers the OutputStage reads: tau, gravity, Lambda's diagonal."""
+    return [prog.resolve(x)[0] for x in (*prog.outputs["tau"], *prog.outputs["gravity"])] \
+        + lambda_diagonal(prog)
 
 
 def step_result_layout(tsu: TaskSpaceUnit):
@@ -97,8 +116,7 @@ class OutputStage(wiring.Component):
         prog = tsu.program
         self.tau_regs = [prog.resolve(x)[0] for x in prog.outputs["tau"]]
         self.grav_regs = [prog.resolve(x)[0] for x in prog.outputs["gravity"]]
-        lam = prog.outputs["Lambda"]
-        self.diag_regs = [prog.resolve(lam[7 * k])[0] for k in range(6)]
+        self.diag_regs = lambda_diagonal(prog)
         super().__init__({
             "i": In(stream.Signature(tsu.o.payload.shape())),
             "o": Out(stream.Signature(step_result_layout(tsu))),
@@ -195,17 +213,23 @@ class ControlStep(wiring.Component):
     lib.fifo FIFOs). gate / threshold / factors: the gate's enable, threshold and impact-factor
     words (hw/taskspace/gate.py; factors reset to the URDF's);
     updates / skips: its counters.
+    taps (constructor): result.regs carries the task-space registers behind J, M, Lambda, hx
+    and F (True, the default: the testbenches compare them with the model) or only those the
+    output stage reads (False: hw/host/top.py, whose frames carry tau, flags, cycles and groups;
+    the same cycles and result bits, fewer flip-flops).
     """
 
     def __init__(self, consts, lanes=None, ts_lanes=DEFAULT_LANES, pipelined=True, reuse=True,
-                 read_ports=None):
+                 read_ports=None, taps=True):
         self.consts = consts
         self.n = consts.n
         # pipelined / reuse: the dataflow part's ablation switches (hw/dataflow/top.py)
         self.dataflow = Dataflow(consts, lanes=step_lanes(consts.robot, lanes),
                                  pipelined=pipelined, reuse=reuse)
-        # read_ports: the J^T-copy ablation of the task-space register file (TaskSpaceUnit)
-        self.tsu = TaskSpaceUnit(consts.robot, ts_lanes, read_ports=read_ports)
+        # read_ports: the J^T-copy ablation of the task-space register file (TaskSpaceUnit);
+        # taps: result.regs holds every exposed task-space register (False: tau, gravity and
+        # Lambda's diagonal only, what the accelerator behind the host bus needs)
+        self.tsu = TaskSpaceUnit(consts.robot, ts_lanes, read_ports=read_ports, taps=taps)
         super().__init__({
             "steps": In(stream.Signature(step_layout(self.n))),
             "result": Out(stream.Signature(step_result_layout(self.tsu))),
