@@ -1063,19 +1063,26 @@ def sincos():
     Assumes: i is a protocol-abiding source.
     Covers: a stall that ends in a transfer; both witnesses out."""
     from hw.datapath.sincos import SinCosUnit
-    m = Module()
-    no_reset(m)
-    m.submodules.dut = u = SinCosUnit()
-    taken_i, _ = drive_source(m, u.i, "i")
-    taken_o = check_sink(m, u.o, "o")
-    tags = witness_order(m, taken_i, u.i.payload.meta.link[:3], taken_o,
-                         u.o.payload.meta.link[:3], ~u.busy, 3, "s")
+    m, u, tags = _sincos_harness(SinCosUnit())
     # the invariant that closes the induction: the witnesses are in the stages' valid items,
     # in stage order (every stage advances together)
     last = len(u.stage_valid) - 1
     queue_invariant(m, [(v, meta.link[:3], Const(last - k, range(last + 1)))
                         for k, (v, meta) in enumerate(zip(u.stage_valid, u.stage_meta))], *tags)
     return m
+
+
+def _sincos_harness(unit):
+    """A sin/cos unit with a protocol-abiding source on i, o checked as a stream source, and
+    the order witnesses on meta.link (3 bits) -> (module, unit, witness signals)."""
+    m = Module()
+    no_reset(m)
+    m.submodules.dut = unit
+    taken_i, _ = drive_source(m, unit.i, "i")
+    taken_o = check_sink(m, unit.o, "o")
+    tags = witness_order(m, taken_i, unit.i.payload.meta.link[:3], taken_o,
+                         unit.o.payload.meta.link[:3], ~unit.busy, 3, "s")
+    return m, unit, tags
 
 
 @inductive("sincos_iterative", k=4, cover_depth=40, fast_cover=40)
@@ -1091,13 +1098,7 @@ def sincos_iterative():
     Assumes: i is a protocol-abiding source.
     Covers: a stall that ends in a transfer; both witnesses out."""
     from hw.datapath.sincos import IterativeSinCosUnit
-    m = Module()
-    no_reset(m)
-    m.submodules.dut = u = IterativeSinCosUnit()
-    taken_i, _ = drive_source(m, u.i, "i")
-    taken_o = check_sink(m, u.o, "o")
-    tags = witness_order(m, taken_i, u.i.payload.meta.link[:3], taken_o,
-                         u.o.payload.meta.link[:3], ~u.busy, 3, "s")
+    m, u, tags = _sincos_harness(IterativeSinCosUnit())
     m.d.comb += [Assert(~(u.running & u.done)), Assert(u.running | (u.step == 0))]
     queue_invariant(m, [(u.running | u.done, u.meta.link[:3], Const(0, 1))], *tags)
     return m
