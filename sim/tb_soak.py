@@ -532,7 +532,7 @@ class Soak:
         from golden.fixed.taskspace.trajectory import CONTROL_PERIOD, pack_segment
         from golden.numerics import make_targets
         from golden.trajectory import Segment
-        from golden.tsctc import axis_rotation, terms
+        from golden.tsctc import terms
         robot = self.robot
         q = self.q if self.q is not None else robot.random_states(1, self.nrng)[0][0]
         p0, R0, _, _ = make_targets(robot, terms(robot, q[None], np.zeros((1, self.n))),

@@ -141,9 +141,9 @@ class Harness:
             # the solver): a result offered and not taken is offered again, unchanged
             if stalled is not None:
                 if payload != stalled:
-                    raise AssertionError(f"cycle {self.cycle}: the result stream "
-                                         f"{'dropped valid' if not valid else 'changed its payload'}"
-                                         " while stalled")
+                    what = "changed its payload" if valid else "dropped valid"
+                    raise AssertionError(f"cycle {self.cycle}: the result stream {what} "
+                                         "while stalled")
                 self.held_checks += 1
             stalled = payload if valid and not out_ready else None
             if out_ready and valid:

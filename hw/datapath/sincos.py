@@ -149,7 +149,7 @@ class IterativeSinCosUnit(wiring.Component):
                                < model.ITERATIONS else 0, signed(WORD))
                          for k in range(CORDIC_STAGES))[self.step]
             nx, ny, nz = _iteration(xs, ys, zs, shift, atan)
-            if (CORDIC_STAGES * PER_STAGE) > model.ITERATIONS and j == PER_STAGE - 1:
+            if CORDIC_STAGES * PER_STAGE > model.ITERATIONS:
                 live = shift < model.ITERATIONS            # the last stage may run fewer
                 nx, ny, nz = Mux(live, nx, xs), Mux(live, ny, ys), Mux(live, nz, zs)
             xs, ys, zs = nx, ny, nz

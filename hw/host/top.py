@@ -23,7 +23,8 @@ frame the frame input holds; the rest of a frame cut by it is then dropped as ma
 WATCHDOG (a bound in cycles, 0: off) gives the same internal reset when work is held that long
 without progress (`_watchdog`), counted in WATCHDOG_TRIPS and flagged in STATUS.WATCHDOG;
 CLEAR_COUNTERS zeroes STEPS, CYCLES_LAST, CYCLES_MAX, DROPPED_FRAMES, CHECKSUM_ERRORS,
-BUS_ERRORS, WATCHDOG_TRIPS and LOST_STEPS (UPDATES / SKIPS are the gate's own and clear with SOFT_RESET).
+BUS_ERRORS, WATCHDOG_TRIPS and LOST_STEPS (UPDATES / SKIPS are the gate's own and clear with
+SOFT_RESET).
 STATUS collects every result's flags, FRAME_ERROR (a dropped frame) and WATCHDOG. Latency added to a
 step by the framing: the state frame's words (one a cycle, its checksum last) before it, the
 result frame's (1 + n + 3 + 1, hw.host.frames.result_frame_length) after it.

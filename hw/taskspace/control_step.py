@@ -72,6 +72,11 @@ class TaskSpaceUnit(DataflowUnit):
                          lane_priority=priority, read_ports=read_ports)
 
 
+def resolved(prog, output) -> list:
+    """The registers behind one exposed output of the task-space program (aliases resolved)."""
+    return [prog.resolve(x)[0] for x in prog.outputs[output]]
+
+
 def lambda_diagonal(prog) -> list:
     """The registers of Lambda's diagonal (Lambda is TASK_AXES x TASK_AXES, row-major)."""
     lam = prog.outputs["Lambda"]
@@ -80,8 +85,7 @@ def lambda_diagonal(prog) -> list:
 
 def output_stage_registers(prog) -> list:
     """The task-space registers the OutputStage reads: tau, gravity, Lambda's diagonal."""
-    return [prog.resolve(x)[0] for x in (*prog.outputs["tau"], *prog.outputs["gravity"])] \
-        + lambda_diagonal(prog)
+    return resolved(prog, "tau") + resolved(prog, "gravity") + lambda_diagonal(prog)
 
 
 def step_result_layout(tsu: TaskSpaceUnit):
@@ -114,8 +118,8 @@ class OutputStage(wiring.Component):
     def __init__(self, tsu: TaskSpaceUnit):
         self.tsu = tsu
         prog = tsu.program
-        self.tau_regs = [prog.resolve(x)[0] for x in prog.outputs["tau"]]
-        self.grav_regs = [prog.resolve(x)[0] for x in prog.outputs["gravity"]]
+        self.tau_regs = resolved(prog, "tau")
+        self.grav_regs = resolved(prog, "gravity")
         self.diag_regs = lambda_diagonal(prog)
         super().__init__({
             "i": In(stream.Signature(tsu.o.payload.shape())),
