@@ -849,6 +849,29 @@ def tiny_spec():
                     programs=progs, link_order=[0, 1])
 
 
+def engine_invariant(m, u):
+    """The DataflowUnit control invariant (the program unit's proofs, and any harness with an
+    engine inside): at most three items, oldest first (the output register, the draining or
+    complete one, the issuing one); a drain and a complete item never at once; the issuing
+    item's slot count within its program; the items' programs exist (the output register's
+    too); with overlap, an item
+    issues beside a draining one only while the output register is free and its drain ends
+    first. Returns `draining` (an item between its last slot and the output register)."""
+    from hw.datapath.schedule import LAT_SLOTS
+    draining = (u.drain != 0) | u.pending
+    programs = len(u.sched.lengths)
+    m.d.comb += [Assert((u.drain == 0) | ~u.pending), Assert(u.drain <= LAT_SLOTS),
+                 Assert(~u.run | ((u.count >= 1) & (u.count < max(u.sched.lengths)))),
+                 Assert(u.meta.link < programs), Assert(u.d_meta.link < programs),
+                 Assert(u.o.payload.meta.link < programs)]
+    if u.overlap:
+        m.d.comb += [Assert(~(u.run & draining) | ~u.o.valid),
+                     Assert(~(u.run & (u.drain != 0)) | (u.count > u.drain))]
+    else:
+        m.d.comb += Assert(~(u.run & draining))
+    return draining
+
+
 def _unit(overlap, reset=False):
     """DataflowUnit harness (see unit_overlap's docstring)."""
     from hw.datapath.engine import DataflowUnit
@@ -880,20 +903,11 @@ def _unit(overlap, reset=False):
     # first: the output register, the draining (or complete) one, the issuing one; a draining
     # item is captured before the issuing one ends (so neither overwrites another), and the
     # cycles left (the ranking function of the liveness bound) fit in what quiet has left
-    draining = (u.drain != 0) | u.pending
+    draining = engine_invariant(m, u)
     tag_d = Cat(u.d_held.t[:2], u.d_meta.link)
     tag_r = Cat(u.held.t[:2], u.meta.link)
     queue_invariant(m, [(u.o.valid, tag_out, Const(0, 2)), (draining, tag_d, Const(1, 2)),
                         (u.run, tag_r, Const(2, 2))], *tags)
-    longest = max(u.sched.lengths)
-    m.d.comb += [Assert((u.drain == 0) | ~u.pending), Assert(u.drain <= LAT_SLOTS),
-                 Assert(~u.run | ((u.count >= 1) & (u.count < longest))),
-                 Assert(u.meta.link < 2), Assert(u.d_meta.link < 2)]
-    if overlap:
-        m.d.comb += [Assert(~(u.run & draining) | ~u.o.valid),
-                     Assert(~(u.run & (u.drain != 0)) | (u.count > u.drain))]
-    else:
-        m.d.comb += Assert(~(u.run & draining))
     left = Signal(range(K + 3), name="left")        # cycles until busy falls, o always ready
     m.d.comb += left.eq(Mux(u.run, u.count + LAT_SLOTS + 2,
                             Mux(u.drain != 0, u.drain + 2,
@@ -1214,6 +1228,208 @@ def frame_in():
         m.d.comb += Assert(f.k <= Mux(f.traj, f.lengths[True] - 1, f.lengths[False] - 1))
     m.d.comb += [Cover(steps.valid & steps.ready & rose), Cover(f.dropped),
                  Cover(f.bad_checksum)]
+    return m
+
+
+# -- the results of the two parts
+
+@inductive("result_collector", k=4, cover_depth=16, fast_cover=16)
+def result_collector():
+    """ResultCollector (hw/dataflow/result.py), n = 2 links, the real layouts, `now` free in
+    every cycle (the property must not depend on the counter).
+
+    Proves: result (the Dataflow part's result port, wired straight to it) is a stream
+    source: valid holds and every field, `cycles` too, is stable while stalled; a result is
+    offered only once link 0's h is in and the end-effector item and the stamp are offered;
+    ee and stamp are taken exactly when a result is; h is refused while a whole result waits;
+    `cycles` is now - stamp in the first cycle a result is offered. Unbounded (k-induction):
+    the harness' stalled copy of the result is the collector's (cycles_held and the
+    registered h words), and a waiting result has link 0 in.
+    Assumes: h, ee and stamp are protocol-abiding sources; result.ready free.
+    Covers: a stall that ends in a transfer; two results taken."""
+    from hw.dataflow.result import ResultCollector
+    m = Module()
+    no_reset(m)
+    m.submodules.dut = c = ResultCollector(2)
+    m.d.comb += c.now.eq(AnySeq(len(c.now)))
+    taken_h, _ = drive_source(m, c.h, "h")
+    taken_e, _ = drive_source(m, c.ee, "ee")
+    taken_s, _ = drive_source(m, c.stamp, "stamp")
+    taken_r = check_sink(m, c.result, "result")
+    res = c.result.payload
+    link0 = c.h.valid & (c.h.payload.meta.link == 0)
+    m.d.comb += [Assert(taken_e == taken_r), Assert(taken_s == taken_r),
+                 Assert(~c.result.valid | (c.ee.valid & c.stamp.valid & (c.h_done | link0))),
+                 Assert(c.h.ready == ~c.h_done)]
+    offered = Signal()                      # the result was offered in the cycle before
+    m.d.sync += offered.eq(c.result.valid & ~c.result.ready)
+    with m.If(c.result.valid & ~offered):
+        m.d.comb += Assert(res.cycles == (c.now - c.stamp.payload)[:len(res.cycles)])
+    # the invariant that closes the induction
+    m.d.comb += [Assert(offered == c.waiting), Assert(~c.waiting | c.h_done)]
+    with m.If(c.waiting):
+        m.d.comb += Assert(res.cycles == c.cycles_held)
+    results = Signal(2)
+    with m.If(taken_r & (results < 2)):
+        m.d.sync += results.eq(results + 1)
+    m.d.comb += Cover(results == 2)
+    return m
+
+
+@inductive("step_result", k=3, cover_depth=8, fast_cover=8)
+def step_result():
+    """StepResult (hw/taskspace/output.py) of the Panda's task-space unit (taps=False, as the
+    host top builds it): the OutputStage and the stamp join; `now`, the rate limit and the
+    gravity-free switch free in every cycle.
+
+    Proves: result (ControlStep's result port, wired straight to it) is a stream source:
+    valid holds and every field (tau, flags, cycles, updated, expired, early, regs) is stable
+    while stalled; one result per item taken, offered only with a stamp, which is taken
+    exactly when the result is; no item is taken while a result waits; cycles = (the cycle
+    after the item was taken) - stamp.accepted. Unbounded (k-induction): a result is in the
+    output stage exactly while an item is inside, and valid_at is that item's cycle + 1.
+    Assumes: i and stamp are protocol-abiding sources; result.ready free.
+    Covers: a stall that ends in a transfer; two results taken."""
+    from golden.robot import load_robot
+    from hw.taskspace.control_step import TaskSpaceUnit
+    from hw.taskspace.output import StepResult
+    m = Module()
+    no_reset(m)
+    tsu = TaskSpaceUnit(load_robot("panda"), taps=False)
+    tsu._MustUse__silence = True            # only its layouts and program are used here
+    m.submodules.dut = r = StepResult(tsu)
+    for port in (r.now, r.rate, r.gravity_free):
+        m.d.comb += port.eq(AnySeq(len(port)))
+    taken_i, _ = drive_source(m, r.i, "i")
+    taken_s, _ = drive_source(m, r.stamp, "stamp")
+    taken_r = check_sink(m, r.result, "result")
+    res, stamp = r.result.payload, r.stamp.payload
+    inside = Signal()                       # an item taken whose result is not yet taken
+    m.d.sync += inside.eq(Mux(taken_i, 1, Mux(taken_r, 0, inside)))
+    tau_at = Signal(len(r.now))             # the cycle after the item was taken
+    with m.If(taken_i):
+        m.d.sync += tau_at.eq(r.now + 1)
+    m.d.comb += [Assert(taken_s == taken_r), Assert(~r.result.valid | (inside & r.stamp.valid)),
+                 Assert(~(r.result.valid & ~r.result.ready) | ~r.i.ready)]
+    with m.If(taken_i):
+        m.d.comb += Assert(~inside | taken_r)
+    with m.If(r.result.valid):
+        m.d.comb += [Assert(res.cycles == (tau_at - stamp.accepted)[:len(res.cycles)]),
+                     Assert(res.updated == stamp.updated), Assert(res.expired == stamp.expired),
+                     Assert(res.early == stamp.early)]
+    # the invariant that closes the induction
+    m.d.comb += [Assert(inside == r.output.o.valid), Assert(r.valid_at == tau_at)]
+    results = Signal(2)
+    with m.If(taken_r & (results < 2)):
+        m.d.sync += results.eq(results + 1)
+    m.d.comb += Cover(results == 2)
+    return m
+
+
+@proof("trajectory", 3, 3, modes=("prove",))
+def trajectory():
+    """TrajectoryUnit (hw/taskspace/trajectory.py), the real unit (its engine with the
+    default lane and RAM register file, the iterative sin/cos, the one-entry trig FIFO).
+
+    Proves: targets is a stream source (valid holds, every word, expired, early and flags
+    stable while stalled); one target item per tick taken and none without one (a tick is
+    refused while one is in flight); no segment is taken while a tick is in flight.
+    Unbounded (k-induction): the tick in flight is in exactly one place, the engine's output
+    register, its draining or its issuing item with program 1 or 2, the sin/cos unit or the
+    trig FIFO, and in none when no tick is in flight; the engine's control invariant.
+    Assumes: segment and tick are protocol-abiding sources; targets.ready free.
+    Covers: none (prove only): a tick's targets come ~175 cycles after reset (a segment,
+    then the tick's two items and its angle), beyond a cover search on this unit; the stall
+    the proof is about is reached in simulation (tests/test_hw_trajectory.py stalls targets)
+    and the engine's and the sin/cos unit's own harnesses cover theirs."""
+    from hw.taskspace.trajectory import TrajectoryUnit
+    m = Module()
+    no_reset(m)
+    m.submodules.dut = t = TrajectoryUnit()
+    eng, sc = t.engine, t.sincos
+    drive_source(m, t.segment, "segment")
+    taken_tick, _ = drive_source(m, t.tick, "tick")
+    taken_t = check_sink(m, t.targets, "targets")
+    inflight = Signal()
+    m.d.sync += inflight.eq(Mux(taken_tick, 1, Mux(taken_t, 0, inflight)))
+    with m.If(taken_tick):
+        m.d.comb += Assert(~inflight)
+    with m.If(taken_t):
+        m.d.comb += Assert(inflight)
+    with m.If(t.segment.valid & t.segment.ready):
+        m.d.comb += Assert(~inflight)
+    # the invariant that closes the induction
+    draining = engine_invariant(m, eng)
+    m.d.comb += Assert(t.inflight == inflight)
+
+    def tick_item(link):
+        return (link == 1) | (link == 2)
+    places = [eng.o.valid & tick_item(eng.o.payload.meta.link),
+              (eng.run | draining) & tick_item(eng.meta.link),
+              sc.running | sc.done, t.trig.r_rdy]
+    m.d.comb += [Assert(sum(places) == inflight),
+                 Assert(~(sc.running & sc.done)), Assert(sc.running | (sc.step == 0))]
+    return m
+
+
+# -- the approximation gate
+
+@inductive("gate", k=4, cover_depth=30, fast_cover=30)
+def gate():
+    """GateUnit (hw/taskspace/gate.py) of the Panda (n = 7, its 21 terms), with enable,
+    threshold, damping and every factor word free in every cycle.
+
+    Proves: decision is a stream source (valid holds, the groups word stable while stalled);
+    one decision per state and no more (q is refused while a state is inside or its decision
+    waits); each decision valid exactly decision_latency(n) = 3 n + 4 cycles after the cycle its
+    q was accepted in. Unbounded (k-induction): at most one of running, deciding, decision.valid; they
+    are set exactly while a state is inside; a product waits only while running; term and
+    the cycles since acceptance agree while running.
+    Assumes: q is a protocol-abiding source; decision.ready free.
+    Covers: a stall that ends in a transfer; the next state accepted after a decision."""
+    from golden.robot import load_robot
+    from hw.taskspace.gate import GateUnit, decision_latency
+    m = Module()
+    no_reset(m)
+    m.submodules.dut = g = GateUnit(load_robot("panda"))
+    n = g.n
+    for port in (g.enable, g.threshold, g.damping):
+        m.d.comb += port.eq(AnySeq(len(port)))
+    m.d.comb += g.factors.as_value().eq(AnySeq(len(g.factors.as_value())))
+    taken_q, _ = drive_source(m, g.q, "q")
+    taken_d = check_sink(m, g.decision, "decision")
+    inside = Signal()                       # a state accepted whose decision is not yet taken
+    m.d.sync += inside.eq(Mux(taken_q, 1, Mux(taken_d, 0, inside)))
+    with m.If(taken_q):
+        m.d.comb += Assert(~inside)
+    with m.If(taken_d):
+        m.d.comb += Assert(inside)
+    latency = decision_latency(n)
+    age = Signal(range(latency + 1))        # cycles since the state was accepted
+    with m.If(taken_q):
+        m.d.sync += age.eq(1)
+    with m.Elif(inside & (age < latency)):
+        m.d.sync += age.eq(age + 1)
+    rose = Signal()
+    m.d.sync += rose.eq(g.decision.valid)
+    with m.If(g.decision.valid & ~rose):
+        m.d.comb += Assert(age == latency)
+    # the invariant that closes the induction
+    busy = Cat(g.running, g.deciding, g.decision.valid)
+    m.d.comb += [Assert((busy & (busy - 1)) == 0), Assert(inside == (busy != 0)),
+                 Assert(~g.prod_valid | g.running), Assert(age <= latency),
+                 Assert(g.term <= len(g.factors))]
+    with m.If(g.running):
+        m.d.comb += Assert(age == Mux(g.term < len(g.factors), g.term + 1,
+                                      g.term + 1 + ~g.prod_valid))
+    with m.If(g.deciding):
+        m.d.comb += Assert(age == latency - 1)
+    with m.If(g.decision.valid):
+        m.d.comb += Assert(age == latency)
+    decided = Signal()
+    with m.If(taken_d):
+        m.d.sync += decided.eq(1)
+    m.d.comb += Cover(decided & taken_q)
     return m
 
 

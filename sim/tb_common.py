@@ -4,6 +4,7 @@
     seed = seed_from_env()          # CORKI_SEED (printed, so a failure can be replayed)
     signed(x, bits)                 # an unsigned bit field as a two's-complement integer
     await expect_no_result(dut, cycles, why)   # fail if the `result` stream offers anything
+    hold = HoldMonitor("result")   # hold.see(cycle, valid, payload, ready) once a cycle
 """
 import os
 
@@ -31,6 +32,29 @@ async def expect_no_result(dut, cycles, why):
         extra = int(dut.result__valid.value)
         await RisingEdge(dut.clk)
         assert not extra, why
+
+
+class HoldMonitor:
+    """The stream contract of an output seen from its sink, checked once a cycle: a payload
+    offered and not taken is offered again the next cycle, unchanged. `checks` counts the
+    stalled cycles it checked (a run whose stalls never met a result checked nothing)."""
+
+    def __init__(self, name):
+        self.name = name
+        self.checks = 0
+        self._stalled = None
+
+    def see(self, cycle, valid, payload, ready):
+        """One cycle's view (after ReadOnly): valid, the payload as an int (any when not
+        valid), ready. Raises AssertionError if a stalled payload was withdrawn or changed."""
+        payload = payload if valid else None
+        if self._stalled is not None:
+            if payload != self._stalled:
+                what = "changed its payload" if valid else "dropped valid"
+                raise AssertionError(f"cycle {cycle}: the {self.name} stream {what} "
+                                     "while stalled")
+            self.checks += 1
+        self._stalled = payload if valid and not ready else None
 
 
 def seed_from_env():

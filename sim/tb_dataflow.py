@@ -22,7 +22,7 @@ from cocotb.triggers import ReadOnly, RisingEdge
 
 from hw.dataflow.top import POSE_WORDS, result_layout
 from hw.dataflow.sequencer import states_layout
-from sim.tb_common import expect_no_result, seed_from_env, signed, vectors
+from sim.tb_common import HoldMonitor, expect_no_result, seed_from_env, signed, vectors
 
 MASK32 = (1 << 32) - 1
 OUTPUTS = ("p", "R", "dx", "dJdq", "h")
@@ -60,6 +60,7 @@ class Harness:
         self.cycle = 0
         self.results = []          # (cycle, result dict)
         self.accepted = []         # cycle each state was accepted
+        self.hold = HoldMonitor("result")   # the result port's stream contract (cycles too)
 
     async def start(self):
         cocotb.start_soon(Clock(self.dut.clk, 10, unit="ns").start())
@@ -92,9 +93,11 @@ class Harness:
                 self.accepted.append(self.cycle)
                 idx += 1
                 offering = False
-            if out_ready and int(dut.result__valid.value):
-                self.results.append((self.cycle,
-                                     unpack_result(n, dut.result__payload.value.to_unsigned())))
+            valid = int(dut.result__valid.value)
+            payload = dut.result__payload.value.to_unsigned() if valid else None
+            self.hold.see(self.cycle, valid, payload, out_ready)
+            if out_ready and valid:
+                self.results.append((self.cycle, unpack_result(n, payload)))
             await RisingEdge(dut.clk)
             self.cycle += 1
             if len(self.results) >= expect:
@@ -165,6 +168,9 @@ async def chain(dut):
     await h.start()
     await h.run(vec["qf"], vec["dqf"], B, 3000 * (B + 2))
     got = [r for _, r in h.results]
+    dut._log.info(f"the result stream held through {h.hold.checks} stalled cycles")
+    if h.stall_out > 0 and B >= 8:          # the hold check ran (it is not vacuous)
+        assert h.hold.checks, "no result was stalled: the stream-hold check did not run"
     # Nothing may arrive after the last expected result either.
     await expect_no_result(dut, 2000, "a result beyond the number of states (duplicate)")
     dut.result__ready.value = 0

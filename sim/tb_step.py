@@ -26,7 +26,7 @@ import numpy as np
 from cocotb.clock import Clock
 from cocotb.triggers import ReadOnly, RisingEdge
 
-from sim.tb_common import expect_no_result, seed_from_env, signed, vectors
+from sim.tb_common import HoldMonitor, expect_no_result, seed_from_env, signed, vectors
 
 MAX_STEP_CYCLES = 5000          # generous bound per step: a step takes < 1,000 cycles
 
@@ -70,7 +70,7 @@ class Harness:
         self.cycle = 0
         self.results = []          # (cycle, result dict)
         self.accepted = []         # cycle each step was accepted
-        self.held_checks = 0       # cycles the result stream was seen holding through a stall
+        self.hold = HoldMonitor("result")   # ControlStep's result port's stream contract
 
     async def start(self):
         dut, vec = self.dut, self.vec
@@ -120,7 +120,7 @@ class Harness:
         """Offer steps (indices) with random gaps while taking results with random stalls,
         until `expect` results arrived or max_cycles passed. One loop turn = one cycle."""
         dut = self.dut
-        idx, offering, stalled = 0, False, None
+        idx, offering = 0, False
         for _ in range(max_cycles):
             free = not self.spaced or len(self.results) == idx
             if (not offering and idx < len(steps) and free
@@ -137,15 +137,7 @@ class Harness:
                 offering = False
             valid = int(dut.result__valid.value)
             payload = dut.result__payload.value.to_unsigned() if valid else None
-            # the stream contract of the result port (ControlStep's, not proved: too large for
-            # the solver): a result offered and not taken is offered again, unchanged
-            if stalled is not None:
-                if payload != stalled:
-                    what = "changed its payload" if valid else "dropped valid"
-                    raise AssertionError(f"cycle {self.cycle}: the result stream {what} "
-                                         "while stalled")
-                self.held_checks += 1
-            stalled = payload if valid and not out_ready else None
+            self.hold.see(self.cycle, valid, payload, out_ready)
             if out_ready and valid:
                 self.results.append((self.cycle, unpack(self.vec, payload)))
             await RisingEdge(dut.clk)
@@ -208,9 +200,9 @@ async def steps(dut):
     got = [r for _, r in h.results]
     await expect_no_result(dut, 2000, "a result beyond the number of steps (duplicate)")
     assert len(got) == B, f"{len(got)} results for {B} steps"
-    dut._log.info(f"the result stream held through {h.held_checks} stalled cycles")
+    dut._log.info(f"the result stream held through {h.hold.checks} stalled cycles")
     if h.stall_out > 0 and B >= 8:          # the hold check ran (it is not vacuous)
-        assert h.held_checks, "no result was stalled: the stream-hold check did not run"
+        assert h.hold.checks, "no result was stalled: the stream-hold check did not run"
     out = os.environ.get("CORKI_OUT")
     if out:
         np.savez(out, **{f: np.array([r[f] for r in got], dtype=np.int64) for f in got[0]},

@@ -119,6 +119,87 @@ def test_frame_out_sends_each_result_as_one_sealed_frame(tmp_path):
     _prove(tmp_path, "frame_out")
 
 
+def test_gate_gives_one_held_decision_per_state_at_its_latency(tmp_path):
+    _prove(tmp_path, "gate")
+
+
+def test_gate_proof_fails_when_a_state_is_accepted_while_a_decision_waits(tmp_path,
+                                                                         monkeypatch):
+    """A gate that takes the next q while its decision still waits (two states, one
+    decision register) does not pass: its induction cannot close."""
+    from hw.taskspace import gate
+
+    class Eager(gate.GateUnit):
+        def elaborate(self, platform):
+            m = super().elaborate(platform)
+            m.d.comb += self.q.ready.eq(~self.running & ~self.deciding)    # the last wins
+            return m
+    monkeypatch.setattr(gate, "GateUnit", Eager)
+    d = formal.write_il(formal.PROOFS["gate"].build(), "gate_eager", tmp_path)
+    r = formal.run_sby(d, "gate_eager", "prove", formal.PROOFS["gate"].fast)
+    assert not r.ok, r.detail
+
+
+def test_dataflow_result_is_held_whole_and_joined_once_per_step(tmp_path):
+    _prove(tmp_path, "result_collector")
+
+
+def test_result_proof_fails_when_cycles_run_on_while_the_result_waits(tmp_path, monkeypatch):
+    """The collector before its fix: `cycles` was now - stamp in every cycle, so a stalled
+    result's payload changed each cycle (and back-pressure counted as latency)."""
+    from hw.dataflow import result
+
+    class Running(result.ResultCollector):
+        def elaborate(self, platform):
+            m = super().elaborate(platform)
+            m.d.comb += self.result.payload.cycles.eq(self.now - self.stamp.payload)
+            return m
+    monkeypatch.setattr(result, "ResultCollector", Running)
+    d = formal.write_il(formal.PROOFS["result_collector"].build(), "result_running", tmp_path)
+    r = formal.run_sby(d, "result_running", "prove", formal.PROOFS["result_collector"].fast)
+    assert not r.ok and r.detail.startswith("FAIL"), r.detail
+
+
+def test_step_result_is_held_whole_and_carries_its_own_stamp(tmp_path):
+    _prove(tmp_path, "step_result")
+
+
+def test_step_result_proof_fails_when_tau_leaves_without_its_stamp(tmp_path, monkeypatch):
+    """A join that lets the output stage's item go while no stamp is there loses a result."""
+    from hw.taskspace import output
+
+    class Unjoined(output.StepResult):
+        def elaborate(self, platform):
+            m = super().elaborate(platform)
+            m.d.comb += self.output.o.ready.eq(self.result.ready)      # the last wins
+            return m
+    monkeypatch.setattr(output, "StepResult", Unjoined)
+    d = formal.write_il(formal.PROOFS["step_result"].build(), "step_unjoined", tmp_path)
+    r = formal.run_sby(d, "step_unjoined", "prove", formal.PROOFS["step_result"].fast)
+    assert not r.ok and r.detail.startswith("FAIL"), r.detail
+
+
+def test_trajectory_unit_gives_one_held_target_item_per_tick(tmp_path):
+    _prove(tmp_path, "trajectory")
+
+
+def test_trajectory_proof_fails_when_a_tick_is_taken_while_one_is_in_flight(tmp_path,
+                                                                           monkeypatch):
+    """A trajectory unit whose tick input ignores the tick in flight (its targets would
+    overwrite the engine's registers) fails the proof."""
+    from hw.taskspace import trajectory
+
+    class Eager(trajectory.TrajectoryUnit):
+        def elaborate(self, platform):
+            m = super().elaborate(platform)
+            m.d.comb += self.tick.ready.eq(self.engine.i.ready)     # the last wins
+            return m
+    monkeypatch.setattr(trajectory, "TrajectoryUnit", Eager)
+    d = formal.write_il(formal.PROOFS["trajectory"].build(), "trajectory_eager", tmp_path)
+    r = formal.run_sby(d, "trajectory_eager", "prove", formal.PROOFS["trajectory"].fast)
+    assert not r.ok, r.detail
+
+
 def test_every_proof_is_run_by_a_test():
     """make test runs every harness sim/formal.py registers (at its fast depth)."""
     import re

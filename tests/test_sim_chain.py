@@ -1,6 +1,7 @@
 """cocotb, whole dataflow chain on the generated Verilog, Icarus and Verilator.
 
-Seeded random Panda states within limits (1,000 on each simulator) + edge
+Seeded random Panda states within limits (1,000 on Verilator and 100 on Icarus in `make
+test`; 1,000 on Icarus in the slow set: Icarus takes ~0.3 s a state) + edge
 cases (joint limits, zero / maximum velocity) + states beyond the limits: every output bit-exact against the fixed model (checked
 in the testbench and again here), SI outputs against Pinocchio within SI_TOLERANCE, the II of
 a burst equal to the pacer's cycles per step (sim.timeline.pacer_ii), random gaps
@@ -20,9 +21,12 @@ from sim.timeline import pacer_ii
 from sim.vectors import edge_states, pinocchio_outputs
 
 SEED = 4403
-STATES = {"verilator": 1000, "icarus": 1000}
 SIMS = available_simulators()
-RUNS = [pytest.param(s, id=s) for s in SIMS]
+STATES = {"verilator": 1000, "icarus": 100, "icarus-1000": 1000}     # random states per run
+RUNS = ([pytest.param("verilator", id="verilator")] if "verilator" in SIMS else []) + (
+    [pytest.param("icarus", id="icarus"),
+     pytest.param("icarus-1000", id="icarus-1000", marks=pytest.mark.slow)]
+    if "icarus" in SIMS else [])
 
 
 def panda_states(count):

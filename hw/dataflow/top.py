@@ -3,7 +3,7 @@
     states -> Sequencer (clamp, issue links) -> SinCosUnit -> PoseUnit =FIFO1=> VelocityUnit
     =FIFO2=> AccelerationUnit -> fork -+=FIFO3=> ForceUnit -> LineBuffer (reverse) -> TorqueUnit
                                        +-> EndEffectorUnit (last link) -> result FIFO
-    h collector + end-effector result + cycle count -> result
+    ResultCollector (hw/dataflow/result.py): h by link + end-effector result + time stamp -> result
 
 Ports:
     states   In  stream {q[n], dq[n]}                       (hw.dataflow.sequencer.states_layout)
@@ -25,11 +25,11 @@ datapath is idle; reuse=False runs one link pass per consumer (hw.datapath.field
 by default hw.datapath.lanes.choose_lanes(robot), chosen per robot within the DSP budget
 (hw/datapath/lanes.py); units given in `lanes` override it.
 """
-from amaranth.hdl import Module, Mux, Signal, signed, unsigned
+from amaranth.hdl import Module, Signal, signed
 from amaranth.lib import data, fifo, stream, wiring
 from amaranth.lib.wiring import In, Out
 
-from golden.fixed.datapath.formats import FLAG_BITS, WORD
+from golden.fixed.datapath.formats import WORD
 from hw.datapath import fields
 from hw.dataflow.acceleration import AccelerationUnit
 from hw.dataflow.end_effector import EndEffectorUnit
@@ -38,6 +38,7 @@ from hw.dataflow.force import ForceUnit
 from hw.datapath.lanes import dataflow_lanes
 from hw.dataflow.line_buffer import LineBuffer
 from hw.dataflow.pose import PoseUnit
+from hw.dataflow.result import STAMP_BITS, ResultCollector, result_layout
 from hw.dataflow.scratchpad import Scratchpad
 from hw.dataflow.sequencer import Sequencer, states_layout
 from hw.datapath.sincos import SinCosUnit
@@ -46,13 +47,6 @@ from hw.dataflow.torque import TorqueUnit
 from hw.dataflow.velocity import VelocityUnit
 
 POSE_WORDS = fields.R + fields.P
-
-
-def result_layout(n):
-    def arr(k):
-        return data.ArrayLayout(signed(WORD), k)
-    return data.StructLayout({"flags": unsigned(FLAG_BITS), "cycles": unsigned(32), "p": arr(3),
-                              "R": arr(9), "dx": arr(6), "dJdq": arr(6), "h": arr(n)})
 
 
 class Dataflow(wiring.Component):
@@ -98,10 +92,10 @@ class Dataflow(wiring.Component):
         m.submodules.fifo2 = f2 = fifo.SyncFIFO(width=len(vel.o.payload.as_value()), depth=d)
         m.submodules.fifo3 = f3 = fifo.SyncFIFO(width=len(acc.o.payload.as_value()), depth=d)
         m.submodules.ee_fifo = fe = fifo.SyncFIFO(width=len(ee.o.payload.as_value()), depth=2)
-        m.submodules.stamps = ts = fifo.SyncFIFO(width=32, depth=4)
+        m.submodules.stamps = ts = fifo.SyncFIFO(width=STAMP_BITS, depth=4)
 
         # Cycle counter and time stamps of accepted states.
-        now = Signal(32)
+        now = Signal(STAMP_BITS)
         m.d.sync += now.eq(now + 1)
         wiring.connect(m, wiring.flipped(self.states), seq.states)
         m.d.comb += [seq.can_accept.eq(ts.w_rdy), ts.w_en.eq(seq.accepted), ts.w_data.eq(now)]
@@ -146,45 +140,16 @@ class Dataflow(wiring.Component):
         for k, f in enumerate(POSE_WORDS):
             m.d.comb += sp.pose[k].eq(getattr(pose.o.payload, f))
 
-        # End-effector results queue; h collector.
+        # End-effector results queue and time stamps -> result collector (h by link).
         m.d.comb += [fe.w_data.eq(ee.o.payload.as_value()), fe.w_en.eq(ee.o.valid),
-                     ee.o.ready.eq(fe.w_rdy)]
-        ee_res = payload_layout(fields.END_EFFECTOR_OUT)(fe.r_data)
-        m.d.comb += self.ee_valid.eq(fe.r_rdy)
-        h = [Signal(signed(WORD), name=f"h{i}") for i in range(n)]
-        h_flags = Signal(FLAG_BITS)
-        h_done = Signal()
-        m.d.comb += trq.o.ready.eq(~h_done)
-        with m.If(trq.o.valid & ~h_done):
-            m.d.sync += h_flags.eq(h_flags | trq.o.payload.meta.flags)
-            with m.Switch(trq.o.payload.meta.link):
-                for i in range(n):
-                    with m.Case(i):
-                        m.d.sync += h[i].eq(trq.o.payload.h)
-            with m.If(trq.o.payload.meta.link == 0):
-                m.d.sync += h_done.eq(1)
-
-        # The result is valid in the cycle link 0's torque arrives (the last h), and stays
-        # valid from the registers if it is not taken then.
-        last_now = trq.o.valid & ~h_done & (trq.o.payload.meta.link == 0)
-        res = self.result.payload
-        m.d.comb += [self.result.valid.eq(fe.r_rdy & ts.r_rdy & (h_done | last_now)),
-                     res.flags.eq(h_flags | ee_res.meta.flags
-                                  | Mux(last_now, trq.o.payload.meta.flags, 0)),
-                     res.cycles.eq(now - ts.r_data)]
-        for k, f in enumerate(fields.END_EFFECTOR_OUT[:3]):
-            m.d.comb += res.p[k].eq(getattr(ee_res, f))
-        for k, f in enumerate(fields.END_EFFECTOR_OUT[3:12]):
-            m.d.comb += res.R[k].eq(getattr(ee_res, f))
-        for k, f in enumerate(fields.END_EFFECTOR_OUT[12:18]):
-            m.d.comb += res.dx[k].eq(getattr(ee_res, f))
-        for k, f in enumerate(fields.END_EFFECTOR_OUT[18:24]):
-            m.d.comb += res.dJdq[k].eq(getattr(ee_res, f))
-        for i in range(n):
-            m.d.comb += res.h[i].eq(h[i] if i else Mux(last_now, trq.o.payload.h, h[0]))
-        with m.If(self.result.valid & self.result.ready):
-            m.d.comb += [fe.r_en.eq(1), ts.r_en.eq(1)]
-            m.d.sync += [h_done.eq(0), h_flags.eq(0)]
+                     ee.o.ready.eq(fe.w_rdy), self.ee_valid.eq(fe.r_rdy)]
+        m.submodules.result = res = ResultCollector(n)
+        wiring.connect(m, trq.o, res.h)
+        for queue, port in ((fe, res.ee), (ts, res.stamp)):     # FIFO words -> payloads
+            m.d.comb += [port.payload.eq(queue.r_data), port.valid.eq(queue.r_rdy),
+                         queue.r_en.eq(port.ready)]
+        m.d.comb += res.now.eq(now)
+        wiring.connect(m, res.result, wiring.flipped(self.result))
 
         busy = (sincos.busy | pose.busy | vel.busy | acc.busy | frc.busy | trq.busy | ee.busy
                 | lb.busy | f1.r_rdy | f2.r_rdy | f3.r_rdy)

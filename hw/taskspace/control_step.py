@@ -3,10 +3,9 @@
     TaskSpaceUnit   the task-space program (golden/fixed/taskspace/control_step.py: Jacobian,
                     mass matrix, both LDL^T factorisations, J M^-1 J^T, Lambda, bias force, control law,
                     J^T F) scheduled by hw/datapath/engine.py onto MAC lanes and one reciprocal lane
-    OutputStage     tau clamped to the URDF effort limits, FLAG_TAU_CLAMPED,
-                    FLAG_NEAR_SINGULAR (max_k Lambda_kk > LAMBDA_SINGULAR); one register stage
     ControlStep     the top: Dataflow -> gather (link poses from the scratchpad) ->
-                    TaskSpaceUnit -> OutputStage, time-stamped; the approximation gate
+                    TaskSpaceUnit -> StepResult (hw/taskspace/output.py: the OutputStage,
+                    the clamps and limits, joined with the step's stamp); the approximation gate
                     (hw/taskspace/gate.py) picks the programs each step runs; its
                     sequencing is hw/taskspace/step_sequencer.py's StepSequencer
 
@@ -19,13 +18,14 @@ from amaranth.lib.wiring import In, Out
 
 from golden.fixed.taskspace import gate as gate_model
 from golden.fixed.taskspace import control_step as model
-from golden.fixed.datapath.formats import (FLAG_BITS, FLAG_NEAR_SINGULAR, FLAG_RATE_LIMITED,
-                                  FLAG_TAU_CLAMPED, TORQUE, WORD)
+from golden.fixed.datapath.formats import FLAG_BITS, WORD
 from hw import registry
 from hw.dataflow.top import POSE_WORDS, Dataflow
 from hw.datapath.engine import DataflowUnit
 from hw.datapath.lanes import step_lanes
 from hw.taskspace.gate import COUNTER_BITS, GateUnit, factors_layout
+from hw.taskspace.output import (GROUP_BITS, STAMP_BITS, StepResult, output_stage_registers,
+                                 stamp_layout, step_result_layout)
 from hw.taskspace.step_sequencer import StepSequencer
 from hw.dataflow.sequencer import clamp
 # TARGET_WORDS: a step's target words, those of the trajectory unit's output (one list)
@@ -34,7 +34,6 @@ from hw.taskspace.trajectory import TARGET_WORDS, TrajectoryUnit, segment_layout
 # (full lanes, constant lanes) of the task-space unit, from hw.registry (its docstring
 # counts the DSP48E1), plus one reciprocal lane (hw.datapath.reciprocal).
 DEFAULT_LANES = registry.UNITS["taskspace"].lanes
-GROUP_BITS = gate_model.GROUP_NAMES        # bit g of `updated`: group g recomputed
 
 
 class TaskSpaceUnit(DataflowUnit):
@@ -72,105 +71,6 @@ class TaskSpaceUnit(DataflowUnit):
                          lane_priority=priority, read_ports=read_ports)
 
 
-def resolved(prog, output) -> list:
-    """The registers behind one exposed output of the task-space program (aliases resolved)."""
-    return [prog.resolve(x)[0] for x in prog.outputs[output]]
-
-
-def lambda_diagonal(prog) -> list:
-    """The registers of Lambda's diagonal (Lambda is TASK_AXES x TASK_AXES, row-major)."""
-    lam = prog.outputs["Lambda"]
-    return [prog.resolve(lam[(model.TASK_AXES + 1) * k])[0] for k in range(model.TASK_AXES)]
-
-
-def output_stage_registers(prog) -> list:
-    """The task-space registers the OutputStage reads: tau, gravity, Lambda's diagonal."""
-    return resolved(prog, "tau") + resolved(prog, "gravity") + lambda_diagonal(prog)
-
-
-def step_result_layout(tsu: TaskSpaceUnit):
-    """Result of one control step: tau (TORQUE words), flags, cycles (state accepted -> tau
-    valid), updated (bit g: group g of golden.fixed.taskspace.gate.GROUP_NAMES recomputed), expired
-    / early (targets from the trajectory unit: the tick was past / before its segment), and the
-    exposed registers of the task-space unit (their own widths)."""
-    n = tsu.program.robot.n
-    regs = {f: signed(tsu.out_widths.get(f, WORD)) for f in tsu.out_fields}
-    return data.StructLayout({"tau": data.ArrayLayout(signed(WORD), n),
-                              "flags": unsigned(FLAG_BITS), "cycles": unsigned(32),
-                              "updated": unsigned(len(GROUP_BITS)),
-                              "expired": 1, "early": 1, "regs": data.StructLayout(regs)})
-
-
-class OutputStage(wiring.Component):
-    """Torque output stage, one register stage.
-
-    Ports: i  In  stream = the task-space unit's output payload
-           o  Out stream step_result_layout (cycles and updated are filled by the top)
-           gravity_free In: output tau - g(q) (exact, saturating to the word)
-           rate     In  torque-rate limit per step (TORQUE word; 0 or negative: off)
-    Then each tau_i is clamped to [-tau_max_i, tau_max_i]
-    (golden.fixed.taskspace.control_step.tau_limit, from the URDF) with FLAG_TAU_CLAMPED, and
-    limited to the previous output +- rate with FLAG_RATE_LIMITED (the previous output is 0 after
-    reset: a Franka's first command must be 0); FLAG_NEAR_SINGULAR when some Lambda_kk exceeds
-    LAMBDA_SINGULAR. Model: golden.fixed.taskspace.control_step.output_stage. Latency 1 cycle;
-    i.ready = o.ready | ~o.valid."""
-
-    def __init__(self, tsu: TaskSpaceUnit):
-        self.tsu = tsu
-        prog = tsu.program
-        self.tau_regs = resolved(prog, "tau")
-        self.grav_regs = resolved(prog, "gravity")
-        self.diag_regs = lambda_diagonal(prog)
-        super().__init__({
-            "i": In(stream.Signature(tsu.o.payload.shape())),
-            "o": Out(stream.Signature(step_result_layout(tsu))),
-            "gravity_free": In(1),
-            "rate": In(signed(WORD)),
-        })
-
-    def elaborate(self, platform):
-        m = Module()
-        lim = model.tau_limit(self.tsu.program.robot)
-        thr = model.lambda_singular_word()
-        src = self.i.payload
-        take = self.i.valid & self.i.ready
-        m.d.comb += self.i.ready.eq(self.o.ready | ~self.o.valid)
-        with m.If(self.o.ready):
-            m.d.sync += self.o.valid.eq(0)
-        prev = [Signal(signed(WORD), name=f"prev{i}") for i in range(len(lim))]
-        clamped, limited = [], []
-        out = self.o.payload
-        with m.If(take):
-            m.d.sync += self.o.valid.eq(1)
-            for i, (reg, grav) in enumerate(zip(self.tau_regs, self.grav_regs)):
-                diff = getattr(src, reg) - getattr(src, grav)
-                nog = Mux(diff > TORQUE.max_int, TORQUE.max_int,
-                          Mux(diff < TORQUE.min_int, TORQUE.min_int, diff))
-                raw = Mux(self.gravity_free, nog, getattr(src, reg))
-                lim_i = int(lim[i])
-                within, lo, hi = clamp(raw, -lim_i, lim_i)
-                stepped, down, up = clamp(within, prev[i] - self.rate, prev[i] + self.rate)
-                on = self.rate > 0          # 0 or a negative word (only raw): off
-                final = Mux(on, stepped, within)
-                clamped.append(lo | hi)
-                limited.append(on & (down | up))
-                m.d.sync += [out.tau[i].eq(final), prev[i].eq(final)]
-            near = [getattr(src, r) > thr for r in self.diag_regs]
-            m.d.sync += out.flags.eq(src.meta.flags | Mux(_any(clamped), FLAG_TAU_CLAMPED, 0)
-                                     | Mux(_any(limited), FLAG_RATE_LIMITED, 0)
-                                     | Mux(_any(near), FLAG_NEAR_SINGULAR, 0))
-            for f in self.tsu.out_fields:
-                m.d.sync += getattr(out.regs, f).eq(getattr(src, f))
-        return m
-
-
-def _any(bits):
-    out = bits[0]
-    for b in bits[1:]:
-        out = out | b
-    return out
-
-
 def step_layout(n):
     """One control step in: q[n] (ANGLE), dq[n] (JOINT_VEL), targets p_d[3] (POS), R_d[9]
     (ROT, row-major), dx_d[6] (LIN_VEL; ANG_VEL), ddx_d[6] (LIN_ACC; ANG_ACC) (used when
@@ -200,7 +100,7 @@ class ControlStep(wiring.Component):
         busy     Out work in flight
     Flow (StepSequencer, hw/taskspace/step_sequencer.py; ControlStep muxes the data): a step
     enters the dataflow part (hw/dataflow/top.py) while no earlier step is still in it; its
-    targets and dq wait in a FIFO, and its clamped q goes to the gate (decision 3 n + 3 cycles
+    targets and dq wait in a FIFO, and its clamped q goes to the gate (decision 3 n + 4 cycles
     later). As soon as its link poses are in the scratchpad
     (Dataflow.poses_done, ~70 cycles before h) they are read (n + 1 cycles) and the first
     item {poses, damping, dq, gains, kn} starts FULL (every group updated) or
@@ -267,17 +167,16 @@ class ControlStep(wiring.Component):
                      gate.damping.eq(self.damping), gate.factors.eq(self.factors),
                      self.updates.eq(gate.updates),
                      self.skips.eq(gate.skips)]
-        m.submodules.output = ost = OutputStage(tsu)
-        m.d.comb += [ost.gravity_free.eq(self.gravity_free), ost.rate.eq(self.rate_limit)]
+        m.submodules.result = out = StepResult(tsu)
+        m.d.comb += [out.gravity_free.eq(self.gravity_free), out.rate.eq(self.rate_limit)]
         tlay = data.StructLayout({**{k: data.ArrayLayout(signed(WORD), w)
                                      for k, w in TARGET_WORDS.items()},
                                   "dq": data.ArrayLayout(signed(WORD), n)})
         m.submodules.targets = tq = fifo.SyncFIFO(width=tlay.size, depth=2)
-        G = len(GROUP_BITS)
         # {time, updated, expired, early}, written when its tail item carrying h starts
-        m.submodules.stamps = sq = fifo.SyncFIFO(width=32 + G + 2, depth=4)
+        m.submodules.stamps = sq = fifo.SyncFIFO(width=stamp_layout().size, depth=4)
 
-        now = Signal(32)
+        now = Signal(STAMP_BITS)
         m.d.sync += now.eq(now + 1)
 
         # The sequencing (admission, the pose gather, the items, the step's end) is its own
@@ -303,7 +202,7 @@ class ControlStep(wiring.Component):
         # link's pose words are latched here for the first item.
         poses = [[Signal(signed(WORD), name=f"pose{i}_{w}") for w in POSE_WORDS]
                  for i in range(n)]
-        accepted_at = Signal(32)
+        accepted_at = Signal(STAMP_BITS)
         m.d.comb += [dfl.pose_addr.eq(seq.pose_addr), seq.poses_done.eq(dfl.poses_done)]
         use_traj = seq.use_traj             # this step's targets come from the trajectory unit
         held = Signal(traj.targets.payload.shape())     # ... they are here once taken
@@ -358,34 +257,23 @@ class ControlStep(wiring.Component):
                      sq.w_data.eq(Cat(accepted_at, seq.updated, use_traj & held.expired,
                                       use_traj & held.early))]
 
-        # Task-space result (program 1's; program 0's output item is dropped) -> output stage
-        # -> result stream (cycles, updated added here).
+        # Task-space result (program 1's; program 0's output item is dropped) -> StepResult
+        # (the output stage, then the step's stamp joined: the result stream).
         # Program 0's flags (a saturation, a pivot) are kept for the step's result.
         done_link = tsu.o.payload.meta.link      # the tail items that carry the step's result
         tail_out = ((done_link >= model.TAIL) & (done_link < model.TAIL_EE)
                     | (done_link >= model.TAIL_H))
         flags0 = Signal(FLAG_BITS)
-        m.d.comb += [ost.i.payload.eq(tsu.o.payload),
-                     ost.i.payload.meta.flags.eq(tsu.o.payload.meta.flags | flags0),
-                     ost.i.valid.eq(tsu.o.valid & tail_out),
-                     tsu.o.ready.eq(ost.i.ready | ~tail_out)]
+        m.d.comb += [out.i.payload.eq(tsu.o.payload),
+                     out.i.payload.meta.flags.eq(tsu.o.payload.meta.flags | flags0),
+                     out.i.valid.eq(tsu.o.valid & tail_out),
+                     tsu.o.ready.eq(out.i.ready | ~tail_out)]
         with m.If(tsu.o.valid & tsu.o.ready):
             m.d.sync += flags0.eq(Mux(tail_out, 0, flags0 | tsu.o.payload.meta.flags))
-        out = self.result.payload
-        stamp = sq.r_data[:32]
-        # tau is valid the cycle after the output stage takes it: that time, not the time the
-        # result is taken downstream, ends `cycles` (back-pressure does not count)
-        valid_at = Signal(32)
-        with m.If(ost.i.valid & ost.i.ready):
-            m.d.sync += valid_at.eq(now + 1)
-        m.d.comb += [out.eq(ost.o.payload), out.cycles.eq(valid_at - stamp),
-                     out.updated.eq(sq.r_data[32:32 + G]), out.expired.eq(sq.r_data[32 + G]),
-                     out.early.eq(sq.r_data[33 + G]),
-                     self.result.valid.eq(ost.o.valid & sq.r_rdy),
-                     ost.o.ready.eq(self.result.ready & sq.r_rdy)]
-        with m.If(self.result.valid & self.result.ready):
-            m.d.comb += sq.r_en.eq(1)
-        m.d.comb += self.busy.eq(dfl.busy | seq.busy | tsu.busy | ost.o.valid
+        m.d.comb += [out.now.eq(now), out.stamp.payload.eq(sq.r_data),
+                     out.stamp.valid.eq(sq.r_rdy), sq.r_en.eq(out.stamp.ready)]
+        wiring.connect(m, out.result, wiring.flipped(self.result))
+        m.d.comb += self.busy.eq(dfl.busy | seq.busy | tsu.busy | out.result.valid
                                  | gate.q.valid | ~gate.q.ready | traj.busy)
         return m
 

@@ -15,8 +15,9 @@ Ports:
     updates, skips Out  per group, steps since reset that recomputed / reused it (32 bits)
 Pipeline: one shared multiplier (F[g][i] x d_i: 17 x 24 bits, one DSP48E1), the terms in the
 order g = 0.., i = 0..n-1, product registered, then accumulated: the decision is valid
-3 n + 3 cycles after q is accepted (the task-space unit needs it ~70 cycles later, when the
-link poses are ready) and is held until taken; q is accepted only while no decision waits.
+decision_latency(n) = 3 n + 4 cycles after the cycle q is accepted in (the task-space unit needs it ~70
+cycles later, when the link poses are ready) and is held until taken; q is accepted only while
+no step is in the gate (one state, one decision). Proof: sim/formal.py `gate`.
 Reset clears every group's "updated since reset", so the first step recomputes all.
 """
 from amaranth.hdl import Array, Const, Module, Mux, Signal, signed, unsigned
@@ -27,6 +28,13 @@ from golden.fixed.taskspace import gate as model
 from golden.fixed.datapath.formats import ANGLE, WORD
 
 COUNTER_BITS = 32
+
+
+def decision_latency(n) -> int:
+    """Cycles from the cycle q is accepted in to the first with decision valid (the convention
+    of `cycles` in a step's result): one product per term (G n of them), the last product's
+    accumulation, the end of the run, the comparison, the decision register."""
+    return len(model.GROUP_NAMES) * n + 4
 
 
 def factors_layout(n):
@@ -54,6 +62,11 @@ class GateUnit(wiring.Component):
             "updates": Out(data.ArrayLayout(unsigned(COUNTER_BITS), groups)),
             "skips": Out(data.ArrayLayout(unsigned(COUNTER_BITS), groups)),
         })
+        # Control state (not ports: the formal harness states its invariant over them).
+        self.running = Signal()                 # products being issued and accumulated
+        self.deciding = Signal()                # the comparison this cycle
+        self.term = Signal(range(groups * self.n + 1))   # next term (G n: none left)
+        self.prod_valid = Signal()              # a product waits to be accumulated
 
     def elaborate(self, platform):
         m = Module()
@@ -64,10 +77,10 @@ class GateUnit(wiring.Component):
         damping_ref = Signal(signed(WORD))
         acc = [Signal(model.FACTOR_BITS + model.DIFF_BITS + n.bit_length(), name=f"score{g}")
                for g in range(G)]
-        term = Signal(range(G * n + 1))         # next term to issue (G * n: none left)
+        term, prod_valid = self.term, self.prod_valid
         prod = Signal(model.FACTOR_BITS + model.DIFF_BITS)
-        prod_valid, prod_group = Signal(), Signal(range(G))
-        running, deciding = Signal(), Signal()
+        prod_group = Signal(range(G))
+        running, deciding = self.running, self.deciding
 
         m.d.comb += self.q.ready.eq(~running & ~deciding & ~self.decision.valid)
         with m.If(self.q.valid & self.q.ready):

@@ -83,6 +83,13 @@ class TrajectoryUnit(wiring.Component):
             "targets": Out(stream.Signature(targets_layout())),
             "busy": Out(1),
         })
+        # Made here, not in elaborate: the formal harness states its invariant over them.
+        self.sincos = IterativeSinCosUnit()
+        # The sin/cos result waits in a one-entry FIFO: the engine's input ready follows its
+        # output ready, which (item 1) is the sin/cos unit's input ready, which follows its
+        # output ready; the FIFO's registered w_rdy breaks that loop.
+        self.trig = fifo.SyncFIFO(width=self.sincos.o.payload.shape().size, depth=1)
+        self.inflight = Signal()            # a tick accepted whose targets are not yet taken
 
     @property
     def latency(self) -> int:
@@ -93,16 +100,12 @@ class TrajectoryUnit(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         m.submodules.engine = eng = self.engine
-        m.submodules.sincos = sc = IterativeSinCosUnit()
-        inflight, expired, early = Signal(), Signal(), Signal()
+        m.submodules.sincos = sc = self.sincos
+        inflight, expired, early = self.inflight, Signal(), Signal()
         e, live, is_early, is_expired, loaded = self._time_stage(m)
 
-        # The sin/cos result waits in a one-entry FIFO: the engine's input ready follows its
-        # output ready, which (item 1) is the sin/cos unit's input ready, which follows its
-        # output ready; the FIFO's registered w_rdy breaks that loop.
-        shape = sc.o.payload.shape()
-        m.submodules.trig = trig = fifo.SyncFIFO(width=shape.size, depth=1)
-        sco = shape(trig.r_data)
+        m.submodules.trig = trig = self.trig
+        sco = sc.o.payload.shape()(trig.r_data)
         m.d.comb += [trig.w_data.eq(sc.o.payload), trig.w_en.eq(sc.o.valid),
                      sc.o.ready.eq(trig.w_rdy)]
 
