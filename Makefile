@@ -13,11 +13,13 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install -q -e '.[dev]'
 	touch $@
 
+# --maxschedchunk 1: tests go to the workers one at a time, in the order tests/conftest.py
+# gives (the whole-design runs first), so neither worker is left with a long run at the end
 test: $(STAMP)
-	$(PY) -m pytest -q -n $(JOBS) -m "not slow" --durations=25 tests
+	$(PY) -m pytest -q -n $(JOBS) --maxschedchunk 1 -m "not slow" --durations=25 tests
 
 test-all: $(STAMP)
-	$(PY) -m pytest -q -n $(JOBS) tests
+	$(PY) -m pytest -q -n $(JOBS) --maxschedchunk 1 tests
 
 sim: $(STAMP)
 	$(PY) -m sim.run summary
