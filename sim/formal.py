@@ -1435,6 +1435,18 @@ def gate():
 
 # -- reset of the buffering units
 
+def _free_inputs(*units):
+    """Every input port signal of the given components (a stream's valid, payload and the
+    other direction's ready included), to be driven free (AnySeq) by a harness."""
+    from amaranth.lib import wiring
+    out = []
+    for unit in units:
+        for path, member, value in unit.signature.flatten(unit):
+            if member.flow == wiring.In:
+                out.append(Value.cast(value))
+    return out
+
+
 @inductive("reset_idle", k=2, cover_depth=20, fast_cover=20)
 def reset_idle():
     """Reset of the units that buffer items: LineBuffer (n = 2), SinCosUnit and
@@ -1445,8 +1457,9 @@ def reset_idle():
     Proves: in the cycle after any reset cycle each is empty: the line buffer's busy and
     o.valid low, each sin/cos unit's busy and o.valid low, each FIFO's r_rdy low (level 0),
     the fork offers an item only if i offers one now and owes no branch (a.valid == i.valid
-    & need_a, the same for b). (The sequencer's and the program unit's reset: seq_reset,
-    unit_reset.) Unbounded: the property depends only on the reset values (k = 2).
+    & need_a, the same for b). (The sequencers' and the program unit's reset: seq_reset,
+    step_seq_reset, unit_reset; the task-space side's: reset_idle_taskspace.) Unbounded: the
+    property depends only on the reset values (k = 2).
     Covers: a reset while each unit held an item."""
     from amaranth.lib.fifo import SyncFIFO
     from hw.dataflow.line_buffer import LineBuffer
@@ -1480,6 +1493,75 @@ def reset_idle():
         was = Signal(reset_less=True, name=f"{name}_at_rst")
         m.d.sync += was.eq(rst & sig)
         m.d.comb += Cover(after & was)
+    return m
+
+
+def _free_reset_of(m, *units):
+    """The reset free, each unit's every input free: (rst, after) as free_reset's."""
+    rst, after = free_reset(m)
+    for sig in _free_inputs(*units):
+        m.d.comb += sig.eq(AnySeq(len(sig)))
+    return rst, after
+
+
+def _cover_reset_while(m, rst, after, held):
+    """Cover, for each {name: signal}, a reset in a cycle the signal was high."""
+    for name, sig in held.items():
+        was = Signal(reset_less=True, name=f"{name}_at_rst")
+        m.d.sync += was.eq(rst & sig)
+        m.d.comb += Cover(after & was)
+
+
+@inductive("reset_idle_taskspace", k=2, cover_depth=4, fast_cover=4)
+def reset_idle_taskspace():
+    """Reset of the task-space side's buffering units: GateUnit and StepResult (the Panda's)
+    and ResultCollector (n = 2), side by side, the reset and every input free (as
+    reset_idle; the trajectory unit's: reset_idle_trajectory).
+
+    Proves: in the cycle after any reset cycle the gate neither runs, decides nor offers a
+    decision; the collector holds no h and no waiting result (it offers one only if link
+    0's h, the end-effector item and the stamp are offered now: it is combinational from
+    them); StepResult's output stage is empty and offers nothing. Unbounded: the property
+    depends only on the reset values (k = 2).
+    Covers: a reset while each unit held an item."""
+    from golden.robot import load_robot
+    from hw.dataflow.result import ResultCollector
+    from hw.taskspace.control_step import TaskSpaceUnit
+    from hw.taskspace.gate import GateUnit
+    from hw.taskspace.output import StepResult
+    m = Module()
+    panda = load_robot("panda")
+    tsu = TaskSpaceUnit(panda, taps=False)
+    tsu._MustUse__silence = True            # only its layouts and program are used here
+    m.submodules.gate = gt = GateUnit(panda)
+    m.submodules.collector = rc = ResultCollector(2)
+    m.submodules.step_result = sr = StepResult(tsu)
+    rst, after = _free_reset_of(m, gt, rc, sr)
+    offered_now = rc.ee.valid & rc.stamp.valid & rc.h.valid & (rc.h.payload.meta.link == 0)
+    with m.If(after):
+        m.d.comb += [Assert(~gt.running), Assert(~gt.deciding), Assert(~gt.decision.valid),
+                     Assert(~rc.h_done), Assert(~rc.waiting),
+                     Assert(rc.result.valid == offered_now),
+                     Assert(~sr.output.o.valid), Assert(~sr.result.valid)]
+    _cover_reset_while(m, rst, after, {"gate": gt.running, "collector": rc.h_done,
+                                       "step_result": sr.output.o.valid})
+    return m
+
+
+@inductive("reset_idle_trajectory", k=2, cover_depth=4, fast_cover=4)
+def reset_idle_trajectory():
+    """Reset of the TrajectoryUnit (the real one), the reset and every input free.
+
+    Proves: in the cycle after any reset cycle it is not busy (no tick in flight; its engine,
+    sin/cos unit and trig FIFO empty) and offers no targets. Unbounded (k = 2).
+    Covers: a reset while it was busy."""
+    from hw.taskspace.trajectory import TrajectoryUnit
+    m = Module()
+    m.submodules.trajectory = tr = TrajectoryUnit()
+    rst, after = _free_reset_of(m, tr)
+    with m.If(after):
+        m.d.comb += [Assert(~tr.busy), Assert(~tr.inflight), Assert(~tr.targets.valid)]
+    _cover_reset_while(m, rst, after, {"trajectory": tr.busy})
     return m
 
 

@@ -26,11 +26,13 @@ def verilator_root():
 
 
 def verilator_cxx_opt() -> dict:
-    """The C++ optimisation of Verilator's generated model: CORKI_VERILATOR_OPT (-O0 .. -O3,
-    -Os; default the wheel's own, -Os) for both its fast and its slow files. A build made with
-    one level is kept apart from the others'."""
+    """The C++ optimisation of the hot half of Verilator's generated model (OPT_FAST):
+    CORKI_VERILATOR_OPT (-O0 .. -O3, -Os; default the wheel's own, -Os; the slow half, run
+    once, stays unoptimised). A build made with one level is kept apart from the others'.
+    Measured on corki_axi (docs/RESULTS.md): -O0 builds in about half the time and simulates
+    about 5 times slower, so the default stays."""
     level = os.environ.get("CORKI_VERILATOR_OPT", "")
-    return {"OPT_FAST": level, "OPT_SLOW": level} if level else {}
+    return {"OPT_FAST": level} if level else {}
 
 
 def tool_env(sim):

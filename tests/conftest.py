@@ -25,9 +25,9 @@ def tiny_policy():
 # found here keeps its place after them (the order is a schedule, not a selection).
 HEAVY_FIRST = (
     "tests/test_bad_input.py::test_rtl_clamps_and_flags",            # corki_axi, Verilator
-    "tests/test_sim_step.py::test_step_bit_exact_flags_and_torque_within_spec[icarus]",
-    "tests/test_sim_chain.py::test_chain_bit_exact_and_within_tolerance_under_backpressure",
     "tests/test_sim_step.py::test_step_bit_exact_flags_and_torque_within_spec[verilator]",
+    "tests/test_sim_chain.py::test_chain_bit_exact_and_within_tolerance_under_backpressure",
+    "tests/test_sim_step.py::test_step_bit_exact_flags_and_torque_within_spec[icarus]",
     "tests/test_closed_loop.py::test_rtl_in_the_loop",
     "tests/test_sim_step.py::test_trajectory_mode_steps",
     "tests/test_cpu_baseline.py",

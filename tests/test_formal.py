@@ -21,6 +21,22 @@ def _prove(tmp_path, *names):
     assert not bad, "\n".join(bad)
 
 
+def _broken(tmp_path, monkeypatch, module, cls, harness, mutate, name):
+    """Run `harness`'s prove with `module.cls` replaced by a subclass whose elaborate adds
+    `mutate(self, m)` after the unit's own logic (a later comb assignment wins); returns the
+    sby result."""
+    base = getattr(module, cls)
+
+    class Broken(base):
+        def elaborate(self, platform):
+            m = super().elaborate(platform)
+            mutate(self, m)
+            return m
+    monkeypatch.setattr(module, cls, Broken)
+    d = formal.write_il(formal.PROOFS[harness].build(), name, tmp_path)
+    return formal.run_sby(d, name, "prove", formal.PROOFS[harness].fast)
+
+
 def test_stream_fork_gives_each_item_once_to_each_branch_that_needs_it(tmp_path):
     _prove(tmp_path, "stream_fork")
 
@@ -71,7 +87,7 @@ def test_program_unit_keeps_order_loses_nothing_and_idles_within_its_bound(tmp_p
     _prove(tmp_path, name)
 
 
-@pytest.mark.parametrize("name", ["seq_reset", "unit_reset", "reset_idle"])
+@pytest.mark.parametrize("name", ["seq_reset", "unit_reset", "reset_idle", "reset_idle_taskspace"])
 def test_reset_returns_the_unit_to_idle(tmp_path, name):
     _prove(tmp_path, name)
 
@@ -80,6 +96,11 @@ def test_reset_returns_the_unit_to_idle(tmp_path, name):
 def test_step_sequencer_issues_each_steps_programs_once_in_order_within_its_bound(tmp_path,
                                                                                   name):
     _prove(tmp_path, name)
+
+
+@pytest.mark.slow                   # about 75 s: the trajectory unit's engine, RAM and multiplier
+def test_trajectory_unit_reset_returns_it_to_idle(tmp_path):
+    _prove(tmp_path, "reset_idle_trajectory")
 
 
 def test_step_sequencer_reset_returns_it_to_idle(tmp_path):
@@ -129,14 +150,9 @@ def test_gate_proof_fails_when_a_state_is_accepted_while_a_decision_waits(tmp_pa
     decision register) does not pass: its induction cannot close."""
     from hw.taskspace import gate
 
-    class Eager(gate.GateUnit):
-        def elaborate(self, platform):
-            m = super().elaborate(platform)
-            m.d.comb += self.q.ready.eq(~self.running & ~self.deciding)    # the last wins
-            return m
-    monkeypatch.setattr(gate, "GateUnit", Eager)
-    d = formal.write_il(formal.PROOFS["gate"].build(), "gate_eager", tmp_path)
-    r = formal.run_sby(d, "gate_eager", "prove", formal.PROOFS["gate"].fast)
+    def eager(self, m):
+        m.d.comb += self.q.ready.eq(~self.running & ~self.deciding)
+    r = _broken(tmp_path, monkeypatch, gate, "GateUnit", "gate", eager, "gate_eager")
     assert not r.ok, r.detail
 
 
@@ -149,14 +165,10 @@ def test_result_proof_fails_when_cycles_run_on_while_the_result_waits(tmp_path, 
     result's payload changed each cycle (and back-pressure counted as latency)."""
     from hw.dataflow import result
 
-    class Running(result.ResultCollector):
-        def elaborate(self, platform):
-            m = super().elaborate(platform)
-            m.d.comb += self.result.payload.cycles.eq(self.now - self.stamp.payload)
-            return m
-    monkeypatch.setattr(result, "ResultCollector", Running)
-    d = formal.write_il(formal.PROOFS["result_collector"].build(), "result_running", tmp_path)
-    r = formal.run_sby(d, "result_running", "prove", formal.PROOFS["result_collector"].fast)
+    def running(self, m):
+        m.d.comb += self.result.payload.cycles.eq(self.now - self.stamp.payload)
+    r = _broken(tmp_path, monkeypatch, result, "ResultCollector", "result_collector", running,
+                "result_running")
     assert not r.ok and r.detail.startswith("FAIL"), r.detail
 
 
@@ -168,14 +180,10 @@ def test_step_result_proof_fails_when_tau_leaves_without_its_stamp(tmp_path, mon
     """A join that lets the output stage's item go while no stamp is there loses a result."""
     from hw.taskspace import output
 
-    class Unjoined(output.StepResult):
-        def elaborate(self, platform):
-            m = super().elaborate(platform)
-            m.d.comb += self.output.o.ready.eq(self.result.ready)      # the last wins
-            return m
-    monkeypatch.setattr(output, "StepResult", Unjoined)
-    d = formal.write_il(formal.PROOFS["step_result"].build(), "step_unjoined", tmp_path)
-    r = formal.run_sby(d, "step_unjoined", "prove", formal.PROOFS["step_result"].fast)
+    def unjoined(self, m):
+        m.d.comb += self.output.o.ready.eq(self.result.ready)
+    r = _broken(tmp_path, monkeypatch, output, "StepResult", "step_result", unjoined,
+                "step_unjoined")
     assert not r.ok and r.detail.startswith("FAIL"), r.detail
 
 
@@ -183,20 +191,17 @@ def test_trajectory_unit_gives_one_held_target_item_per_tick(tmp_path):
     _prove(tmp_path, "trajectory")
 
 
+@pytest.mark.slow                   # the same 40-75 s prove as the proof itself
 def test_trajectory_proof_fails_when_a_tick_is_taken_while_one_is_in_flight(tmp_path,
                                                                            monkeypatch):
     """A trajectory unit whose tick input ignores the tick in flight (its targets would
     overwrite the engine's registers) fails the proof."""
     from hw.taskspace import trajectory
 
-    class Eager(trajectory.TrajectoryUnit):
-        def elaborate(self, platform):
-            m = super().elaborate(platform)
-            m.d.comb += self.tick.ready.eq(self.engine.i.ready)     # the last wins
-            return m
-    monkeypatch.setattr(trajectory, "TrajectoryUnit", Eager)
-    d = formal.write_il(formal.PROOFS["trajectory"].build(), "trajectory_eager", tmp_path)
-    r = formal.run_sby(d, "trajectory_eager", "prove", formal.PROOFS["trajectory"].fast)
+    def eager(self, m):
+        m.d.comb += self.tick.ready.eq(self.engine.i.ready)
+    r = _broken(tmp_path, monkeypatch, trajectory, "TrajectoryUnit", "trajectory", eager,
+                "trajectory_eager")
     assert not r.ok, r.detail
 
 
@@ -219,16 +224,12 @@ def test_axi_lite_proof_fails_when_a_write_is_answered_twice(tmp_path, monkeypat
     taken (one request, two responses) is caught by the induction's base case."""
     from hw.host import axi_lite
 
-    class Twice(axi_lite.AxiLiteRegisters):
-        def elaborate(self, platform):
-            m = super().elaborate(platform)
-            bus = self.axil
-            with m.If(bus.bvalid & bus.bready & (bus.bresp == axi_lite.RESP_OKAY)):
-                m.d.sync += bus.bvalid.eq(1)
-            return m
-    monkeypatch.setattr(axi_lite, "AxiLiteRegisters", Twice)
-    d = formal.write_il(formal.PROOFS["axi_lite"].build(), "axi_twice", tmp_path)
-    r = formal.run_sby(d, "axi_twice", "prove", formal.PROOFS["axi_lite"].fast)
+    def twice(self, m):
+        bus = self.axil
+        with m.If(bus.bvalid & bus.bready & (bus.bresp == axi_lite.RESP_OKAY)):
+            m.d.sync += bus.bvalid.eq(1)
+    r = _broken(tmp_path, monkeypatch, axi_lite, "AxiLiteRegisters", "axi_lite", twice,
+                "axi_twice")
     assert not r.ok and r.detail.startswith("FAIL"), r.detail
 
 

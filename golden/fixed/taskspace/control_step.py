@@ -25,7 +25,7 @@ split at h (TAIL_EE + law on dx, dJdq, TAIL_H + law on h), so that only h's part
                    c = J^T (Lambda u or F) + Kn term before h, tau = c + J^T hx or c + h
                    (then the output stage)
 
-Output stage (after the program, hw/taskspace/control_step.py's `OutputStage`): tau clamped to
+Output stage (after the program, hw/taskspace/output.py's `OutputStage`): tau clamped to
 +-tau_max (FLAG_TAU_CLAMPED), FLAG_NEAR_SINGULAR when max_k Lambda_kk > LAMBDA_SINGULAR, FLAG_PIVOT
 when a reciprocal saw a pivot <= 0, FLAG_OVERFLOW when a statement saturated.
 
