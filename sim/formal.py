@@ -1290,14 +1290,10 @@ def step_result():
     output stage exactly while an item is inside, and valid_at is that item's cycle + 1.
     Assumes: i and stamp are protocol-abiding sources; result.ready free.
     Covers: a stall that ends in a transfer; two results taken."""
-    from golden.robot import load_robot
-    from hw.taskspace.control_step import TaskSpaceUnit
     from hw.taskspace.output import StepResult
     m = Module()
     no_reset(m)
-    tsu = TaskSpaceUnit(load_robot("panda"), taps=False)
-    tsu._MustUse__silence = True            # only its layouts and program are used here
-    m.submodules.dut = r = StepResult(tsu)
+    m.submodules.dut = r = StepResult(_panda_taskspace())
     for port in (r.now, r.rate, r.gravity_free):
         m.d.comb += port.eq(AnySeq(len(port)))
     taken_i, _ = drive_source(m, r.i, "i")
@@ -1489,11 +1485,18 @@ def reset_idle():
                      Assert(~f2.r_rdy), Assert(~f4.r_rdy),
                      Assert(fk.a.valid == (fk.i.valid & fk.need_a)),
                      Assert(fk.b.valid == (fk.i.valid & fk.need_b))]
-    for name, sig in held.items():
-        was = Signal(reset_less=True, name=f"{name}_at_rst")
-        m.d.sync += was.eq(rst & sig)
-        m.d.comb += Cover(after & was)
+    _cover_reset_while(m, rst, after, held)
     return m
+
+
+def _panda_taskspace():
+    """The Panda's TaskSpaceUnit as the host top builds it (taps=False), for the harnesses
+    that need only its layouts and program (never elaborated, so not flagged as unused)."""
+    from golden.robot import load_robot
+    from hw.taskspace.control_step import TaskSpaceUnit
+    tsu = TaskSpaceUnit(load_robot("panda"), taps=False)
+    tsu._MustUse__silence = True
+    return tsu
 
 
 def _free_reset_of(m, *units):
@@ -1526,16 +1529,12 @@ def reset_idle_taskspace():
     Covers: a reset while each unit held an item."""
     from golden.robot import load_robot
     from hw.dataflow.result import ResultCollector
-    from hw.taskspace.control_step import TaskSpaceUnit
     from hw.taskspace.gate import GateUnit
     from hw.taskspace.output import StepResult
     m = Module()
-    panda = load_robot("panda")
-    tsu = TaskSpaceUnit(panda, taps=False)
-    tsu._MustUse__silence = True            # only its layouts and program are used here
-    m.submodules.gate = gt = GateUnit(panda)
+    m.submodules.gate = gt = GateUnit(load_robot("panda"))
     m.submodules.collector = rc = ResultCollector(2)
-    m.submodules.step_result = sr = StepResult(tsu)
+    m.submodules.step_result = sr = StepResult(_panda_taskspace())
     rst, after = _free_reset_of(m, gt, rc, sr)
     offered_now = rc.ee.valid & rc.stamp.valid & rc.h.valid & (rc.h.payload.meta.link == 0)
     with m.If(after):

@@ -15,10 +15,10 @@ from golden.fixed.taskspace import gate as gate_model
 from golden.fixed.taskspace import control_step as model
 from golden.fixed.datapath.formats import (FLAG_BITS, FLAG_NEAR_SINGULAR, FLAG_RATE_LIMITED,
                                            FLAG_TAU_CLAMPED, TORQUE, WORD)
+from hw.dataflow.result import STAMP_BITS
 from hw.dataflow.sequencer import clamp
 
 GROUP_BITS = gate_model.GROUP_NAMES        # bit g of `updated`: group g recomputed
-STAMP_BITS = 32                            # the cycle counter and the result's `cycles`
 
 
 def resolved(prog, output) -> list:
