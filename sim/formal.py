@@ -516,6 +516,42 @@ def fifo_d8():
 
 # -- the line buffer
 
+@inductive("filter_queue", k=4, cover_depth=14, fast_cover=8)
+def filter_queue():
+    """FilterQueue (hw/datapath/filter_queue.py), depth 2 (the dataflow part's FIFO1 and FIFO2
+    at its default fifo_depth, which drop the link items the velocity / acceleration unit does
+    not need), 4-bit items; keep is the head item's bit 0, as the dataflow top gives it a bit
+    of the head's meta.mask (the queue looks at keep only, not at the payload).
+
+    Proves (two-witness technique, witness_order, over kept items): nothing kept is lost,
+    duplicated or reordered for any stalls on i and o; no dropped item is offered on o; o is
+    a stream source (valid holds until ready, payload stable). Unbounded (k-induction):
+    fifo_invariant over the storage of the queue's SyncFIFO.
+    Assumes: i is driven by a protocol-abiding source; the witness tags are distinct kept
+    items, each written at most once, a before b. o.ready free.
+    Covers: both witnesses read; an item dropped while o is stalled, then witness a read."""
+    from hw.datapath.filter_queue import FilterQueue
+    width = 4
+    m = Module()
+    no_reset(m)
+    m.submodules.dut = dut = FilterQueue(width, depth=2)
+    dut.queue = q = seen_fifo(width, 2)
+    m.d.comb += dut.keep.eq(dut.o.payload[0])
+    taken_i, _ = drive_source(m, dut.i, "i")
+    taken_o = check_sink(m, dut.o, "o")
+    m.d.comb += Assert(~dut.o.valid | dut.o.payload[0])
+    a, b, wa, wb, ra, rb = witness_order(m, taken_i, dut.i.payload, taken_o, dut.o.payload,
+                                         ~dut.busy, width, "q")
+    m.d.comb += [Assume(a[0]), Assume(b[0])]
+    fifo_invariant(m, q, a, b, wa, wb, ra, rb)
+    # a dropped item ahead of witness a (dropped while o was stalled), then a delivered
+    dropped_first = Signal()
+    with m.If(dut.busy & ~dut.keep & ~dut.o.ready & (wa == 0)):
+        m.d.sync += dropped_first.eq(1)
+    m.d.comb += Cover(dropped_first & (ra != 0))
+    return m
+
+
 def _line_buffer(n):
     """LineBuffer order / loss / drain harness for n links, closed for k-induction (see
     line_buffer_n2's docstring)."""

@@ -46,6 +46,27 @@ def test_fifo_loses_duplicates_and_reorders_nothing(tmp_path, depth):
     _prove(tmp_path, f"fifo_d{depth}")
 
 
+def test_filter_queue_drops_only_unwanted_items_and_keeps_the_order_of_the_rest(tmp_path):
+    _prove(tmp_path, "filter_queue")
+
+
+@pytest.mark.parametrize("flaw", ["offers a dropped item", "drops the head while o stalls"])
+def test_filter_queue_proof_fails_on_a_broken_queue(tmp_path, monkeypatch, flaw):
+    """The filter_queue proof can fail: a queue whose o.valid ignores keep (a dropped item
+    reaches the consumer), and one that pops its head whether or not o took it (a kept item
+    lost under back-pressure), each fail it with a base-case trace."""
+    from hw.datapath import filter_queue
+
+    def broken(self, m):
+        if flaw == "offers a dropped item":
+            m.d.comb += self.o.valid.eq(self.queue.r_rdy)
+        else:
+            m.d.comb += self.queue.r_en.eq(1)
+    r = _broken(tmp_path, monkeypatch, filter_queue, "FilterQueue", "filter_queue", broken,
+                "filter_queue_broken")
+    assert r.detail.startswith("FAIL"), r.detail
+
+
 @pytest.mark.parametrize("n", [2, 3])
 def test_line_buffer_reverses_each_step_and_loses_nothing(tmp_path, n):
     _prove(tmp_path, f"line_buffer_n{n}")

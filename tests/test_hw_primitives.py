@@ -15,6 +15,7 @@ from hw.datapath.engine import payload_layout
 from hw.dataflow.line_buffer import LineBuffer
 from hw.datapath.mac import LATENCY, MacLane
 from hw.datapath.sincos import STAGES, IterativeSinCosUnit, SinCosUnit
+from hw.datapath.filter_queue import FilterQueue
 from hw.datapath.stream_fork import StreamFork
 
 SEED = 4405
@@ -256,3 +257,41 @@ def test_stream_fork_delivers_each_item_once_per_needing_branch():
     _sim(dut, drive, take, cycles=1600)
     assert got_a == [k for k in range(N) if need[k][0]]
     assert got_b == [k for k in range(N) if need[k][1]]
+
+
+def test_filter_queue_passes_the_wanted_items_in_order_and_drops_the_rest():
+    """FilterQueue with keep = a bit of the head's meta.mask (as the dataflow top wires
+    FIFO1 and FIFO2), random stalls on both sides: the consumer gets exactly the items with
+    the bit, in the order they came, and the producer is never held up by dropped items
+    beyond the queue's depth."""
+    print(f"seed {SEED + 3}")
+    rng = np.random.default_rng(SEED + 3)
+    layout = payload_layout(fields.TORQUE_OUT)
+    dut = FilterQueue(layout, depth=2)
+    N = 200
+    wanted = [bool(rng.random() < 0.6) for _ in range(N)]
+    got = []
+
+    async def drive(ctx):
+        for k in range(N):
+            while rng.random() < 0.3:                       # input gaps
+                ctx.set(dut.i.valid, 0)
+                await ctx.tick()
+            ctx.set(dut.i.payload.h, k)
+            ctx.set(dut.i.payload.meta.mask, fields.MASK_VELOCITY if wanted[k] else 0)
+            ctx.set(dut.i.valid, 1)
+            await ctx.tick().until(dut.i.ready)
+        ctx.set(dut.i.valid, 0)
+
+    async def take(ctx):
+        for _ in range(1500):
+            ctx.set(dut.keep, (ctx.get(dut.o.payload.meta.mask) & fields.MASK_VELOCITY) != 0)
+            ready = rng.random() < 0.4
+            ctx.set(dut.o.ready, ready)
+            valid, h = ctx.get(dut.o.valid), ctx.get(dut.o.payload.h)
+            await ctx.tick()
+            if ready and valid:
+                got.append(h)
+
+    _sim(dut, drive, take, cycles=1600)
+    assert got == [k for k in range(N) if wanted[k]]

@@ -4,6 +4,8 @@
     =FIFO2=> AccelerationUnit -> fork -+=FIFO3=> ForceUnit -> LineBuffer (reverse) -> TorqueUnit
                                        +-> EndEffectorUnit (last link) -> result FIFO
     ResultCollector (hw/dataflow/result.py): h by link + end-effector result + time stamp -> result
+    FIFO1, FIFO2: FilterQueue (hw/datapath/filter_queue.py), the items the next unit does not
+    need (meta.mask) dropped at its head; FIFO3: a lib.fifo.SyncFIFO behind the fork
 
 Ports:
     states   In  stream {q[n], dq[n]}                       (hw.dataflow.sequencer.states_layout)
@@ -33,6 +35,7 @@ from golden.fixed.datapath.formats import WORD
 from hw.datapath import fields
 from hw.dataflow.acceleration import AccelerationUnit
 from hw.dataflow.end_effector import EndEffectorUnit
+from hw.datapath.filter_queue import FilterQueue
 from hw.datapath.engine import payload_layout
 from hw.dataflow.force import ForceUnit
 from hw.datapath.lanes import dataflow_lanes
@@ -88,8 +91,8 @@ class Dataflow(wiring.Component):
         m.submodules.line_buffer = lb = LineBuffer(n, st["force_out"])
         m.submodules.fork = fork = StreamFork(payload_layout(st["acceleration_out"]))
         d = self.fifo_depth
-        m.submodules.fifo1 = f1 = fifo.SyncFIFO(width=len(pose.o.payload.as_value()), depth=d)
-        m.submodules.fifo2 = f2 = fifo.SyncFIFO(width=len(vel.o.payload.as_value()), depth=d)
+        m.submodules.fifo1 = f1 = FilterQueue(pose.o.payload.shape(), depth=d)
+        m.submodules.fifo2 = f2 = FilterQueue(vel.o.payload.shape(), depth=d)
         m.submodules.fifo3 = f3 = fifo.SyncFIFO(width=len(acc.o.payload.as_value()), depth=d)
         m.submodules.ee_fifo = fe = fifo.SyncFIFO(width=len(ee.o.payload.as_value()), depth=2)
         m.submodules.stamps = ts = fifo.SyncFIFO(width=STAMP_BITS, depth=4)
@@ -103,17 +106,12 @@ class Dataflow(wiring.Component):
         wiring.connect(m, seq.links, sincos.i)
         wiring.connect(m, sincos.o, pose.i)
 
-        def join_fifo(src, q, dst, bit):
-            """src => FIFO q => dst; items without `bit` in meta.mask are dropped at dst."""
-            m.d.comb += [q.w_data.eq(src.o.payload.as_value()), q.w_en.eq(src.o.valid),
-                         src.o.ready.eq(q.w_rdy),
-                         dst.i.payload.as_value().eq(q.r_data)]
-            wanted = (dst.i.payload.meta.mask & bit) != 0
-            m.d.comb += [dst.i.valid.eq(q.r_rdy & wanted),
-                         q.r_en.eq(dst.i.ready | ~wanted)]
-
-        join_fifo(pose, f1, vel, fields.MASK_VELOCITY)
-        join_fifo(vel, f2, acc, fields.MASK_ACCELERATION)
+        # src => filter queue => dst: the items without dst's bit in meta.mask are dropped
+        for src, queue, dst, bit in ((pose, f1, vel, fields.MASK_VELOCITY),
+                                     (vel, f2, acc, fields.MASK_ACCELERATION)):
+            wiring.connect(m, src.o, queue.i)
+            wiring.connect(m, queue.o, dst.i)
+            m.d.comb += queue.keep.eq((queue.o.payload.meta.mask & bit) != 0)
 
         # Fork: every item with FORCE to FIFO3; the last link with END_EFFECTOR to that unit.
         wiring.connect(m, acc.o, fork.i)
@@ -152,6 +150,6 @@ class Dataflow(wiring.Component):
         wiring.connect(m, res.result, wiring.flipped(self.result))
 
         busy = (sincos.busy | pose.busy | vel.busy | acc.busy | frc.busy | trq.busy | ee.busy
-                | lb.busy | f1.r_rdy | f2.r_rdy | f3.r_rdy)
+                | lb.busy | f1.busy | f2.busy | f3.r_rdy)
         m.d.comb += [seq.idle.eq(~busy), self.busy.eq(busy | seq.links.valid)]
         return m
