@@ -29,6 +29,23 @@ def _sim(dut, *benches, cycles=5000):
     sim.run_until(1e-8 * cycles)
 
 
+
+def _stalled_sink(o, got, rng, p_ready, until=None, each=None):
+    """A testbench taking o's items (payload.h) into `got`, ready with probability p_ready each
+    cycle, until until() holds (or for ever); each(ctx), if given, runs first every cycle."""
+    async def take(ctx):
+        while until is None or not until():
+            if each is not None:
+                each(ctx)
+            ready = rng.random() < p_ready
+            ctx.set(o.ready, ready)
+            valid, h = ctx.get(o.valid), ctx.get(o.payload.h)
+            await ctx.tick()
+            if ready and valid:
+                got.append(h)
+    return take
+
+
 @pytest.mark.parametrize("const_only", [False, True])
 def test_mac_lane_matches_model_rounding_and_saturation(const_only):
     """Full lane: b any word; constant lane: b an immediate (IMM_BITS) - same results."""
@@ -209,16 +226,8 @@ def test_line_buffer_reverses_link_order_for_two_steps(n):
             await ctx.tick().until(dut.i.ready)
         ctx.set(dut.i.valid, 0)
 
-    async def take(ctx):
-        rng = np.random.default_rng(SEED)
-        while len(got) < len(items):
-            ready = rng.random() < 0.5
-            ctx.set(dut.o.ready, ready)
-            valid, h = ctx.get(dut.o.valid), ctx.get(dut.o.payload.h)
-            await ctx.tick()
-            if ready and valid:
-                got.append(h)
-
+    take = _stalled_sink(dut.o, got, np.random.default_rng(SEED), 0.5,
+                         until=lambda: len(got) >= len(items))
     _sim(dut, drive, take, cycles=1500)
     assert got == [100 * s + l for s in range(3) for l in reversed(range(n))]
 
@@ -283,15 +292,8 @@ def test_filter_queue_passes_the_wanted_items_in_order_and_drops_the_rest():
             await ctx.tick().until(dut.i.ready)
         ctx.set(dut.i.valid, 0)
 
-    async def take(ctx):
-        for _ in range(1500):
-            ctx.set(dut.keep, (ctx.get(dut.o.payload.meta.mask) & fields.MASK_VELOCITY) != 0)
-            ready = rng.random() < 0.4
-            ctx.set(dut.o.ready, ready)
-            valid, h = ctx.get(dut.o.valid), ctx.get(dut.o.payload.h)
-            await ctx.tick()
-            if ready and valid:
-                got.append(h)
-
+    def keep(ctx):                  # the owner's function of the head item
+        ctx.set(dut.keep, (ctx.get(dut.o.payload.meta.mask) & fields.MASK_VELOCITY) != 0)
+    take = _stalled_sink(dut.o, got, rng, 0.4, each=keep)
     _sim(dut, drive, take, cycles=1600)
     assert got == [k for k in range(N) if wanted[k]]
