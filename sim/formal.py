@@ -1482,19 +1482,20 @@ def _free_inputs(*units):
 @inductive("reset_idle", k=2, cover_depth=20, fast_cover=20)
 def reset_idle():
     """Reset of the units that buffer items: LineBuffer (n = 2), SinCosUnit and
-    IterativeSinCosUnit (the real ones), SyncFIFO (depths 2 and 4, 4-bit words) and StreamFork,
-    side by side, the reset and every
+    IterativeSinCosUnit (the real ones), SyncFIFO (depths 2 and 4, 4-bit words), FilterQueue
+    (depth 2, 4-bit items) and StreamFork, side by side, the reset and every
     input free (no protocol assumed: the property must hold whatever the neighbours did).
 
     Proves: in the cycle after any reset cycle each is empty: the line buffer's busy and
     o.valid low, each sin/cos unit's busy and o.valid low, each FIFO's r_rdy low (level 0),
-    the fork offers an item only if i offers one now and owes no branch (a.valid == i.valid
+    the filter queue's busy and o.valid low, the fork offers an item only if i offers one now and owes no branch (a.valid == i.valid
     & need_a, the same for b). (The sequencers' and the program unit's reset: seq_reset,
     step_seq_reset, unit_reset; the task-space side's: reset_idle_taskspace.) Unbounded: the
     property depends only on the reset values (k = 2).
     Covers: a reset while each unit held an item."""
     from amaranth.lib.fifo import SyncFIFO
     from hw.dataflow.line_buffer import LineBuffer
+    from hw.datapath.filter_queue import FilterQueue
     from hw.datapath.sincos import IterativeSinCosUnit, SinCosUnit
     from hw.datapath.stream_fork import StreamFork
     m = Module()
@@ -1505,20 +1506,24 @@ def reset_idle():
     m.submodules.f2 = f2 = SyncFIFO(width=4, depth=2)
     m.submodules.f4 = f4 = SyncFIFO(width=4, depth=4)
     m.submodules.fork = fk = StreamFork(4)
-    for s in (lb.i, sc.i, si.i, fk.i):
+    m.submodules.fq = fq = FilterQueue(4, depth=2)
+    m.d.comb += fq.keep.eq(AnySeq(1))
+    for s in (lb.i, sc.i, si.i, fk.i, fq.i):
         m.d.comb += [s.valid.eq(AnySeq(1)),
                      Value.cast(s.payload).eq(AnySeq(len(Value.cast(s.payload))))]
-    for s in (lb.o, sc.o, si.o, fk.a, fk.b):
+    for s in (lb.o, sc.o, si.o, fk.a, fk.b, fq.o):
         m.d.comb += s.ready.eq(AnySeq(1))
     for q in (f2, f4):
         m.d.comb += [q.w_en.eq(AnySeq(1)), q.w_data.eq(AnySeq(4)), q.r_en.eq(AnySeq(1))]
     m.d.comb += [fk.need_a.eq(AnySeq(1)), fk.need_b.eq(AnySeq(1))]
     held = {"lb": lb.busy, "sc": sc.busy, "si": si.busy, "f2": f2.r_rdy, "f4": f4.r_rdy,
+            "fq": fq.busy,
             "fork": fk.i.valid & ~fk.i.ready & (fk.a.valid ^ (fk.i.valid & fk.need_a))}
     with m.If(after):
         m.d.comb += [Assert(~lb.busy), Assert(~lb.o.valid), Assert(~sc.busy),
                      Assert(~sc.o.valid), Assert(~si.busy), Assert(~si.o.valid),
-                     Assert(~f2.r_rdy), Assert(~f4.r_rdy),
+                     Assert(~f2.r_rdy), Assert(~f4.r_rdy), Assert(~fq.busy),
+                     Assert(~fq.o.valid),
                      Assert(fk.a.valid == (fk.i.valid & fk.need_a)),
                      Assert(fk.b.valid == (fk.i.valid & fk.need_b))]
     _cover_reset_while(m, rst, after, held)
