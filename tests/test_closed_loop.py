@@ -44,10 +44,10 @@ def test_fixed_model_one_step_per_call_equals_the_batch_model():
 def test_rtl_in_the_loop_is_bit_exact_with_the_fixed_model_over_an_episode():
     robot = load_robot("panda")
     kw = dict(gate=True, threshold=0.02, law="joint-bias", rate_limit=2.0, seed=7, pause=0.1)
-    # 0.3 s: three segments, 301 steps (the whole circle is in the slow set)
-    fixed = run(_episode(robot, "fixed", 0.3, **kw))
-    rtl = run(_episode(robot, "rtl", 0.3, sim="verilator", **kw))
-    assert len(rtl["t"]) >= 300
+    # 0.5 s: five segments, 501 steps (the whole circle is in the slow set)
+    fixed = run(_episode(robot, "fixed", 0.5, **kw))
+    rtl = run(_episode(robot, "rtl", 0.5, sim="verilator", **kw))
+    assert len(rtl["t"]) >= 500
     for k in ("q", "dq", "tau", "flags", "updated", "p_d", "R_d"):
         assert np.array_equal(rtl[k], fixed[k]), k
     skipped = 1 - rtl["updated"].mean(axis=0)

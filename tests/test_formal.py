@@ -2,8 +2,10 @@
 
 Each test runs one harness through yowasp-sby in each of its modes: bmc (to its fast depth)
 or, for the harnesses with an inductive invariant, prove (k-induction: unbounded), then cover
-(every Cover reached, so the assertions are not vacuous). The last tests show that a harness can fail: a source that drops
-valid before ready fails the stream-protocol proof, the same source made correct passes it.
+(every Cover reached, so the assertions are not vacuous). The last tests show that a harness
+can fail: a source that drops valid before ready fails the stream-protocol proof, the same
+source made correct passes it. The two trajectory-unit proofs (40-90 s each) and their broken
+twin are in the slow set (`make test-all`; `make formal` runs every harness).
 """
 import pytest
 
@@ -208,6 +210,7 @@ def test_step_result_proof_fails_when_tau_leaves_without_its_stamp(tmp_path, mon
     assert not r.ok and r.detail.startswith("FAIL"), r.detail
 
 
+@pytest.mark.slow                   # 40-75 s: make formal runs it too
 def test_trajectory_unit_gives_one_held_target_item_per_tick(tmp_path):
     _prove(tmp_path, "trajectory")
 
@@ -227,7 +230,8 @@ def test_trajectory_proof_fails_when_a_tick_is_taken_while_one_is_in_flight(tmp_
 
 
 def test_every_proof_is_run_by_a_test():
-    """make test runs every harness sim/formal.py registers (at its fast depth)."""
+    """Every harness sim/formal.py registers is run by a test here (at its fast depth; the
+    slow set's included)."""
     import re
     from pathlib import Path
     text = Path(__file__).read_text()

@@ -1,8 +1,8 @@
 """The whole accelerator driven only through its bus ports (Verilog top corki_axi, cocotbext-axi
 masters with random pauses on every channel): configured over AXI4-Lite, state frames in and
 result frames out over AXI4-Stream, every result frame bit-exact against the fixed model;
-bad bus input answered right and counted. >= 200 steps on Verilator in `make test`; Icarus
-(about 4 s a step) runs 10 here and 200 in the slow set."""
+bad bus input answered right and counted (on Verilator where it is installed). >= 200 steps on
+Verilator in `make test`; Icarus (about 4 s a step) runs 10 here and 200 in the slow set."""
 import numpy as np
 import pytest
 
@@ -20,6 +20,10 @@ RUNS = ([pytest.param(("verilator", 200), id="verilator-200")] if "verilator" in
     [pytest.param(("icarus", 10), id="icarus-10"),
      pytest.param(("icarus", 200), id="icarus-200", marks=pytest.mark.slow)]
     if "icarus" in SIMS else [])
+# the bad-bus and driver tests on one simulator: Verilator's build is shared with the other
+# corki_axi tests and runs a step in a fraction of a second (Icarus: ~4 s; Icarus meets the
+# top in icarus-10)
+FIRST_SIM = [s for s in ("verilator", "icarus") if s in SIMS][:1]
 
 
 def random_floats(robot, count, seed, kp=300.0, kv=35.0, damping=0.02):
@@ -47,7 +51,7 @@ def test_steps_through_the_bus_only_are_bit_exact(run):
     assert res["tests"] == 1 and res["fails"] == 0, f"cocotb failures, see {res['results']}"
 
 
-@pytest.mark.parametrize("sim", [s for s in ("icarus", "verilator") if s in SIMS][:1])
+@pytest.mark.parametrize("sim", FIRST_SIM)
 def test_bad_bus_input_gets_the_right_response_a_count_and_the_next_access_right(sim):
     robot = load_robot("panda")
     words = random_words(robot, 2, SEED + 1)
@@ -55,7 +59,7 @@ def test_bad_bus_input_gets_the_right_response_a_count_and_the_next_access_right
     assert res["tests"] == 1 and res["fails"] == 0, f"cocotb failures, see {res['results']}"
 
 
-@pytest.mark.parametrize("sim", [s for s in ("icarus", "verilator") if s in SIMS][:1])
+@pytest.mark.parametrize("sim", FIRST_SIM)
 def test_the_host_driver_runs_steps_on_the_simulation_backend_and_refuses_bad_input(sim):
     """hw.host.driver.Corki over sim.axi_backend.CocotbBackend: float gains and states in,
     torque words equal to the model's; NaN gains, damping 1.5, a negative threshold and an

@@ -6,8 +6,9 @@ enough to clamp the torque, and accelerations that saturate the commanded accele
 result field (tau, flags and every exposed register) bit-exact against the fixed model (in the
 testbench and again here), random gaps and back-pressure, reset mid-step, the flags where they
 must fire, and tau against the float golden (golden.tsctc.control) within SPEC §4 on regular
-states. 1,000 random states on Verilator in `make test`; on Icarus (about 4 s a step) 10 and
-1,000 in the slow set (`make test-all`): the whole step's RTL meets Icarus in `make test`
+states. 200 random states on Verilator in `make test` and 1,000 in the slow set (`make
+test-all`); on Icarus (about 4 s a step) 10 and 1,000 in the slow set: the whole step's RTL
+meets Icarus in `make test`
 through the host top (tests/test_sim_axi.py's Icarus runs, the same ControlStep).
 """
 import numpy as np
@@ -25,7 +26,9 @@ from sim.vectors import edge_states
 SEED = 5150
 KP, KV, DAMPING = 400.0, 40.0, ts.DEFAULT_DAMPING
 SIMS = available_simulators()
-RUNS = ([pytest.param(("verilator", 1000), id="verilator")] if "verilator" in SIMS else []) + (
+RUNS = ([pytest.param(("verilator", 200), id="verilator"),
+         pytest.param(("verilator", 1000), id="verilator-1000", marks=pytest.mark.slow)]
+        if "verilator" in SIMS else []) + (
     [pytest.param(("icarus", 10), id="icarus", marks=pytest.mark.slow),
      pytest.param(("icarus", 1000), id="icarus-1000", marks=pytest.mark.slow)]
     if "icarus" in SIMS else [])
