@@ -155,110 +155,203 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
     if single_writer and lanes == 1:    # one MAC lane (reciprocals have their own): holds
         single_writer = False
     if single_writer and _lane_hint is None:
-        free = schedule(spec, lanes, overlap, full, allocate)
-        by_length = sorted(range(len(free.lengths)), key=lambda k: -free.lengths[k])
-        orders = ([list(lane_priority)] if lane_priority is not None else
-                  [[lead] + by_length for lead in by_length])
-        hints = [{}] if lane_priority is None else []
-        for order in orders:
-            for relabel in (False, True):
-                hints.append(_lane_hint_of(free, order, lanes, full, relabel))
-        return min((schedule(spec, lanes, overlap, full, allocate, True, None, read_ports, h)
-                    for h in hints), key=lambda sch: sum(sch.lengths))
-    if read_ports is not None and (not single_writer or read_ports < 1):
-        raise ValueError(f"{spec.name}: read_ports={read_ports} needs single_writer and >= 1")
-    full = lanes if full is None else full
-    if not 1 <= full <= lanes:
-        raise ValueError(f"{spec.name}: {full} full lanes of {lanes}")
-    carried = dict(spec.carry)
-    banked = set(carried.values())
-    fmt = formats_of(spec)
-    width = max(f.width for f in fmt.values())
-    sat_widths = tuple(sorted({st.fmt.width for p in spec.programs for st in p.stmts
-                               if st.op == "mac"} or {width}))
-    recip_formats = tuple(sorted({st.src_fmt for p in spec.programs for st in p.stmts
-                                  if st.op == "recip"}, key=lambda f: (f.width, f.frac)))
-    recip_src = {st.dst: st.src_fmt for p in spec.programs for st in p.stmts if st.op == "recip"}
-    regs = list(spec.inputs)
-    for prog in spec.programs:
-        for st in prog.stmts:
-            for name in ([f"{st.dst}@0", f"{st.dst}@1"] if st.dst in banked else [st.dst]):
-                if name not in regs:
-                    regs.append(name)
-    index = {r: k for k, r in enumerate(regs)}
-    _check_programs(spec, carried)
-    allocating = allocate and not carried
-    kept = set(_kept_registers(spec)) if allocating else None
+        return _best_single_writer(spec, lanes, overlap, full, allocate, lane_priority,
+                                   read_ports)
+    return _Scheduler(spec, lanes, overlap, full, allocate, single_writer, read_ports,
+                      _lane_hint).run()
 
-    def phys(dst, kp):
+
+def _best_single_writer(spec, lanes, overlap, full, allocate, lane_priority, read_ports):
+    """single_writer without a lane hint: the shortest (in all) of the schedules made with
+    each hint `_lane_hint_of` derives from the unconstrained schedule (schedule's docstring)."""
+    free = schedule(spec, lanes, overlap, full, allocate)
+    by_length = sorted(range(len(free.lengths)), key=lambda k: -free.lengths[k])
+    orders = ([list(lane_priority)] if lane_priority is not None else
+              [[lead] + by_length for lead in by_length])
+    hints = [{}] if lane_priority is None else []
+    for order in orders:
+        for relabel in (False, True):
+            hints.append(_lane_hint_of(free, order, lanes, full, relabel))
+    return min((schedule(spec, lanes, overlap, full, allocate, True, None, read_ports, h)
+                for h in hints), key=lambda sch: sum(sch.lengths))
+
+
+@dataclass
+class _Program:
+    """One program as the list scheduler sees it: its statements, each statement's producer
+    index by dst, the lanes it may take, its result's read latency, the statements it waits
+    for, the longest chain behind it, and the earliest slot of each carried symbol (overlap)."""
+    kp: int
+    stmts: list
+    prod: dict
+    fits: list
+    read: list
+    deps: list
+    chain: list
+    floor: dict
+
+
+@dataclass
+class _Placement:
+    """What the list scheduler made of one program: its length, the microcode per lane, each
+    statement's last slot and its lane."""
+    length: int
+    lane_slots: list
+    finish: dict
+    placed: dict
+
+
+class _Scheduler:
+    """One schedule() call with a fixed lane hint (or none needed): the unit's registers and
+    lane rules (__init__), then each program in turn (run). Holds only what every program
+    shares: the register names and addresses, the formats, the lanes each register is bound
+    to (single_writer)."""
+
+    def __init__(self, spec, lanes, overlap, full, allocate, single_writer, read_ports,
+                 lane_hint):
+        if read_ports is not None and (not single_writer or read_ports < 1):
+            raise ValueError(f"{spec.name}: read_ports={read_ports} needs single_writer and >= 1")
+        full = lanes if full is None else full
+        if not 1 <= full <= lanes:
+            raise ValueError(f"{spec.name}: {full} full lanes of {lanes}")
+        self.spec, self.lanes, self.full, self.overlap = spec, lanes, full, overlap
+        self.single_writer, self.read_ports = single_writer, read_ports
+        self.carried = dict(spec.carry)
+        self.banked = set(self.carried.values())
+        self.fmt = formats_of(spec)
+        self.width = max(f.width for f in self.fmt.values())
+        stmts = [st for p in spec.programs for st in p.stmts]
+        self.sat_widths = tuple(sorted({st.fmt.width for st in stmts if st.op == "mac"}
+                                       or {self.width}))
+        self.recip_formats = tuple(sorted({st.src_fmt for st in stmts if st.op == "recip"},
+                                          key=lambda f: (f.width, f.frac)))
+        self.recip_src = {st.dst: st.src_fmt for st in stmts if st.op == "recip"}
+        self.regs = self._register_names()
+        self.index = {r: k for k, r in enumerate(self.regs)}
+        _check_programs(spec, self.carried)
+        self.allocating = allocate and not self.carried
+        self.kept = set(_kept_registers(spec)) if self.allocating else None
+        self.name_fits = self._name_fits()
+        # single_writer: register name -> its lane (the hint where a lane every writer fits)
+        self.lane_of = {name: lane for name, lane in (lane_hint or {}).items()
+                        if lane in self.name_fits.get(name, ())}
+
+    def _register_names(self):
+        """Inputs, then every result (a carried-state source as two banks "x@0", "x@1")."""
+        regs = list(self.spec.inputs)
+        for prog in self.spec.programs:
+            for st in prog.stmts:
+                for name in ([f"{st.dst}@0", f"{st.dst}@1"] if st.dst in self.banked
+                             else [st.dst]):
+                    if name not in regs:
+                        regs.append(name)
+        return regs
+
+    def _name_fits(self):
+        """single_writer: {register name: the lanes every statement writing it fits}."""
+        name_fits = {}
+        for kp, prog in enumerate(self.spec.programs):
+            for st in prog.stmts:
+                name = self.phys(st.dst, kp)
+                if self.constrained(name):
+                    name_fits[name] = [x for x in name_fits.get(name, self.fit(st))
+                                       if x in self.fit(st)]
+                    if not name_fits[name]:
+                        raise ValueError(f"{self.spec.name}: {name}: no lane fits every "
+                                         "statement writing it (single_writer)")
+        return name_fits
+
+    # ---- registers, lanes, microcode words ---------------------------------------------------
+    def phys(self, dst, kp):
         """The register name a result of program kp is written to (before allocation)."""
-        return f"{dst}@{kp % 2}" if dst in banked else dst
+        return f"{dst}@{kp % 2}" if dst in self.banked else dst
 
-    def constrained(name):          # single_writer: a register that keeps its lane
-        return single_writer and (kept is None or name.split("@")[0] in kept)
+    def constrained(self, name):
+        """single_writer: a register that keeps its lane."""
+        return self.single_writer and (self.kept is None or name.split("@")[0] in self.kept)
 
-    def addr(sym, k):
-        if sym in carried:
-            return index[f"{carried[sym]}@{(k - 1) % 2}"]
-        if sym in banked:
-            return index[f"{sym}@{k % 2}"]
-        return index[sym]
+    def addr(self, sym, k):
+        """The register address symbol `sym` is read at (or written to) in program k."""
+        if sym in self.carried:
+            return self.index[f"{self.carried[sym]}@{(k - 1) % 2}"]
+        if sym in self.banked:
+            return self.index[f"{sym}@{k % 2}"]
+        return self.index[sym]
 
-    def instr(st, t, n, kp):
+    def fit(self, st):
+        """The lanes statement st may go on (schedule's docstring: which lanes take what)."""
+        if st.op == "recip":
+            return [self.lanes + self.recip_formats.index(st.src_fmt)]
+        return list(range(self.full)) if any(t.kind in ("vv", "vr") for t in st.terms) \
+            else list(range(self.lanes))
+
+    def instr(self, st, t, n, kp):
         """The microcode word of term n of statement st (program kp)."""
+        name = self.spec.name
         if st.op == "recip":        # shl: the operand onto the lane's binary point
             if not 0 <= t.shl < 1 << SHL_BITS:
-                raise ValueError(f"{spec.name}: {st.dst}: reciprocal alignment {t.shl} "
-                                 "out of range")
-            return Instr(a=addr(t.a, kp), shl=t.shl, first=1, last=1, dst=addr(st.dst, kp))
-        for name, v, bits in (("shl", t.shl, SHL_BITS), ("shift", st.shift, SHIFT_BITS)):
+                raise ValueError(f"{name}: {st.dst}: reciprocal alignment {t.shl} out of range")
+            return Instr(a=self.addr(t.a, kp), shl=t.shl, first=1, last=1,
+                         dst=self.addr(st.dst, kp))
+        for field, v, bits in (("shl", t.shl, SHL_BITS), ("shift", st.shift, SHIFT_BITS)):
             if not 0 <= v < 1 << bits:
-                raise ValueError(f"{spec.name}: {st.dst}: {name} {v} out of range")
+                raise ValueError(f"{name}: {st.dst}: {field} {v} out of range")
         if t.kind == "vr":          # the lane rounds by shift - exp (left when negative)
-            lo, hi = recip_exp_range(recip_src[t.b])
+            lo, hi = recip_exp_range(self.recip_src[t.b])
             if st.shift - lo >= 1 << SHIFT_BITS or hi - st.shift >= 1 << SHL_BITS:
-                raise ValueError(f"{spec.name}: {st.dst}: reciprocal shift {st.shift} - "
+                raise ValueError(f"{name}: {st.dst}: reciprocal shift {st.shift} - "
                                  f"exponent [{lo}, {hi}] out of range")
         return Instr(
-            a=addr(t.a, kp) if t.a is not None and t.kind != "c" else 0,
+            a=self.addr(t.a, kp) if t.a is not None and t.kind != "c" else 0,
             a_imm=int(t.kind == "c" or (t.kind == "vr" and t.a is None)),
-            b=addr(t.b, kp) if t.kind in ("vv", "vr") else 0,
+            b=self.addr(t.b, kp) if t.kind in ("vv", "vr") else 0,
             b_mode={"vv": B_REG, "vr": B_REG, "vc": B_IMM, "c": B_ONE}[t.kind],
             imm=t.imm, neg=int(t.neg), shl=t.shl, first=int(n == 0),
             last=int(n == len(st.terms) - 1), shift=st.shift,
-            sat=sat_widths.index(st.fmt.width), recip=int(t.kind == "vr"),
-            dst=addr(st.dst, kp))
+            sat=self.sat_widths.index(st.fmt.width), recip=int(t.kind == "vr"),
+            dst=self.addr(st.dst, kp))
 
-    def fit(st):
-        if st.op == "recip":
-            return [lanes + recip_formats.index(st.src_fmt)]
-        return list(range(full)) if any(t.kind in ("vv", "vr") for t in st.terms) \
-            else list(range(lanes))
-    name_fits = {}                  # single_writer: the lanes every writer of a register fits
-    for kp, prog in enumerate(spec.programs):
-        for st in prog.stmts:
-            name = phys(st.dst, kp)
-            if constrained(name):
-                name_fits[name] = [x for x in name_fits.get(name, fit(st)) if x in fit(st)]
-                if not name_fits[name]:
-                    raise ValueError(f"{spec.name}: {name}: no lane fits every statement "
-                                     "writing it (single_writer)")
-    lane_of = {name: lane for name, lane in (_lane_hint or {}).items()
-               if lane in name_fits.get(name, ())}   # single_writer: register name -> lane
+    # ---- the programs ------------------------------------------------------------------------
+    def run(self) -> Schedule:
+        """Schedule every program in order, then allocate, and the lane widths."""
+        all_slots, lengths, finish_of, read_of, lanes_of = [], [], [], [], []
+        prev = None                 # (finish slot per statement dst, length) of program k-1
+        for kp, prog in enumerate(self.spec.programs):
+            program = self._program(kp, prog, prev)
+            best = min((self._place(program, key_of) for key_of in _PRIORITIES),
+                       key=lambda r: r.length)
+            self._bind_lanes(program, best)
+            self._pad_for_reciprocals(program, best)
+            stmts = program.stmts
+            lanes_of.append({stmts[k].dst: lane for k, lane in best.placed.items()})
+            all_slots.append(best.lane_slots)
+            lengths.append(best.length)
+            finish_of.append({stmts[k].dst: f for k, f in best.finish.items()})
+            read_of.append({st.dst: program.read[k] for k, st in enumerate(stmts)})
+            prev = (finish_of[-1], best.length)
+        regs = self.regs
+        if self.allocating:
+            regs, all_slots = _allocate(self.spec, regs, all_slots, finish_of, read_of,
+                                        self.lanes, lanes_of if self.single_writer else None)
+        writers = self._writers(all_slots)
+        return Schedule(registers=regs, slots=all_slots, lengths=lengths,
+                        acc_width=self._acc_width(), banked=self.banked, width=self.width,
+                        sat_widths=self.sat_widths, recip_formats=self.recip_formats,
+                        reg_widths={r: self.fmt[r.split("@")[0]].width
+                                    if r.split("@")[0] in self.fmt else self.width
+                                    for r in regs},
+                        finish=finish_of, writers=writers, lanes_of=lanes_of,
+                        shift_ranges=self._shift_ranges(lanes_of))
 
-    all_slots, lengths = [], []
-    finish_of, read_of = [], []     # per program: dst -> last slot, dst -> read latency
-    lanes_of = []                   # per program: dst -> the lane of its statement
-    prev = None                     # (finish slot per statement dst, length) of program k-1
-    n_lanes = lanes + len(recip_formats)
-    for kp, prog in enumerate(spec.programs):
+    def _program(self, kp, prog, prev) -> _Program:
+        """Program kp's dependences, lane fits, chains and carried-state floors."""
         stmts = prog.stmts
         prod = {st.dst: k for k, st in enumerate(stmts)}
         fits = []
         for st in stmts:
-            name = phys(st.dst, kp)
-            fits.append([lane_of[name]] if name in lane_of else
-                        name_fits[name] if constrained(name) else fit(st))
+            name = self.phys(st.dst, kp)
+            fits.append([self.lane_of[name]] if name in self.lane_of else
+                        self.name_fits[name] if self.constrained(name) else self.fit(st))
         read = [RECIP_READ_SLOTS if st.op == "recip" else READ_SLOTS for st in stmts]
         deps = [{prod[x] for t in st.terms for x in (t.a, t.b) if x in prod} for st in stmts]
         users = [[] for _ in stmts]
@@ -270,167 +363,181 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
             chain[k] = len(stmts[k].terms) + max((chain[u] + read[k] for u in users[k]),
                                                  default=0)
         floor = {}
-        if overlap and prev is not None:
+        if self.overlap and prev is not None:
             pfin, plen = prev
-            for x, src in carried.items():
+            for x, src in self.carried.items():
                 if src in pfin:
                     floor[x] = max(0, pfin[src] + READ_SLOTS - plen)
+        return _Program(kp, stmts, prod, fits, read, deps, chain, floor)
 
-        def order_terms(stmt, finish):
-            """Terms sorted by when their operands are ready (carried state at its floor, a
-            result READ_SLOTS after its producer's last term), and the statement's earliest
-            start such that every term issues no earlier than its operands are readable."""
-            def ready(t):
-                r = [floor.get(x, 0) for x in (t.a, t.b) if x in carried]
-                return max([0] + r + [finish[prod[x]] + read[prod[x]]
-                                      for x in (t.a, t.b) if x in prod])
-            terms = sorted(stmt.terms, key=ready)
-            return tuple(terms), max(0, max(ready(t) - n for n, t in enumerate(terms)))
+    def _order_terms(self, program, stmt, finish):
+        """Terms sorted by when their operands are ready (carried state at its floor, a
+        result READ_SLOTS after its producer's last term), and the statement's earliest
+        start such that every term issues no earlier than its operands are readable."""
+        prod, read = program.prod, program.read
 
-        def banked_reads(st, placed):
-            """Per term of st: {bank lane: registers} it reads from the lanes' banks (inputs
-            live in flip-flops: none)."""
-            out = []
-            for t in st.terms:
-                syms = ([t.a] if st.op == "recip" else
-                        [x for x, used in ((t.a, t.kind in ("vv", "vc", "vr")),
-                                           (t.b, t.kind in ("vv", "vr"))) if used and x])
-                reads = {}
-                for x in syms:
-                    if x in prod and x not in carried:
-                        reads.setdefault(placed[prod[x]], set()).add(x)
-                    else:
-                        name = regs[addr(x, kp)]
-                        if name in lane_of:
-                            reads.setdefault(lane_of[name], set()).add(name)
-                out.append(reads)
-            return out
+        def ready(t):
+            r = [program.floor.get(x, 0) for x in (t.a, t.b) if x in self.carried]
+            return max([0] + r + [finish[prod[x]] + read[prod[x]]
+                                  for x in (t.a, t.b) if x in prod])
+        terms = sorted(stmt.terms, key=ready)
+        return tuple(terms), max(0, max(ready(t) - n for n, t in enumerate(terms)))
 
-        # Priority variants (the list scheduler is a heuristic): keep the shortest schedule.
-        def place(key_of):
-            lane_free = [0] * n_lanes
-            finish = {}
-            lane_slots = [[] for _ in range(n_lanes)]
-            placed = {}                 # statement -> lane
-            todo = set(range(len(stmts)))
-            ready_at = {}
-            bank_reads = {}             # (bank lane, slot) -> registers read (read_ports)
-            reads_of, port_start = {}, {}     # statement -> its bank reads, earliest start
-
-            def fits_ports(reads, start):
-                return all(len(bank_reads.get((b, start + n), set()) | rs) <= read_ports
-                           for n, term in enumerate(reads) for b, rs in term.items())
-            while todo:
-                best = None
-                for k in todo:
-                    if not deps[k] <= finish.keys():
-                        continue
-                    if k not in ready_at:
-                        ready_at[k] = order_terms(stmts[k], finish)
-                    terms, ready = ready_at[k]
-                    lane = min(fits[k], key=lambda l: max(lane_free[l], ready))
-                    start = max(lane_free[lane], ready)
-                    if read_ports is not None:  # (reads only grow: the start only rises)
-                        if k not in reads_of:
-                            reads_of[k] = banked_reads(replace(stmts[k], terms=terms), placed)
-                            for term in reads_of[k]:
-                                for b, rs in term.items():
-                                    if len(rs) > read_ports:
-                                        raise ValueError(
-                                            f"{spec.name}: {stmts[k].dst} multiplies two "
-                                            f"registers of lane {b}'s bank: {read_ports} read "
-                                            "port(s) cannot fetch both in one slot")
-                        start = max(start, port_start.get(k, 0))
-                        while not fits_ports(reads_of[k], start):
-                            start += 1
-                        port_start[k] = start
-                    key = key_of(start, chain[k], len(stmts[k].terms), k)
-                    if best is None or key < best[0]:
-                        best = (key, k, lane, start)
-                _, k, lane, start = best
-                todo.discard(k)
-                st = replace(stmts[k], terms=ready_at[k][0])
-                sl = lane_slots[lane]
-                sl.extend([None] * (start - len(sl)))
-                sl.extend(instr(st, t, n, kp) for n, t in enumerate(st.terms))
-                lane_free[lane] = start + len(st.terms)
-                finish[k] = start + len(st.terms) - 1
-                if read_ports is not None:
-                    for n, term in enumerate(reads_of[k]):
-                        for b, rs in term.items():
-                            bank_reads.setdefault((b, start + n), set()).update(rs)
-                placed[k] = lane
-            length = max(lane_free)
-            for sl in lane_slots:
-                sl.extend([None] * (length - len(sl)))
-            return length, lane_slots, finish, placed
-        length, lane_slots, finish, placed = min(
-            (place(key_of) for key_of in _PRIORITIES), key=lambda r: r[0])
-        for k, lane in placed.items():
-            name = phys(stmts[k].dst, kp)
-            if constrained(name):
-                if lane_of.setdefault(name, lane) != lane:
-                    raise ValueError(f"{spec.name}: {name} written by two lanes in program "
-                                     f"{kp} (single_writer)")
-        lanes_of.append({stmts[k].dst: lane for k, lane in placed.items()})
-        # A reciprocal result nobody reads later (an output, or a pivot kept for its flag) must
-        # be written by the last MAC write-back, cycle length + READ_SLOTS (the capture reads
-        # the registers, and the pivot flag, the cycle after): pad the program with idle slots.
-        need = max([f + read[k] - READ_SLOTS + 1 for k, f in finish.items()
-                    if read[k] > READ_SLOTS], default=0)
-        if need > length:
-            for sl in lane_slots:
-                sl.extend([None] * (need - length))
-            length = need
-        all_slots.append(lane_slots)
-        lengths.append(length)
-        finish_of.append({stmts[k].dst: f for k, f in finish.items()})
-        read_of.append({st.dst: read[k] for k, st in enumerate(stmts)})
-        prev = (finish_of[-1], length)
-    if allocating:
-        regs, all_slots = _allocate(spec, regs, all_slots, finish_of, read_of, lanes,
-                                    lanes_of if single_writer else None)
-    writers = {}
-    for prog in all_slots:
-        for lane, sl in enumerate(prog):
-            for ins in sl:
-                if ins is not None and ins.last and lane not in writers.setdefault(ins.dst, []):
-                    writers[ins.dst].append(lane)
-    writers = {r: tuple(sorted(w)) for r, w in writers.items()}
-    if single_writer and any(len(w) > 1 for w in writers.values()):
-        raise AssertionError(f"{spec.name}: a register with two writer lanes (single_writer)")
-    acc = _acc_width(spec.programs, width)
-    for prog in spec.programs:          # a reciprocal product may shift left by exp - shift
-        for st in prog.stmts:
-            for t in st.terms:
-                if t.kind == "vr":
-                    lo, hi = recip_exp_range(recip_src[t.b])
-                    left = max(0, hi - st.shift)
-                    acc = max(acc, width + recip_mant_bits() + left + 2, st.shift - lo + 2)
-    ranges = {}                         # what each MAC lane's shifters must cover
-    for kp, prog in enumerate(spec.programs):
-        for st in prog.stmts:
-            if st.op != "mac":
-                continue
-            shl, shift = ranges.setdefault(lanes_of[kp][st.dst], ([0], []))
-            for t in st.terms:
-                if t.kind == "vr":      # the lane shifts by shift - exp, left when negative
-                    lo, hi = recip_exp_range(recip_src[t.b])
-                    shift += [max(st.shift - hi, 0), max(st.shift - lo, 0)]
-                    shl += [max(lo - st.shift, 0), max(hi - st.shift, 0)]
+    def _banked_reads(self, program, st, placed):
+        """Per term of st: {bank lane: registers} it reads from the lanes' banks (inputs
+        live in flip-flops: none)."""
+        out = []
+        for t in st.terms:
+            syms = ([t.a] if st.op == "recip" else
+                    [x for x, used in ((t.a, t.kind in ("vv", "vc", "vr")),
+                                       (t.b, t.kind in ("vv", "vr"))) if used and x])
+            reads = {}
+            for x in syms:
+                if x in program.prod and x not in self.carried:
+                    reads.setdefault(placed[program.prod[x]], set()).add(x)
                 else:
-                    shift.append(st.shift)
-                    shl.append(t.shl)
-    shift_ranges = {lane: (max(shl), min(shift), max(shift))
-                    for lane, (shl, shift) in ranges.items()}
-    return Schedule(registers=regs, slots=all_slots, lengths=lengths, acc_width=acc,
-                    banked=banked, width=width, sat_widths=sat_widths,
-                    recip_formats=recip_formats,
-                    reg_widths={r: fmt[r.split("@")[0]].width if r.split("@")[0] in fmt
-                                else width for r in regs},
-                    finish=finish_of, writers=writers, lanes_of=lanes_of,
-                    shift_ranges=shift_ranges)
+                    name = self.regs[self.addr(x, program.kp)]
+                    if name in self.lane_of:
+                        reads.setdefault(self.lane_of[name], set()).add(name)
+            out.append(reads)
+        return out
 
+    def _place(self, program, key_of) -> _Placement:
+        """List-schedule program with one priority (_PRIORITIES): repeatedly the ready
+        statement with the least key_of(start, chain, terms, index) goes on the lane where it
+        can start first (with read_ports: the first start its bank reads fit)."""
+        stmts, deps = program.stmts, program.deps
+        n_lanes = self.lanes + len(self.recip_formats)
+        lane_free = [0] * n_lanes
+        finish, placed, ready_at = {}, {}, {}       # statement -> last slot, lane, (terms, ready)
+        lane_slots = [[] for _ in range(n_lanes)]
+        todo = set(range(len(stmts)))
+        bank_reads = {}             # (bank lane, slot) -> registers read (read_ports)
+        reads_of, port_start = {}, {}     # statement -> its bank reads, earliest start
+        while todo:
+            best = None
+            for k in todo:
+                if not deps[k] <= finish.keys():
+                    continue
+                if k not in ready_at:
+                    ready_at[k] = self._order_terms(program, stmts[k], finish)
+                terms, ready = ready_at[k]
+                lane = min(program.fits[k], key=lambda l: max(lane_free[l], ready))
+                start = max(lane_free[lane], ready)
+                if self.read_ports is not None:     # (reads only grow: the start only rises)
+                    if k not in reads_of:
+                        reads_of[k] = self._bank_reads_of(program, stmts[k], terms, placed)
+                    start = max(start, port_start.get(k, 0))
+                    while not self._fits_ports(bank_reads, reads_of[k], start):
+                        start += 1
+                    port_start[k] = start
+                key = key_of(start, program.chain[k], len(stmts[k].terms), k)
+                if best is None or key < best[0]:
+                    best = (key, k, lane, start)
+            _, k, lane, start = best
+            todo.discard(k)
+            st = replace(stmts[k], terms=ready_at[k][0])
+            sl = lane_slots[lane]
+            sl.extend([None] * (start - len(sl)))
+            sl.extend(self.instr(st, t, n, program.kp) for n, t in enumerate(st.terms))
+            lane_free[lane] = start + len(st.terms)
+            finish[k] = start + len(st.terms) - 1
+            if self.read_ports is not None:
+                for n, term in enumerate(reads_of[k]):
+                    for b, rs in term.items():
+                        bank_reads.setdefault((b, start + n), set()).update(rs)
+            placed[k] = lane
+        length = max(lane_free)
+        for sl in lane_slots:
+            sl.extend([None] * (length - len(sl)))
+        return _Placement(length, lane_slots, finish, placed)
+
+    def _bank_reads_of(self, program, stmt, terms, placed):
+        """_banked_reads of stmt with its terms in issue order; ValueError if one term reads
+        more registers of one bank than it has read ports."""
+        reads = self._banked_reads(program, replace(stmt, terms=terms), placed)
+        for term in reads:
+            for b, rs in term.items():
+                if len(rs) > self.read_ports:
+                    raise ValueError(
+                        f"{self.spec.name}: {stmt.dst} multiplies two registers of lane "
+                        f"{b}'s bank: {self.read_ports} read port(s) cannot fetch both in "
+                        "one slot")
+        return reads
+
+    def _fits_ports(self, bank_reads, reads, start):
+        """The bank reads of a statement starting at `start` stay within read_ports."""
+        return all(len(bank_reads.get((b, start + n), set()) | rs) <= self.read_ports
+                   for n, term in enumerate(reads) for b, rs in term.items())
+
+    def _bind_lanes(self, program, best):
+        """single_writer: the registers this program writes keep the lanes it gave them."""
+        for k, lane in best.placed.items():
+            name = self.phys(program.stmts[k].dst, program.kp)
+            if self.constrained(name):
+                if self.lane_of.setdefault(name, lane) != lane:
+                    raise ValueError(f"{self.spec.name}: {name} written by two lanes in "
+                                     f"program {program.kp} (single_writer)")
+
+    @staticmethod
+    def _pad_for_reciprocals(program, best):
+        """A reciprocal result nobody reads later (an output, or a pivot kept for its flag)
+        must be written by the last MAC write-back, cycle length + READ_SLOTS (the capture
+        reads the registers, and the pivot flag, the cycle after): pad with idle slots."""
+        need = max([f + program.read[k] - READ_SLOTS + 1 for k, f in best.finish.items()
+                    if program.read[k] > READ_SLOTS], default=0)
+        if need > best.length:
+            for sl in best.lane_slots:
+                sl.extend([None] * (need - best.length))
+            best.length = need
+
+    def _writers(self, all_slots):
+        """{register index: the lanes whose results write it (sorted)}."""
+        writers = {}
+        for prog in all_slots:
+            for lane, sl in enumerate(prog):
+                for ins in sl:
+                    if ins is not None and ins.last and lane not in writers.setdefault(ins.dst,
+                                                                                      []):
+                        writers[ins.dst].append(lane)
+        writers = {r: tuple(sorted(w)) for r, w in writers.items()}
+        if self.single_writer and any(len(w) > 1 for w in writers.values()):
+            raise AssertionError(f"{self.spec.name}: a register with two writer lanes "
+                                 "(single_writer)")
+        return writers
+
+    def _acc_width(self):
+        """The accumulator width: _acc_width, widened where a reciprocal product may shift
+        left by exp - shift."""
+        acc = _acc_width(self.spec.programs, self.width)
+        for prog in self.spec.programs:
+            for st in prog.stmts:
+                for t in st.terms:
+                    if t.kind == "vr":
+                        lo, hi = recip_exp_range(self.recip_src[t.b])
+                        left = max(0, hi - st.shift)
+                        acc = max(acc, self.width + recip_mant_bits() + left + 2,
+                                  st.shift - lo + 2)
+        return acc
+
+    def _shift_ranges(self, lanes_of):
+        """{MAC lane: (largest shl, smallest shift, largest shift)}: what each lane's
+        shifters must cover, reciprocal products' exponents included."""
+        ranges = {}
+        for kp, prog in enumerate(self.spec.programs):
+            for st in prog.stmts:
+                if st.op != "mac":
+                    continue
+                shl, shift = ranges.setdefault(lanes_of[kp][st.dst], ([0], []))
+                for t in st.terms:
+                    if t.kind == "vr":  # the lane shifts by shift - exp, left when negative
+                        lo, hi = recip_exp_range(self.recip_src[t.b])
+                        shift += [max(st.shift - hi, 0), max(st.shift - lo, 0)]
+                        shl += [max(lo - st.shift, 0), max(hi - st.shift, 0)]
+                    else:
+                        shift.append(st.shift)
+                        shl.append(t.shl)
+        return {lane: (max(shl), min(shift), max(shift)) for lane, (shl, shift) in ranges.items()}
 
 def _lane_hint_of(free, order, lanes, full, relabel):
     """{register name: lane} for single_writer from the unconstrained schedule `free`: each
