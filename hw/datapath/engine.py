@@ -45,7 +45,7 @@ an item waits.
 """
 from __future__ import annotations
 
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 
 from amaranth.hdl import Array, Cat, Const, Module, Mux, Signal, signed, unsigned
 from amaranth.lib import data, memory, stream, wiring
@@ -96,6 +96,27 @@ def instr_layout(reg_bits, sat_widths=(WORD,), plan=None):
         "b_mode": unsigned(2), "imm": signed(IMM_BITS), "neg": 1, "shl": unsigned(SHL_BITS),
         "first": 1, "last": 1, "shift": unsigned(SHIFT_BITS),
         "sat": unsigned(sat_bits(sat_widths)), "recip": 1, "dst": unsigned(reg_bits), **extra})
+
+
+@dataclass
+class _Control:
+    """The control signals DataflowUnit's capture, accept and datapath share (its _control
+    makes them): the ROM address, the per-link program start / bank / length tables, the
+    accept handshake and its link, the issued-slot flag, the output register, whether it may
+    capture, the sticky saturation and pivot flags, the pass-through fields."""
+    pc: Signal
+    start_of: Array
+    bank_of: Array
+    length_of: Array
+    accepting: object
+    link_in: object
+    issued: Signal
+    out_valid: Signal
+    out_payload: object
+    can_capture: object
+    saturated: Signal
+    pivot: Signal
+    through: list
 
 
 class DataflowUnit(wiring.Component):
@@ -193,25 +214,31 @@ class DataflowUnit(wiring.Component):
 
     def elaborate(self, platform):
         m = Module()
-        sch, spec = self.sched, self.spec
-        regs_n = len(sch.registers)
-        reg_bits = max(1, (regs_n - 1).bit_length())
-        n_recip = len(sch.recip_formats)
+        sch = self.sched
         index = {r: k for k, r in enumerate(sch.registers)}
-        captured = {index[f"{f}@{b}"] for f in self.out_fields if f in sch.banked
-                    for b in (0, 1)} | {index[f] for f in self.out_fields
-                                        if f in spec.outputs and f not in sch.banked}
+        reg_bits = max(1, (len(sch.registers) - 1).bit_length())
         plan = (regfile.RegisterPlan.of(sch, self.lanes)
                 if self.regfile == "ram" else None)
-        ilay = instr_layout(reg_bits, sch.sat_widths, plan)
+        roms, starts, prog_of_link = self._microcode(m, plan, reg_bits)
+        regs = self._registers(plan, index)
+        lanes = self._mac_lanes(m, plan, reg_bits)
+        ctl = self._control(m, roms, starts, prog_of_link)
+        self._capture(m, ctl, regs, index)
+        self._accept(m, ctl, regs, index, prog_of_link)
+        self._datapath(m, ctl, roms, lanes, regs, plan, reg_bits)
+        return m
 
-        # Microcode: program k occupies [start[k], start[k] + lengths[k]) in every lane's ROM.
+    def _microcode(self, m, plan, reg_bits):
+        """One ROM per lane: program k occupies [start[k], start[k] + lengths[k]) in every
+        lane's ROM. -> (read ports, program starts, program of each link)."""
+        sch = self.sched
+        ilay = instr_layout(reg_bits, sch.sat_widths, plan)
         starts, total = [], 0
         for n in sch.lengths:
             starts.append(total)
             total += n
         prog_of_link = [0] * (1 << LINK_BITS)
-        for k, link in enumerate(spec.link_order):
+        for k, link in enumerate(self.spec.link_order):
             prog_of_link[link] = k
         zero = asdict(IDLE)
         if plan is not None:
@@ -222,20 +249,32 @@ class DataflowUnit(wiring.Component):
                 return zero
             return {**asdict(ins), **(plan.fields(ins, lane, self.lanes) if plan else {})}
         roms = []
-        for lane in range(self.lanes + n_recip):
+        for lane in range(self.lanes + len(sch.recip_formats)):
             init = [word(ins, lane) for prog in sch.slots for ins in prog[lane]]
             rom = memory.Memory(shape=ilay, depth=max(1, total), init=init or [zero])
             m.submodules[f"rom{lane}"] = rom
             roms.append(rom.read_port())
+        return roms, starts, prog_of_link
 
-        # flip-flops: every register (regfile "ff"), or the inputs and a copy of the outputs
-        kept = (range(regs_n) if plan is None else
+    def _registers(self, plan, index):
+        """{register index: flip-flop}: every register (regfile "ff"), or the inputs and a
+        copy of the outputs (the RAM file keeps the rest)."""
+        sch, spec = self.sched, self.spec
+        captured = {index[f"{f}@{b}"] for f in self.out_fields if f in sch.banked
+                    for b in (0, 1)} | {index[f] for f in self.out_fields
+                                        if f in spec.outputs and f not in sch.banked}
+        kept = (range(len(sch.registers)) if plan is None else
                 sorted(set(plan.in_ff) | captured))
         # an input register is as wide as its stream word (WORD): the operand multiplexers
         # over the inputs carry no sign copies
         inputs = {index[f] for f in spec.inputs}
-        regs = {k: Signal(signed(WORD if k in inputs else sch.width),
+        return {k: Signal(signed(WORD if k in inputs else sch.width),
                           name=f"r_{sch.registers[k]}") for k in kept}
+
+    def _mac_lanes(self, m, plan, reg_bits):
+        """The MAC lanes (full ones first, then constant ones) and the reciprocal lanes, one
+        per operand format."""
+        sch, spec = self.sched, self.spec
         has_vr = any(t.kind == "vr" for p in spec.programs for s in p.stmts for t in s.terms)
         # A lane's result tag: the destination register's index, then (RAM file) its address
         # in the lane's bank, which the bank's write port takes as is.
@@ -252,18 +291,23 @@ class DataflowUnit(wiring.Component):
             rl = ReciprocalLane(src, sch.width, tag_bits)
             m.submodules[f"recip{k}"] = rl
             lanes.append(rl)
+        return lanes
 
-        # Control. An item is first issuing (`count` slots left), then draining (`drain`
-        # cycles until its last write-back has landed), then pending capture. With `overlap`
-        # the next item is accepted while the current one drains (module docstring).
+    def _control(self, m, roms, starts, prog_of_link) -> _Control:
+        """Issue, drain and the output register. An item is first issuing (`count` slots
+        left), then draining (`drain` cycles until its last write-back has landed), then
+        pending capture. With `overlap` the next item is accepted while the current one drains
+        (module docstring)."""
+        sch = self.sched
         overlap = self.overlap
+        total = sum(sch.lengths)
         pc = Signal(range(max(2, total + 1)))
         run, count, drain, pending = self.run, self.count, self.drain, self.pending
         meta = self.meta
         saturated = Signal()
         pivot = Signal()                        # a reciprocal lane saw an operand <= 0
         held = self.held                        # pass-through copy of the item
-        through = [f for f in self.out_fields if f not in spec.outputs]
+        through = [f for f in self.out_fields if f not in self.spec.outputs]
         d_meta, d_held = self.d_meta, self.d_held
         start_of = Array(Const(starts[prog_of_link[l]], pc.shape()) for l in range(1 << LINK_BITS))
         bank_of = Array(Const(prog_of_link[l] % 2, 1) for l in range(1 << LINK_BITS))
@@ -311,26 +355,37 @@ class DataflowUnit(wiring.Component):
             m.d.sync += drain.eq(drain - 1)
             with m.If(drain == 1):              # last write-back lands this cycle
                 m.d.sync += pending.eq(1)
+        return _Control(pc, start_of, bank_of, length_of, accepting, link_in, issued,
+                        out_valid, out_payload, can_capture, saturated, pivot, through)
 
-        # Capture: results -> output register (carried state stays in its bank).
-        with m.If(can_capture):
-            m.d.sync += [out_valid.eq(1), pending.eq(0), saturated.eq(0), pivot.eq(0),
-                         out_payload.meta.eq(d_meta),
-                         out_payload.meta.flags.eq(d_meta.flags | Mux(saturated, FLAG_OVERFLOW, 0)
-                                                   | Mux(pivot, FLAG_PIVOT, 0))]
+    def _capture(self, m, ctl, regs, index):
+        """Capture: results -> output register (carried state stays in its bank)."""
+        sch, spec, d_meta = self.sched, self.spec, self.d_meta
+        out_payload = ctl.out_payload
+        with m.If(ctl.can_capture):
+            m.d.sync += [ctl.out_valid.eq(1), self.pending.eq(0), ctl.saturated.eq(0),
+                         ctl.pivot.eq(0), out_payload.meta.eq(d_meta),
+                         out_payload.meta.flags.eq(d_meta.flags
+                                                   | Mux(ctl.saturated, FLAG_OVERFLOW, 0)
+                                                   | Mux(ctl.pivot, FLAG_PIVOT, 0))]
             for f in self.out_fields:
                 if f in sch.banked:         # the bank of the captured item's program
-                    src = Mux(bank_of[d_meta.link], regs[index[f"{f}@1"]], regs[index[f"{f}@0"]])
+                    src = Mux(ctl.bank_of[d_meta.link], regs[index[f"{f}@1"]],
+                              regs[index[f"{f}@0"]])
                 elif f in spec.outputs:
                     src = regs[index[f]]
                 else:
-                    src = getattr(d_held, f)
+                    src = getattr(self.d_held, f)
                 m.d.sync += getattr(out_payload, f).eq(src)
 
-        # Accept.
-        with m.If(accepting):
-            m.d.sync += [meta.eq(self.i.payload.meta), held.eq(self.i.payload),
-                         pc.eq(start_of[link_in] + 1), count.eq(length_of[link_in] - 1)]
+    def _accept(self, m, ctl, regs, index, prog_of_link):
+        """Accept: the item's meta, pass-through copy and input registers; its program
+        starts (a one-slot program drains at once)."""
+        spec, link_in = self.spec, ctl.link_in
+        with m.If(ctl.accepting):
+            m.d.sync += [self.meta.eq(self.i.payload.meta), self.held.eq(self.i.payload),
+                         ctl.pc.eq(ctl.start_of[link_in] + 1),
+                         self.count.eq(ctl.length_of[link_in] - 1)]
             if spec.program_inputs:             # each item writes its program's inputs only
                 for f in spec.inputs:           # (an enable per input: one data source each)
                     writes = Array(Const(f in spec.program_inputs[prog_of_link[link]]
@@ -341,19 +396,21 @@ class DataflowUnit(wiring.Component):
             else:
                 for f in spec.inputs:
                     m.d.sync += regs[index[f]].eq(getattr(self.i.payload, f))
-            with m.If(length_of[link_in] > 1):
-                m.d.sync += run.eq(1)
+            with m.If(ctl.length_of[link_in] > 1):
+                m.d.sync += self.run.eq(1)
             with m.Else():                      # at most one slot, issued now: drain
-                m.d.sync += [run.eq(0), drain.eq(LAT_SLOTS)]
-                if overlap:                     # (the drain registers are free: drain was 0)
-                    m.d.sync += d_meta.eq(self.i.payload.meta)
-                    for f in through:
-                        m.d.sync += getattr(d_held, f).eq(getattr(self.i.payload, f))
+                m.d.sync += [self.run.eq(0), self.drain.eq(LAT_SLOTS)]
+                if self.overlap:                # (the drain registers are free: drain was 0)
+                    m.d.sync += self.d_meta.eq(self.i.payload.meta)
+                    for f in ctl.through:
+                        m.d.sync += getattr(self.d_held, f).eq(getattr(self.i.payload, f))
 
-        # Operand fetch -> lanes; write-back from lanes. A register being written back this
-        # cycle is read from the lane's result (bypass), so a dependent statement issues
-        # READ_SLOTS after its producer. The path is saturation -> mux -> operand register:
-        # no multiplier on it.
+    def _datapath(self, m, ctl, roms, lanes, regs, plan, reg_bits):
+        """Operand fetch -> lanes; write-back from lanes. A register being written back this
+        cycle is read from the lane's result (bypass), so a dependent statement issues
+        READ_SLOTS after its producer. The path is saturation -> mux -> operand register:
+        no multiplier on it."""
+        sch = self.sched
         self.bank_probes = []           # (bank, port, read port) of a RAM file, for tests
         operand = (self._ff_operands(regs, lanes) if plan is None else
                    regfile.build(m, plan, sch.width, lanes, regs, self.bank_probes))
@@ -361,7 +418,7 @@ class DataflowUnit(wiring.Component):
             ins = rp.data
             op = mac.op.payload
             tag = ins.dst if plan is None else Cat(ins.dst, ins.dst_loc)
-            m.d.comb += [mac.op.valid.eq(issued & ins.valid), op.dst.eq(tag)]
+            m.d.comb += [mac.op.valid.eq(ctl.issued & ins.valid), op.dst.eq(tag)]
             if lane < self.lanes:
                 m.d.comb += [
                     op.a.eq(Mux(ins.a_imm, ins.imm, operand(lane, "a", ins))),
@@ -375,9 +432,9 @@ class DataflowUnit(wiring.Component):
                 # the operand onto the lane's binary point (its format holds every source)
                 m.d.comb += op.a.eq(operand(lane, "a", ins) << ins.shl)
                 with m.If(mac.result.valid & mac.result.payload.pivot):
-                    m.d.sync += pivot.eq(1)
+                    m.d.sync += ctl.pivot.eq(1)
             with m.If(mac.result.valid & mac.result.payload.saturated):
-                m.d.sync += saturated.eq(1)
+                m.d.sync += ctl.saturated.eq(1)
         # flip-flop registers written by lanes (every one, or the outputs' copies)
         for k, ls in sch.writers.items():
             if k not in regs:
@@ -386,7 +443,6 @@ class DataflowUnit(wiring.Component):
                 res = lanes[lane].result
                 with m.If(res.valid & (res.payload.dst[:reg_bits] == k)):
                     m.d.sync += regs[k].eq(res.payload.value)
-        return m
 
     def _ff_operands(self, regs, lanes):
         """Operand reads of the flip-flop register file (regfile "ff"): a multiplexer over
