@@ -157,7 +157,6 @@ class ControlStep(wiring.Component):
 
     def elaborate(self, platform):
         m = Module()
-        n = self.n
         m.submodules.dataflow = dfl = self.dataflow
         m.submodules.taskspace = tsu = self.tsu
         m.submodules.gate = gate = GateUnit(self.consts.robot)
@@ -169,9 +168,7 @@ class ControlStep(wiring.Component):
                      self.skips.eq(gate.skips)]
         m.submodules.result = out = StepResult(tsu)
         m.d.comb += [out.gravity_free.eq(self.gravity_free), out.rate.eq(self.rate_limit)]
-        tlay = data.StructLayout({**{k: data.ArrayLayout(signed(WORD), w)
-                                     for k, w in TARGET_WORDS.items()},
-                                  "dq": data.ArrayLayout(signed(WORD), n)})
+        tlay = self._targets_layout()
         m.submodules.targets = tq = fifo.SyncFIFO(width=tlay.size, depth=2)
         # {time, updated, expired, early}, written when its tail item carrying h starts
         m.submodules.stamps = sq = fifo.SyncFIFO(width=stamp_layout().size, depth=4)
@@ -181,7 +178,40 @@ class ControlStep(wiring.Component):
 
         # The sequencing (admission, the pose gather, the items, the step's end) is its own
         # unit; here only the data: the words of each item, the targets, the stamps.
-        m.submodules.sequencer = seq = StepSequencer(n)
+        m.submodules.sequencer = seq = StepSequencer(self.n)
+        self._admit(m, seq, dfl, gate, traj, tq, sq, tlay)
+        poses, accepted_at, use_traj, held = self._gather(m, seq, dfl, traj, now)
+        res, tout = dfl.result.payload, tlay(tq.r_data)
+        self._item_words(m, poses, held, use_traj, res, tout)
+        # Items (the sequencer picks the program: golden.fixed.taskspace.control_step.
+        # step_programs); the tail item that takes the dataflow's result carries its flags.
+        wiring.connect(m, gate.decision, seq.decision)
+        ip = tsu.i.payload
+        item1 = seq.item.payload.last
+        m.d.comb += [seq.law.eq(self.law), seq.ee_valid.eq(dfl.ee_valid),
+                     seq.result_valid.eq(dfl.result.valid),
+                     ip.meta.link.eq(seq.item.payload.link),
+                     ip.meta.flags.eq(Mux(item1, res.flags | Mux(use_traj, held.flags, 0), 0)),
+                     tsu.i.valid.eq(seq.item.valid), seq.item.ready.eq(tsu.i.ready),
+                     dfl.result.ready.eq(seq.result_ready), tq.r_en.eq(seq.result_ready),
+                     sq.w_en.eq(seq.result_ready),
+                     sq.w_data.eq(Cat(accepted_at, seq.updated, use_traj & held.expired,
+                                      use_traj & held.early))]
+        self._result(m, out, sq, now)
+        m.d.comb += self.busy.eq(dfl.busy | seq.busy | tsu.busy | out.result.valid
+                                 | gate.q.valid | ~gate.q.ready | traj.busy)
+        return m
+
+    def _targets_layout(self):
+        """A step's words that wait in the targets FIFO: its targets and its dq."""
+        return data.StructLayout({**{k: data.ArrayLayout(signed(WORD), w)
+                                     for k, w in TARGET_WORDS.items()},
+                                  "dq": data.ArrayLayout(signed(WORD), self.n)})
+
+    def _admit(self, m, seq, dfl, gate, traj, tq, sq, tlay):
+        """A step's admission (the sequencer decides it): its q and dq to the dataflow part,
+        its clamped q to the gate, its targets and dq to the targets FIFO, its tick to the
+        trajectory unit."""
         st = self.steps.payload
         m.d.comb += [seq.steps_valid.eq(self.steps.valid), seq.from_traj.eq(self.targets_from),
                      seq.room.eq(dfl.states.ready & tq.w_rdy & sq.w_rdy & gate.q.ready),
@@ -189,7 +219,7 @@ class ControlStep(wiring.Component):
                      dfl.states.valid.eq(seq.accept), tq.w_en.eq(seq.accept),
                      gate.q.valid.eq(seq.accept), traj.tick.valid.eq(seq.tick_valid),
                      traj.tick.payload.tick.eq(st.tick[0])]
-        for i in range(n):
+        for i in range(self.n):
             m.d.comb += [dfl.states.payload.q[i].eq(st.q[i]), dfl.states.payload.dq[i].eq(st.dq[i]),
                          gate.q.payload[i].eq(clamp(st.q[i], int(self.consts.q_min[i]),
                                                     int(self.consts.q_max[i]))[0])]
@@ -197,9 +227,12 @@ class ControlStep(wiring.Component):
         for k in TARGET_WORDS:
             m.d.comb += getattr(tin, k).eq(getattr(st, k))
         m.d.comb += tin.dq.eq(st.dq)
-
-        # Gather: the sequencer reads links 0 .. n-1 of the step's bank (1-cycle read); each
-        # link's pose words are latched here for the first item.
+    def _gather(self, m, seq, dfl, traj, now):
+        """The sequencer reads links 0 .. n-1 of the step's bank (1-cycle read); each link's
+        pose words are latched here for the first item. Also the step's acceptance time and
+        the trajectory unit's targets, held once taken. -> (poses, accepted_at, use_traj,
+        held targets)."""
+        n = self.n
         poses = [[Signal(signed(WORD), name=f"pose{i}_{w}") for w in POSE_WORDS]
                  for i in range(n)]
         accepted_at = Signal(STAMP_BITS)
@@ -218,14 +251,17 @@ class ControlStep(wiring.Component):
                     with m.Case(i):
                         m.d.sync += [poses[i][k].eq(dfl.pose_data[k])
                                      for k in range(len(POSE_WORDS))]
+        return poses, accepted_at, use_traj, held
 
-        # The task-space items: 0 {link poses, damping}; 1 {dx, dJdq, h, targets, gains}.
-        res, tout = dfl.result.payload, tlay(tq.r_data)
-        ip = tsu.i.payload
+    def _item_words(self, m, poses, held, use_traj, res, tout):
+        """The task-space items' input words: 0 {link poses, damping}; 1 {dx, dJdq, h,
+        targets (the step's own or the trajectory unit's), gains}."""
+        n = self.n
         words = {}
         for i in range(n):
             for k, w in enumerate(POSE_WORDS):
                 words[self._pose_field(i, w)] = poses[i][k]
+
         def target(field, k):
             return Mux(use_traj, getattr(held, field)[k], getattr(tout, field)[k])
         for k in range(3):
@@ -241,25 +277,15 @@ class ControlStep(wiring.Component):
             vmax = int(self.consts.dq_max[i])         # the dq the dataflow used (clamped)
             words[f"dq_{i}"] = clamp(tout.dq[i], -vmax, vmax)[0]
         words["damping"], words["kn"] = self.damping, self.kn
-        for f in tsu.in_fields:
+        ip = self.tsu.i.payload
+        for f in self.tsu.in_fields:
             m.d.comb += getattr(ip, f).eq(words[f])
-        # Items (the sequencer picks the program: golden.fixed.taskspace.control_step.
-        # step_programs); the tail item that takes the dataflow's result carries its flags.
-        wiring.connect(m, gate.decision, seq.decision)
-        item1 = seq.item.payload.last
-        m.d.comb += [seq.law.eq(self.law), seq.ee_valid.eq(dfl.ee_valid),
-                     seq.result_valid.eq(dfl.result.valid),
-                     ip.meta.link.eq(seq.item.payload.link),
-                     ip.meta.flags.eq(Mux(item1, res.flags | Mux(use_traj, held.flags, 0), 0)),
-                     tsu.i.valid.eq(seq.item.valid), seq.item.ready.eq(tsu.i.ready),
-                     dfl.result.ready.eq(seq.result_ready), tq.r_en.eq(seq.result_ready),
-                     sq.w_en.eq(seq.result_ready),
-                     sq.w_data.eq(Cat(accepted_at, seq.updated, use_traj & held.expired,
-                                      use_traj & held.early))]
 
-        # Task-space result (program 1's; program 0's output item is dropped) -> StepResult
-        # (the output stage, then the step's stamp joined: the result stream).
-        # Program 0's flags (a saturation, a pivot) are kept for the step's result.
+    def _result(self, m, out, sq, now):
+        """Task-space result (program 1's; program 0's output item is dropped) -> StepResult
+        (the output stage, then the step's stamp joined: the result stream). Program 0's
+        flags (a saturation, a pivot) are kept for the step's result."""
+        tsu = self.tsu
         done_link = tsu.o.payload.meta.link      # the tail items that carry the step's result
         tail_out = ((done_link >= model.TAIL) & (done_link < model.TAIL_EE)
                     | (done_link >= model.TAIL_H))
@@ -273,9 +299,6 @@ class ControlStep(wiring.Component):
         m.d.comb += [out.now.eq(now), out.stamp.payload.eq(sq.r_data),
                      out.stamp.valid.eq(sq.r_rdy), sq.r_en.eq(out.stamp.ready)]
         wiring.connect(m, out.result, wiring.flipped(self.result))
-        m.d.comb += self.busy.eq(dfl.busy | seq.busy | tsu.busy | out.result.valid
-                                 | gate.q.valid | ~gate.q.ready | traj.busy)
-        return m
 
     @staticmethod
     def _pose_field(i, word):
