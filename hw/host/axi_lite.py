@@ -52,6 +52,8 @@ counts only if its lane is written; a SEGMENT commit happens on any write to the
 awprot / arprot and the address's low two bits are ignored. The registers reset with the
 domain's reset only (SOFT_RESET is an output; it resets nothing here).
 """
+from dataclasses import dataclass
+
 from amaranth.hdl import Cat, Const, Module, Mux, Signal, Value, signed, unsigned
 from amaranth.lib import data, wiring
 from amaranth.lib.wiring import In, Out
@@ -109,6 +111,21 @@ def _stored(reg):
     return [f for f in reg.fields if reg.field_access(f) == "rw"]
 
 
+@dataclass
+class _Channels:
+    """What AxiLiteRegisters' channel logic gives its decode: the held write and read
+    addresses, WSTRB as a bit mask and the bits written, the write strobe, the responses
+    and the read value the decode drives."""
+    aw_addr: Signal
+    ar_addr: Signal
+    lanes: Signal
+    wbits: Signal
+    do_write: Signal
+    wresp: Signal
+    rresp: Signal
+    rvalue: Signal
+
+
 class AxiLiteRegisters(wiring.Component):
     """The AXI4-Lite slave of one register map (module docstring: ports, latency, refusals)."""
 
@@ -148,10 +165,21 @@ class AxiLiteRegisters(wiring.Component):
 
     def elaborate(self, platform):
         m = Module()
-        bus = self.axil
-        regmap = self.regmap
+        ch = self._channels(m)
+        errors = Signal(2)         # SLVERR / DECERR answered this cycle (read, write)
+        config_sat = Signal()      # a write to a register with limits was saturated
+        reads, writes, pulses, clear_counters = self._register_file(m, ch, errors, config_sat)
+        # pulses: high in the one cycle after the write that fires them
+        m.d.sync += [p.eq(0) for p in pulses]
+        self._decode(m, ch, reads, writes)
+        self._count_bus_errors(m, ch, errors, clear_counters)
+        return m
 
-        # ---- channel holding registers and responses ------------------------------------
+    def _channels(self, m) -> _Channels:
+        """The channel holding registers and the responses: AW, W and AR are each taken
+        into a holding register while nothing waits on their side; a write is performed once
+        both AW and W are held, a read the cycle after AR is taken."""
+        bus = self.axil
         aw_held, w_held, ar_held = self.aw_held, self.w_held, self.ar_held
         aw_addr, ar_addr = Signal(ADDR_BITS), Signal(ADDR_BITS)
         w_data, w_strb = Signal(DATA_BITS), Signal(DATA_BITS // 8)
@@ -182,107 +210,127 @@ class AxiLiteRegisters(wiring.Component):
         with m.If(ar_held):
             m.d.sync += [ar_held.eq(0), bus.rvalid.eq(1), bus.rresp.eq(rresp),
                          bus.rdata.eq(rvalue)]
+        return _Channels(aw_addr, ar_addr, lanes, wbits, do_write, wresp, rresp, rvalue)
 
-        # ---- the register file -------------------------------------------------------------
-        # word index -> read: (value, [sync statements on the read: latches]);
-        #               write: None (read only: SLVERR) or [(domain, statement)]
-        reads, writes = {}, {}
-        errors = Signal(2)         # SLVERR / DECERR answered this cycle (read, write)
-        config_sat = Signal()      # a write to a register with limits was saturated
-        bus_errors = self.bus_error_count
-        pulses = []
+    def _register_file(self, m, ch, errors, config_sat):
+        """Every register of the map: word index -> read: (value, [sync statements on the
+        read: latches]); write: None (read only: SLVERR) or [(domain, statement)]. ->
+        (reads, writes, the pulse outputs, the CLEAR_COUNTERS pulse or None)."""
+        reads, writes, pulses = {}, {}, []
         clear_counters = None
-
-        for reg in regmap:
-            name = reg.port_name
+        for reg in self.regmap:
             first = reg.offset // WORD_BYTES
             if reg.access == "rw" and reg.fields:
-                keep = reg.mask_of("rw")
-                store = Signal(reg.width, init=reg.resets[0], name=f"{name}_q")
-                m.d.comb += getattr(self, name).as_value().eq(store & keep)
-                reads[first] = (store & keep, [])
-                writes[first] = [("sync", store.eq((store & ~(lanes & keep)) | (wbits & keep)))]
-                for f in reg.fields:
-                    if reg.field_access(f) == "pulse":
-                        pulse = getattr(self, f.name.lower())
-                        pulses.append(pulse)
-                        writes[first].append(("sync", pulse.eq(wbits[f.bit])))
-                        if f.name == CLEAR_FIELD:
-                            clear_counters = pulse
+                clear = self._rw_fields(m, reg, first, ch, reads, writes, pulses)
+                clear_counters = clear if clear is not None else clear_counters
             elif reg.access == "rw":
-                stores = [Signal(reg.width, init=reg.resets[k], name=f"{name}_{k}_q")
-                          for k in range(reg.count)]
-                m.d.comb += getattr(self, name).eq(Cat(*stores))
-                for k, store in enumerate(stores):
-                    merged = (store & ~lanes[:reg.width]) | wbits[:reg.width]
-                    writes[first + k] = _limited_write(reg, store, merged, config_sat)
-                    reads[first + k] = (store, [])
-                if reg.commit:
-                    commit = getattr(self, f"{name}_commit")
-                    pulses.append(commit)
-                    writes[first + reg.count - 1].append(("sync", commit.eq(1)))
+                self._rw_words(m, reg, first, ch, reads, writes, pulses, config_sat)
             elif reg.access == "w1c":
-                mask = reg.mask_of("w1c")
-                sticky = Signal(mask.bit_length(), name=f"{reg.name.lower()}_q")
-                clear = Signal.like(sticky, name=f"{reg.name.lower()}_clear")
-                bus_bit = Const(1 << reg.field(BUS_ERROR_FIELD).bit, len(sticky))
-                sat_bit = Const(1 << reg.field(CONFIG_SAT_FIELD).bit, len(sticky))
-                setting = (getattr(self, name) | Mux(errors != 0, bus_bit, 0)
-                           | Mux(config_sat, sat_bit, 0))
-                m.d.sync += sticky.eq(((sticky & ~clear) | setting) & mask)
-                value = sticky
-                for f in reg.fields:
-                    if reg.field_access(f) == "ro":
-                        value = value | (getattr(self, f.name.lower()) << f.bit)
-                reads[first] = (value, [])
-                writes[first] = [("comb", clear.eq(wbits & mask))]
+                self._w1c(m, reg, first, ch, reads, writes, errors, config_sat)
             else:                                   # ro: const, port or slave
-                if reg.source == "const":
-                    source = Const(reg.resets[0], reg.width)
-                elif reg.source == "slave":
-                    source = bus_errors
-                else:
-                    source = Value.cast(getattr(self, name))
-                for k in range(reg.count):
-                    v = source[reg.width * k:reg.width * (k + 1)]
-                    base = first + k * reg.words_per_element
-                    if reg.words_per_element == 1:
-                        reads[base], writes[base] = (v, []), None
-                        continue
-                    latch = Signal(reg.width - DATA_BITS, name=f"{name}_{k}_latch")
-                    reads[base], writes[base] = (v[:DATA_BITS], [latch.eq(v[DATA_BITS:])]), None
-                    for p in range(1, reg.words_per_element):
-                        reads[base + p] = (latch[DATA_BITS * (p - 1):DATA_BITS * p], [])
-                        writes[base + p] = None
+                self._read_only(reg, first, reads, writes)
+        return reads, writes, pulses, clear_counters
 
-        # pulses: high in the one cycle after the write that fires them
-        m.d.sync += [p.eq(0) for p in pulses]
+    def _rw_fields(self, m, reg, first, ch, reads, writes, pulses):
+        """A bit-field rw register: its stored fields, and its pulse fields (high the cycle
+        after a write of 1). Returns the CLEAR_COUNTERS pulse if it has it."""
+        name, clear_counters = reg.port_name, None
+        keep = reg.mask_of("rw")
+        store = Signal(reg.width, init=reg.resets[0], name=f"{name}_q")
+        m.d.comb += getattr(self, name).as_value().eq(store & keep)
+        reads[first] = (store & keep, [])
+        writes[first] = [("sync", store.eq((store & ~(ch.lanes & keep)) | (ch.wbits & keep)))]
+        for f in reg.fields:
+            if reg.field_access(f) == "pulse":
+                pulse = getattr(self, f.name.lower())
+                pulses.append(pulse)
+                writes[first].append(("sync", pulse.eq(ch.wbits[f.bit])))
+                if f.name == CLEAR_FIELD:
+                    clear_counters = pulse
+        return clear_counters
 
-        # write decode: performed in the cycle do_write is high
-        m.d.comb += wresp.eq(RESP_DECERR)
-        with m.Switch(aw_addr[2:]):
+    def _rw_words(self, m, reg, first, ch, reads, writes, pulses, config_sat):
+        """A rw register of `count` words, saturated to its limits where it has them, with
+        its commit pulse after the last word."""
+        name = reg.port_name
+        stores = [Signal(reg.width, init=reg.resets[k], name=f"{name}_{k}_q")
+                  for k in range(reg.count)]
+        m.d.comb += getattr(self, name).eq(Cat(*stores))
+        for k, store in enumerate(stores):
+            merged = (store & ~ch.lanes[:reg.width]) | ch.wbits[:reg.width]
+            writes[first + k] = _limited_write(reg, store, merged, config_sat)
+            reads[first + k] = (store, [])
+        if reg.commit:
+            commit = getattr(self, f"{name}_commit")
+            pulses.append(commit)
+            writes[first + reg.count - 1].append(("sync", commit.eq(1)))
+
+    def _w1c(self, m, reg, first, ch, reads, writes, errors, config_sat):
+        """STATUS: sticky bits set by the port (and by bus errors and saturated writes),
+        cleared by writing 1; its ro fields read beside them."""
+        mask = reg.mask_of("w1c")
+        sticky = Signal(mask.bit_length(), name=f"{reg.name.lower()}_q")
+        clear = Signal.like(sticky, name=f"{reg.name.lower()}_clear")
+        bus_bit = Const(1 << reg.field(BUS_ERROR_FIELD).bit, len(sticky))
+        sat_bit = Const(1 << reg.field(CONFIG_SAT_FIELD).bit, len(sticky))
+        setting = (getattr(self, reg.port_name) | Mux(errors != 0, bus_bit, 0)
+                   | Mux(config_sat, sat_bit, 0))
+        m.d.sync += sticky.eq(((sticky & ~clear) | setting) & mask)
+        value = sticky
+        for f in reg.fields:
+            if reg.field_access(f) == "ro":
+                value = value | (getattr(self, f.name.lower()) << f.bit)
+        reads[first] = (value, [])
+        writes[first] = [("comb", clear.eq(ch.wbits & mask))]
+
+    def _read_only(self, reg, first, reads, writes):
+        """A ro register (a constant, a port or the slave's bus-error count); an element
+        wider than a word is read low word first, which latches the rest."""
+        name = reg.port_name
+        if reg.source == "const":
+            source = Const(reg.resets[0], reg.width)
+        elif reg.source == "slave":
+            source = self.bus_error_count
+        else:
+            source = Value.cast(getattr(self, name))
+        for k in range(reg.count):
+            v = source[reg.width * k:reg.width * (k + 1)]
+            base = first + k * reg.words_per_element
+            if reg.words_per_element == 1:
+                reads[base], writes[base] = (v, []), None
+                continue
+            latch = Signal(reg.width - DATA_BITS, name=f"{name}_{k}_latch")
+            reads[base], writes[base] = (v[:DATA_BITS], [latch.eq(v[DATA_BITS:])]), None
+            for p in range(1, reg.words_per_element):
+                reads[base + p] = (latch[DATA_BITS * (p - 1):DATA_BITS * p], [])
+                writes[base + p] = None
+
+    def _decode(self, m, ch, reads, writes):
+        """Write decode (the cycle do_write is high) and read decode (the cycle ar_held is
+        high); an unmapped word answers DECERR, a write to a read-only one SLVERR."""
+        m.d.comb += ch.wresp.eq(RESP_DECERR)
+        with m.Switch(ch.aw_addr[2:]):
             for i, stmts in sorted(writes.items()):
                 with m.Case(i):
-                    m.d.comb += wresp.eq(RESP_SLVERR if stmts is None else RESP_OKAY)
-                    with m.If(do_write):
+                    m.d.comb += ch.wresp.eq(RESP_SLVERR if stmts is None else RESP_OKAY)
+                    with m.If(ch.do_write):
                         for domain, stmt in stmts or ():
                             m.d[domain] += stmt
-
-        # read decode: the cycle ar_held is high (a wide register's low word latches the rest)
-        m.d.comb += [rresp.eq(RESP_DECERR), rvalue.eq(0)]
-        with m.Switch(ar_addr[2:]):
+        m.d.comb += [ch.rresp.eq(RESP_DECERR), ch.rvalue.eq(0)]
+        with m.Switch(ch.ar_addr[2:]):
             for i, (value, latches) in sorted(reads.items()):
                 with m.Case(i):
-                    m.d.comb += [rresp.eq(RESP_OKAY), rvalue.eq(value)]
-                    with m.If(ar_held):
+                    m.d.comb += [ch.rresp.eq(RESP_OKAY), ch.rvalue.eq(value)]
+                    with m.If(self.ar_held):
                         m.d.sync += latches
 
-        # bus errors: STATUS.BUS_ERROR (above) and the saturating counter, cleared by the
-        # CLEAR_COUNTERS pulse like the datapath's counters
-        m.d.comb += errors.eq(Cat(ar_held & (rresp != RESP_OKAY),
-                                  do_write & (wresp != RESP_OKAY)))
+    def _count_bus_errors(self, m, ch, errors, clear_counters):
+        """STATUS.BUS_ERROR (in _w1c) and the saturating counter, cleared by the
+        CLEAR_COUNTERS pulse like the datapath's counters."""
+        bus_errors = self.bus_error_count
+        m.d.comb += errors.eq(Cat(self.ar_held & (ch.rresp != RESP_OKAY),
+                                  ch.do_write & (ch.wresp != RESP_OKAY)))
         base = Mux(clear_counters, 0, bus_errors) if clear_counters is not None else bus_errors
         total = Signal(DATA_BITS + 1)
         m.d.comb += total.eq(base + errors[0] + errors[1])
         m.d.sync += bus_errors.eq(Mux(total[DATA_BITS], (1 << DATA_BITS) - 1, total))
-        return m
