@@ -313,31 +313,12 @@ def _bits_for(count) -> int:
     return max(1, (count - 1).bit_length())
 
 
-def register_map(robot) -> RegisterMap:
-    """The register map of `robot` (a golden.robot.Robot: its name, n and impact factors).
-    Raises ValueError when its FACTORS array (3 x n words) would not fit below SEGMENT_BASE."""
-    from golden.fixed.datapath.formats import FLAG_BITS, TORQUE, WORD
+def _control_fields() -> tuple:
+    """CONTROL's fields: run, the two pulses (SOFT_RESET, CLEAR_COUNTERS) and the step's
+    options."""
     from golden.fixed.taskspace import control_step as cs
-    from golden.fixed.taskspace import gate
-    from golden.fixed.taskspace.trajectory import SEGMENT_WORDS
-    from hw.taskspace.gate import COUNTER_BITS
-
-    n = int(robot.n)
-    groups = len(gate.GROUP_NAMES)
-    if n < 1 or FACTORS_BASE + WORD_BYTES * groups * n > SEGMENT_BASE:
-        raise ValueError(
-            f"robot {robot.name!r}: {n} joints need {groups} x {n} FACTORS words at "
-            f"0x{FACTORS_BASE:03X}, which would not fit below the segment block at "
-            f"0x{SEGMENT_BASE:03X} (at most {(SEGMENT_BASE - FACTORS_BASE) // WORD_BYTES // groups}"
-            " joints)")
-    factors, fracs = gate.factor_words(robot)
-    kp, kv = (tuple(int(x) for x in k[0]) for k in cs.gains_fixed(400.0, 40.0, 1))
-    damping = int(cs.damping_fixed(cs.DEFAULT_DAMPING, 1)[0])
-    axes = cs.TASK_AXES
     law_names = ", ".join(f"{k} {name!r}" for k, name in enumerate(cs.LAWS))
-    group_names = ", ".join(gate.GROUP_NAMES)
-
-    control = (
+    return (
         Field("RUN", 0, 1, "1: state frames are accepted; 0 stalls the input stream",
               "rw", 1),
         Field("SOFT_RESET", 1, 1, "write 1: a one-cycle pulse that resets the datapath and the "
@@ -357,7 +338,13 @@ def register_map(robot) -> RegisterMap:
               "WATCHDOG_TRIPS and LOST_STEPS (not UPDATES / SKIPS: SOFT_RESET clears those); "
               "reads 0", "pulse"),
     )
-    status = (
+
+
+def _status_fields() -> tuple:
+    """STATUS's fields: the sticky result flags, the frame / bus / watchdog / saturation
+    errors (w1c) and BUSY."""
+    from golden.fixed.datapath.formats import FLAG_BITS
+    return (
         *_flag_fields(),
         Field("FRAME_ERROR", FLAG_BITS, 1,
               "sticky: a state frame was dropped (malformed or its checksum wrong)", "w1c"),
@@ -370,6 +357,32 @@ def register_map(robot) -> RegisterMap:
               "w1c"),
         Field("BUSY", 16, 1, "the accelerator holds work (read only, not sticky)", "ro"),
     )
+
+
+def register_map(robot) -> RegisterMap:
+    """The register map of `robot` (a golden.robot.Robot: its name, n and impact factors).
+    Raises ValueError when its FACTORS array (3 x n words) would not fit below SEGMENT_BASE."""
+    from golden.fixed.datapath.formats import TORQUE, WORD
+    from golden.fixed.taskspace import control_step as cs
+    from golden.fixed.taskspace import gate
+    from golden.fixed.taskspace.trajectory import SEGMENT_WORDS
+    from hw.taskspace.gate import COUNTER_BITS
+
+    n = int(robot.n)
+    groups = len(gate.GROUP_NAMES)
+    if n < 1 or FACTORS_BASE + WORD_BYTES * groups * n > SEGMENT_BASE:
+        raise ValueError(
+            f"robot {robot.name!r}: {n} joints need {groups} x {n} FACTORS words at "
+            f"0x{FACTORS_BASE:03X}, which would not fit below the segment block at "
+            f"0x{SEGMENT_BASE:03X} (at most {(SEGMENT_BASE - FACTORS_BASE) // WORD_BYTES // groups}"
+            " joints)")
+    factors, fracs = gate.factor_words(robot)
+    kp, kv = (tuple(int(x) for x in k[0]) for k in cs.gains_fixed(400.0, 40.0, 1))
+    damping = int(cs.damping_fixed(cs.DEFAULT_DAMPING, 1)[0])
+    axes = cs.TASK_AXES
+    group_names = ", ".join(gate.GROUP_NAMES)
+
+    control, status = _control_fields(), _status_fields()
     regs = [
         Register("ID", 0x000, "ro", WORD, ID_VALUE, doc='identification: "CORK" in ASCII',
                  source="const"),
