@@ -167,6 +167,53 @@ class _Fifo:
         return len(self.q) < self.depth
 
 
+class _LineBuffer:
+    """hw/dataflow/line_buffer.py's control: two banks of n items, written 0 .. n-1 and read
+    n-1 .. 0 (an address, a read and a presenting cycle per item); the last link is passed
+    straight through when its bank is the one to read next."""
+
+    def __init__(self, n):
+        self.n = n
+        self.mem = [{}, {}]
+        self.full = [False, False]      # bank b holds a whole step
+        self.w, self.r = 0, 0           # the banks written and read
+        self.state, self.k, self.out = "IDLE", 0, None      # the read side: link k, presented
+
+    @property
+    def i_ready(self):
+        return not self.full[self.w]
+
+    def step(self, item, o_ready):
+        """One clock edge: `item` written (or None), the presented item taken if o_ready."""
+        n = self.n
+        set_full, clr_full = [False, False], [False, False]
+        last_in = item is not None and item[1] == n - 1
+        if item is not None:
+            self.mem[self.w][item[1]] = item
+        w_now = self.w
+        if last_in:
+            set_full[self.w] = True
+            self.w ^= 1
+        if self.state == "IDLE":
+            if self.full[self.r]:
+                self.k, self.state = n - 1, "ADDRESS"
+            elif last_in and self.r == w_now:
+                self.k, self.out, self.state = n - 1, item, "PRESENT"
+        elif self.state == "ADDRESS":
+            self.state = "READ"
+        elif self.state == "READ":
+            self.out, self.state = self.mem[self.r][self.k], "PRESENT"
+        elif o_ready:                           # PRESENT, taken
+            self.out = None
+            if self.k == 0:
+                clr_full[self.r] = True
+                self.r ^= 1
+                self.state = "IDLE"
+            else:
+                self.k, self.state = self.k - 1, "ADDRESS"
+        self.full = [(self.full[b] or set_full[b]) and not clr_full[b] for b in (0, 1)]
+
+
 def pipeline_cycles(n, timing, states=1, limit=100000, trace=None) -> dict:
     """Cycle-level model of the pipelined dataflow build's control (hw/dataflow/top.py with data
     reuse and depth-2 FIFOs) for `states` states offered back to back: {"latency": cycles from
@@ -182,8 +229,7 @@ def pipeline_cycles(n, timing, states=1, limit=100000, trace=None) -> dict:
     cordic = [None] * STAGES            # the CORDIC pipeline's stages, [-1] = output
     have, link, state = False, 0, 0     # sequencer
     done_a = done_b = False             # fork
-    mem = [{}, {}]                      # line buffer banks
-    lb_full, lb_w, lb_r, lb_st, lb_k, lb_out = [False, False], 0, 0, "IDLE", 0, None
+    lb = _LineBuffer(n)
     h_done = False
     accepted, results = [], []
     for now in range(limit):
@@ -191,9 +237,9 @@ def pipeline_cycles(n, timing, states=1, limit=100000, trace=None) -> dict:
         h_done_before = h_done
         last_now = trq.out is not None and not h_done and trq.out[1] == 0
         res_valid = fe.head is not None and ts.head is not None and (h_done or last_now)
-        t_in = lb_out
+        t_in = lb.out
         t_ready, t_cap = trq.ready(t_in, not h_done)
-        lb_i_ready = not lb_full[lb_w]
+        lb_i_ready = lb.i_ready
         f_in = f3.head
         f_ready, f_cap = frc.ready(f_in, lb_i_ready)
         lb_in = frc.out if lb_i_ready else None
@@ -224,7 +270,7 @@ def pipeline_cycles(n, timing, states=1, limit=100000, trace=None) -> dict:
                                       ("pose", pos.out, f1.w_rdy), ("velocity", vel.out, f2.w_rdy),
                                       ("acceleration", acc_out, a_o_ready),
                                       ("force", frc.out, lb_i_ready),
-                                      ("line_buffer", lb_out, t_ready),
+                                      ("line_buffer", lb.out, t_ready),
                                       ("torque", trq.out, not h_done),
                                       ("end_effector", ee.out, fe.w_rdy)):
                 if item is not None and taken:
@@ -244,34 +290,7 @@ def pipeline_cycles(n, timing, states=1, limit=100000, trace=None) -> dict:
             h_done = True
         if res_valid:
             h_done = False
-        # line buffer
-        set_full = [False, False]
-        clr_full = [False, False]
-        last_in = lb_in is not None and lb_in[1] == n - 1
-        if lb_in is not None:
-            mem[lb_w][lb_in[1]] = lb_in
-        w_now = lb_w
-        if last_in:
-            set_full[lb_w] = True
-            lb_w ^= 1
-        if lb_st == "IDLE":
-            if lb_full[lb_r]:
-                lb_k, lb_st = n - 1, "ADDRESS"
-            elif last_in and lb_r == w_now:
-                lb_k, lb_out, lb_st = n - 1, lb_in, "PRESENT"
-        elif lb_st == "ADDRESS":
-            lb_st = "READ"
-        elif lb_st == "READ":
-            lb_out, lb_st = mem[lb_r][lb_k], "PRESENT"
-        elif t_ready:                           # PRESENT, taken
-            lb_out = None
-            if lb_k == 0:
-                clr_full[lb_r] = True
-                lb_r ^= 1
-                lb_st = "IDLE"
-            else:
-                lb_k, lb_st = lb_k - 1, "ADDRESS"
-        lb_full = [(lb_full[b] or set_full[b]) and not clr_full[b] for b in (0, 1)]
+        lb.step(lb_in, t_ready)
         for e, i, r, o, c in ((pos, p_in, p_ready, f1.w_rdy, p_cap),
                               (vel, v_in, v_ready, f2.w_rdy, v_cap),
                               (acc, a_in, a_ready, a_o_ready, a_cap),
