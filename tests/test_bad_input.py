@@ -2,10 +2,10 @@
 must not trust. The command lines and the driver refuse non-finite, absurd or malformed input
 with one clear line before anything runs or reaches the bus; the RTL (the Verilog top
 corki_axi through its bus ports, Verilator) clamps and flags states beyond the limits and
-singular poses with the torque bounded, takes a negative RATE_LIMIT word as off, and computes
-the other register words written raw beyond what the driver allows as they are, unflagged (a
-defect, pinned by a strict xfail: hw/host/registers.py gives them no range). Malformed frames
-and unmapped addresses are covered by tests/test_sim_axi.py and tests/test_host_*.py."""
+singular poses with the torque bounded, takes a negative RATE_LIMIT word as off, and saturates
+the KP / KV / KN / DAMPING words written raw beyond what the driver allows to their limits
+(hw/host/registers.py, Register.limits) with STATUS.CONFIG_SAT set. Malformed frames and
+unmapped addresses are covered by tests/test_sim_axi.py and tests/test_host_*.py."""
 import asyncio
 import dataclasses
 
