@@ -1488,8 +1488,8 @@ def reset_idle():
 
     Proves: in the cycle after any reset cycle each is empty: the line buffer's busy and
     o.valid low, each sin/cos unit's busy and o.valid low, each FIFO's r_rdy low (level 0),
-    the filter queue's busy and o.valid low, the fork offers an item only if i offers one now and owes no branch (a.valid == i.valid
-    & need_a, the same for b). (The sequencers' and the program unit's reset: seq_reset,
+    the filter queue's busy and o.valid low, the fork offers an item only if i offers one now
+    and owes no branch (a.valid == i.valid & need_a, the same for b). (The sequencers' and the program unit's reset: seq_reset,
     step_seq_reset, unit_reset; the task-space side's: reset_idle_taskspace.) Unbounded: the
     property depends only on the reset values (k = 2).
     Covers: a reset while each unit held an item."""

@@ -78,7 +78,8 @@ def test_summary_exit_code_follows_the_si_bounds(monkeypatch, capsys, offset, ex
     # the ablation's nine amaranth.sim runs decide no exit code (make sim measures them)
     monkeypatch.setattr(sim.step, "whole_step_ablation", lambda robot: [("the design", 553)])
     # nor does the gate's skip count (an amaranth.sim run, ~20 s; tests/test_gate.py checks it)
-    monkeypatch.setattr(sim.step, "gate_skips", lambda robot: {"J": 0.5, "M": 0.5, "Lambda": 0.5})
+    from golden.fixed.taskspace.gate import GROUP_NAMES
+    monkeypatch.setattr(sim.step, "gate_skips", lambda robot: dict.fromkeys(GROUP_NAMES, 0.5))
     monkeypatch.setattr(sim.chain, "run_chain", fake_run_chain)
     monkeypatch.setattr(sim.runner, "available_simulators", lambda: ["icarus"])
     monkeypatch.setattr(sim.runner, "simulator_version", lambda s: "fake")

@@ -335,7 +335,7 @@ class _Scheduler:
                                         self.lanes, lanes_of if self.single_writer else None)
         writers = self._writers(all_slots)
         return Schedule(registers=regs, slots=all_slots, lengths=lengths,
-                        acc_width=self._acc_width(), banked=self.banked, width=self.width,
+                        acc_width=self._accumulator_width(), banked=self.banked, width=self.width,
                         sat_widths=self.sat_widths, recip_formats=self.recip_formats,
                         reg_widths={r: self.fmt[r.split("@")[0]].width
                                     if r.split("@")[0] in self.fmt else self.width
@@ -506,7 +506,7 @@ class _Scheduler:
                                  "(single_writer)")
         return writers
 
-    def _acc_width(self):
+    def _accumulator_width(self):
         """The accumulator width: _acc_width, widened where a reciprocal product may shift
         left by exp - shift."""
         acc = _acc_width(self.spec.programs, self.width)
