@@ -6,15 +6,15 @@ contract and timing). Stream fields: hw.datapath.fields.unit_fields(robot, "acce
 """
 from golden.fixed.dataflow import acceleration as model
 from hw.datapath import fields
-from hw.datapath.engine import DataflowUnit
+from hw.datapath.engine import AUTO, DataflowUnit
 
 
 class AccelerationUnit(DataflowUnit):
     """Acceleration unit: per link, dw, a at ddq = 0 without gravity and the momenta L, H_c
     (golden/fixed/dataflow/acceleration.py). Ports (hw/datapath/engine.py): i {meta, velocity_out},
-    o {meta, acceleration_out}; one item per link, 0 .. n-1; lanes, overlap as for every engine
-    unit."""
+    o {meta, acceleration_out}; one item per link, 0 .. n-1; lanes, overlap, regfile as for every
+    engine unit (regfile "auto": hw.datapath.engine.choose_regfile)."""
 
-    def __init__(self, robot, lanes=1, overlap=True):
+    def __init__(self, robot, lanes=1, overlap=True, regfile=AUTO):
         super().__init__(model.unit(robot), robot.n, *fields.unit_fields(robot, "acceleration"),
-                         lanes=lanes, overlap=overlap)
+                         lanes=lanes, overlap=overlap, regfile=regfile)

@@ -6,15 +6,16 @@ and timing). Stream fields: hw.datapath.fields.unit_fields(robot, "torque").
 """
 from golden.fixed.dataflow import torque as model
 from hw.datapath import fields
-from hw.datapath.engine import DataflowUnit
+from hw.datapath.engine import AUTO, DataflowUnit
 
 
 class TorqueUnit(DataflowUnit):
     """Torque unit: the backward pass, h_i = axis . n_i and the parent's force and moment
     (golden/fixed/dataflow/torque.py). Ports (hw/datapath/engine.py): i {meta, force_out} links n-1
     .. 0 (from the line buffer), o {meta, h}; carried state: the child's accumulated force and
-    moment."""
+    moment; lanes, overlap, regfile as for every engine unit (regfile "auto":
+    hw.datapath.engine.choose_regfile)."""
 
-    def __init__(self, robot, lanes=1, overlap=True):
+    def __init__(self, robot, lanes=1, overlap=True, regfile=AUTO):
         super().__init__(model.unit(robot), robot.n, *fields.unit_fields(robot, "torque"),
-                         lanes=lanes, overlap=overlap)
+                         lanes=lanes, overlap=overlap, regfile=regfile)

@@ -6,14 +6,15 @@ contract and timing). Stream fields: hw.datapath.fields.unit_fields(robot, "velo
 """
 from golden.fixed.dataflow import velocity as model
 from hw.datapath import fields
-from hw.datapath.engine import DataflowUnit
+from hw.datapath.engine import AUTO, DataflowUnit
 
 
 class VelocityUnit(DataflowUnit):
     """Velocity unit: per link, w = R_rel^T w_prev + axis dq, v = R_rel^T (v_prev + w_prev x r)
     (golden/fixed/dataflow/velocity.py). Ports (hw/datapath/engine.py): i {meta, pose_out}, o {meta,
-    velocity_out}; one item per link, 0 .. n-1; lanes, overlap as for every engine unit."""
+    velocity_out}; one item per link, 0 .. n-1; lanes, overlap, regfile as for every
+    engine unit (regfile "auto": hw.datapath.engine.choose_regfile)."""
 
-    def __init__(self, robot, lanes=1, overlap=True):
+    def __init__(self, robot, lanes=1, overlap=True, regfile=AUTO):
         super().__init__(model.unit(robot), robot.n, *fields.unit_fields(robot, "velocity"),
-                         lanes=lanes, overlap=overlap)
+                         lanes=lanes, overlap=overlap, regfile=regfile)

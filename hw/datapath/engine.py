@@ -60,6 +60,7 @@ from hw.datapath.schedule import schedule as _schedule
 
 LINK_BITS = 4
 REGFILES = ("ram", "ff")        # LUT-RAM banks per lane (hw/datapath/regfile.py), flip-flops
+AUTO = "auto"                   # either, per unit: choose_regfile
 MASK_BITS = 5
 META = data.StructLayout({"link": unsigned(LINK_BITS), "mask": unsigned(MASK_BITS),
                           "flags": unsigned(FLAG_BITS)})
@@ -119,6 +120,55 @@ class _Control:
     through: list
 
 
+def cycles_per_link(sched, overlap) -> list:
+    """Cycles between accepting an item and the next one back to back, per program of `sched`
+    (the next being the following link, cyclically): the issue slots, plus the write-back
+    unless the unit overlaps it with the next item, which it does only as far as the next
+    program issues for longer than the drain left (DataflowUnit's elaborate)."""
+    n = sched.lengths
+    if not overlap:
+        return [max(1, x) + LAT_SLOTS for x in n]
+    return [max(1, x) + max(0, LAT_SLOTS + 1 - max(1, n[(k + 1) % len(n)]))
+            for k, x in enumerate(n)]
+
+
+def plan_schedule(spec, regfile, overlap, lanes, full, allocate=False, lane_priority=None,
+                  read_ports=None):
+    """(schedule, overlap used) of a DataflowUnit: `spec` scheduled on `lanes` lanes (`full`
+    of them full) for register file `regfile` ("ram": one writer lane per register). Overlap
+    (the next item accepted while this one drains, DataflowUnit's elaborate) needs no
+    statement writing an input register, and is used only where it shortens the unit's pass."""
+    one = regfile == "ram"
+
+    def made(with_overlap):
+        return schedule(spec, lanes, overlap=with_overlap, full=full, allocate=allocate,
+                        single_writer=one, lane_priority=lane_priority, read_ports=read_ports)
+    plain = made(False)
+    writes_input = set(spec.inputs) & {s.dst for p in spec.programs for s in p.stmts}
+    if not overlap or writes_input:
+        return plain, False
+    over = made(True)
+    if sum(cycles_per_link(over, True)) >= sum(cycles_per_link(plain, False)):
+        return plain, False
+    return over, True
+
+
+def choose_regfile(spec, overlap, **options) -> str:
+    """"ram" if the LUT-RAM file's schedule makes no item of the unit later than the
+    flip-flop file's (the same overlap decision, and no program with more issue slots or more
+    cycles to the next item), else "ff". options: plan_schedule's. The RAM file is the
+    smaller one (the flip-flop file's operand multiplexers span every register: per dataflow
+    unit 18-45 % fewer LUTs, docs/RESULTS.md) but its one writer lane per register lengthens
+    some programs; this keeps every cycle count of the flip-flop build."""
+    ff, ff_over = plan_schedule(spec, "ff", overlap, **options)
+    ram, ram_over = plan_schedule(spec, "ram", overlap, **options)
+    no_later = (ram_over == ff_over
+                and all(a <= b for a, b in zip(ram.lengths, ff.lengths))
+                and all(a <= b for a, b in zip(cycles_per_link(ram, ram_over),
+                                               cycles_per_link(ff, ff_over))))
+    return "ram" if no_later else "ff"
+
+
 class DataflowUnit(wiring.Component):
     """A program unit (module docstring: ports, meta, timing, overlap). spec:
     golden.fixed.datapath.program.UnitSpec; n_links: links of the robot; in_fields / out_fields: the
@@ -126,15 +176,16 @@ class DataflowUnit(wiring.Component):
     pass-through word 32 bits); lanes: full MAC lanes, or (full, constant) lanes. Reciprocal
     statements get one reciprocal lane per lane format (golden.fixed.datapath.program
     UnitBuilder.recip: operands of several formats may share one, shifted onto its binary point).
-    regfile: "ff" (flip-flops behind a multiplexer per operand) or "ram" (LUT-RAM banks, one per
+    regfile: "ff" (flip-flops behind a multiplexer per operand), "ram" (LUT-RAM banks, one per
     lane: hw/datapath/regfile.py; the scheduler then keeps one writer lane per register,
     lane_priority telling it which programs choose the lanes first; read_ports: the scheduler's
     limit on distinct registers read from one bank in a slot, the J^T-copy ablation: None, the
-    design, gives every reading port its own copy). The dataflow units keep
-    "ff": their register files are small (18-54 words) and one writer lane per register costs
-    their per-link programs cycles (up to +17 % on a UR arm's velocity pass); the task-space
-    and trajectory units use "ram". Refuses a spec whose inputs are not all in the input stream, and (schedule)
-    programs that break the carried-state rules."""
+    design, gives every reading port its own copy) or "auto" (`choose_regfile`: "ram" where it
+    makes no link's program longer than "ff" does, else "ff"; `self.regfile` is the one
+    chosen). The dataflow units build with "auto": one writer lane per register lengthens
+    some of their per-link programs (up to +17 % on a UR arm's velocity pass), not all; the
+    task-space and trajectory units use "ram". Refuses a spec whose inputs are not all in the
+    input stream, and (schedule) programs that break the carried-state rules."""
 
     def __init__(self, spec, n_links, in_fields, out_fields, lanes=1, overlap=True,
                  allocate=False, regfile="ff", lane_priority=None, read_ports=None):
@@ -148,30 +199,17 @@ class DataflowUnit(wiring.Component):
         missing = [x for x in spec.inputs if x not in self.in_fields]
         if missing:
             raise ValueError(f"{spec.name}: inputs {missing} not in the input stream")
-        # Overlap (see elaborate): the next item may be accepted while this one drains, if no
-        # statement writes an input register. Used where it shortens the unit's pass.
-        dsts = {s.dst for p in spec.programs for s in p.stmts}
-        if regfile not in REGFILES:
-            raise ValueError(f"{spec.name}: register file {regfile!r} (one of {REGFILES})")
-        self.regfile = regfile
-        one = regfile == "ram"          # a RAM bank per lane: one writer lane per register
-        self.overlap = False
-        if read_ports is not None and not one:
+        if regfile not in REGFILES + (AUTO,):
+            raise ValueError(f"{spec.name}: register file {regfile!r} (one of "
+                             f"{REGFILES + (AUTO,)})")
+        if read_ports is not None and regfile != "ram":
             raise ValueError(f"{spec.name}: read_ports limits the RAM register file's banks")
-        self.sched = schedule(spec, self.lanes, full=self.full_lanes, allocate=allocate,
-                              single_writer=one, lane_priority=lane_priority,
-                              read_ports=read_ports)
-        if overlap and not set(spec.inputs) & dsts:
-            plain = sum(self.cycles_per_link)
-            self.overlap = True
-            self.sched = schedule(spec, self.lanes, overlap=True, full=self.full_lanes,
-                                  single_writer=one, lane_priority=lane_priority,
-                                  read_ports=read_ports)
-            if sum(self.cycles_per_link) >= plain:
-                self.overlap, self.sched = False, schedule(spec, self.lanes, full=self.full_lanes,
-                                                           single_writer=one,
-                                                           lane_priority=lane_priority,
-                                                           read_ports=read_ports)
+        options = dict(lanes=self.lanes, full=self.full_lanes, allocate=allocate,
+                       lane_priority=lane_priority, read_ports=read_ports)
+        if regfile == AUTO:
+            regfile = choose_regfile(spec, overlap, **options)
+        self.regfile = regfile
+        self.sched, self.overlap = plan_schedule(spec, regfile, overlap, **options)
         self.out_widths = {f: spec.outputs[f].width for f in self.out_fields
                            if f in spec.outputs}
         super().__init__({
@@ -202,15 +240,9 @@ class DataflowUnit(wiring.Component):
 
     @property
     def cycles_per_link(self):
-        """Cycles between accepting an item and the next one back to back, per program (the
-        next being the following link, cyclically): the issue slots, plus the write-back
-        unless the unit overlaps it with the next item, which it does only as far as the next
-        program issues for longer than the drain left (see elaborate)."""
-        n = self.sched.lengths
-        if not self.overlap:
-            return [max(1, x) + LAT_SLOTS for x in n]
-        return [max(1, x) + max(0, LAT_SLOTS + 1 - max(1, n[(k + 1) % len(n)]))
-                for k, x in enumerate(n)]
+        """Cycles between accepting an item and the next one back to back, per program
+        (`cycles_per_link`)."""
+        return cycles_per_link(self.sched, self.overlap)
 
     def elaborate(self, platform):
         m = Module()

@@ -29,6 +29,11 @@ The chooser (pure Python, deterministic, a few seconds per robot, cached per rob
    greedy fill from one full lane per unit) with single-unit moves (add, remove, convert a
    full lane to constant ones and back) and transfers between two units, keeping the budget;
    it minimises (latency, II, DSP48E1) and stops when no move improves that.
+The search times the units with flip-flop register files; each unit then builds its register
+file with regfile "auto" (hw.datapath.engine.choose_regfile: LUT-RAM wherever that makes no
+item of the unit later), so the build is never slower than the search's figures, and `predict`
+gives the build's own (a RAM file's schedule takes several times longer to make: searching on
+it would make the chooser ~5x slower and, on the five arms measured, choose the same lanes).
 """
 from __future__ import annotations
 
@@ -79,15 +84,17 @@ class _Units:
         self.memo = {}
         self.scores = {}
 
-    def timing(self, unit, lanes):
-        """(lengths by link, cycles_per_link by link, overlap) of `unit` on lanes (full, const),
-        from hw.datapath.engine.DataflowUnit (the RTL's own scheduling and overlap decision)."""
-        key = (unit, tuple(lanes))
+    def timing(self, unit, lanes, regfile="ff"):
+        """(lengths by link, cycles_per_link by link, overlap) of `unit` on lanes (full, const)
+        with register file `regfile` (the build's is "auto"; the search's "ff", module
+        docstring), from hw.datapath.engine.DataflowUnit (the RTL's own scheduling and overlap
+        decision)."""
+        key = (unit, tuple(lanes), regfile)
         if key not in self.memo:
             from hw.datapath.engine import DataflowUnit
             spec = self.specs[unit]
             u = DataflowUnit(spec, self.robot.n, *fields.unit_fields(self.robot, unit),
-                             lanes=tuple(lanes), overlap=True)
+                             lanes=tuple(lanes), overlap=True, regfile=regfile)
             u._MustUse__silence = True          # built for its schedule only
             order = list(spec.link_order)
             length = {link: u.sched.lengths[k] for k, link in enumerate(order)}
@@ -324,13 +331,13 @@ def pipeline_cycles(n, timing, states=1, limit=100000, trace=None) -> dict:
 
 # ---- the search ------------------------------------------------------------------------------
 
-def _evaluate(units, lanes) -> tuple:
-    """(latency, II, DSP48E1) of the pipelined build with `lanes` (the pipeline model on a
-    burst of three states: the first result is the latency of a state alone, since the later
-    states only ever queue behind it), memoised."""
-    key = tuple(lanes[u] for u in UNITS)
+def _evaluate(units, lanes, regfile="ff") -> tuple:
+    """(latency, II, DSP48E1) of the pipelined build with `lanes` and the units' register
+    files `regfile` (the pipeline model on a burst of three states: the first result is the
+    latency of a state alone, since the later states only ever queue behind it), memoised."""
+    key = (tuple(lanes[u] for u in UNITS), regfile)
     if key not in units.scores:
-        timing = {u: units.timing(u, lanes[u]) for u in UNITS}
+        timing = {u: units.timing(u, lanes[u], regfile) for u in UNITS}
         burst = pipeline_cycles(units.robot.n, timing, states=BURST)
         units.scores[key] = (burst["latency"], burst["ii"], lanes_dsp(lanes))
     return units.scores[key]
@@ -428,10 +435,11 @@ def step_lanes(robot, lanes=None) -> dict:
 
 
 def predict(robot, lanes=None) -> dict:
-    """The pipeline model's numbers for `robot` built with dataflow_lanes(robot, lanes):
+    """The pipeline model's numbers for `robot` built with dataflow_lanes(robot, lanes) (and
+    each unit's register file chosen as the build does, "auto"):
     {"lanes", "latency", "ii", "dsp"}."""
     used = dataflow_lanes(robot, lanes)
-    lat, ii, dsp = _evaluate(_Units(robot), used)
+    lat, ii, dsp = _evaluate(_Units(robot), used, "auto")
     return {"lanes": used, "latency": lat, "ii": ii, "dsp": dsp}
 
 
