@@ -86,3 +86,18 @@ def test_dataflow_builds_with_the_chosen_lanes_and_explicit_lanes_override(robot
     assert lanes_of() == choose_lanes(robot) != REFERENCE_LANES
     assert lanes_of(lanes={"force": (2, 1)}) == {**choose_lanes(robot), "force": (2, 1)}
     assert lanes_of(lanes=REFERENCE_LANES) == REFERENCE_LANES
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5", "tilted"])
+def test_register_files_move_to_lut_ram_only_where_no_cycle_gets_later(robots, name):
+    """choose_regfiles: some units go to LUT-RAM, and the model's latency, II and the cycles
+    the last pose and the end-effector words leave are no later than with flip-flops only
+    (test_pipeline_model_gives_the_rtl_latency_and_ii: the model is the RTL's)."""
+    robot = robots[name]
+    used = hl.dataflow_lanes(robot)
+    files = hl.choose_regfiles(robot, used)
+    units = hl._Units(robot)
+    chosen, ff = hl._times(units, used, files), hl._times(units, used)
+    print(f"{name}: {files}; latency, II, poses, ee {chosen} (flip-flops only {ff})")
+    assert "ram" in files.values()
+    assert all(a <= b for a, b in zip(chosen, ff))

@@ -25,7 +25,10 @@ Build options (the paper's ablation): pipelined=False issues one link only when 
 datapath is idle; reuse=False runs one link pass per consumer (hw.datapath.fields.PASSES_NO_REUSE).
 `lanes` = {unit name: (full lanes, constant lanes)} of multiply-accumulate lanes (hw.datapath.mac):
 by default hw.datapath.lanes.choose_lanes(robot), chosen per robot within the DSP budget
-(hw/datapath/lanes.py); units given in `lanes` override it.
+(hw/datapath/lanes.py); units given in `lanes` override it. `regfiles` = {unit name: "ff" |
+"ram" | "auto"}: each unit's register file, by default hw.datapath.lanes.choose_regfiles(robot,
+lanes) (LUT-RAM wherever no cycle gets later; "auto" in the ablation builds); units given
+override it.
 """
 from amaranth.hdl import Module, Signal, signed
 from amaranth.lib import data, fifo, stream, wiring
@@ -36,9 +39,9 @@ from hw.datapath import fields
 from hw.dataflow.acceleration import AccelerationUnit
 from hw.dataflow.end_effector import EndEffectorUnit
 from hw.datapath.filter_queue import FilterQueue
-from hw.datapath.engine import payload_layout
+from hw.datapath.engine import AUTO, payload_layout
 from hw.dataflow.force import ForceUnit
-from hw.datapath.lanes import dataflow_lanes
+from hw.datapath.lanes import choose_regfiles, dataflow_lanes
 from hw.dataflow.line_buffer import LineBuffer
 from hw.dataflow.pose import PoseUnit
 from hw.dataflow.result import STAMP_BITS, ResultCollector, result_layout
@@ -58,10 +61,16 @@ class Dataflow(wiring.Component):
     hw.datapath.lanes.choose_lanes picks for consts.robot; pipelined / reuse: the ablation switches;
     fifo_depth: the three FIFOs' depth."""
 
-    def __init__(self, consts, lanes=None, pipelined=True, reuse=True, fifo_depth=2):
+    def __init__(self, consts, lanes=None, pipelined=True, reuse=True, fifo_depth=2,
+                 regfiles=None):
         self.consts = consts
         self.n = consts.n
         self.lanes = dataflow_lanes(consts.robot, lanes)
+        # the pipeline model that chooses the register files knows the pipelined, reusing
+        # build only; the ablation builds take each unit's own choice (never a later item)
+        chosen = (choose_regfiles(consts.robot, self.lanes) if pipelined and reuse
+                  else dict.fromkeys(self.lanes, AUTO))
+        self.regfiles = {**chosen, **(regfiles or {})}
         self.pipelined = pipelined
         self.reuse = reuse
         self.fifo_depth = fifo_depth
@@ -81,12 +90,16 @@ class Dataflow(wiring.Component):
         passes = fields.PASSES_REUSE if self.reuse else fields.PASSES_NO_REUSE
         m.submodules.seq = seq = Sequencer(self.consts, passes, self.pipelined)
         m.submodules.sincos = sincos = SinCosUnit()
-        m.submodules.pose = pose = PoseUnit(robot, L["pose"], self.pipelined)
-        m.submodules.velocity = vel = VelocityUnit(robot, L["velocity"], self.pipelined)
-        m.submodules.acceleration = acc = AccelerationUnit(robot, L["acceleration"], self.pipelined)
-        m.submodules.force = frc = ForceUnit(robot, L["force"], self.pipelined)
-        m.submodules.torque = trq = TorqueUnit(robot, L["torque"], self.pipelined)
-        m.submodules.end_effector = ee = EndEffectorUnit(robot, L["end_effector"], self.pipelined)
+        F = self.regfiles
+        m.submodules.pose = pose = PoseUnit(robot, L["pose"], self.pipelined, F["pose"])
+        m.submodules.velocity = vel = VelocityUnit(robot, L["velocity"], self.pipelined,
+                                                   F["velocity"])
+        m.submodules.acceleration = acc = AccelerationUnit(robot, L["acceleration"],
+                                                           self.pipelined, F["acceleration"])
+        m.submodules.force = frc = ForceUnit(robot, L["force"], self.pipelined, F["force"])
+        m.submodules.torque = trq = TorqueUnit(robot, L["torque"], self.pipelined, F["torque"])
+        m.submodules.end_effector = ee = EndEffectorUnit(robot, L["end_effector"],
+                                                         self.pipelined, F["end_effector"])
         st = fields.streams(robot)
         m.submodules.line_buffer = lb = LineBuffer(n, st["force_out"])
         m.submodules.fork = fork = StreamFork(payload_layout(st["acceleration_out"]))

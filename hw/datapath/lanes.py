@@ -4,6 +4,8 @@
     dataflow_lanes(robot, lanes=None)           the lanes hw.dataflow.top.Dataflow builds with
     step_lanes(robot, lanes=None)               the dataflow lanes of a whole step (ControlStep):
                                                 the end-effector unit gets STEP_EXTRA_LANES more
+    choose_regfiles(robot, lanes)               {unit: "ff" | "ram"}: each dataflow unit's
+                                                register file in the pipelined build
     choose_taskspace_lanes(robot, budget_dsp)   the task-space unit's (full, constant) lanes
                                                 (a proposal: hw/taskspace/control_step.py does not
                                                 use it)
@@ -29,11 +31,11 @@ The chooser (pure Python, deterministic, a few seconds per robot, cached per rob
    greedy fill from one full lane per unit) with single-unit moves (add, remove, convert a
    full lane to constant ones and back) and transfers between two units, keeping the budget;
    it minimises (latency, II, DSP48E1) and stops when no move improves that.
-The search times the units with flip-flop register files; each unit then builds its register
-file with regfile "auto" (hw.datapath.engine.choose_regfile: LUT-RAM wherever that makes no
-item of the unit later), so the build is never slower than the search's figures, and `predict`
-gives the build's own (a RAM file's schedule takes several times longer to make: searching on
-it would make the chooser ~5x slower and, on the five arms measured, choose the same lanes).
+4. The search times the units with flip-flop register files; `choose_regfiles` then puts
+   each unit's registers in LUT-RAM wherever the model says no cycle gets later, so the
+   build is never slower than the search's figures, and `predict` gives the build's own (a
+   RAM file's schedule takes several times longer to make: searching on it would make the
+   chooser ~5x slower and, on the five arms measured, chose the same lanes).
 """
 from __future__ import annotations
 
@@ -101,6 +103,12 @@ class _Units:
             cpl = {link: u.cycles_per_link[k] for k, link in enumerate(order)}
             self.memo[key] = (length, cpl, u.overlap)
         return self.memo[key]
+
+    def auto_regfile(self, unit, lanes):
+        """The register file `unit` on lanes chooses by itself (regfile "auto")."""
+        from hw.datapath.engine import choose_regfile
+        full, const = lanes
+        return choose_regfile(self.specs[unit], True, lanes=full + const, full=full)
 
     def has_constant_work(self, unit):
         """Whether a constant lane can take anything: a statement without a register x
@@ -331,15 +339,27 @@ def pipeline_cycles(n, timing, states=1, limit=100000, trace=None) -> dict:
 
 # ---- the search ------------------------------------------------------------------------------
 
-def _evaluate(units, lanes, regfile="ff") -> tuple:
+def _evaluate(units, lanes, regfiles=None) -> tuple:
     """(latency, II, DSP48E1) of the pipelined build with `lanes` and the units' register
-    files `regfile` (the pipeline model on a burst of three states: the first result is the
-    latency of a state alone, since the later states only ever queue behind it), memoised."""
-    key = (tuple(lanes[u] for u in UNITS), regfile)
+    files `regfiles` ({unit: "ff" | "ram"}; None: all "ff") (the pipeline model on a burst of
+    three states: the first result is the latency of a state alone, since the later states
+    only ever queue behind it), memoised."""
+    return _times(units, lanes, regfiles)[:2] + (lanes_dsp(lanes),)
+
+
+def _times(units, lanes, regfiles=None) -> tuple:
+    """(latency, II, poses, ee) of the pipelined build (see _evaluate): poses and ee are the
+    cycles the first state's last link pose and its end-effector words leave their units,
+    which a whole step starts its task-space programs on (hw.taskspace.control_step)."""
+    files = regfiles or dict.fromkeys(UNITS, "ff")
+    key = (tuple(lanes[u] for u in UNITS), tuple(files[u] for u in UNITS))
     if key not in units.scores:
-        timing = {u: units.timing(u, lanes[u], regfile) for u in UNITS}
-        burst = pipeline_cycles(units.robot.n, timing, states=BURST)
-        units.scores[key] = (burst["latency"], burst["ii"], lanes_dsp(lanes))
+        timing = {u: units.timing(u, lanes[u], files[u]) for u in UNITS}
+        trace = {}
+        burst = pipeline_cycles(units.robot.n, timing, states=BURST, trace=trace)
+        last = (0, units.robot.n - 1)
+        units.scores[key] = (burst["latency"], burst["ii"], trace["pose"][last],
+                             trace["end_effector"][last])
     return units.scores[key]
 
 
@@ -434,13 +454,42 @@ def step_lanes(robot, lanes=None) -> dict:
     return {**chosen, **(lanes or {})}
 
 
+_FILES = {}
+
+
+def choose_regfiles(robot, lanes) -> dict:
+    """{unit: "ff" | "ram"}: the register file of each dataflow unit of the pipelined build
+    with `lanes` (every unit's). Each unit starts with its own choice (regfile "auto",
+    hw.datapath.engine.choose_regfile: "ram" where no link's program gets longer); then, in
+    unit order, a unit still on flip-flops moves to LUT-RAM if the pipeline model says that
+    none of the latency, the II, the cycle the last link pose leaves and the cycle the
+    end-effector words leave gets later than with every unit on flip-flops (so neither the
+    dataflow part nor a whole step gets slower). The LUT-RAM file is the smaller (the
+    flip-flop file's operand multiplexers span every register: 18-45 % fewer LUTs per
+    dataflow unit, docs/RESULTS.md). Deterministic; cached per robot and lanes."""
+    ck = (robot_key(robot), tuple(tuple(lanes[u]) for u in UNITS))
+    if ck not in _FILES:
+        units = _Units(robot)
+        files = {u: units.auto_regfile(u, lanes[u]) for u in UNITS}
+        bound = _times(units, lanes)
+        for u in UNITS:
+            if files[u] == "ff":
+                trial = {**files, u: "ram"}
+                if all(a <= b for a, b in zip(_times(units, lanes, trial), bound)):
+                    files = trial
+        _FILES[ck] = files
+    return dict(_FILES[ck])
+
+
 def predict(robot, lanes=None) -> dict:
-    """The pipeline model's numbers for `robot` built with dataflow_lanes(robot, lanes) (and
-    each unit's register file chosen as the build does, "auto"):
-    {"lanes", "latency", "ii", "dsp"}."""
+    """The pipeline model's numbers for `robot` built with dataflow_lanes(robot, lanes) and
+    the register files choose_regfiles gives it: {"lanes", "regfiles", "latency", "ii",
+    "dsp"}."""
     used = dataflow_lanes(robot, lanes)
-    lat, ii, dsp = _evaluate(_Units(robot), used, "auto")
-    return {"lanes": used, "latency": lat, "ii": ii, "dsp": dsp}
+    units = _Units(robot)
+    files = choose_regfiles(robot, used)
+    lat, ii, dsp = _evaluate(units, used, files)
+    return {"lanes": used, "regfiles": files, "latency": lat, "ii": ii, "dsp": dsp}
 
 
 # ---- the task-space unit (a proposal: hw/taskspace/control_step.py keeps registry's lanes) -------
