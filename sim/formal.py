@@ -1154,6 +1154,38 @@ def sincos_iterative():
     return m
 
 
+@inductive("sincos_bank", k=4, cover_depth=40, fast_cover=40)
+def sincos_bank():
+    """SinCosBank (hw/datapath/sincos.py) of three real IterativeSinCosUnits (the Panda's
+    dataflow part: hw.datapath.lanes.choose_sincos_units).
+
+    Proves: o is a stream source (valid holds, s / c / dq / meta stable while stalled);
+    items (tag: meta.link, 3 bits) leave in order, once each, none lost (witness_order,
+    empty = not busy), for any stalls; the units holding an angle are the ones from `get`
+    on, as many as `put` is ahead of `get` (all three when they are level and one is busy).
+    Unbounded (k-induction): queue_invariant over the units' slots, each placed by its
+    distance from `get`, closes it.
+    Assumes: i is a protocol-abiding source.
+    Covers: a stall that ends in a transfer; both witnesses out; all three units busy."""
+    from hw.datapath.sincos import SinCosBank
+    m, bank, tags = _sincos_harness(SinCosBank(3))
+    n = len(bank.units)
+    held = [u.running | u.done for u in bank.units]
+    place = [Signal(range(n), name=f"place{k}") for k in range(n)]
+    count = Signal(range(n + 1), name="held_count")
+    m.d.comb += count.eq(sum(Mux(h, 1, 0) for h in held))
+    for k, (u, h) in enumerate(zip(bank.units, held)):
+        m.d.comb += [place[k].eq(Mux(bank.get <= k, k - bank.get, k + n - bank.get)),
+                     Assert(~(u.running & u.done)), Assert(u.running | (u.step == 0)),
+                     Assert(h == (place[k] < count))]       # held: the `count` from `get` on
+    ahead = Mux(bank.put >= bank.get, bank.put - bank.get, bank.put + n - bank.get)
+    m.d.comb += [Assert((count == ahead) | ((count == n) & (ahead == 0))),
+                 Assert(bank.put < n), Assert(bank.get < n), Cover(count == n)]
+    queue_invariant(m, [(h, u.meta.link[:3], place[k])
+                        for k, (u, h) in enumerate(zip(bank.units, held))], *tags)
+    return m
+
+
 @inductive("frame_out", k=4, cover_depth=24, fast_cover=14)
 def frame_out():
     """FrameOut (hw/host/frames.py) for a 1-joint arm (a frame of 1 + 1 + 3 + 1 = 6 words;
@@ -1481,8 +1513,8 @@ def _free_inputs(*units):
 
 @inductive("reset_idle", k=2, cover_depth=20, fast_cover=20)
 def reset_idle():
-    """Reset of the units that buffer items: LineBuffer (n = 2), SinCosUnit and
-    IterativeSinCosUnit (the real ones), SyncFIFO (depths 2 and 4, 4-bit words), FilterQueue
+    """Reset of the units that buffer items: LineBuffer (n = 2), SinCosUnit,
+    IterativeSinCosUnit and SinCosBank (of 2: the real ones), SyncFIFO (depths 2 and 4, 4-bit words), FilterQueue
     (depth 2, 4-bit items) and StreamFork, side by side, the reset and every
     input free (no protocol assumed: the property must hold whatever the neighbours did).
 
@@ -1496,32 +1528,35 @@ def reset_idle():
     from amaranth.lib.fifo import SyncFIFO
     from hw.dataflow.line_buffer import LineBuffer
     from hw.datapath.filter_queue import FilterQueue
-    from hw.datapath.sincos import IterativeSinCosUnit, SinCosUnit
+    from hw.datapath.sincos import IterativeSinCosUnit, SinCosBank, SinCosUnit
     from hw.datapath.stream_fork import StreamFork
     m = Module()
     rst, after = free_reset(m)
     m.submodules.lb = lb = LineBuffer(2, ["x"])
     m.submodules.sc = sc = SinCosUnit()
     m.submodules.si = si = IterativeSinCosUnit()
+    m.submodules.sb = sb = SinCosBank(2)
     m.submodules.f2 = f2 = SyncFIFO(width=4, depth=2)
     m.submodules.f4 = f4 = SyncFIFO(width=4, depth=4)
     m.submodules.fork = fk = StreamFork(4)
     m.submodules.fq = fq = FilterQueue(4, depth=2)
     m.d.comb += fq.keep.eq(AnySeq(1))
-    for s in (lb.i, sc.i, si.i, fk.i, fq.i):
+    for s in (lb.i, sc.i, si.i, sb.i, fk.i, fq.i):
         m.d.comb += [s.valid.eq(AnySeq(1)),
                      Value.cast(s.payload).eq(AnySeq(len(Value.cast(s.payload))))]
-    for s in (lb.o, sc.o, si.o, fk.a, fk.b, fq.o):
+    for s in (lb.o, sc.o, si.o, sb.o, fk.a, fk.b, fq.o):
         m.d.comb += s.ready.eq(AnySeq(1))
     for q in (f2, f4):
         m.d.comb += [q.w_en.eq(AnySeq(1)), q.w_data.eq(AnySeq(4)), q.r_en.eq(AnySeq(1))]
     m.d.comb += [fk.need_a.eq(AnySeq(1)), fk.need_b.eq(AnySeq(1))]
-    held = {"lb": lb.busy, "sc": sc.busy, "si": si.busy, "f2": f2.r_rdy, "f4": f4.r_rdy,
+    held = {"lb": lb.busy, "sc": sc.busy, "si": si.busy, "sb": sb.busy, "f2": f2.r_rdy,
+            "f4": f4.r_rdy,
             "fq": fq.busy,
             "fork": fk.i.valid & ~fk.i.ready & (fk.a.valid ^ (fk.i.valid & fk.need_a))}
     with m.If(after):
         m.d.comb += [Assert(~lb.busy), Assert(~lb.o.valid), Assert(~sc.busy),
                      Assert(~sc.o.valid), Assert(~si.busy), Assert(~si.o.valid),
+                     Assert(~sb.busy), Assert(~sb.o.valid),
                      Assert(~f2.r_rdy), Assert(~f4.r_rdy), Assert(~fq.busy),
                      Assert(~fq.o.valid),
                      Assert(fk.a.valid == (fk.i.valid & fk.need_a)),

@@ -150,8 +150,8 @@ def report(robot, unlimited=False, seed=1):
                  and (b["latency"], b["ii"]) == (model["latency"], model["ii"])) else 1
 
 
-def burst(robot, lanes=None, states=3, seed=1) -> dict:
-    """amaranth.sim of hw.dataflow.top.Dataflow(lanes=lanes) on `states` seeded states offered
+def burst(robot, lanes=None, states=3, seed=1, **design) -> dict:
+    """amaranth.sim of hw.dataflow.top.Dataflow(lanes=lanes, **design) on `states` seeded states offered
     back to back (result always ready): {"latency": the first result's hw cycle counter (a
     state alone: the later ones queue behind it), "results": cycle of each result from the
     first acceptance, "ii": largest interval between consecutive results, "bit_exact": every
@@ -163,7 +163,7 @@ def burst(robot, lanes=None, states=3, seed=1) -> dict:
     K = fixed_constants(robot)
     q, dq = robot.random_states(states, np.random.default_rng(seed))
     qf, dqf, _ = quantize_states(q, dq)
-    dut = Dataflow(K, lanes=lanes)
+    dut = Dataflow(K, lanes=lanes, **design)
     got, cycles = [], []
 
     async def bench(ctx):

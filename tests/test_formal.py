@@ -8,6 +8,7 @@ source made correct passes it. The two trajectory-unit proofs (40-90 s each) and
 twin are in the slow set (`make test-all`; `make formal` runs every harness).
 """
 import pytest
+from amaranth.hdl import Mux
 
 from sim import formal
 
@@ -23,10 +24,10 @@ def _prove(tmp_path, *names):
     assert not bad, "\n".join(bad)
 
 
-def _broken(tmp_path, monkeypatch, module, cls, harness, mutate, name):
-    """Run `harness`'s prove with `module.cls` replaced by a subclass whose elaborate adds
-    `mutate(self, m)` after the unit's own logic (a later comb assignment wins); returns the
-    sby result."""
+def _broken(tmp_path, monkeypatch, module, cls, harness, mutate, name, bmc_depth=None):
+    """Run `harness`'s prove (or, given bmc_depth, a bmc that deep) with `module.cls` replaced
+    by a subclass whose elaborate adds `mutate(self, m)` after the unit's own logic (a later
+    comb assignment wins); returns the sby result."""
     base = getattr(module, cls)
 
     class Broken(base):
@@ -36,6 +37,8 @@ def _broken(tmp_path, monkeypatch, module, cls, harness, mutate, name):
             return m
     monkeypatch.setattr(module, cls, Broken)
     d = formal.write_il(formal.PROOFS[harness].build(), name, tmp_path)
+    if bmc_depth is not None:
+        return formal.run_sby(d, name, "bmc", bmc_depth)
     return formal.run_sby(d, name, "prove", formal.PROOFS[harness].fast)
 
 
@@ -153,6 +156,31 @@ def test_sincos_unit_keeps_order_and_loses_nothing_under_any_stalls(tmp_path):
 
 def test_iterative_sincos_unit_holds_one_angle_and_loses_nothing_under_any_stalls(tmp_path):
     _prove(tmp_path, "sincos_iterative")
+
+
+def test_sincos_bank_gives_its_units_results_in_order_and_loses_nothing(tmp_path):
+    _prove(tmp_path, "sincos_bank")
+
+
+@pytest.mark.parametrize("flaw", ["takes from the next unit too early",
+                                  "offers every unit's angle to one"])
+def test_sincos_bank_proof_fails_on_a_broken_bank(tmp_path, monkeypatch, flaw):
+    """The sincos_bank proof can fail: a bank that turns to the next unit when an angle comes
+    in instead of when a result leaves (results out of order, or lost) fails it with a
+    base-case trace; one that also gives each angle to unit 0 when that unit is free (an
+    angle taken twice) fails a 40-cycle bmc (the duplicate needs a whole CORDIC pass to
+    leave)."""
+    from hw.datapath import sincos
+
+    def broken(self, m):
+        if flaw == "takes from the next unit too early":
+            with m.If(self.i.valid & self.i.ready):
+                m.d.sync += self.get.eq(Mux(self.get == len(self.units) - 1, 0, self.get + 1))
+        else:
+            m.d.comb += self.units[0].i.valid.eq(self.i.valid)
+    r = _broken(tmp_path, monkeypatch, sincos, "SinCosBank", "sincos_bank", broken,
+                "sincos_bank_broken", None if flaw.startswith("takes") else 40)
+    assert r.detail.startswith("FAIL"), r.detail
 
 
 def test_frame_in_offers_a_step_only_for_a_whole_frame_with_its_checksum(tmp_path):

@@ -101,3 +101,35 @@ def test_register_files_move_to_lut_ram_only_where_no_cycle_gets_later(robots, n
     print(f"{name}: {files}; latency, II, poses, ee {chosen} (flip-flops only {ff})")
     assert "ram" in files.values()
     assert all(a <= b for a, b in zip(chosen, ff))
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5", "tilted"])
+def test_a_sincos_bank_replaces_the_pipelined_cordic_only_where_no_cycle_gets_later(robots, name):
+    """choose_sincos_units: a bank of at most MAX_SINCOS_UNITS iterative CORDICs, and the
+    model's latency, II, last pose and end-effector cycles no later than with the pipelined
+    unit; a bank of one (one angle at a time) would make the Panda's pass later."""
+    robot = robots[name]
+    used = hl.dataflow_lanes(robot)
+    files = hl.choose_regfiles(robot, used)
+    count = hl.choose_sincos_units(robot, used, files)
+    units = hl._Units(robot)
+    print(f"{name}: {count} iterative CORDICs")
+    assert count is not None and 1 <= count <= hl.MAX_SINCOS_UNITS
+    assert all(a <= b for a, b in zip(hl._times(units, used, files, count),
+                                      hl._times(units, used, files)))
+    if name == "panda":
+        assert hl._times(units, used, files, 1)[0] > hl._times(units, used, files)[0]
+
+
+def test_pipeline_model_of_a_slow_sincos_bank_gives_the_rtl_latency_and_ii(robots):
+    """The model's SinCosBank where it delays the pass (one unit, one angle every STAGES
+    cycles) against amaranth.sim of the Dataflow built with it."""
+    from sim.timeline import burst
+    robot = robots["panda"]
+    used = hl.dataflow_lanes(robot)
+    files = hl.choose_regfiles(robot, used)
+    model = hl._times(hl._Units(robot), used, files, 1)
+    rtl = burst(robot, sincos_units=1)
+    print(f"panda, one iterative CORDIC: model {model[:2]}, rtl {rtl['latency']}/{rtl['ii']}")
+    assert rtl["bit_exact"]
+    assert model[:2] == (rtl["latency"], rtl["ii"])

@@ -14,7 +14,7 @@ from hw.datapath import fields
 from hw.datapath.engine import payload_layout
 from hw.dataflow.line_buffer import LineBuffer
 from hw.datapath.mac import LATENCY, MacLane
-from hw.datapath.sincos import STAGES, IterativeSinCosUnit, SinCosUnit
+from hw.datapath.sincos import STAGES, IterativeSinCosUnit, SinCosBank, SinCosUnit
 from hw.datapath.filter_queue import FilterQueue
 from hw.datapath.stream_fork import StreamFork
 
@@ -147,10 +147,18 @@ def test_tiled_product_is_exact_and_takes_the_cost_models_dsp_count(wa, wb):
     assert all(pa <= DSP_A_BITS and pb <= DSP_B_BITS for pa, pb in pieces)
 
 
-@pytest.mark.parametrize("unit", [SinCosUnit, IterativeSinCosUnit])
+def _bank3():
+    return SinCosBank(3)
+
+
+SINCOS_UNITS = [SinCosUnit, IterativeSinCosUnit, _bank3]
+
+
+@pytest.mark.parametrize("unit", SINCOS_UNITS)
 def test_sincos_unit_matches_model_under_output_stalls(unit):
-    """Both sin/cos units: every result == the model's, in order, none lost or duplicated,
-    with random output stalls (the iterative one takes its angles one at a time)."""
+    """Every sin/cos unit: every result == the model's, in order, none lost or duplicated,
+    with random output stalls (the iterative one takes its angles one at a time, a bank of
+    three up to three at a time)."""
     rng = np.random.default_rng(SEED + 1)
     angles = np.concatenate([rng.uniform(-2 * np.pi, 2 * np.pi, 300),
                              [0, np.pi, -np.pi, np.pi / 2, -np.pi / 2, 2 * np.pi, -2 * np.pi]])
@@ -183,12 +191,13 @@ def test_sincos_unit_matches_model_under_output_stalls(unit):
     assert [g[0] for g in got] == list(s) and [g[1] for g in got] == list(c)
 
 
-@pytest.mark.parametrize("unit", [SinCosUnit, IterativeSinCosUnit])
-def test_both_sincos_units_answer_stages_cycles_after_acceptance(unit):
-    """The iterative unit keeps the pipelined one's latency (the trajectory unit's latency
-    counts STAGES): o.valid STAGES cycles after the accepting one, for back-to-back
-    angles too (the iterative one takes the next as its result is taken, so one every STAGES
-    cycles)."""
+@pytest.mark.parametrize("unit", SINCOS_UNITS)
+def test_every_sincos_unit_answers_stages_cycles_after_acceptance(unit):
+    """The iterative unit and the bank keep the pipelined one's latency (the trajectory unit's
+    and the dataflow part's latencies count STAGES): o.valid STAGES cycles after the
+    accepting one, for back-to-back angles too (the iterative one takes the next as its
+    result is taken, so one every STAGES cycles; a bank of three takes three in consecutive
+    cycles, then the next three STAGES cycles after the first)."""
     dut = unit()
     seen = {"accepted": [], "out": []}
 
@@ -208,8 +217,12 @@ def test_both_sincos_units_answer_stages_cycles_after_acceptance(unit):
     lat = [o - a for a, o in zip(seen["accepted"], out)]
     print(unit.__name__, "accepted", seen["accepted"][:4], "out", out[:4])
     assert lat and set(lat) == {STAGES}, lat
-    spacing = 1 if unit is SinCosUnit else STAGES
-    assert all(b - a == spacing for a, b in zip(out, out[1:])), out[:6]
+    if unit is _bank3:
+        assert all(out[k + 3] - out[k] == STAGES and out[k + 1] - out[k] <= 1
+                   for k in range(0, len(out) - 3, 3)), out[:7]
+    else:
+        spacing = 1 if unit is SinCosUnit else STAGES
+        assert all(b - a == spacing for a, b in zip(out, out[1:])), out[:6]
 
 
 @pytest.mark.parametrize("n", [6, 7])

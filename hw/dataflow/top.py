@@ -1,6 +1,6 @@
 """The dataflow accelerator (paper Sec. 4.2, blue blocks): one control step in, terms out.
 
-    states -> Sequencer (clamp, issue links) -> SinCosUnit -> PoseUnit =FIFO1=> VelocityUnit
+    states -> Sequencer (clamp, issue links) -> SinCos -> PoseUnit =FIFO1=> VelocityUnit
     =FIFO2=> AccelerationUnit -> fork -+=FIFO3=> ForceUnit -> LineBuffer (reverse) -> TorqueUnit
                                        +-> EndEffectorUnit (last link) -> result FIFO
     ResultCollector (hw/dataflow/result.py): h by link + end-effector result + time stamp -> result
@@ -28,7 +28,10 @@ by default hw.datapath.lanes.choose_lanes(robot), chosen per robot within the DS
 (hw/datapath/lanes.py); units given in `lanes` override it. `regfiles` = {unit name: "ff" |
 "ram" | "auto"}: each unit's register file, by default hw.datapath.lanes.choose_regfiles(robot,
 lanes) (LUT-RAM wherever no cycle gets later; "auto" in the ablation builds); units given
-override it.
+override it. `sincos_units`: the sin/cos unit, by default ("auto")
+hw.datapath.lanes.choose_sincos_units (a SinCosBank of that many iterative CORDICs, or the
+pipelined SinCosUnit, whichever keeps every cycle; the pipelined one in the ablation builds);
+None: the pipelined unit; a number: a bank of that many.
 """
 from amaranth.hdl import Module, Signal, signed
 from amaranth.lib import data, fifo, stream, wiring
@@ -41,13 +44,13 @@ from hw.dataflow.end_effector import EndEffectorUnit
 from hw.datapath.filter_queue import FilterQueue
 from hw.datapath.engine import AUTO, payload_layout
 from hw.dataflow.force import ForceUnit
-from hw.datapath.lanes import choose_regfiles, dataflow_lanes
+from hw.datapath.lanes import choose_regfiles, choose_sincos_units, dataflow_lanes
 from hw.dataflow.line_buffer import LineBuffer
 from hw.dataflow.pose import PoseUnit
 from hw.dataflow.result import STAMP_BITS, ResultCollector, result_layout
 from hw.dataflow.scratchpad import Scratchpad
 from hw.dataflow.sequencer import Sequencer, states_layout
-from hw.datapath.sincos import SinCosUnit
+from hw.datapath.sincos import SinCosBank, SinCosUnit
 from hw.datapath.stream_fork import StreamFork
 from hw.dataflow.torque import TorqueUnit
 from hw.dataflow.velocity import VelocityUnit
@@ -62,15 +65,19 @@ class Dataflow(wiring.Component):
     fifo_depth: the three FIFOs' depth."""
 
     def __init__(self, consts, lanes=None, pipelined=True, reuse=True, fifo_depth=2,
-                 regfiles=None):
+                 regfiles=None, sincos_units=AUTO):
         self.consts = consts
         self.n = consts.n
         self.lanes = dataflow_lanes(consts.robot, lanes)
         # the pipeline model that chooses the register files knows the pipelined, reusing
         # build only; the ablation builds take each unit's own choice (never a later item)
-        chosen = (choose_regfiles(consts.robot, self.lanes) if pipelined and reuse
+        modelled = pipelined and reuse
+        chosen = (choose_regfiles(consts.robot, self.lanes) if modelled
                   else dict.fromkeys(self.lanes, AUTO))
         self.regfiles = {**chosen, **(regfiles or {})}
+        self.sincos_units = (choose_sincos_units(consts.robot, self.lanes, self.regfiles)
+                             if modelled and sincos_units == AUTO else
+                             None if sincos_units == AUTO else sincos_units)
         self.pipelined = pipelined
         self.reuse = reuse
         self.fifo_depth = fifo_depth
@@ -89,7 +96,8 @@ class Dataflow(wiring.Component):
         n, robot, L = self.n, self.consts.robot, self.lanes
         passes = fields.PASSES_REUSE if self.reuse else fields.PASSES_NO_REUSE
         m.submodules.seq = seq = Sequencer(self.consts, passes, self.pipelined)
-        m.submodules.sincos = sincos = SinCosUnit()
+        m.submodules.sincos = sincos = (SinCosUnit() if self.sincos_units is None
+                                        else SinCosBank(self.sincos_units))
         F = self.regfiles
         m.submodules.pose = pose = PoseUnit(robot, L["pose"], self.pipelined, F["pose"])
         m.submodules.velocity = vel = VelocityUnit(robot, L["velocity"], self.pipelined,

@@ -6,6 +6,8 @@
                                                 the end-effector unit gets STEP_EXTRA_LANES more
     choose_regfiles(robot, lanes)               {unit: "ff" | "ram"}: each dataflow unit's
                                                 register file in the pipelined build
+    choose_sincos_units(robot, lanes, regfiles) its sin/cos unit: a bank of iterative
+                                                CORDICs, or None (the pipelined one)
     choose_taskspace_lanes(robot, budget_dsp)   the task-space unit's (full, constant) lanes
                                                 (a proposal: hw/taskspace/control_step.py does not
                                                 use it)
@@ -169,6 +171,56 @@ class _Engine:
                 self.d_item = in_item
 
 
+class _Cordic:
+    """hw.datapath.sincos.SinCosUnit: `stages` stages that advance together when the last is
+    empty or taken; out is the last stage's item."""
+
+    def __init__(self, stages):
+        self.stages = [None] * stages
+
+    @property
+    def out(self):
+        return self.stages[-1]
+
+    def i_ready(self, o_ready):
+        return self.out is None or o_ready
+
+    def step(self, item, taken):
+        if self.out is None or taken:
+            self.stages = [item] + self.stages[:-1]
+
+
+class _Bank:
+    """hw.datapath.sincos.SinCosBank: `units` iterative units taking angles in turn, each
+    holding its angle `stages` cycles from acceptance to a result, then until it is taken."""
+
+    def __init__(self, units, stages):
+        self.stages = stages
+        self.item, self.left = [None] * units, [0] * units
+        self.put = self.get = 0
+
+    @property
+    def out(self):
+        g = self.get
+        return self.item[g] if self.item[g] is not None and self.left[g] == 0 else None
+
+    def i_ready(self, o_ready):
+        p = self.put
+        running = self.item[p] is not None and self.left[p] > 0
+        done = self.item[p] is not None and self.left[p] == 0
+        return not running and (not done or (o_ready and self.get == p))
+
+    def step(self, item, taken):
+        units = len(self.item)
+        if taken:
+            self.item[self.get] = None
+            self.get = (self.get + 1) % units
+        self.left = [max(0, x - 1) for x in self.left]
+        if item is not None:
+            self.item[self.put], self.left[self.put] = item, self.stages - 1
+            self.put = (self.put + 1) % units
+
+
 class _Fifo:
     def __init__(self, depth):
         self.depth, self.q = depth, []
@@ -229,19 +281,20 @@ class _LineBuffer:
         self.full = [(self.full[b] or set_full[b]) and not clr_full[b] for b in (0, 1)]
 
 
-def pipeline_cycles(n, timing, states=1, limit=100000, trace=None) -> dict:
+def pipeline_cycles(n, timing, states=1, limit=100000, trace=None, sincos_units=None) -> dict:
     """Cycle-level model of the pipelined dataflow build's control (hw/dataflow/top.py with data
     reuse and depth-2 FIFOs) for `states` states offered back to back: {"latency": cycles from
     the first state's acceptance to its result (what the RTL's counter says), "results": the
     cycle of each result counted from the first acceptance, "ii": the largest interval between
     consecutive results (None for one state)}. timing: {unit: (lengths by link,
-    cycles_per_link by link, overlap)} (_Units.timing). Items are (state, link)."""
+    cycles_per_link by link, overlap)} (_Units.timing); sincos_units: None for the pipelined
+    CORDIC, else the units of a hw.datapath.sincos.SinCosBank. Items are (state, link)."""
     from hw.datapath.sincos import STAGES
+    cordic = _Cordic(STAGES) if sincos_units is None else _Bank(sincos_units, STAGES)
     eng = {u: _Engine(timing[u][0], timing[u][2]) for u in UNITS}
     pos, vel, acc = eng["pose"], eng["velocity"], eng["acceleration"]
     frc, trq, ee = eng["force"], eng["torque"], eng["end_effector"]
     f1, f2, f3, fe, ts = _Fifo(2), _Fifo(2), _Fifo(2), _Fifo(2), _Fifo(4)
-    cordic = [None] * STAGES            # the CORDIC pipeline's stages, [-1] = output
     have, link, state = False, 0, 0     # sequencer
     done_a = done_b = False             # fork
     lb = _LineBuffer(n)
@@ -267,9 +320,9 @@ def pipeline_cycles(n, timing, states=1, limit=100000, trace=None) -> dict:
         a_ready, a_cap = acc.ready(a_in, a_o_ready)
         v_in = f1.head
         v_ready, v_cap = vel.ready(v_in, f2.w_rdy)
-        p_in = cordic[-1]
+        p_in = cordic.out
         p_ready, p_cap = pos.ready(p_in, f1.w_rdy)
-        advance = p_in is None or p_ready
+        advance = cordic.i_ready(p_ready)
         forward = not have and ts.w_rdy and len(accepted) < states
         link_valid = have or forward
         link_item = (len(accepted), 0) if forward else (state, link)
@@ -319,8 +372,8 @@ def pipeline_cycles(n, timing, states=1, limit=100000, trace=None) -> dict:
             if w is not None:
                 q.q.append(w)
         # sequencer and CORDIC
-        if advance:
-            cordic = [link_item if link_valid else None] + cordic[:-1]
+        cordic.step(link_item if link_valid and advance else None,
+                    p_in is not None and p_ready)
         if forward:
             accepted.append(now)
             have, link, state = True, 0, len(accepted) - 1
@@ -347,16 +400,18 @@ def _evaluate(units, lanes, regfiles=None) -> tuple:
     return _times(units, lanes, regfiles)[:2] + (lanes_dsp(lanes),)
 
 
-def _times(units, lanes, regfiles=None) -> tuple:
-    """(latency, II, poses, ee) of the pipelined build (see _evaluate): poses and ee are the
-    cycles the first state's last link pose and its end-effector words leave their units,
-    which a whole step starts its task-space programs on (hw.taskspace.control_step)."""
+def _times(units, lanes, regfiles=None, sincos_units=None) -> tuple:
+    """(latency, II, poses, ee) of the pipelined build (see _evaluate; sincos_units: as
+    pipeline_cycles): poses and ee are the cycles the first state's last link pose and its
+    end-effector words leave their units, which a whole step starts its task-space programs
+    on (hw.taskspace.control_step)."""
     files = regfiles or dict.fromkeys(UNITS, "ff")
-    key = (tuple(lanes[u] for u in UNITS), tuple(files[u] for u in UNITS))
+    key = (tuple(lanes[u] for u in UNITS), tuple(files[u] for u in UNITS), sincos_units)
     if key not in units.scores:
         timing = {u: units.timing(u, lanes[u], files[u]) for u in UNITS}
         trace = {}
-        burst = pipeline_cycles(units.robot.n, timing, states=BURST, trace=trace)
+        burst = pipeline_cycles(units.robot.n, timing, states=BURST, trace=trace,
+                                sincos_units=sincos_units)
         last = (0, units.robot.n - 1)
         units.scores[key] = (burst["latency"], burst["ii"], trace["pose"][last],
                              trace["end_effector"][last])
@@ -481,15 +536,37 @@ def choose_regfiles(robot, lanes) -> dict:
     return dict(_FILES[ck])
 
 
+# A bank of this many iterative CORDICs at most replaces the pipelined one: three take 4,101
+# LUT and 457 FF against its 5,109 and 2,241 (yosys synth_xilinx, docs/RESULTS.md); four
+# would take more LUTs than it.
+MAX_SINCOS_UNITS = 3
+
+
+def choose_sincos_units(robot, lanes, regfiles) -> int | None:
+    """The sin/cos unit of the pipelined dataflow build with `lanes` and `regfiles`: the
+    fewest units of a hw.datapath.sincos.SinCosBank (up to MAX_SINCOS_UNITS) with which the
+    pipeline model says none of the latency, the II, the cycle the last link pose leaves and
+    the cycle the end-effector words leave gets later than with the pipelined SinCosUnit, or
+    None (the pipelined unit) if no bank that small keeps them."""
+    units = _Units(robot)
+    bound = _times(units, lanes, regfiles)
+    for count in range(1, MAX_SINCOS_UNITS + 1):
+        if all(a <= b for a, b in zip(_times(units, lanes, regfiles, count), bound)):
+            return count
+    return None
+
+
 def predict(robot, lanes=None) -> dict:
-    """The pipeline model's numbers for `robot` built with dataflow_lanes(robot, lanes) and
-    the register files choose_regfiles gives it: {"lanes", "regfiles", "latency", "ii",
-    "dsp"}."""
+    """The pipeline model's numbers for `robot` built with dataflow_lanes(robot, lanes), the
+    register files choose_regfiles and the sin/cos unit choose_sincos_units give it:
+    {"lanes", "regfiles", "sincos_units", "latency", "ii", "dsp"}."""
     used = dataflow_lanes(robot, lanes)
     units = _Units(robot)
     files = choose_regfiles(robot, used)
-    lat, ii, dsp = _evaluate(units, used, files)
-    return {"lanes": used, "regfiles": files, "latency": lat, "ii": ii, "dsp": dsp}
+    bank = choose_sincos_units(robot, used, files)
+    lat, ii = _times(units, used, files, bank)[:2]
+    return {"lanes": used, "regfiles": files, "sincos_units": bank, "latency": lat, "ii": ii,
+            "dsp": lanes_dsp(used)}
 
 
 # ---- the task-space unit (a proposal: hw/taskspace/control_step.py keeps registry's lanes) -------

@@ -21,7 +21,7 @@ Cost: one stage's two add/subtract pairs with variable shifts (a 32-bit barrel s
 operand) and an atan table indexed by the step count, in place of CORDIC_STAGES unrolled
 stages and their 15 x 4 x 32 pipeline flip-flops.
 """
-from amaranth.hdl import Array, Const, Module, Mux, Signal, signed
+from amaranth.hdl import Array, Cat, Const, Module, Mux, Signal, signed
 from amaranth.lib import stream, wiring
 from amaranth.lib.wiring import In, Out
 
@@ -167,3 +167,52 @@ class IterativeSinCosUnit(wiring.Component):
                          self.done.eq(0), self.step.eq(0)]
         return m
 
+
+
+class SinCosBank(wiring.Component):
+    """`units` IterativeSinCosUnits that take the angles in turn: SinCosUnit's ports, payloads,
+    results and latency (STAGES cycles from acceptance to o.valid), items in order, for a user
+    that needs an angle every few cycles and not every cycle (the dataflow part: one angle a
+    link, each link's pose taking 4 or more cycles).
+
+    Angle k goes to unit `put` (k mod units) and leaves from unit `get`, so results leave in
+    the order the angles came. i.ready is unit `put`'s (free, or its result taken this cycle);
+    o is unit `get`'s result. Back to back, `units` angles enter in consecutive cycles and the
+    next one STAGES cycles after the first: up to `units` angles every STAGES cycles.
+    `busy` while any unit holds an angle. Cost per unit: IterativeSinCosUnit's (its docstring),
+    against SinCosUnit's CORDIC_STAGES unrolled stages; which `units` keeps every cycle of a
+    robot's dataflow part: hw.datapath.lanes.choose_sincos_units."""
+
+    def __init__(self, units):
+        if units < 1:
+            raise ValueError(f"SinCosBank: units must be >= 1, got {units}")
+        super().__init__({
+            "i": In(stream.Signature(payload_layout(fields.SINCOS_IN))),
+            "o": Out(stream.Signature(payload_layout(fields.POSE_IN))),
+            "busy": Out(1),
+        })
+        self.units = [IterativeSinCosUnit() for _ in range(units)]
+        # the turn pointers (not ports; sim/formal.py's k-induction reads them)
+        self.put = Signal(range(units))             # the unit the next angle goes to
+        self.get = Signal(range(units))             # the unit the next result comes from
+
+    def elaborate(self, platform):
+        m = Module()
+        n = len(self.units)
+        for k, unit in enumerate(self.units):
+            m.submodules[f"unit{k}"] = unit
+            m.d.comb += [unit.i.payload.eq(self.i.payload),
+                         unit.i.valid.eq(self.i.valid & (self.put == k)),
+                         unit.o.ready.eq(self.o.ready & (self.get == k))]
+        m.d.comb += [self.i.ready.eq(Array(u.i.ready for u in self.units)[self.put]),
+                     self.o.valid.eq(Array(u.o.valid for u in self.units)[self.get]),
+                     self.o.payload.eq(Array(u.o.payload for u in self.units)[self.get]),
+                     self.busy.eq(Cat(u.busy for u in self.units).any())]
+
+        def next_of(pointer):
+            return Mux(pointer == n - 1, 0, pointer + 1)
+        with m.If(self.i.valid & self.i.ready):
+            m.d.sync += self.put.eq(next_of(self.put))
+        with m.If(self.o.valid & self.o.ready):
+            m.d.sync += self.get.eq(next_of(self.get))
+        return m
