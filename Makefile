@@ -65,7 +65,7 @@ policy-sweep-late: $(STAMP)
 # the trained policies in the loop: the sweep's checkpoints, their plans tracked by the float
 # controller on the MuJoCo Panda, beside the kinematic world (docs/RESULTS.md, Closed loop)
 policy-loop: $(STAMP)
-	$(PY) -m sim.policy_loop --checkpoint runs/policy/sweep --split both --per-family 4 --out runs/policy/loop.json --write
+	$(PY) -m sim.policy_loop --checkpoint runs/policy/sweep --split both --per-family 40 --out runs/policy/loop.json --write
 	$(PY) -m sim.policy_loop --checkpoint runs/policy/sweep/corki5/model.pt --episode 0 --figure docs/figures/policy_loop.png
 
 # the approximation study on a trained policy's trajectory: Corki-5's test scene 40 (pick and
