@@ -20,10 +20,12 @@ from sim.vectors import general_arm_urdf, light_wrist_urdf
 SEED = 8080
 
 
-def run_control_step(robot, words, cycles=4000, options=None, counters=False, **design):
+def run_control_step(robot, words, cycles=4000, options=None, counters=False, monitor=None,
+                     **design):
     """Drive ControlStep in amaranth.sim with every step back to back -> results (dicts;
     counters: with the gate's update / skip counters as they are when the result is out).
     words["targets_from"] 1: words["segment"] is loaded first and the ticks select targets.
+    monitor: an async fn(ctx, dut) run beside as a background testbench.
     design: ControlStep's constructor options (e.g. taps=False)."""
     opts = options or ts.Options()
     dut = ControlStep(fixed_constants(robot), **design)
@@ -65,6 +67,10 @@ def run_control_step(robot, words, cycles=4000, options=None, counters=False, **
     sim.add_clock(1e-8)
     sim.add_testbench(bench)
     sim.add_testbench(collect)
+    if monitor is not None:
+        async def watch(ctx):
+            await monitor(ctx, dut)
+        sim.add_testbench(watch, background=True)
     sim.run()
     return got, dut
 
@@ -114,6 +120,42 @@ def test_a_step_without_taps_gives_the_same_results_and_cycles_gated_or_not():
     assert [r["tau"] for r in bare] == [[int(x) for x in row] for row in out.tau]
     assert set(dut.tsu.out_fields) == set(output_stage_registers(dut.tsu.program))
     print("cycles", [r["cycles"] for r in bare], "updated", [r["updated"] for r in bare])
+
+
+def test_the_pose_words_read_in_place_stay_put_while_an_item_reads_them():
+    """ControlStep's task-space unit reads the link-pose words no tail program reads from its
+    input port, not from copies (hold_poses, held_pose_inputs). On back-to-back steps, full
+    and gated, those words never change from the acceptance of an item before the tail to
+    its result, and every torque == the model."""
+    from golden.fixed.taskspace.control_step import TAIL
+    from sim.step import smooth_words
+    robot = load_robot("panda")
+    words = smooth_words(robot, 6, gate_on=True, threshold=0.004)
+    _, out = model_step(robot, words)
+    seen = {"items": 0, "changes": 0, "snapshots": set()}
+
+    async def monitor(ctx, dut):
+        tsu = dut.tsu
+        held = [getattr(tsu.i.payload, f) for f in sorted(tsu.stable_inputs)]
+        snap = None
+        while True:
+            accepted = ctx.get(tsu.i.valid) and ctx.get(tsu.i.ready)
+            link = ctx.get(tsu.i.payload.meta.link)
+            now = [ctx.get(v) for v in held]
+            if snap is not None and now != snap:
+                seen["changes"] += 1
+            if ctx.get(tsu.o.valid):
+                snap = None
+            if accepted and link < TAIL:
+                snap, seen["items"] = now, seen["items"] + 1
+                seen["snapshots"].add(tuple(now))
+            await ctx.tick()
+    got, dut = run_control_step(robot, words, options=words["opts"], taps=False,
+                                monitor=monitor)
+    assert len(dut.tsu.stable_inputs) > 0
+    # the words do change from step to step (the check can see a change), never inside an item
+    assert seen["items"] >= 6 and len(seen["snapshots"]) > 1 and seen["changes"] == 0, seen
+    assert [r["tau"] for r in got] == [[int(x) for x in row] for row in out.tau]
 
 
 def test_torque_clamp_flags_and_holds_the_limit():

@@ -185,7 +185,11 @@ class DataflowUnit(wiring.Component):
     chosen). The dataflow units build with "auto": one writer lane per register lengthens
     some of their per-link programs (up to +17 % on a UR arm's velocity pass), not all; the
     task-space and trajectory units use "ram". Refuses a spec whose inputs are not all in the
-    input stream, and (schedule) programs that break the carried-state rules."""
+    input stream, and (schedule) programs that break the carried-state rules.
+    `stable_inputs` (an attribute a subclass sets, default none): input fields the producer
+    keeps stable from an item's acceptance until its result is out; they are read straight
+    from i.payload, not latched into registers of their own (hw.taskspace.control_step's
+    poses: 2,016 flip-flops)."""
 
     def __init__(self, spec, n_links, in_fields, out_fields, lanes=1, overlap=True,
                  allocate=False, regfile="ff", lane_priority=None, read_ports=None):
@@ -210,6 +214,9 @@ class DataflowUnit(wiring.Component):
             regfile = choose_regfile(spec, overlap, **options)
         self.regfile = regfile
         self.sched, self.overlap = plan_schedule(spec, regfile, overlap, **options)
+        # inputs the producer holds from an item's acceptance until every item that reads
+        # them has issued its last slot: not latched, read from i.payload (a subclass sets it)
+        self.stable_inputs = frozenset()
         self.out_widths = {f: spec.outputs[f].width for f in self.out_fields
                            if f in spec.outputs}
         super().__init__({
@@ -237,6 +244,10 @@ class DataflowUnit(wiring.Component):
             self.d_held = Signal(payload_layout(through), name="d_held")
         else:
             self.d_meta, self.d_held = self.meta, self.held
+
+    def _latched_inputs(self):
+        """The inputs written into their registers at accept (all but stable_inputs)."""
+        return [f for f in self.spec.inputs if f not in self.stable_inputs]
 
     @property
     def cycles_per_link(self):
@@ -300,8 +311,11 @@ class DataflowUnit(wiring.Component):
         # an input register is as wide as its stream word (WORD): the operand multiplexers
         # over the inputs carry no sign copies
         inputs = {index[f] for f in spec.inputs}
-        return {k: Signal(signed(WORD if k in inputs else sch.width),
+        regs = {k: Signal(signed(WORD if k in inputs else sch.width),
                           name=f"r_{sch.registers[k]}") for k in kept}
+        for f in self.stable_inputs:      # read straight from the port (stable_inputs)
+            regs[index[f]] = getattr(self.i.payload, f)
+        return regs
 
     def _mac_lanes(self, m, plan, reg_bits):
         """The MAC lanes (full ones first, then constant ones) and the reciprocal lanes, one
@@ -419,14 +433,14 @@ class DataflowUnit(wiring.Component):
                          ctl.pc.eq(ctl.start_of[link_in] + 1),
                          self.count.eq(ctl.length_of[link_in] - 1)]
             if spec.program_inputs:             # each item writes its program's inputs only
-                for f in spec.inputs:           # (an enable per input: one data source each)
+                for f in self._latched_inputs():    # (an enable per input: one source each)
                     writes = Array(Const(f in spec.program_inputs[prog_of_link[link]]
                                          and link in spec.link_order, 1)
                                    for link in range(1 << LINK_BITS))
                     with m.If(writes[link_in]):
                         m.d.sync += regs[index[f]].eq(getattr(self.i.payload, f))
             else:
-                for f in spec.inputs:
+                for f in self._latched_inputs():
                     m.d.sync += regs[index[f]].eq(getattr(self.i.payload, f))
             with m.If(ctl.length_of[link_in] > 1):
                 m.d.sync += self.run.eq(1)

@@ -117,6 +117,12 @@ class RegisterPlan:
         self.writer_of = {r: w for w, regs in self.banks.items() for r in regs}
 
 
+def registers_read(sched, program: int, mac_lanes: int) -> set:
+    """The register indices `program` of `sched` reads (every operand port of every word)."""
+    return {reg for lane, slots in enumerate(sched.slots[program]) for ins in slots
+            if ins is not None for _, reg in _reads(ins, lane, mac_lanes)}
+
+
 def _reads(ins, lane, mac_lanes):
     """[((lane, "a" | "b"), register)] that microcode word `ins` on `lane` reads."""
     if lane >= mac_lanes:                       # a reciprocal lane reads a

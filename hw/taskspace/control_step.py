@@ -49,9 +49,13 @@ class TaskSpaceUnit(DataflowUnit):
     dJdq, h), all on the same registers (a skipped group's stay as its last update left them); each
     item writes only its program's inputs and yields an output item (the tail's carries the step's
     results). Latency of item k: sched.lengths[k] + LAT_SLOTS + 1 cycles from accept to o.valid; one
-    item at a time. meta.flags gains FLAG_OVERFLOW (a statement saturated) and FLAG_PIVOT."""
+    item at a time. meta.flags gains FLAG_OVERFLOW (a statement saturated) and FLAG_PIVOT.
+    hold_poses (ControlStep's build): the link-pose inputs no tail program reads
+    (held_pose_inputs) are read from i.payload, not latched at accept, so the producer must
+    hold them from an item's acceptance until that item's result is out."""
 
-    def __init__(self, robot, lanes=DEFAULT_LANES, regfile="ram", read_ports=None, taps=True):
+    def __init__(self, robot, lanes=DEFAULT_LANES, regfile="ram", read_ports=None, taps=True,
+                 hold_poses=False):
         self.program = model.build_program(robot)
         spec = model.unit_spec(self.program)
         # taps: every exposed register leaves in o (the testbenches compare J, M, Lambda, hx,
@@ -69,6 +73,23 @@ class TaskSpaceUnit(DataflowUnit):
         super().__init__(spec, len(spec.programs), self.program.inputs, outs,
                          lanes=lanes, overlap=False, allocate=True, regfile=regfile,
                          lane_priority=priority, read_ports=read_ports)
+        if hold_poses:
+            self.stable_inputs = frozenset(held_pose_inputs(self.sched, robot.n, self.lanes))
+
+
+def held_pose_inputs(sched, n, mac_lanes) -> list:
+    """The link-pose inputs no tail program reads (TAIL onwards: golden.fixed.taskspace.
+    control_step): TaskSpaceUnit(hold_poses=True) reads them from its input port instead of
+    latching them. ControlStep holds its gathered poses from one step's gather to the next
+    one's, and the next step is gathered only after it has entered the dataflow part, which
+    it does once this step's tail has taken the dataflow result, that is after every item
+    before the tail (the only ones that read these) has run: so they stay put while read."""
+    from hw.datapath.regfile import registers_read
+    tail = set().union(*(registers_read(sched, k, mac_lanes)
+                         for k in range(model.TAIL, len(sched.slots))))
+    index = {r: k for k, r in enumerate(sched.registers)}
+    poses = [f for i in range(n) for f in [*sum(model.link_R(i), []), *model.link_p(i)]]
+    return [f for f in poses if index[f] not in tail]
 
 
 def step_layout(n):
@@ -133,7 +154,9 @@ class ControlStep(wiring.Component):
         # read_ports: the J^T-copy ablation of the task-space register file (TaskSpaceUnit);
         # taps: result.regs holds every exposed task-space register (False: tau, gravity and
         # Lambda's diagonal only, what the accelerator behind the host bus needs)
-        self.tsu = TaskSpaceUnit(consts.robot, ts_lanes, read_ports=read_ports, taps=taps)
+        # hold_poses: the link poses gathered here are read in place, not copied again
+        self.tsu = TaskSpaceUnit(consts.robot, ts_lanes, read_ports=read_ports, taps=taps,
+                                 hold_poses=True)
         super().__init__({
             "steps": In(stream.Signature(step_layout(self.n))),
             "result": Out(stream.Signature(step_result_layout(self.tsu))),
