@@ -158,7 +158,7 @@ def choose_regfile(spec, overlap, **options) -> str:
     flip-flop file's (the same overlap decision, and no program with more issue slots or more
     cycles to the next item), else "ff". options: plan_schedule's. The RAM file is the
     smaller one (the flip-flop file's operand multiplexers span every register: per dataflow
-    unit 18-45 % fewer LUTs, docs/RESULTS.md) but its one writer lane per register lengthens
+    unit 22-44 % fewer LUTs, docs/RESULTS.md) but its one writer lane per register lengthens
     some programs; this keeps every cycle count of the flip-flop build."""
     ff, ff_over = plan_schedule(spec, "ff", overlap, **options)
     ram, ram_over = plan_schedule(spec, "ram", overlap, **options)
@@ -182,8 +182,9 @@ class DataflowUnit(wiring.Component):
     limit on distinct registers read from one bank in a slot, the J^T-copy ablation: None, the
     design, gives every reading port its own copy) or "auto" (`choose_regfile`: "ram" where it
     makes no link's program longer than "ff" does, else "ff"; `self.regfile` is the one
-    chosen). The dataflow units build with "auto": one writer lane per register lengthens
-    some of their per-link programs (up to +17 % on a UR arm's velocity pass), not all; the
+    chosen). The dataflow unit classes default to "auto" (hw.dataflow.top.Dataflow passes
+    hw.datapath.lanes.choose_regfiles' choice): one writer lane per register lengthens some of
+    their per-link programs (up to +17 % on a UR arm's velocity pass), not all; the
     task-space and trajectory units use "ram". Refuses a spec whose inputs are not all in the
     input stream, and (schedule) programs that break the carried-state rules.
     `stable_inputs` (an attribute a subclass sets, default none): input fields the producer
@@ -214,8 +215,8 @@ class DataflowUnit(wiring.Component):
             regfile = choose_regfile(spec, overlap, **options)
         self.regfile = regfile
         self.sched, self.overlap = plan_schedule(spec, regfile, overlap, **options)
-        # inputs the producer holds from an item's acceptance until every item that reads
-        # them has issued its last slot: not latched, read from i.payload (a subclass sets it)
+        # inputs the producer holds from an item's acceptance until its result is out: not
+        # latched, read from i.payload (a subclass sets it; class docstring)
         self.stable_inputs = frozenset()
         self.out_widths = {f: spec.outputs[f].width for f in self.out_fields
                            if f in spec.outputs}

@@ -520,7 +520,7 @@ def choose_regfiles(robot, lanes) -> dict:
     none of the latency, the II, the cycle the last link pose leaves and the cycle the
     end-effector words leave gets later than with every unit on flip-flops (so neither the
     dataflow part nor a whole step gets slower). The LUT-RAM file is the smaller (the
-    flip-flop file's operand multiplexers span every register: 18-45 % fewer LUTs per
+    flip-flop file's operand multiplexers span every register: 22-44 % fewer LUTs per
     dataflow unit, docs/RESULTS.md). Deterministic; cached per robot and lanes."""
     ck = (robot_key(robot), tuple(tuple(lanes[u]) for u in UNITS))
     if ck not in _FILES:

@@ -89,7 +89,7 @@ def held_pose_inputs(sched, n, mac_lanes) -> list:
                          for k in range(model.TAIL, len(sched.slots))))
     index = {r: k for k, r in enumerate(sched.registers)}
     poses = [f for i in range(n) for f in [*sum(model.link_R(i), []), *model.link_p(i)]]
-    return [f for f in poses if index[f] not in tail]
+    return [f for f in poses if f in index and index[f] not in tail]
 
 
 def step_layout(n):
