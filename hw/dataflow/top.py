@@ -75,9 +75,10 @@ class Dataflow(wiring.Component):
         chosen = (choose_regfiles(consts.robot, self.lanes) if modelled
                   else dict.fromkeys(self.lanes, AUTO))
         self.regfiles = {**chosen, **(regfiles or {})}
-        self.sincos_units = (choose_sincos_units(consts.robot, self.lanes, self.regfiles)
-                             if modelled and sincos_units == AUTO else
-                             None if sincos_units == AUTO else sincos_units)
+        if sincos_units == AUTO:
+            sincos_units = (choose_sincos_units(consts.robot, self.lanes, self.regfiles)
+                            if modelled else None)
+        self.sincos_units = sincos_units
         self.pipelined = pipelined
         self.reuse = reuse
         self.fifo_depth = fifo_depth

@@ -90,8 +90,8 @@ class _Units:
 
     def timing(self, unit, lanes, regfile="ff"):
         """(lengths by link, cycles_per_link by link, overlap) of `unit` on lanes (full, const)
-        with register file `regfile` (the build's is "auto"; the search's "ff", module
-        docstring), from hw.datapath.engine.DataflowUnit (the RTL's own scheduling and overlap
+        with register file `regfile` ("ff" or "ram": the search's is "ff", the build's
+        choose_regfiles'; module docstring), from hw.datapath.engine.DataflowUnit (the RTL's own scheduling and overlap
         decision)."""
         key = (unit, tuple(lanes), regfile)
         if key not in self.memo:
@@ -510,6 +510,16 @@ def step_lanes(robot, lanes=None) -> dict:
 
 
 _FILES = {}
+_UNITS = {}
+
+
+def _units_of(robot) -> _Units:
+    """One _Units per robot (robot_key) for the choices after the lane search, so their
+    schedules and model runs are made once per process."""
+    key = robot_key(robot)
+    if key not in _UNITS:
+        _UNITS[key] = _Units(robot)
+    return _UNITS[key]
 
 
 def choose_regfiles(robot, lanes) -> dict:
@@ -524,7 +534,7 @@ def choose_regfiles(robot, lanes) -> dict:
     dataflow unit, docs/RESULTS.md). Deterministic; cached per robot and lanes."""
     ck = (robot_key(robot), tuple(tuple(lanes[u]) for u in UNITS))
     if ck not in _FILES:
-        units = _Units(robot)
+        units = _units_of(robot)
         files = {u: units.auto_regfile(u, lanes[u]) for u in UNITS}
         bound = _times(units, lanes)
         for u in UNITS:
@@ -548,7 +558,7 @@ def choose_sincos_units(robot, lanes, regfiles) -> int | None:
     pipeline model says none of the latency, the II, the cycle the last link pose leaves and
     the cycle the end-effector words leave gets later than with the pipelined SinCosUnit, or
     None (the pipelined unit) if no bank that small keeps them."""
-    units = _Units(robot)
+    units = _units_of(robot)
     bound = _times(units, lanes, regfiles)
     for count in range(1, MAX_SINCOS_UNITS + 1):
         if all(a <= b for a, b in zip(_times(units, lanes, regfiles, count), bound)):
@@ -561,7 +571,7 @@ def predict(robot, lanes=None) -> dict:
     register files choose_regfiles and the sin/cos unit choose_sincos_units give it:
     {"lanes", "regfiles", "sincos_units", "latency", "ii", "dsp"}."""
     used = dataflow_lanes(robot, lanes)
-    units = _Units(robot)
+    units = _units_of(robot)
     files = choose_regfiles(robot, used)
     bank = choose_sincos_units(robot, used, files)
     lat, ii = _times(units, used, files, bank)[:2]
