@@ -13,6 +13,8 @@ from golden.robot import load_robot
 from golden.tsctc import terms
 from hw.datapath.engine import DataflowUnit
 from hw.datapath.reciprocal import LATENCY, ReciprocalLane
+from hw.datapath.regfile import FF, Bypass
+from hw.datapath.schedule import B_REG
 from hw.taskspace.control_step import ControlStep, TaskSpaceUnit
 from sim.step import model_step, sim_configure, sim_offer, step_words
 from sim.vectors import general_arm_urdf, light_wrist_urdf
@@ -155,6 +157,50 @@ def test_the_pose_words_read_in_place_stay_put_while_an_item_reads_them():
     assert len(dut.tsu.stable_inputs) > 0
     # the words do change from step to step (the check can see a change), never inside an item
     assert seen["items"] >= 6 and len(seen["snapshots"]) > 1 and seen["changes"] == 0, seen
+    assert [r["tau"] for r in got] == [[int(x) for x in row] for row in out.tau]
+
+
+def test_the_static_bypass_takes_each_lane_result_in_the_cycle_it_is_written_back():
+    """The task-space register file's bypass is chosen by the microcode (hw/datapath/
+    regfile.py, static bypass): watched in the RTL on full and gated steps back to back, every
+    operand read that selects a lane's result does so while that lane writes the very register
+    read back, and no read of a bank happens while its lane writes that register (it would
+    read the stale word). Both cases occur, and every torque == the model."""
+    from sim.step import smooth_words
+    robot = load_robot("panda")
+    words = smooth_words(robot, 3, gate_on=True, threshold=0.004)
+    _, out = model_step(robot, words)
+    seen = {"bypass": 0, "bank": 0, "wrong": []}
+
+    async def monitor(ctx, dut):
+        tsu = dut.tsu
+        plan, lanes = tsu.plan, tsu.lane_units
+        reg_bits = max(1, (len(tsu.sched.registers) - 1).bit_length())
+        while True:
+            writing = {w: ctx.get(lane.result.payload.dst) & ((1 << reg_bits) - 1)
+                       for w, lane in enumerate(lanes) if ctx.get(lane.result.valid)}
+            for (lane, name), ins in tsu.operand_probes:
+                if not (ctx.get(lanes[lane].op.valid) and plan.groups.get((lane, name))):
+                    continue
+                if name == "a" and lane < tsu.lanes and ctx.get(ins.a_imm):
+                    continue
+                if name == "b" and ctx.get(ins.b_mode) != B_REG:
+                    continue
+                group = plan.groups[(lane, name)][ctx.get(getattr(ins, f"{name}_sel"))]
+                reg = ctx.get(getattr(ins, name))
+                if isinstance(group, Bypass):
+                    seen["bypass"] += 1
+                    if writing.get(group.lane) != reg:
+                        seen["wrong"].append(("bypass", lane, name, reg))
+                elif group != FF:
+                    seen["bank"] += 1
+                    if writing.get(group) == reg:
+                        seen["wrong"].append(("stale", lane, name, reg))
+            await ctx.tick()
+    got, dut = run_control_step(robot, words, options=words["opts"], taps=False,
+                                monitor=monitor)
+    assert dut.tsu.plan.static_bypass
+    assert seen["bypass"] > 100 and seen["bank"] > 100 and not seen["wrong"], seen
     assert [r["tau"] for r in got] == [[int(x) for x in row] for row in out.tau]
 
 

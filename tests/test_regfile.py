@@ -5,7 +5,7 @@ import pytest
 from golden.fixed.taskspace import control_step as model
 from golden.robot import load_robot
 from hw import registry
-from hw.datapath.regfile import FF, RegisterPlan, _reads
+from hw.datapath.regfile import FF, Bypass, RegisterPlan, _reads
 from hw.datapath.schedule import schedule
 
 
@@ -26,24 +26,43 @@ def test_single_writer_schedule_writes_each_register_from_one_lane(taskspace_sch
     assert inputs                                   # the inputs: written at accept only
 
 
-def test_plan_fields_address_the_register_each_microcode_word_reads(taskspace_schedule):
+@pytest.mark.parametrize("static_bypass", [False, True])
+def test_plan_fields_address_the_register_each_microcode_word_reads(taskspace_schedule,
+                                                                    static_bypass):
+    """Each word's group and address name the register it reads: an input's flip-flop, a
+    bank's word, or (static bypass) the result of the lane that writes that register."""
     sch, mac_lanes = taskspace_schedule
-    plan = RegisterPlan.of(sch, mac_lanes)
-    checked = 0
-    for prog in sch.slots:
+    plan = RegisterPlan.of(sch, mac_lanes, static_bypass=static_bypass)
+    checked, bypassed = 0, 0
+    for k, prog in enumerate(sch.slots):
         for lane, slots in enumerate(prog):
-            for ins in slots:
+            for slot, ins in enumerate(slots):
                 if ins is None:
                     continue
-                f = plan.fields(ins, lane, mac_lanes)
+                f = plan.fields(ins, lane, mac_lanes, (k, slot))
                 for (l, name), reg in _reads(ins, lane, mac_lanes):
                     group = plan.groups[(l, name)][f[f"{name}_sel"]]
                     loc = f[f"{name}_loc"]
+                    assert f[f"{name}_sel"] < 1 << plan.sel_bits
+                    if isinstance(group, Bypass):
+                        assert group.lane == sch.writer_lane(reg)
+                        bypassed += 1
+                        continue
                     where = plan.ff_read[(l, name)] if group == FF else plan.banks[group]
                     assert where[loc] == reg
                     assert loc < 1 << plan.loc_bits
                     checked += 1
     assert checked > 1000
+    assert (bypassed > 100) == static_bypass
+
+
+def test_a_static_bypass_plan_refuses_a_word_without_its_place(taskspace_schedule):
+    sch, mac_lanes = taskspace_schedule
+    plan = RegisterPlan.of(sch, mac_lanes, static_bypass=True)
+    lane, ins = next((lane, ins) for lane, slots in enumerate(sch.slots[0])
+                     for ins in slots if ins is not None)
+    with pytest.raises(ValueError, match="program, slot"):
+        plan.fields(ins, lane, mac_lanes)
 
 
 def test_banks_partition_the_written_registers_and_inputs_stay_in_flip_flops(

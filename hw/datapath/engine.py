@@ -261,7 +261,8 @@ class DataflowUnit(wiring.Component):
         sch = self.sched
         index = {r: k for k, r in enumerate(sch.registers)}
         reg_bits = max(1, (len(sch.registers) - 1).bit_length())
-        plan = (regfile.RegisterPlan.of(sch, self.lanes)
+        # one item at a time: which reads meet a write-back is fixed by the schedule
+        plan = (regfile.RegisterPlan.of(sch, self.lanes, static_bypass=not self.overlap)
                 if self.regfile == "ram" else None)
         roms, starts, prog_of_link = self._microcode(m, plan, reg_bits)
         regs = self._registers(plan, index)
@@ -288,13 +289,14 @@ class DataflowUnit(wiring.Component):
         if plan is not None:
             zero.update(plan.fields(None, 0, self.lanes))
 
-        def word(ins, lane):
+        def word(ins, lane, where):
             if not ins:
                 return zero
-            return {**asdict(ins), **(plan.fields(ins, lane, self.lanes) if plan else {})}
+            return {**asdict(ins), **(plan.fields(ins, lane, self.lanes, where) if plan else {})}
         roms = []
         for lane in range(self.lanes + len(sch.recip_formats)):
-            init = [word(ins, lane) for prog in sch.slots for ins in prog[lane]]
+            init = [word(ins, lane, (k, slot)) for k, prog in enumerate(sch.slots)
+                    for slot, ins in enumerate(prog[lane])]
             rom = memory.Memory(shape=ilay, depth=max(1, total), init=init or [zero])
             m.submodules[f"rom{lane}"] = rom
             roms.append(rom.read_port())
@@ -458,9 +460,13 @@ class DataflowUnit(wiring.Component):
         READ_SLOTS after its producer. The path is saturation -> mux -> operand register:
         no multiplier on it."""
         sch = self.sched
-        self.bank_probes = []           # (bank, port, read port) of a RAM file, for tests
+        # for tests: (bank, port, read port) and (port, microcode word) of a RAM file, the
+        # lanes and the plan
+        self.bank_probes, self.operand_probes = [], []
+        self.lane_units, self.plan = lanes, plan
         operand = (self._ff_operands(regs, lanes) if plan is None else
-                   regfile.build(m, plan, sch.width, lanes, regs, self.bank_probes))
+                   regfile.build(m, plan, sch.width, lanes, regs, self.bank_probes,
+                                 self.operand_probes))
         for lane, (rp, mac) in enumerate(zip(roms, lanes)):
             ins = rp.data
             op = mac.op.payload

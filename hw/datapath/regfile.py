@@ -28,20 +28,42 @@ carry ram_style "distributed": without it yosys mapped some of them to flip-flop
 
 Timing: microcode register -> RAM read (LUT, MUXF) -> bypass and group multiplexers -> the
 lane's operand register. `RegisterPlan` is plain Python (tests/test_regfile.py).
+
+Static bypass (`RegisterPlan.of(..., static_bypass=True)`, for a unit that runs one item at
+a time): which reads meet their register's write-back is then known from the schedule, so the
+bypass is a group of its own, "lane w's result" (`Bypass(w)`), chosen by `<p>_sel` like a
+bank, instead of an address comparator and a 2:1 multiplexer per bank and port; and a port
+that only ever takes a lane's result from the write-back needs no copy of its bank. A unit
+that overlaps items keeps the comparators: there the next item's reads may meet the previous
+item's write-back, at a cycle that depends on when the next item came.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from amaranth.hdl import Array, Const, Mux, Signal, signed, unsigned
 from amaranth.lib import memory
 
-from hw.datapath.schedule import B_REG
+from hw.datapath.schedule import B_REG, READ_SLOTS, RECIP_READ_SLOTS
 
 FF = "ff"                     # the flip-flop group of a port (inputs)
 # The microcode fields a RAM register file adds to each word, the one place they are named:
 # each operand's group (FF or a lane's bank) and address in it, the result's bank address.
 PLAN_FIELDS = ("a_sel", "a_loc", "b_sel", "b_loc", "dst_loc")
+
+
+class Bypass(NamedTuple):
+    """The operand group "lane `lane`'s result, being written back this cycle" (static
+    bypass: module docstring)."""
+    lane: int
+
+
+def _group_order(group):
+    """FF first, then the banks by lane, then the bypasses by lane (the `<port>_sel` order)."""
+    if group == FF:
+        return (0, 0)
+    return (2, group.lane) if isinstance(group, Bypass) else (1, group)
 
 
 def _bits(n: int) -> int:
@@ -55,7 +77,9 @@ class RegisterPlan:
     banks: lane -> register indices it writes (its RAM, in address order); in_ff: register
     indices held in flip-flops (inputs); groups: port -> its groups (FF and / or lanes, the
     order `<port>_sel` counts); ff_read: port -> the flip-flop registers it reads (the order
-    `<port>_loc` counts for FF); loc: register -> address in its bank."""
+    `<port>_loc` counts for FF); loc: register -> address in its bank; bypass: the reads that
+    take their lane's result off the write-back, {(program, lane, slot, "a" | "b")}, with
+    static_bypass (else empty: every bank read compares addresses with its lane's result)."""
     banks: dict
     in_ff: list
     groups: dict
@@ -63,58 +87,98 @@ class RegisterPlan:
     loc: dict
     sel_bits: int = 1
     loc_bits: int = 1
+    bypass: set = field(default_factory=set)
+    static_bypass: bool = False
 
     @classmethod
-    def of(cls, sched, mac_lanes: int):
+    def of(cls, sched, mac_lanes: int, static_bypass: bool = False):
         """The plan of `sched` (made with single_writer) for `mac_lanes` MAC lanes (then its
-        reciprocal lanes)."""
+        reciprocal lanes). static_bypass: only for a unit that runs one item at a time (no
+        other item's write-back in flight while a program issues)."""
         n_lanes = mac_lanes + len(sched.recip_formats)
         writer = {r: sched.writer_lane(r) for r in range(len(sched.registers))}
         banks = {w: [r for r in range(len(sched.registers)) if writer[r] == w]
                  for w in range(n_lanes)}
         loc = {r: k for w in banks for k, r in enumerate(banks[w])}
         in_ff = [r for r in range(len(sched.registers)) if writer[r] is None]
+        bypass = bypass_reads(sched, mac_lanes) if static_bypass else set()
         reads = {}
-        for prog in sched.slots:
+        for k, prog in enumerate(sched.slots):
             for lane, slots in enumerate(prog):
-                for ins in slots:
+                for slot, ins in enumerate(slots):
                     if ins is None:
                         continue
                     for port, reg in _reads(ins, lane, mac_lanes):
-                        reads.setdefault(port, set()).add(reg)
+                        group = _group(writer[reg], (k, lane, slot, port[1]) in bypass)
+                        reads.setdefault(port, {}).setdefault(group, set()).add(reg)
         groups, ff_read = {}, {}
-        for port, regs in sorted(reads.items()):
-            groups[port] = sorted({FF if writer[r] is None else writer[r] for r in regs},
-                                  key=lambda g: -1 if g == FF else g)
-            ff_read[port] = sorted(r for r in regs if writer[r] is None)
+        for port, by_group in sorted(reads.items()):
+            groups[port] = sorted(by_group, key=_group_order)
+            ff_read[port] = sorted(by_group.get(FF, ()))
         sel_bits = _bits(max((len(g) for g in groups.values()), default=1))
         loc_bits = _bits(max([len(b) for b in banks.values()]
                              + [len(f) for f in ff_read.values()] + [1]))
         return cls(banks=banks, in_ff=in_ff, groups=groups, ff_read=ff_read, loc=loc,
-                   sel_bits=sel_bits, loc_bits=loc_bits)
+                   sel_bits=sel_bits, loc_bits=loc_bits, bypass=bypass,
+                   static_bypass=static_bypass)
 
     def field_shapes(self) -> dict:
         """{PLAN_FIELDS name: its unsigned shape} (hw.datapath.engine.instr_layout)."""
         return {name: unsigned(self.sel_bits if name.endswith("_sel") else self.loc_bits)
                 for name in PLAN_FIELDS}
 
-    def fields(self, ins, lane: int, mac_lanes: int) -> dict:
+    def fields(self, ins, lane: int, mac_lanes: int, where=None) -> dict:
         """The PLAN_FIELDS of `ins` on `lane` (None: an idle word, all 0): a_sel, a_loc, b_sel,
-        b_loc, and dst_loc, the address its result is written at in the lane's bank."""
+        b_loc, and dst_loc, the address its result is written at in the lane's bank. where:
+        (program, slot) of the word (needed with static_bypass)."""
         out = dict.fromkeys(PLAN_FIELDS, 0)
         if ins is None:
             return out
+        if self.static_bypass and where is None:
+            raise ValueError("a static-bypass plan needs each word's (program, slot)")
         out["dst_loc"] = self.loc.get(ins.dst, 0) if ins.last else 0
         for (l, name), reg in _reads(ins, lane, mac_lanes):
-            group = FF if reg in self.ff_set else self.writer_of[reg]
+            taken = where is not None and (where[0], lane, where[1], name) in self.bypass
+            group = _group(None if reg in self.ff_set else self.writer_of[reg], taken)
             out[f"{name}_sel"] = self.groups[(l, name)].index(group)
             out[f"{name}_loc"] = (self.ff_read[(l, name)].index(reg) if group == FF
-                                  else self.loc[reg])
+                                  else 0 if isinstance(group, Bypass) else self.loc[reg])
         return out
 
     def __post_init__(self):
         self.ff_set = set(self.in_ff)
         self.writer_of = {r: w for w, regs in self.banks.items() for r in regs}
+
+
+def _group(writer, bypassed):
+    """The operand group of a read of a register written by lane `writer` (None: an input)."""
+    if writer is None:
+        return FF
+    return Bypass(writer) if bypassed else writer
+
+
+def bypass_reads(sched, mac_lanes) -> set:
+    """{(program, lane, slot, "a" | "b")}: the operand reads of `sched` whose register is being
+    written back by its lane in the cycle the read fetches it (hw/datapath/schedule.py's
+    timing: slot t fetches in cycle t + 1; a statement whose last term is in slot f is written
+    in cycle f + READ_SLOTS + 1 by a MAC lane, f + RECIP_READ_SLOTS + 1 by a reciprocal lane)."""
+    out = set()
+    for k, prog in enumerate(sched.slots):
+        written = {}                    # (lane, fetch cycle) -> register written then
+        for lane, slots in enumerate(prog):
+            recip = lane >= mac_lanes
+            for f, ins in enumerate(slots):
+                if ins is not None and (recip or ins.last):
+                    written[(lane, f + (RECIP_READ_SLOTS if recip else READ_SLOTS) + 1)] = ins.dst
+        for lane, slots in enumerate(prog):
+            for t, ins in enumerate(slots):
+                if ins is None:
+                    continue
+                for (_, name), reg in _reads(ins, lane, mac_lanes):
+                    w = sched.writer_lane(reg)
+                    if w is not None and written.get((w, t + 1)) == reg:
+                        out.add((k, lane, t, name))
+    return out
 
 
 def registers_read(sched, program: int, mac_lanes: int) -> set:
@@ -138,14 +202,17 @@ def _bank_address(tag, loc_bits):
     return tag[len(tag) - loc_bits:]
 
 
-def build(m, plan: RegisterPlan, width: int, lanes, inputs: dict, probes=None):
+def build(m, plan: RegisterPlan, width: int, lanes, inputs: dict, probes=None,
+          operand_probes=None):
     """The banks and their ports in module m. lanes: the lane components (MAC, then
     reciprocal; each has a `result` stream {value, dst}, dst the tag the engine gave the op:
     the register's index in its low reg_bits, its address in the bank (microcode dst_loc)
     above); inputs: register index -> its flip-flop Signal. Returns operand(lane, name, ins)
     -> the operand value in the cycle the microcode word `ins` (the lane's ROM data) is
     presented. probes: a list that gets (bank lane, operand port, read port) for every bank
-    read port (tests watch them: two copies of one bank read in one cycle)."""
+    read port (tests watch them: two copies of one bank read in one cycle); operand_probes:
+    one that gets (operand port, its microcode word) for every port (tests watch which group
+    a read takes: the static bypass exactly when its lane writes the register back)."""
     mems = {}
     for w, regs in plan.banks.items():
         if not regs:
@@ -166,6 +233,8 @@ def build(m, plan: RegisterPlan, width: int, lanes, inputs: dict, probes=None):
     def operand(lane, name, ins):
         port = (lane, name)
         sel, loc = getattr(ins, f"{name}_sel"), getattr(ins, f"{name}_loc")
+        if operand_probes is not None:
+            operand_probes.append((port, ins))
         values = []
         for group in plan.groups.get(port, []):
             if group == FF:
@@ -173,10 +242,16 @@ def build(m, plan: RegisterPlan, width: int, lanes, inputs: dict, probes=None):
                 values.append(Array(inputs[r] for r in regs)[loc] if len(regs) > 1
                               else inputs[regs[0]])
                 continue
+            if isinstance(group, Bypass):   # the schedule says: written back this cycle
+                values.append(lanes[group.lane].result.payload.value)
+                continue
             rp = mems[group].read_port(domain="comb")
             m.d.comb += rp.addr.eq(loc)
             if probes is not None:
                 probes.append((group, port, rp))
+            if plan.static_bypass:
+                values.append(rp.data)
+                continue
             res = lanes[group].result     # bypass: this bank's lane writing it this cycle
             hit = _bank_address(res.payload.dst, plan.loc_bits) == loc
             values.append(Mux(res.valid & hit, res.payload.value, rp.data))
