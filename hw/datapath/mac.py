@@ -165,8 +165,12 @@ class MacLane(wiring.Component):
         else:
             half = Mux(c1.shift == 0, 0, Const(1, signed(W)) << (c1.shift - 1)[:SHIFT_BITS])
         base = Mux(c1.first, half, acc)
+        # base +- aligned in one carry chain: base + (aligned ^ neg...neg) + neg, the carry-in
+        # `neg` entering as the low bit of 1 + neg below the sum (an add and a subtract behind
+        # a multiplexer cost ~185 LUT more per 48-bit lane, yosys 0.23)
+        flipped = Cat(c1.neg, aligned ^ c1.neg.replicate(W))
         with m.If(v1):
-            m.d.sync += acc.eq(Mux(c1.neg, base - aligned, base + aligned))
+            m.d.sync += acc.eq((Cat(Const(1, 1), base) + flipped)[1:])
         m.d.sync += [v2.eq(v1 & c1.last), c2.eq(c1)]
         # Output: drop the fraction (floor) and saturate to the statement's width.
         rounded = Signal(signed(W))
