@@ -416,8 +416,9 @@ def whole_step_ablation(robot, seed=1) -> list:
     """[(configuration, cycles of one step)] in amaranth.sim: the dataflow part's switches
     (no data reuse / no pipelining), the design, the design with the gate reusing every group
     (a repeated state: its second step), and the J^T copy's ablation: the task-space register
-    file's banks without copies (3 or 2 read ports each; one port cannot feed a product of two
-    registers of one bank)."""
+    file's banks with a copy per operand port that reads them, or dual-ported (the design:
+    hw.taskspace.control_step.READ_PORTS = 3 read ports each; one port cannot feed a product
+    of two registers of one bank)."""
     from golden.tsctc import terms
     rng = np.random.default_rng(seed)
     q, dq = robot.random_states(1, rng)
@@ -435,10 +436,11 @@ def whole_step_ablation(robot, seed=1) -> list:
         rows.append((name, run_spaced(robot, plain, **design)[0][0]))
     cyc, upd = run_spaced(robot, gated)
     rows.append(("the design, gate on, J, M and Lambda reused", cyc[1]))
-    # The J^T copy (hw.datapath.schedule read_ports): the design gives every operand port
-    # that reads a bank its own copy; without copies a bank is one memory with a few ports.
-    for name, ports in (("no copies: one LUT-RAM (RAM32M, 3 read ports) per bank", 3),
-                        ("no copies: one dual-ported memory per bank", 2)):
+    # The J^T copy (hw.datapath.schedule read_ports): the design gives every bank three read
+    # ports (one RAM32M / RAM64M set); read_ports=None gives every operand port that reads a
+    # bank its own copy, 2 a dual-ported memory per bank.
+    for name, ports in (("a copy of each bank per operand port that reads it", None),
+                        ("one dual-ported memory per bank", 2)):
         cyc, _ = run_spaced(robot, plain, read_ports=ports)
         cyc_gated, _ = run_spaced(robot, gated, read_ports=ports)
         rows.append((name, cyc[0]))

@@ -370,51 +370,55 @@ def test_targets_from_the_trajectory_unit_are_bit_exact():
         assert [r[f] for r in got] == [int(v) for v in out.regs[f]], f
 
 
-def _two_copy_reads(tsu):
-    """(slot, (port, register), (port, register)) of the FULL program: two operand ports read
-    two different J registers of one lane's bank in the same slot, both written well before
-    (no bypass), or None."""
+def _two_port_reads(tsu):
+    """(program, slot, (read key, register), (read key, register), plan): in the FULL or the
+    paper law's TAIL program (a full step runs both), two operand reads take two different J
+    registers of one lane's bank in the same slot, through two of its read ports (no bypass),
+    or None. A read key is (program, lane, slot, "a" | "b")."""
     from hw.datapath.regfile import RegisterPlan, _reads
     sch = tsu.sched
-    plan = RegisterPlan.of(sch, tsu.lanes)
+    plan = RegisterPlan.of(sch, tsu.lanes, static_bypass=True, read_ports=tsu.read_ports)
     j_regs = {sch.registers.index(tsu.program.resolve(x)[0]) for x in tsu.program.outputs["J"]}
-    finish = sch.finish[ts.FULL]
-    for slot in range(sch.lengths[ts.FULL]):
-        by_bank = {}
-        for lane, prog in enumerate(sch.slots[ts.FULL]):
-            ins = prog[slot]
-            if ins is None:
-                continue
-            for port, reg in _reads(ins, lane, tsu.lanes):
-                name = sch.registers[reg]
-                if reg in j_regs and finish.get(name, slot) + 4 < slot:
-                    by_bank.setdefault(plan.writer_of[reg], []).append((port, reg))
-        for reads in by_bank.values():
-            if len({r for _, r in reads}) >= 2:
-                (p1, r1), (p2, r2) = reads[0], next(x for x in reads if x[1] != reads[0][1])
-                return slot, (p1, r1), (p2, r2), plan
+    for k in (ts.FULL, ts.TAIL):
+        for slot in range(sch.lengths[k]):
+            by_bank = {}
+            for lane, prog in enumerate(sch.slots[k]):
+                ins = prog[slot]
+                if ins is None:
+                    continue
+                for (_, name), reg in _reads(ins, lane, tsu.lanes):
+                    key = (k, lane, slot, name)
+                    if reg in j_regs and key in plan.port_of:
+                        by_bank.setdefault(plan.writer_of[reg], []).append((key, reg))
+            for reads in by_bank.values():
+                if len({r for _, r in reads}) >= 2:
+                    first = reads[0]
+                    return k, slot, first, next(x for x in reads if x[1] != first[1]), plan
     return None
 
 
-def test_two_copies_of_a_j_bank_are_read_at_two_addresses_in_one_cycle():
-    """The separate J^T copy (paper Sec. 4.2), as the RAM register file builds it: every
-    operand port that reads a lane's bank has its own copy, written in the same pass. In the
-    FULL program two ports read two different J entries from one bank in the same slot; in the
-    RTL (amaranth.sim) both copies' read ports present those two addresses in that cycle and
-    deliver both values (== the J the step outputs). The scheduler's read_ports=1 (one port
-    per bank) cannot even feed a product of two registers of one bank (refused); with
-    read_ports=2 (a dual-ported memory per bank, the ablation) no slot reads more than two
-    registers of a bank."""
-    from hw.datapath.regfile import RegisterPlan, _reads
+def test_two_read_ports_of_a_j_bank_are_read_at_two_addresses_in_one_cycle():
+    """The separate J^T copy (paper Sec. 4.2), as the RAM register file builds it: each
+    lane's bank has READ_PORTS read ports (the three read addresses of one RAM32M / RAM64M,
+    whose LUTs are copies of the bank written in the same pass). In a full step two operand
+    ports read two different J entries from one bank in the same slot; in the RTL
+    (amaranth.sim) two of the bank's read ports present those two addresses in that cycle and
+    deliver both values (== the J the step outputs). read_ports=1 (one port per bank) cannot
+    even feed a product of two registers of one bank (refused); with read_ports=2 (a
+    dual-ported memory per bank, the ablation) no slot reads more than two registers of a
+    bank."""
+    from hw.datapath.regfile import BankPort, RegisterPlan, _reads
     robot = load_robot("panda")
     rng = np.random.default_rng(SEED + 5)
     print(f"seed {SEED + 5}")
     words = steps_for(robot, 1, rng)
-    probe = {}
     dut = ControlStep(fixed_constants(robot))
-    found = _two_copy_reads(dut.tsu)
+    found = _two_port_reads(dut.tsu)
     assert found is not None, "no slot reads two J entries of one bank"
-    slot, (p1, r1), (p2, r2), plan = found
+    program, slot, (k1, r1), (k2, r2), plan = found
+    bank = plan.writer_of[r1]
+    ports = BankPort(bank, plan.port_of[k1]), BankPort(bank, plan.port_of[k2])
+    assert ports[0] != ports[1]
     seen = {}
 
     async def bench(ctx):
@@ -427,15 +431,14 @@ def test_two_copies_of_a_j_bank_are_read_at_two_addresses_in_one_cycle():
     async def watch(ctx):
         tsu = dut.tsu
         rp = {(b, p): r for b, p, r in tsu.bank_probes}
-        bank = plan.writer_of[r1]
-        ports = rp[(bank, p1)], rp[(bank, p2)]
         accepted = None
         for cycle in range(4000):
             if accepted is None and ctx.get(tsu.i.valid) and ctx.get(tsu.i.ready) \
-                    and ctx.get(tsu.i.payload.meta.link) == ts.FULL:
+                    and ctx.get(tsu.i.payload.meta.link) == program:
                 accepted = cycle
             if accepted is not None and cycle == accepted + 1 + slot:
-                seen["reads"] = [(ctx.get(p.addr), ctx.get(p.data)) for p in ports]
+                seen["reads"] = [(ctx.get(rp[(bank, p)].addr), ctx.get(rp[(bank, p)].data))
+                                 for p in ports]
             if ctx.get(dut.result.valid):
                 seen["J"] = {r: ctx.get(getattr(dut.result.payload.regs,
                                                 dut.tsu.sched.registers[r])) for r in (r1, r2)}

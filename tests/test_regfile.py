@@ -81,3 +81,51 @@ def test_a_register_with_two_writer_lanes_is_refused_by_the_plan():
     sch = schedule(spec, full + const, full=full, allocate=True)     # no single_writer
     with pytest.raises(ValueError, match="writers"):
         RegisterPlan.of(sch, full + const)
+
+
+@pytest.fixture(scope="module", params=["panda", "ur5"])
+def shared_schedule(request):
+    """The task-space schedule with at most READ_PORTS registers read from a bank per slot."""
+    from hw.taskspace.control_step import READ_PORTS
+    spec = model.unit_spec(model.build_program(load_robot(request.param)))
+    full, const = registry.UNITS["taskspace"].lanes
+    priority = [k for k in range(len(spec.programs)) if k != model.FULL] + [model.FULL]
+    sch = schedule(spec, full + const, full=full, allocate=True, single_writer=True,
+                   lane_priority=priority, read_ports=READ_PORTS)
+    return sch, full + const, READ_PORTS
+
+
+def test_each_shared_read_port_is_addressed_at_the_register_read_through_it(shared_schedule):
+    """Shared read ports: every bank read goes through one of its bank's ports, and the word
+    of the bank's writer lane in that slot addresses that port at exactly that register."""
+    from hw.datapath.regfile import BankPort, read_address_field
+    sch, mac_lanes, ports = shared_schedule
+    plan = RegisterPlan.of(sch, mac_lanes, static_bypass=True, read_ports=ports)
+    checked, ports_used = 0, set()
+    for k, prog in enumerate(sch.slots):
+        for slot in range(sch.lengths[k]):
+            words = [plan.fields(prog[lane][slot], lane, mac_lanes, (k, slot))
+                     for lane in range(len(prog))]
+            for lane in range(len(prog)):
+                ins = prog[lane][slot]
+                if ins is None:
+                    continue
+                for (l, name), reg in _reads(ins, lane, mac_lanes):
+                    group = plan.groups[(l, name)][words[lane][f"{name}_sel"]]
+                    if group == FF or isinstance(group, Bypass):
+                        continue
+                    assert isinstance(group, BankPort) and group.lane == plan.writer_of[reg]
+                    address = words[group.lane][read_address_field(group.port)]
+                    assert plan.banks[group.lane][address] == reg
+                    ports_used.add(group.port)
+                    checked += 1
+    assert checked > 1000 and ports_used == set(range(ports))
+
+
+def test_shared_read_ports_refuse_a_slot_that_reads_more_registers_of_a_bank(
+        taskspace_schedule):
+    sch, mac_lanes = taskspace_schedule         # made without the read-port limit
+    with pytest.raises(ValueError, match="read ports"):
+        RegisterPlan.of(sch, mac_lanes, static_bypass=True, read_ports=1)
+    with pytest.raises(ValueError, match="static bypass"):
+        RegisterPlan.of(sch, mac_lanes, read_ports=3)

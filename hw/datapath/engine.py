@@ -178,9 +178,10 @@ class DataflowUnit(wiring.Component):
     UnitBuilder.recip: operands of several formats may share one, shifted onto its binary point).
     regfile: "ff" (flip-flops behind a multiplexer per operand), "ram" (LUT-RAM banks, one per
     lane: hw/datapath/regfile.py; the scheduler then keeps one writer lane per register,
-    lane_priority telling it which programs choose the lanes first; read_ports: the scheduler's
-    limit on distinct registers read from one bank in a slot, the J^T-copy ablation: None, the
-    design, gives every reading port its own copy) or "auto" (`choose_regfile`: "ram" where it
+    lane_priority telling it which programs choose the lanes first; read_ports: None gives
+    every operand port that reads a bank its own copy, k shares k read ports per bank, the
+    scheduler reading at most k distinct registers of a bank per slot; needs a unit that does
+    not overlap items) or "auto" (`choose_regfile`: "ram" where it
     makes no link's program longer than "ff" does, else "ff"; `self.regfile` is the one
     chosen). The dataflow unit classes default to "auto" (hw.dataflow.top.Dataflow passes
     hw.datapath.lanes.choose_regfiles' choice): one writer lane per register lengthens some of
@@ -214,6 +215,7 @@ class DataflowUnit(wiring.Component):
         if regfile == AUTO:
             regfile = choose_regfile(spec, overlap, **options)
         self.regfile = regfile
+        self.read_ports = read_ports
         self.sched, self.overlap = plan_schedule(spec, regfile, overlap, **options)
         # inputs the producer holds from an item's acceptance until its result is out: not
         # latched, read from i.payload (a subclass sets it; class docstring)
@@ -262,7 +264,8 @@ class DataflowUnit(wiring.Component):
         index = {r: k for k, r in enumerate(sch.registers)}
         reg_bits = max(1, (len(sch.registers) - 1).bit_length())
         # one item at a time: which reads meet a write-back is fixed by the schedule
-        plan = (regfile.RegisterPlan.of(sch, self.lanes, static_bypass=not self.overlap)
+        plan = (regfile.RegisterPlan.of(sch, self.lanes, static_bypass=not self.overlap,
+                                        read_ports=self.read_ports)
                 if self.regfile == "ram" else None)
         roms, starts, prog_of_link = self._microcode(m, plan, reg_bits)
         regs = self._registers(plan, index)
@@ -290,9 +293,10 @@ class DataflowUnit(wiring.Component):
             zero.update(plan.fields(None, 0, self.lanes))
 
         def word(ins, lane, where):
-            if not ins:
-                return zero
-            return {**asdict(ins), **(plan.fields(ins, lane, self.lanes, where) if plan else {})}
+            if plan is None:
+                return asdict(ins) if ins else zero
+            # an idle word too may address its lane's bank (shared read ports)
+            return {**(asdict(ins) if ins else zero), **plan.fields(ins, lane, self.lanes, where)}
         roms = []
         for lane in range(self.lanes + len(sch.recip_formats)):
             init = [word(ins, lane, (k, slot)) for k, prog in enumerate(sch.slots)
@@ -466,7 +470,7 @@ class DataflowUnit(wiring.Component):
         self.lane_units, self.plan = lanes, plan
         operand = (self._ff_operands(regs, lanes) if plan is None else
                    regfile.build(m, plan, sch.width, lanes, regs, self.bank_probes,
-                                 self.operand_probes))
+                                 self.operand_probes, [rp.data for rp in roms]))
         for lane, (rp, mac) in enumerate(zip(roms, lanes)):
             ins = rp.data
             op = mac.op.payload

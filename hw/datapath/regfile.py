@@ -7,8 +7,9 @@ accelerator's LUTs (docs/RESULTS.md). Here instead:
 
     bank w (one per lane w)   every register lane w writes (the scheduler's single_writer
                               rule: each register has one writer lane in every program), in a
-                              distributed RAM with lane w's write port and one asynchronous
-                              read port per operand port that ever reads the bank
+                              distributed RAM with lane w's write port and asynchronous read
+                              ports: one per operand port that ever reads the bank (copies),
+                              or a few shared by all of them (shared read ports, below)
     flip-flops                the inputs (written at accept, all in one cycle), never written
                               by a lane; and a copy of every output, written with its bank,
                               read only by the capture (all outputs in one cycle)
@@ -20,11 +21,17 @@ port reads. A bank's read takes its lane's result being written in the same cycl
 the flip-flop file did, so every cycle of the schedule is unchanged. A lane's result carries
 its bank address (microcode `dst_loc`) to the bank's write port.
 
-Each (bank, reading port) read port is a copy of the bank in LUT-RAM (yosys replicates a
-quad-port RAM32M / RAM64M per three read ports), all written in the same cycle: the paper's
-separate J^T copy, generalised, so any two reads of one bank happen in one cycle (the
-scheduler's `read_ports` limit is the ablation without copies; docs/RESULTS.md). The banks
-carry ram_style "distributed": without it yosys mapped some of them to flip-flops.
+Copies (`read_ports=None`): each (bank, reading port) read port is a copy of the bank in
+LUT-RAM (yosys replicates a quad-port RAM32M / RAM64M per three read ports), all written in
+the same cycle: the paper's separate J^T copy, generalised, so any two reads of one bank
+happen in one cycle. Shared read ports (`read_ports=k`, the scheduler then reads at most k
+distinct registers of a bank per slot; the task-space unit's k = 3, one RAM32M / RAM64M set,
+whose LUTs are themselves copies written in one pass): `share_read_ports` gives each slot's
+bank reads distinct ports, the group `BankPort(w, r)` is what an operand port selects, and
+the address of port r of bank w is the field `rd<r>_loc` of lane w's own microcode word in
+that slot (idle words too), so no address is multiplexed in the RTL. Shared ports need the
+static bypass (below). The banks carry ram_style "distributed": without it yosys mapped some
+of them to flip-flops.
 
 Timing: microcode register -> RAM read (LUT, MUXF) -> bypass and group multiplexers -> the
 lane's operand register. `RegisterPlan` is plain Python (tests/test_regfile.py).
@@ -59,11 +66,26 @@ class Bypass(NamedTuple):
     lane: int
 
 
+class BankPort(NamedTuple):
+    """The operand group "read port `port` of lane `lane`'s bank" (shared read ports: module
+    docstring); its address is that lane's microcode field `rd<port>_loc`."""
+    lane: int
+    port: int
+
+
+def read_address_field(port: int) -> str:
+    """The microcode field of a bank's shared read port `port` (in its writer lane's word)."""
+    return f"rd{port}_loc"
+
+
 def _group_order(group):
-    """FF first, then the banks by lane, then the bypasses by lane (the `<port>_sel` order)."""
+    """FF first, then the banks (or their shared ports) by lane, then the bypasses by lane
+    (the `<port>_sel` order)."""
     if group == FF:
-        return (0, 0)
-    return (2, group.lane) if isinstance(group, Bypass) else (1, group)
+        return (0, 0, 0)
+    if isinstance(group, Bypass):
+        return (2, group.lane, 0)
+    return (1, group.lane, group.port) if isinstance(group, BankPort) else (1, group, 0)
 
 
 def _bits(n: int) -> int:
@@ -79,7 +101,10 @@ class RegisterPlan:
     order `<port>_sel` counts); ff_read: port -> the flip-flop registers it reads (the order
     `<port>_loc` counts for FF); loc: register -> address in its bank; bypass: the reads that
     take their lane's result off the write-back, {(program, lane, slot, "a" | "b")}, with
-    static_bypass (else empty: every bank read compares addresses with its lane's result)."""
+    static_bypass (else empty: every bank read compares addresses with its lane's result);
+    read_ports: shared read ports per bank (None: a copy per reading port), with port_of
+    {(program, lane, slot, "a" | "b"): the bank read port that read takes} and addresses
+    {(program, slot, bank): [the address of each of its read ports then]}."""
     banks: dict
     in_ff: list
     groups: dict
@@ -89,12 +114,18 @@ class RegisterPlan:
     loc_bits: int = 1
     bypass: set = field(default_factory=set)
     static_bypass: bool = False
+    read_ports: int | None = None
+    port_of: dict = field(default_factory=dict)
+    addresses: dict = field(default_factory=dict)
 
     @classmethod
-    def of(cls, sched, mac_lanes: int, static_bypass: bool = False):
+    def of(cls, sched, mac_lanes: int, static_bypass: bool = False, read_ports=None):
         """The plan of `sched` (made with single_writer) for `mac_lanes` MAC lanes (then its
         reciprocal lanes). static_bypass: only for a unit that runs one item at a time (no
-        other item's write-back in flight while a program issues)."""
+        other item's write-back in flight while a program issues). read_ports: shared read
+        ports per bank (the schedule's own read_ports limit; needs static_bypass)."""
+        if read_ports is not None and not static_bypass:
+            raise ValueError("shared bank read ports need the static bypass")
         n_lanes = mac_lanes + len(sched.recip_formats)
         writer = {r: sched.writer_lane(r) for r in range(len(sched.registers))}
         banks = {w: [r for r in range(len(sched.registers)) if writer[r] == w]
@@ -102,6 +133,8 @@ class RegisterPlan:
         loc = {r: k for w in banks for k, r in enumerate(banks[w])}
         in_ff = [r for r in range(len(sched.registers)) if writer[r] is None]
         bypass = bypass_reads(sched, mac_lanes) if static_bypass else set()
+        port_of, addresses = ({}, {}) if read_ports is None else share_read_ports(
+            sched, mac_lanes, writer, loc, bypass, read_ports)
         reads = {}
         for k, prog in enumerate(sched.slots):
             for lane, slots in enumerate(prog):
@@ -109,7 +142,8 @@ class RegisterPlan:
                     if ins is None:
                         continue
                     for port, reg in _reads(ins, lane, mac_lanes):
-                        group = _group(writer[reg], (k, lane, slot, port[1]) in bypass)
+                        key = (k, lane, slot, port[1])
+                        group = _group(writer[reg], key in bypass, port_of.get(key))
                         reads.setdefault(port, {}).setdefault(group, set()).add(reg)
         groups, ff_read = {}, {}
         for port, by_group in sorted(reads.items()):
@@ -120,29 +154,41 @@ class RegisterPlan:
                              + [len(f) for f in ff_read.values()] + [1]))
         return cls(banks=banks, in_ff=in_ff, groups=groups, ff_read=ff_read, loc=loc,
                    sel_bits=sel_bits, loc_bits=loc_bits, bypass=bypass,
-                   static_bypass=static_bypass)
+                   static_bypass=static_bypass, read_ports=read_ports, port_of=port_of,
+                   addresses=addresses)
+
+    @property
+    def field_names(self) -> tuple:
+        """PLAN_FIELDS, then (shared read ports) each read port's address field."""
+        return PLAN_FIELDS + tuple(read_address_field(r) for r in range(self.read_ports or 0))
 
     def field_shapes(self) -> dict:
-        """{PLAN_FIELDS name: its unsigned shape} (hw.datapath.engine.instr_layout)."""
+        """{field_names name: its unsigned shape} (hw.datapath.engine.instr_layout)."""
         return {name: unsigned(self.sel_bits if name.endswith("_sel") else self.loc_bits)
-                for name in PLAN_FIELDS}
+                for name in self.field_names}
 
     def fields(self, ins, lane: int, mac_lanes: int, where=None) -> dict:
         """The PLAN_FIELDS of `ins` on `lane` (None: an idle word, all 0): a_sel, a_loc, b_sel,
         b_loc, and dst_loc, the address its result is written at in the lane's bank. where:
-        (program, slot) of the word (needed with static_bypass)."""
-        out = dict.fromkeys(PLAN_FIELDS, 0)
+        (program, slot) of the word (needed with static_bypass); with shared read ports the
+        word of lane w also addresses lane w's bank's read ports in that slot (an idle word
+        too)."""
+        out = dict.fromkeys(self.field_names, 0)
+        if where is not None:
+            for r, address in enumerate(self.addresses.get((*where, lane), ())):
+                out[read_address_field(r)] = address
         if ins is None:
             return out
         if self.static_bypass and where is None:
             raise ValueError("a static-bypass plan needs each word's (program, slot)")
         out["dst_loc"] = self.loc.get(ins.dst, 0) if ins.last else 0
         for (l, name), reg in _reads(ins, lane, mac_lanes):
-            taken = where is not None and (where[0], lane, where[1], name) in self.bypass
-            group = _group(None if reg in self.ff_set else self.writer_of[reg], taken)
+            key = None if where is None else (where[0], lane, where[1], name)
+            group = _group(None if reg in self.ff_set else self.writer_of[reg],
+                           key in self.bypass, self.port_of.get(key))
             out[f"{name}_sel"] = self.groups[(l, name)].index(group)
             out[f"{name}_loc"] = (self.ff_read[(l, name)].index(reg) if group == FF
-                                  else 0 if isinstance(group, Bypass) else self.loc[reg])
+                                  else self.loc[reg] if isinstance(group, int) else 0)
         return out
 
     def __post_init__(self):
@@ -150,11 +196,50 @@ class RegisterPlan:
         self.writer_of = {r: w for w, regs in self.banks.items() for r in regs}
 
 
-def _group(writer, bypassed):
-    """The operand group of a read of a register written by lane `writer` (None: an input)."""
+def _group(writer, bypassed, read_port=None):
+    """The operand group of a read of a register written by lane `writer` (None: an input),
+    taken from the write-back or (shared read ports) through bank read port `read_port`."""
     if writer is None:
         return FF
-    return Bypass(writer) if bypassed else writer
+    if bypassed:
+        return Bypass(writer)
+    return writer if read_port is None else BankPort(writer, read_port)
+
+
+def share_read_ports(sched, mac_lanes, writer, loc, bypass, read_ports):
+    """(port_of, addresses) of RegisterPlan: in every slot each bank's distinct registers
+    read (not from the write-back) get distinct read ports; a register goes to the free
+    port most of its readers already take from that bank, so that an operand port's
+    multiplexer spans few of the bank's ports. Raises ValueError where a slot reads more
+    registers of one bank than it has ports (a schedule made without that read_ports)."""
+    port_of, addresses, taken = {}, {}, {}      # taken: (operand port, bank) -> read ports
+    for k, prog in enumerate(sched.slots):
+        for slot in range(sched.lengths[k]):
+            wanted = {}                         # bank -> register -> its reads
+            for lane, slots in enumerate(prog):
+                ins = slots[slot] if slot < len(slots) else None
+                if ins is None:
+                    continue
+                for port, reg in _reads(ins, lane, mac_lanes):
+                    key = (k, lane, slot, port[1])
+                    if writer[reg] is not None and key not in bypass:
+                        wanted.setdefault(writer[reg], {}).setdefault(reg, []).append(key)
+            for bank, regs in sorted(wanted.items()):
+                if len(regs) > read_ports:
+                    raise ValueError(f"program {k} slot {slot} reads {len(regs)} registers "
+                                     f"of bank {bank}: more than its {read_ports} read ports")
+                free, address = list(range(read_ports)), [0] * read_ports
+                for reg, keys in sorted(regs.items(), key=lambda x: (-len(x[1]), x[0])):
+                    ports = [(key[1], key[3]) for key in keys]
+                    best = max(free, key=lambda r: (sum(r in taken.get((p, bank), ())
+                                                        for p in ports), -r))
+                    free.remove(best)
+                    address[best] = loc[reg]
+                    for key, p in zip(keys, ports):
+                        port_of[key] = best
+                        taken.setdefault((p, bank), set()).add(best)
+                addresses[(k, slot, bank)] = address
+    return port_of, addresses
 
 
 def bypass_reads(sched, mac_lanes) -> set:
@@ -203,7 +288,7 @@ def _bank_address(tag, loc_bits):
 
 
 def build(m, plan: RegisterPlan, width: int, lanes, inputs: dict, probes=None,
-          operand_probes=None):
+          operand_probes=None, words=None):
     """The banks and their ports in module m. lanes: the lane components (MAC, then
     reciprocal; each has a `result` stream {value, dst}, dst the tag the engine gave the op:
     the register's index in its low reg_bits, its address in the bank (microcode dst_loc)
@@ -212,8 +297,10 @@ def build(m, plan: RegisterPlan, width: int, lanes, inputs: dict, probes=None,
     presented. probes: a list that gets (bank lane, operand port, read port) for every bank
     read port (tests watch them: two copies of one bank read in one cycle); operand_probes:
     one that gets (operand port, its microcode word) for every port (tests watch which group
-    a read takes: the static bypass exactly when its lane writes the register back)."""
-    mems = {}
+    a read takes: the static bypass exactly when its lane writes the register back); words:
+    every lane's microcode word (shared read ports: lane w's addresses bank w's ports; probes
+    then get (bank lane, BankPort, read port))."""
+    mems, shared = {}, {}
     for w, regs in plan.banks.items():
         if not regs:
             continue
@@ -229,6 +316,14 @@ def build(m, plan: RegisterPlan, width: int, lanes, inputs: dict, probes=None,
         m.d.comb += [wp.addr.eq(_bank_address(res.payload.dst, plan.loc_bits)),
                      wp.data.eq(res.payload.value), wp.en.eq(res.valid)]
         mems[w] = mem
+        used = {g for gs in plan.groups.values() for g in gs
+                if isinstance(g, BankPort) and g.lane == w}
+        for group in sorted(used):
+            rp = mem.read_port(domain="comb")
+            m.d.comb += rp.addr.eq(getattr(words[w], read_address_field(group.port)))
+            shared[group] = rp
+            if probes is not None:
+                probes.append((w, group, rp))
 
     def operand(lane, name, ins):
         port = (lane, name)
@@ -244,6 +339,9 @@ def build(m, plan: RegisterPlan, width: int, lanes, inputs: dict, probes=None,
                 continue
             if isinstance(group, Bypass):   # the schedule says: written back this cycle
                 values.append(lanes[group.lane].result.payload.value)
+                continue
+            if isinstance(group, BankPort):
+                values.append(shared[group].data)
                 continue
             rp = mems[group].read_port(domain="comb")
             m.d.comb += rp.addr.eq(loc)

@@ -34,6 +34,10 @@ from hw.taskspace.trajectory import TARGET_WORDS, TrajectoryUnit, segment_layout
 # (full lanes, constant lanes) of the task-space unit, from hw.registry (its docstring
 # counts the DSP48E1), plus one reciprocal lane (hw.datapath.reciprocal).
 DEFAULT_LANES = registry.UNITS["taskspace"].lanes
+# Read ports of each task-space register bank (hw/datapath/regfile.py, shared read ports): the
+# three read addresses of one RAM32M / RAM64M, so a bank is one set of LUT-RAM instead of a
+# copy per operand port that reads it (docs/RESULTS.md: +1 cycle on a full step, -8k LUT-RAM).
+READ_PORTS = 3
 
 
 class TaskSpaceUnit(DataflowUnit):
@@ -50,12 +54,14 @@ class TaskSpaceUnit(DataflowUnit):
     item writes only its program's inputs and yields an output item (the tail's carries the step's
     results). Latency of item k: sched.lengths[k] + LAT_SLOTS + 1 cycles from accept to o.valid; one
     item at a time. meta.flags gains FLAG_OVERFLOW (a statement saturated) and FLAG_PIVOT.
+    read_ports: read ports per register bank (READ_PORTS, or None: a copy of each bank per
+    operand port that reads it; hw/datapath/regfile.py).
     hold_poses (ControlStep's build): the link-pose inputs no tail program reads
     (held_pose_inputs) are read from i.payload, not latched at accept, so the producer must
     hold them from an item's acceptance until that item's result is out."""
 
-    def __init__(self, robot, lanes=DEFAULT_LANES, regfile="ram", read_ports=None, taps=True,
-                 hold_poses=False):
+    def __init__(self, robot, lanes=DEFAULT_LANES, regfile="ram", read_ports=READ_PORTS,
+                 taps=True, hold_poses=False):
         self.program = model.build_program(robot)
         spec = model.unit_spec(self.program)
         # taps: every exposed register leaves in o (the testbenches compare J, M, Lambda, hx,
@@ -145,13 +151,14 @@ class ControlStep(wiring.Component):
     """
 
     def __init__(self, consts, lanes=None, ts_lanes=DEFAULT_LANES, pipelined=True, reuse=True,
-                 read_ports=None, taps=True):
+                 read_ports=READ_PORTS, taps=True):
         self.consts = consts
         self.n = consts.n
         # pipelined / reuse: the dataflow part's ablation switches (hw/dataflow/top.py)
         self.dataflow = Dataflow(consts, lanes=step_lanes(consts.robot, lanes),
                                  pipelined=pipelined, reuse=reuse)
-        # read_ports: the J^T-copy ablation of the task-space register file (TaskSpaceUnit);
+        # read_ports: read ports per task-space bank (TaskSpaceUnit; None: a copy of each
+        # bank per operand port that reads it, the J^T-copy ablation's other side);
         # taps: result.regs holds every exposed task-space register (False: tau, gravity and
         # Lambda's diagonal only, what the accelerator behind the host bus needs)
         # hold_poses: the link poses gathered here are read in place, not copied again
