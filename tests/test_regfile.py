@@ -9,14 +9,20 @@ from hw.datapath.regfile import FF, Bypass, RegisterPlan, _reads
 from hw.datapath.schedule import schedule
 
 
-@pytest.fixture(scope="module", params=["panda", "ur5"])
-def taskspace_schedule(request):
-    spec = model.unit_spec(model.build_program(load_robot(request.param)))
+def _taskspace_schedule(robot_name, read_ports=None):
+    """(schedule, MAC lanes) of the robot's task-space program, as TaskSpaceUnit makes it."""
+    spec = model.unit_spec(model.build_program(load_robot(robot_name)))
     full, const = registry.UNITS["taskspace"].lanes
     priority = [k for k in range(len(spec.programs)) if k != model.FULL] + [model.FULL]
     sch = schedule(spec, full + const, full=full, allocate=True, single_writer=True,
-                   lane_priority=priority)
+                   lane_priority=priority, read_ports=read_ports)
     return sch, full + const
+
+
+@pytest.fixture(scope="module", params=["panda", "ur5"])
+def taskspace_schedule(request):
+    """Without a limit on the registers read from a bank per slot (copies)."""
+    return _taskspace_schedule(request.param)
 
 
 def test_single_writer_schedule_writes_each_register_from_one_lane(taskspace_schedule):
@@ -87,12 +93,7 @@ def test_a_register_with_two_writer_lanes_is_refused_by_the_plan():
 def shared_schedule(request):
     """The task-space schedule with at most READ_PORTS registers read from a bank per slot."""
     from hw.taskspace.control_step import READ_PORTS
-    spec = model.unit_spec(model.build_program(load_robot(request.param)))
-    full, const = registry.UNITS["taskspace"].lanes
-    priority = [k for k in range(len(spec.programs)) if k != model.FULL] + [model.FULL]
-    sch = schedule(spec, full + const, full=full, allocate=True, single_writer=True,
-                   lane_priority=priority, read_ports=READ_PORTS)
-    return sch, full + const, READ_PORTS
+    return (*_taskspace_schedule(request.param, READ_PORTS), READ_PORTS)
 
 
 def test_each_shared_read_port_is_addressed_at_the_register_read_through_it(shared_schedule):
