@@ -97,8 +97,8 @@ class RegisterPlan:
     """Where each register lives and what each operand port reads (from a Schedule).
 
     banks: lane -> register indices it writes (its RAM, in address order); in_ff: register
-    indices held in flip-flops (inputs); groups: port -> its groups (FF and / or lanes, the
-    order `<port>_sel` counts); ff_read: port -> the flip-flop registers it reads (the order
+    indices held in flip-flops (inputs); groups: port -> its groups (FF, lanes' banks or
+    their shared ports `BankPort`, lanes' results `Bypass`: the order `<port>_sel` counts); ff_read: port -> the flip-flop registers it reads (the order
     `<port>_loc` counts for FF); loc: register -> address in its bank; bypass: the reads that
     take their lane's result off the write-back, {(program, lane, slot, "a" | "b")}, with
     static_bypass (else empty: every bank read compares addresses with its lane's result);
