@@ -98,8 +98,8 @@ class RegisterPlan:
 
     banks: lane -> register indices it writes (its RAM, in address order); in_ff: register
     indices held in flip-flops (inputs); groups: port -> its groups (FF, lanes' banks or
-    their shared ports `BankPort`, lanes' results `Bypass`: the order `<port>_sel` counts); ff_read: port -> the flip-flop registers it reads (the order
-    `<port>_loc` counts for FF); loc: register -> address in its bank; bypass: the reads that
+    their shared ports `BankPort`, lanes' results `Bypass`: the order `<port>_sel` counts);
+    ff_read: port -> the flip-flop registers it reads (the order `<port>_loc` counts for FF); loc: register -> address in its bank; bypass: the reads that
     take their lane's result off the write-back, {(program, lane, slot, "a" | "b")}, with
     static_bypass (else empty: every bank read compares addresses with its lane's result);
     read_ports: shared read ports per bank (None: a copy per reading port), with port_of
@@ -136,15 +136,9 @@ class RegisterPlan:
         port_of, addresses = ({}, {}) if read_ports is None else share_read_ports(
             sched, mac_lanes, writer, loc, bypass, read_ports)
         reads = {}
-        for k, prog in enumerate(sched.slots):
-            for lane, slots in enumerate(prog):
-                for slot, ins in enumerate(slots):
-                    if ins is None:
-                        continue
-                    for port, reg in _reads(ins, lane, mac_lanes):
-                        key = (k, lane, slot, port[1])
-                        group = _group(writer[reg], key in bypass, port_of.get(key))
-                        reads.setdefault(port, {}).setdefault(group, set()).add(reg)
+        for key, reg in all_reads(sched, mac_lanes):
+            group = _group(writer[reg], key in bypass, port_of.get(key))
+            reads.setdefault(key[1:4:2], {}).setdefault(group, set()).add(reg)
         groups, ff_read = {}, {}
         for port, by_group in sorted(reads.items()):
             groups[port] = sorted(by_group, key=_group_order)
@@ -212,33 +206,27 @@ def share_read_ports(sched, mac_lanes, writer, loc, bypass, read_ports):
     port most of its readers already take from that bank, so that an operand port's
     multiplexer spans few of the bank's ports. Raises ValueError where a slot reads more
     registers of one bank than it has ports (a schedule made without that read_ports)."""
+    wanted = {}                 # (program, slot, bank) -> register -> its reads (keys)
+    for key, reg in all_reads(sched, mac_lanes):
+        if writer[reg] is not None and key not in bypass:
+            place = (key[0], key[2], writer[reg])
+            wanted.setdefault(place, {}).setdefault(reg, []).append(key)
     port_of, addresses, taken = {}, {}, {}      # taken: (operand port, bank) -> read ports
-    for k, prog in enumerate(sched.slots):
-        for slot in range(sched.lengths[k]):
-            wanted = {}                         # bank -> register -> its reads
-            for lane, slots in enumerate(prog):
-                ins = slots[slot] if slot < len(slots) else None
-                if ins is None:
-                    continue
-                for port, reg in _reads(ins, lane, mac_lanes):
-                    key = (k, lane, slot, port[1])
-                    if writer[reg] is not None and key not in bypass:
-                        wanted.setdefault(writer[reg], {}).setdefault(reg, []).append(key)
-            for bank, regs in sorted(wanted.items()):
-                if len(regs) > read_ports:
-                    raise ValueError(f"program {k} slot {slot} reads {len(regs)} registers "
-                                     f"of bank {bank}: more than its {read_ports} read ports")
-                free, address = list(range(read_ports)), [0] * read_ports
-                for reg, keys in sorted(regs.items(), key=lambda x: (-len(x[1]), x[0])):
-                    ports = [(key[1], key[3]) for key in keys]
-                    best = max(free, key=lambda r: (sum(r in taken.get((p, bank), ())
-                                                        for p in ports), -r))
-                    free.remove(best)
-                    address[best] = loc[reg]
-                    for key, p in zip(keys, ports):
-                        port_of[key] = best
-                        taken.setdefault((p, bank), set()).add(best)
-                addresses[(k, slot, bank)] = address
+    for (k, slot, bank), regs in sorted(wanted.items()):
+        if len(regs) > read_ports:
+            raise ValueError(f"program {k} slot {slot} reads {len(regs)} registers of bank "
+                             f"{bank}: more than its {read_ports} read ports")
+        free, address = list(range(read_ports)), [0] * read_ports
+        for reg, keys in sorted(regs.items(), key=lambda x: (-len(x[1]), x[0])):
+            ports = [key[1:4:2] for key in keys]
+            best = max(free, key=lambda r: (sum(r in taken.get((p, bank), ())
+                                                for p in ports), -r))
+            free.remove(best)
+            address[best] = loc[reg]
+            for key, p in zip(keys, ports):
+                port_of[key] = best
+                taken.setdefault((p, bank), set()).add(best)
+        addresses[(k, slot, bank)] = address
     return port_of, addresses
 
 
@@ -255,21 +243,27 @@ def bypass_reads(sched, mac_lanes) -> set:
             for f, ins in enumerate(slots):
                 if ins is not None and (recip or ins.last):
                     written[(lane, f + (RECIP_READ_SLOTS if recip else READ_SLOTS) + 1)] = ins.dst
-        for lane, slots in enumerate(prog):
-            for t, ins in enumerate(slots):
-                if ins is None:
-                    continue
-                for (_, name), reg in _reads(ins, lane, mac_lanes):
-                    w = sched.writer_lane(reg)
-                    if w is not None and written.get((w, t + 1)) == reg:
-                        out.add((k, lane, t, name))
+        for key, reg in all_reads(sched, mac_lanes, programs=[k]):
+            w = sched.writer_lane(reg)
+            if w is not None and written.get((w, key[2] + 1)) == reg:
+                out.add(key)
     return out
 
 
 def registers_read(sched, program: int, mac_lanes: int) -> set:
     """The register indices `program` of `sched` reads (every operand port of every word)."""
-    return {reg for lane, slots in enumerate(sched.slots[program]) for ins in slots
-            if ins is not None for _, reg in _reads(ins, lane, mac_lanes)}
+    return {reg for _, reg in all_reads(sched, mac_lanes, programs=[program])}
+
+
+def all_reads(sched, mac_lanes, programs=None):
+    """Every operand read of `sched` (of `programs`, default all): ((program, lane, slot,
+    "a" | "b"), register), the key RegisterPlan's bypass and port_of use."""
+    for k in range(len(sched.slots)) if programs is None else programs:
+        for lane, slots in enumerate(sched.slots[k]):
+            for slot, ins in enumerate(slots):
+                if ins is not None:
+                    for (_, name), reg in _reads(ins, lane, mac_lanes):
+                        yield (k, lane, slot, name), reg
 
 
 def _reads(ins, lane, mac_lanes):

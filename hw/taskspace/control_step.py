@@ -22,6 +22,7 @@ from golden.fixed.datapath.formats import FLAG_BITS, WORD
 from hw import registry
 from hw.dataflow.top import POSE_WORDS, Dataflow
 from hw.datapath.engine import DataflowUnit
+from hw.datapath.regfile import registers_read
 from hw.datapath.lanes import step_lanes
 from hw.taskspace.gate import COUNTER_BITS, GateUnit, factors_layout
 from hw.taskspace.output import (GROUP_BITS, STAMP_BITS, StepResult, output_stage_registers,
@@ -90,7 +91,6 @@ def held_pose_inputs(sched, n, mac_lanes) -> list:
     one's, and the next step is gathered only after it has entered the dataflow part, which
     it does once this step's tail has taken the dataflow result, that is after every item
     before the tail (the only ones that read these) has run: so they stay put while read."""
-    from hw.datapath.regfile import registers_read
     tail = set().union(*(registers_read(sched, k, mac_lanes)
                          for k in range(model.TAIL, len(sched.slots))))
     index = {r: k for k, r in enumerate(sched.registers)}
