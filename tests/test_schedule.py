@@ -93,8 +93,11 @@ def _same_operands(stmt, reads):
         a = t.a if t.kind != "c" else None
         b = t.b if t.kind in ("vv", "vr") else None
         imm = t.imm if t.kind in ("vc", "c") or (t.kind == "vr" and t.a is None) else None
-        hit = next((r for r in left if a in r[0] and b in r[1] and r[2] == imm
-                    and r[3] == int(t.neg) and r[4] == t.shl), None)
+        # a register x register product may read its operands either way round
+        # (hw.datapath.schedule puts an input on a)
+        hit = next((r for r in left if ((a in r[0] and b in r[1])
+                                        or (t.kind == "vv" and a in r[1] and b in r[0]))
+                    and r[2] == imm and r[3] == int(t.neg) and r[4] == t.shl), None)
         if hit is None:
             return False
         left.remove(hit)
@@ -146,6 +149,24 @@ def test_register_products_only_on_full_lanes_and_reciprocals_on_their_lane(pand
         for ins in filter(None, slots):
             if full <= lane < n_mac:
                 assert ins.b_mode != B_REG and not ins.recip, "register product on a const lane"
+
+
+def test_a_product_of_an_input_and_a_result_reads_the_input_on_a(panda):
+    """The b ports of the lanes then read few inputs (their multiplexers over the input
+    flip-flops shrink, hw/datapath/regfile.py); the products that read two inputs are the
+    only ones left reading an input on b."""
+    spec = ts.unit_spec(ts.build_program(panda))
+    sch = schedule(spec, 8, full=6, allocate=True, single_writer=True)
+    counts = {"input on a": 0, "input on b": 0}
+    for prog in sch.slots:
+        for slots in prog[:8]:
+            for ins in filter(None, slots):
+                if ins.a_imm or ins.b_mode != B_REG or ins.recip:
+                    continue
+                a_in, b_in = ins.a not in sch.writers, ins.b not in sch.writers
+                if a_in != b_in:
+                    counts["input on a" if a_in else "input on b"] += 1
+    assert counts["input on a"] > 100 and counts["input on b"] == 0, counts
 
 
 def test_reciprocal_result_is_not_read_before_its_latency():

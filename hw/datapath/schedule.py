@@ -334,6 +334,7 @@ class _Scheduler:
             regs, all_slots = _allocate(self.spec, regs, all_slots, finish_of, read_of,
                                         self.lanes, lanes_of if self.single_writer else None)
         writers = self._writers(all_slots)
+        all_slots = _inputs_on_a(all_slots, self.lanes, writers)
         return Schedule(registers=regs, slots=all_slots, lengths=lengths,
                         acc_width=self._accumulator_width(), banked=self.banked, width=self.width,
                         sat_widths=self.sat_widths, recip_formats=self.recip_formats,
@@ -538,6 +539,22 @@ class _Scheduler:
                         shift.append(st.shift)
                         shl.append(t.shl)
         return {lane: (max(shl), min(shift), max(shift)) for lane, (shl, shift) in ranges.items()}
+
+def _inputs_on_a(all_slots, mac_lanes, writers):
+    """The microcode with every register x register term that multiplies an input (a register
+    no lane writes) by a lane's result reading the input on a. The product is the same either
+    way; this way the b ports read few inputs, and each operand port's multiplexer over the
+    input flip-flops spans only the inputs that port reads (hw/datapath/regfile.py: in the
+    Panda's task-space unit a b port then reads 7-14 of its 148 inputs instead of 47-64, and
+    the whole step takes 3,146 fewer LUTs, docs/RESULTS.md)."""
+    def oriented(ins):
+        if (ins is None or ins.a_imm or ins.b_mode != B_REG or ins.recip
+                or ins.b in writers or ins.a not in writers):
+            return ins
+        return replace(ins, a=ins.b, b=ins.a)
+    return [[[oriented(ins) for ins in lane] if lane_no < mac_lanes else lane
+             for lane_no, lane in enumerate(prog)] for prog in all_slots]
+
 
 def _lane_hint_of(free, order, lanes, full, relabel):
     """{register name: lane} for single_writer from the unconstrained schedule `free`: each
