@@ -62,13 +62,59 @@ def test_plan_fields_address_the_register_each_microcode_word_reads(taskspace_sc
     assert (bypassed > 100) == static_bypass
 
 
-def test_a_static_bypass_plan_refuses_a_word_without_its_place(taskspace_schedule):
+@pytest.mark.parametrize("static_bypass", [False, True])
+def test_a_plan_refuses_a_word_without_its_place(taskspace_schedule, static_bypass):
+    """A word's reads are resolved per (program, slot) (the bank, and with the static bypass
+    whether the write-back serves it), so a busy word without them is refused."""
     sch, mac_lanes = taskspace_schedule
-    plan = RegisterPlan.of(sch, mac_lanes, static_bypass=True)
+    plan = RegisterPlan.of(sch, mac_lanes, static_bypass=static_bypass)
     lane, ins = next((lane, ins) for lane, slots in enumerate(sch.slots[0])
                      for ins in slots if ins is not None)
     with pytest.raises(ValueError, match="program, slot"):
         plan.fields(ins, lane, mac_lanes)
+
+
+@pytest.mark.parametrize("unit", ["pose", "acceleration", "torque"])
+def test_in_order_each_read_of_a_register_with_several_writers_takes_the_bank_of_the_write_it_meets(
+        unit):
+    """A dataflow unit's flip-flop schedule (registers written by different lanes on
+    different links) played link after link for two steps: every read of a register lands on
+    the bank that holds the value the flip-flop file would deliver (the last write landing
+    no later than the read's fetch), which read_sources names, and its plan gives each such
+    register an address in each writer's bank."""
+    import importlib
+    from hw.datapath.regfile import all_reads, read_sources
+    from hw.datapath.schedule import READ_SLOTS, RECIP_READ_SLOTS
+    from hw.datapath.lanes import dataflow_lanes
+    robot = load_robot("panda")
+    spec = importlib.import_module(registry.UNITS[unit].model).unit(robot)
+    full, const = dataflow_lanes(robot)[unit]
+    sch = schedule(spec, full + const, full=full, overlap=False)
+    lanes = full + const
+    several = {r for r, w in sch.writers.items() if len(w) > 1}
+    assert several, "no register with several writers: nothing to show"
+    source = read_sources(sch, lanes, in_order=True)
+    events, start = [], 0
+    for step in range(2):
+        for k, prog in enumerate(sch.slots):
+            for lane, slots in enumerate(prog):
+                lat = RECIP_READ_SLOTS if lane >= lanes else READ_SLOTS
+                for f, ins in enumerate(slots):
+                    if ins is not None and (lane >= lanes or ins.last):
+                        events.append((start + f + lat + 1, 0, ("write", lane, ins.dst)))
+            for key, reg in all_reads(sch, lanes, programs=[k]):
+                events.append((start + key[2] + 1, 1, ("read", key, reg)))
+            start += sch.lengths[k] + READ_SLOTS + 2        # the next link after the drain
+    latest, bank, checked = {}, {}, 0      # reg -> write number; (lane, reg) -> write number
+    for n, (_, _, ev) in enumerate(sorted(events, key=lambda e: e[:2])):
+        if ev[0] == "write":
+            latest[ev[2]] = bank[(ev[1], ev[2])] = n
+        elif ev[2] in several and ev[2] in latest:
+            assert bank.get((source[ev[1]], ev[2])) == latest[ev[2]], ev
+            checked += 1
+    assert checked > 10
+    plan = RegisterPlan.of(sch, lanes, in_order=True)
+    assert all((r, w) in plan.loc for r in several for w in sch.writers[r])
 
 
 def test_banks_partition_the_written_registers_and_inputs_stay_in_flip_flops(

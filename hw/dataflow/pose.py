@@ -18,4 +18,4 @@ class PoseUnit(DataflowUnit):
 
     def __init__(self, robot, lanes=2, overlap=True, regfile=AUTO):
         super().__init__(model.unit(robot), robot.n, *fields.unit_fields(robot, "pose"),
-                         lanes=lanes, overlap=overlap, regfile=regfile)
+                         lanes=lanes, overlap=overlap, regfile=regfile, in_order=True)

@@ -133,12 +133,14 @@ def cycles_per_link(sched, overlap) -> list:
 
 
 def plan_schedule(spec, regfile, overlap, lanes, full, allocate=False, lane_priority=None,
-                  read_ports=None):
+                  read_ports=None, in_order=False):
     """(schedule, overlap used) of a DataflowUnit: `spec` scheduled on `lanes` lanes (`full`
-    of them full) for register file `regfile` ("ram": one writer lane per register). Overlap
-    (the next item accepted while this one drains, DataflowUnit's elaborate) needs no
-    statement writing an input register, and is used only where it shortens the unit's pass."""
-    one = regfile == "ram"
+    of them full) for register file `regfile` ("ram": one writer lane per register, unless
+    the items run the programs `in_order`, when a register may live in several lanes' banks:
+    hw.datapath.regfile.read_sources). Overlap (the next item accepted while this one drains,
+    DataflowUnit's elaborate) needs no statement writing an input register, and is used only
+    where it shortens the unit's pass."""
+    one = regfile == "ram" and not in_order
 
     def made(with_overlap):
         return schedule(spec, lanes, overlap=with_overlap, full=full, allocate=allocate,
@@ -159,7 +161,8 @@ def choose_regfile(spec, overlap, **options) -> str:
     cycles to the next item), else "ff". options: plan_schedule's. The RAM file is the
     smaller one (the flip-flop file's operand multiplexers span every register: per dataflow
     unit 22-44 % fewer LUTs, docs/RESULTS.md) but its one writer lane per register lengthens
-    some programs; this keeps every cycle count of the flip-flop build."""
+    some programs; this keeps every cycle count of the flip-flop build. With in_order the
+    RAM file takes the flip-flop file's very schedule, so it is always "ram"."""
     ff, ff_over = plan_schedule(spec, "ff", overlap, **options)
     ram, ram_over = plan_schedule(spec, "ram", overlap, **options)
     no_later = (ram_over == ff_over
@@ -178,15 +181,20 @@ class DataflowUnit(wiring.Component):
     UnitBuilder.recip: operands of several formats may share one, shifted onto its binary point).
     regfile: "ff" (flip-flops behind a multiplexer per operand), "ram" (LUT-RAM banks, one per
     lane: hw/datapath/regfile.py; the scheduler then keeps one writer lane per register,
-    lane_priority telling it which programs choose the lanes first; read_ports: None gives
+    lane_priority telling it which programs choose the lanes first, unless `in_order`: the
+    items run the programs in index order, cyclically, as the dataflow units' links do, and
+    the RAM file takes the flip-flop file's schedule, a register living in the bank of each
+    lane that writes it; read_ports: None gives
     every operand port that reads a bank its own copy, k shares k read ports per bank, the
     scheduler reading at most k distinct registers of a bank per slot; needs a unit that does
     not overlap items) or "auto" (`choose_regfile`: "ram" where it
     makes no link's program longer than "ff" does, else "ff"; `self.regfile` is the one
     chosen). The dataflow unit classes default to "auto" (hw.dataflow.top.Dataflow passes
-    hw.datapath.lanes.choose_regfiles' choice): one writer lane per register lengthens some of
-    their per-link programs (up to +17 % on a UR arm's velocity pass), not all; the
-    task-space and trajectory units use "ram". Refuses a spec whose inputs are not all in the
+    hw.datapath.lanes.choose_regfiles' choice) with in_order, so "ram" (one writer lane per
+    register had lengthened some of their per-link programs, up to +17 % on a UR arm's
+    velocity pass, and kept the pose and acceleration units on flip-flops); the task-space
+    and trajectory units use "ram" with one writer lane per register (the gate picks the
+    task-space programs a step runs, so their order is not fixed). Refuses a spec whose inputs are not all in the
     input stream, and (schedule) programs that break the carried-state rules.
     `stable_inputs` (an attribute a subclass sets, default none): input fields the producer
     keeps stable from an item's acceptance until its result is out; they are read straight
@@ -194,7 +202,8 @@ class DataflowUnit(wiring.Component):
     poses: 2,016 flip-flops)."""
 
     def __init__(self, spec, n_links, in_fields, out_fields, lanes=1, overlap=True,
-                 allocate=False, regfile="ff", lane_priority=None, read_ports=None):
+                 allocate=False, regfile="ff", lane_priority=None, read_ports=None,
+                 in_order=False):
         self.spec = spec
         self.n_links = n_links
         self.in_fields = list(in_fields)
@@ -210,8 +219,12 @@ class DataflowUnit(wiring.Component):
                              f"{REGFILES + (AUTO,)})")
         if read_ports is not None and regfile != "ram":
             raise ValueError(f"{spec.name}: read_ports limits the RAM register file's banks")
+        if in_order and read_ports is not None:
+            raise ValueError(f"{spec.name}: read_ports needs one writer lane per register, "
+                             "not in_order")
+        self.in_order = in_order
         options = dict(lanes=self.lanes, full=self.full_lanes, allocate=allocate,
-                       lane_priority=lane_priority, read_ports=read_ports)
+                       lane_priority=lane_priority, read_ports=read_ports, in_order=in_order)
         if regfile == AUTO:
             regfile = choose_regfile(spec, overlap, **options)
         self.regfile = regfile
@@ -265,7 +278,7 @@ class DataflowUnit(wiring.Component):
         reg_bits = max(1, (len(sch.registers) - 1).bit_length())
         # one item at a time: which reads meet a write-back is fixed by the schedule
         plan = (regfile.RegisterPlan.of(sch, self.lanes, static_bypass=not self.overlap,
-                                        read_ports=self.read_ports)
+                                        read_ports=self.read_ports, in_order=self.in_order)
                 if self.regfile == "ram" else None)
         roms, starts, prog_of_link = self._microcode(m, plan, reg_bits)
         regs = self._registers(plan, index)

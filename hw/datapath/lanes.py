@@ -98,7 +98,7 @@ class _Units:
             from hw.datapath.engine import DataflowUnit
             spec = self.specs[unit]
             u = DataflowUnit(spec, self.robot.n, *fields.unit_fields(self.robot, unit),
-                             lanes=tuple(lanes), overlap=True, regfile=regfile)
+                             lanes=tuple(lanes), overlap=True, regfile=regfile, in_order=True)
             u._MustUse__silence = True          # built for its schedule only
             order = list(spec.link_order)
             length = {link: u.sched.lengths[k] for k, link in enumerate(order)}
@@ -110,7 +110,8 @@ class _Units:
         """The register file `unit` on lanes chooses by itself (regfile "auto")."""
         from hw.datapath.engine import choose_regfile
         full, const = lanes
-        return choose_regfile(self.specs[unit], True, lanes=full + const, full=full)
+        return choose_regfile(self.specs[unit], True, lanes=full + const, full=full,
+                              in_order=True)
 
     def has_constant_work(self, unit):
         """Whether a constant lane can take anything: a statement without a register x

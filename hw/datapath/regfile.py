@@ -5,11 +5,15 @@ a register file of flip-flops needs a read multiplexer over every register per o
 task-space unit (478 registers of 48 bits, 18 operand ports) that multiplexer was most of the
 accelerator's LUTs (docs/RESULTS.md). Here instead:
 
-    bank w (one per lane w)   every register lane w writes (the scheduler's single_writer
-                              rule: each register has one writer lane in every program), in a
-                              distributed RAM with lane w's write port and asynchronous read
-                              ports: one per operand port that ever reads the bank (copies),
-                              or a few shared by all of them (shared read ports, below)
+    bank w (one per lane w)   every register lane w writes, in a distributed RAM with lane
+                              w's write port and asynchronous read ports: one per operand
+                              port that ever reads the bank (copies), or a few shared by all
+                              of them (shared read ports, below). A register has one writer
+                              lane (the scheduler's single_writer rule), or, in a unit whose
+                              items run its programs in order (the dataflow units' links,
+                              `in_order`), it may have several and lives in each of their
+                              banks: the schedule says which write each read meets
+                              (`read_sources`), so the microcode names that bank
     flip-flops                the inputs (written at accept, all in one cycle), never written
                               by a lane; and a copy of every output, written with its bank,
                               read only by the capture (all outputs in one cycle)
@@ -117,27 +121,32 @@ class RegisterPlan:
     read_ports: int | None = None
     port_of: dict = field(default_factory=dict)
     addresses: dict = field(default_factory=dict)
+    source: dict = field(default_factory=dict)
 
     @classmethod
-    def of(cls, sched, mac_lanes: int, static_bypass: bool = False, read_ports=None):
-        """The plan of `sched` (made with single_writer) for `mac_lanes` MAC lanes (then its
-        reciprocal lanes). static_bypass: only for a unit that runs one item at a time (no
-        other item's write-back in flight while a program issues). read_ports: shared read
-        ports per bank (the schedule's own read_ports limit; needs static_bypass)."""
+    def of(cls, sched, mac_lanes: int, static_bypass: bool = False, read_ports=None,
+           in_order: bool = False):
+        """The plan of `sched` for `mac_lanes` MAC lanes (then its reciprocal lanes).
+        static_bypass: only for a unit that runs one item at a time (no other item's
+        write-back in flight while a program issues). read_ports: shared read ports per bank
+        (the schedule's own read_ports limit; needs static_bypass). in_order: the unit's items
+        run its programs in index order, cyclically (`read_sources`: a register may then have
+        several writer lanes; without, the schedule must be made with single_writer)."""
         if read_ports is not None and not static_bypass:
             raise ValueError("shared bank read ports need the static bypass")
         n_lanes = mac_lanes + len(sched.recip_formats)
-        writer = {r: sched.writer_lane(r) for r in range(len(sched.registers))}
-        banks = {w: [r for r in range(len(sched.registers)) if writer[r] == w]
+        source = read_sources(sched, mac_lanes, in_order)
+        writers = {r: sched.writers.get(r, ()) for r in range(len(sched.registers))}
+        banks = {w: [r for r in range(len(sched.registers)) if w in writers[r]]
                  for w in range(n_lanes)}
-        loc = {r: k for w in banks for k, r in enumerate(banks[w])}
-        in_ff = [r for r in range(len(sched.registers)) if writer[r] is None]
-        bypass = bypass_reads(sched, mac_lanes) if static_bypass else set()
+        loc = {(r, w): k for w in banks for k, r in enumerate(banks[w])}
+        in_ff = [r for r in range(len(sched.registers)) if not writers[r]]
+        bypass = bypass_reads(sched, mac_lanes, source) if static_bypass else set()
         port_of, addresses = ({}, {}) if read_ports is None else share_read_ports(
-            sched, mac_lanes, writer, loc, bypass, read_ports)
+            sched, mac_lanes, source, loc, bypass, read_ports)
         reads = {}
         for key, reg in all_reads(sched, mac_lanes):
-            group = _group(writer[reg], key in bypass, port_of.get(key))
+            group = _group(source[key], key in bypass, port_of.get(key))
             reads.setdefault(key[1:4:2], {}).setdefault(group, set()).add(reg)
         groups, ff_read = {}, {}
         for port, by_group in sorted(reads.items()):
@@ -149,7 +158,7 @@ class RegisterPlan:
         return cls(banks=banks, in_ff=in_ff, groups=groups, ff_read=ff_read, loc=loc,
                    sel_bits=sel_bits, loc_bits=loc_bits, bypass=bypass,
                    static_bypass=static_bypass, read_ports=read_ports, port_of=port_of,
-                   addresses=addresses)
+                   addresses=addresses, source=source)
 
     @property
     def field_names(self) -> tuple:
@@ -164,7 +173,7 @@ class RegisterPlan:
     def fields(self, ins, lane: int, mac_lanes: int, where=None) -> dict:
         """The PLAN_FIELDS of `ins` on `lane` (None: an idle word, all 0): a_sel, a_loc, b_sel,
         b_loc, and dst_loc, the address its result is written at in the lane's bank. where:
-        (program, slot) of the word (needed with static_bypass); with shared read ports the
+        (program, slot) of the word (needed unless the word is idle); with shared read ports the
         word of lane w also addresses lane w's bank's read ports in that slot (an idle word
         too)."""
         out = dict.fromkeys(self.field_names, 0)
@@ -173,21 +182,27 @@ class RegisterPlan:
                 out[read_address_field(r)] = address
         if ins is None:
             return out
-        if self.static_bypass and where is None:
-            raise ValueError("a static-bypass plan needs each word's (program, slot)")
-        out["dst_loc"] = self.loc.get(ins.dst, 0) if ins.last else 0
+        if where is None:
+            raise ValueError("a plan needs each word's (program, slot)")
+        out["dst_loc"] = self.loc.get((ins.dst, lane), 0) if ins.last else 0
         for (l, name), reg in _reads(ins, lane, mac_lanes):
-            key = None if where is None else (where[0], lane, where[1], name)
-            group = _group(None if reg in self.ff_set else self.writer_of[reg],
-                           key in self.bypass, self.port_of.get(key))
+            key = (where[0], lane, where[1], name)
+            writer = self.source[key]
+            group = _group(writer, key in self.bypass, self.port_of.get(key))
             out[f"{name}_sel"] = self.groups[(l, name)].index(group)
             out[f"{name}_loc"] = (self.ff_read[(l, name)].index(reg) if group == FF
-                                  else self.loc[reg] if isinstance(group, int) else 0)
+                                  else self.loc[(reg, writer)] if isinstance(group, int)
+                                  else 0)
         return out
 
     def __post_init__(self):
         self.ff_set = set(self.in_ff)
-        self.writer_of = {r: w for w, regs in self.banks.items() for r in regs}
+        # the registers with one writer lane: reg -> that lane
+        written = {}
+        for w, regs in self.banks.items():
+            for r in regs:
+                written.setdefault(r, []).append(w)
+        self.writer_of = {r: ws[0] for r, ws in written.items() if len(ws) == 1}
 
 
 def _group(writer, bypassed, read_port=None):
@@ -200,7 +215,7 @@ def _group(writer, bypassed, read_port=None):
     return writer if read_port is None else BankPort(writer, read_port)
 
 
-def share_read_ports(sched, mac_lanes, writer, loc, bypass, read_ports):
+def share_read_ports(sched, mac_lanes, source, loc, bypass, read_ports):
     """(port_of, addresses) of RegisterPlan: in every slot each bank's distinct registers
     read (not from the write-back) get distinct read ports; a register goes to the free
     port most of its readers already take from that bank, so that an operand port's
@@ -208,8 +223,8 @@ def share_read_ports(sched, mac_lanes, writer, loc, bypass, read_ports):
     registers of one bank than it has ports (a schedule made without that read_ports)."""
     wanted = {}                 # (program, slot, bank) -> register -> its reads (keys)
     for key, reg in all_reads(sched, mac_lanes):
-        if writer[reg] is not None and key not in bypass:
-            place = (key[0], key[2], writer[reg])
+        if source[key] is not None and key not in bypass:
+            place = (key[0], key[2], source[key])
             wanted.setdefault(place, {}).setdefault(reg, []).append(key)
     port_of, addresses, taken = {}, {}, {}      # taken: (operand port, bank) -> read ports
     for (k, slot, bank), regs in sorted(wanted.items()):
@@ -222,7 +237,7 @@ def share_read_ports(sched, mac_lanes, writer, loc, bypass, read_ports):
             best = max(free, key=lambda r: (sum(r in taken.get((p, bank), ())
                                                 for p in ports), -r))
             free.remove(best)
-            address[best] = loc[reg]
+            address[best] = loc[(reg, bank)]
             for key, p in zip(keys, ports):
                 port_of[key] = best
                 taken.setdefault((p, bank), set()).add(best)
@@ -230,21 +245,60 @@ def share_read_ports(sched, mac_lanes, writer, loc, bypass, read_ports):
     return port_of, addresses
 
 
-def bypass_reads(sched, mac_lanes) -> set:
+def _write_cycles(sched, mac_lanes, program):
+    """{register: [(cycle, lane)]} of `program`: when each lane's result writes it (cycles
+    from the program's first slot; hw/datapath/schedule.py's timing: a statement whose last
+    term is in slot f is written in cycle f + READ_SLOTS + 1 by a MAC lane, f +
+    RECIP_READ_SLOTS + 1 by a reciprocal lane)."""
+    out = {}
+    for lane, slots in enumerate(sched.slots[program]):
+        recip = lane >= mac_lanes
+        for f, ins in enumerate(slots):
+            if ins is not None and (recip or ins.last):
+                cycle = f + (RECIP_READ_SLOTS if recip else READ_SLOTS) + 1
+                out.setdefault(ins.dst, []).append((cycle, lane))
+    return out
+
+
+def read_sources(sched, mac_lanes, in_order=False) -> dict:
+    """{(program, lane, slot, "a" | "b"): the lane whose result that read takes, None for an
+    input}: the register's one writer lane or, for a register several lanes write (a schedule
+    made without single_writer; only with in_order: programs run in index order, cyclically,
+    as a dataflow unit's links do), the lane of the write the read meets, as the flip-flop
+    file would deliver it: the last one of its own program landing no later than the read's
+    fetch (slot + 1, a write in that very cycle being bypassed), else the last write of the
+    nearest program before it. That register then lives in each writer lane's bank, and
+    each read knows from the schedule which bank holds its value."""
+    writes = [_write_cycles(sched, mac_lanes, k) for k in range(len(sched.slots))]
+    out = {}
+    for key, reg in all_reads(sched, mac_lanes):
+        lanes = sched.writers.get(reg, ())
+        if len(lanes) <= 1:
+            out[key] = lanes[0] if lanes else None
+            continue
+        if not in_order:
+            raise ValueError(f"register {sched.registers[reg]} has writers {lanes}: one bank "
+                             "per register needs single_writer, or programs run in order")
+        k, fetch = key[0], key[2] + 1
+        mine = [w for w in writes[k].get(reg, ()) if w[0] <= fetch]
+        if not mine:
+            back = (writes[(k - d) % len(writes)].get(reg) for d in range(1, len(writes) + 1))
+            mine = next(w for w in back if w)
+        out[key] = max(mine)[1]
+    return out
+
+
+def bypass_reads(sched, mac_lanes, source=None) -> set:
     """{(program, lane, slot, "a" | "b")}: the operand reads of `sched` whose register is being
-    written back by its lane in the cycle the read fetches it (hw/datapath/schedule.py's
-    timing: slot t fetches in cycle t + 1; a statement whose last term is in slot f is written
-    in cycle f + READ_SLOTS + 1 by a MAC lane, f + RECIP_READ_SLOTS + 1 by a reciprocal lane)."""
+    written back by the lane it is read from (`source`, default `read_sources`) in the cycle
+    the read fetches it (slot + 1; `_write_cycles`)."""
+    source = read_sources(sched, mac_lanes) if source is None else source
     out = set()
-    for k, prog in enumerate(sched.slots):
-        written = {}                    # (lane, fetch cycle) -> register written then
-        for lane, slots in enumerate(prog):
-            recip = lane >= mac_lanes
-            for f, ins in enumerate(slots):
-                if ins is not None and (recip or ins.last):
-                    written[(lane, f + (RECIP_READ_SLOTS if recip else READ_SLOTS) + 1)] = ins.dst
+    for k in range(len(sched.slots)):
+        written = {(lane, cycle): reg for reg, ws in _write_cycles(sched, mac_lanes, k).items()
+                   for cycle, lane in ws}
         for key, reg in all_reads(sched, mac_lanes, programs=[k]):
-            w = sched.writer_lane(reg)
+            w = source[key]
             if w is not None and written.get((w, key[2] + 1)) == reg:
                 out.add(key)
     return out
