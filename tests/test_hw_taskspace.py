@@ -450,7 +450,8 @@ def test_two_read_ports_of_a_j_bank_are_read_at_two_addresses_in_one_cycle():
     sim.add_testbench(bench)
     sim.add_testbench(watch)
     sim.run()
-    assert seen["reads"] == [(plan.loc[r1], seen["J"][r1]), (plan.loc[r2], seen["J"][r2])]
+    assert seen["reads"] == [(plan.loc[(r1, bank)], seen["J"][r1]),
+                             (plan.loc[(r2, bank)], seen["J"][r2])]
     assert seen["J"][r1] != seen["J"][r2]
     with pytest.raises(ValueError, match="cannot fetch both"):
         TaskSpaceUnit(robot, read_ports=1)._MustUse__silence = True
