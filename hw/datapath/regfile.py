@@ -217,32 +217,76 @@ def _group(writer, bypassed, read_port=None):
 
 def share_read_ports(sched, mac_lanes, source, loc, bypass, read_ports):
     """(port_of, addresses) of RegisterPlan: in every slot each bank's distinct registers
-    read (not from the write-back) get distinct read ports; a register goes to the free
-    port most of its readers already take from that bank, so that an operand port's
-    multiplexer spans few of the bank's ports. Raises ValueError where a slot reads more
-    registers of one bank than it has ports (a schedule made without that read_ports)."""
+    read (not from the write-back) get distinct read ports, chosen so that an operand port's
+    multiplexer spans few of the bank's ports: first a register goes to the free port most
+    of its readers already take from that bank, then `_fewer_port_groups` revisits each
+    slot. Raises ValueError where a slot reads more registers of one bank than it has ports
+    (a schedule made without that read_ports)."""
     wanted = {}                 # (program, slot, bank) -> register -> its reads (keys)
     for key, reg in all_reads(sched, mac_lanes):
         if source[key] is not None and key not in bypass:
             place = (key[0], key[2], source[key])
             wanted.setdefault(place, {}).setdefault(reg, []).append(key)
-    port_of, addresses, taken = {}, {}, {}      # taken: (operand port, bank) -> read ports
-    for (k, slot, bank), regs in sorted(wanted.items()):
+    chosen, taken = {}, {}      # place -> {register: port}; (operand port, bank) -> ports
+    for place, regs in sorted(wanted.items()):
+        k, slot, bank = place
         if len(regs) > read_ports:
             raise ValueError(f"program {k} slot {slot} reads {len(regs)} registers of bank "
                              f"{bank}: more than its {read_ports} read ports")
-        free, address = list(range(read_ports)), [0] * read_ports
+        free, chosen[place] = list(range(read_ports)), {}
         for reg, keys in sorted(regs.items(), key=lambda x: (-len(x[1]), x[0])):
             ports = [key[1:4:2] for key in keys]
             best = max(free, key=lambda r: (sum(r in taken.get((p, bank), ())
                                                 for p in ports), -r))
             free.remove(best)
-            address[best] = loc[(reg, bank)]
-            for key, p in zip(keys, ports):
-                port_of[key] = best
+            chosen[place][reg] = best
+            for p in ports:
                 taken.setdefault((p, bank), set()).add(best)
-        addresses[(k, slot, bank)] = address
+    _fewer_port_groups(wanted, chosen, read_ports)
+    port_of, addresses = {}, {}
+    for place, regs in chosen.items():
+        address = [0] * read_ports
+        for reg, port in regs.items():
+            address[port] = loc[(reg, place[2])]
+            for key in wanted[place][reg]:
+                port_of[key] = port
+        addresses[place] = address
     return port_of, addresses
+
+
+def _fewer_port_groups(wanted, chosen, read_ports):
+    """Local search on share_read_ports' choice (in place): each slot's bank in turn takes
+    the assignment of its registers to distinct read ports that adds the fewest (operand
+    port, bank, read port) pairs no other slot uses, the operand ports' groups (ties keep
+    it), until a whole pass changes nothing. On the Panda's task-space unit: 398 -> 377
+    groups."""
+    from itertools import permutations
+    use = {}                    # (operand port, bank, read port) -> reads through it
+
+    def count(place, assignment, d):
+        for reg, port in assignment.items():
+            for key in wanted[place][reg]:
+                g = (key[1:4:2], place[2], port)
+                use[g] = use.get(g, 0) + d
+    for place, assignment in chosen.items():
+        count(place, assignment, 1)
+    changed = True
+    while changed:
+        changed = False
+        for place in sorted(chosen):
+            regs = sorted(chosen[place])
+            count(place, chosen[place], -1)
+
+            def new_groups(ports):
+                return len({(key[1:4:2], place[2], port) for reg, port in zip(regs, ports)
+                            for key in wanted[place][reg]
+                            if not use.get((key[1:4:2], place[2], port))})
+            now = tuple(chosen[place][r] for r in regs)
+            best = min(permutations(range(read_ports), len(regs)),
+                       key=lambda ports: (new_groups(ports), ports != now))
+            if best != now:
+                chosen[place], changed = dict(zip(regs, best)), True
+            count(place, chosen[place], 1)
 
 
 def _write_cycles(sched, mac_lanes, program):
