@@ -169,6 +169,27 @@ def test_a_product_of_an_input_and_a_result_reads_the_input_on_a(panda):
     assert counts["input on a"] > 100 and counts["input on b"] == 0, counts
 
 
+@pytest.mark.parametrize("name", ["panda", "ur5"])
+def test_lane_affinity_reads_fewer_inputs_per_operand_port_and_lengthens_no_program(name):
+    """The task-space unit's schedule (TaskSpaceUnit's options) with and without lane
+    affinity: no program gets longer, and its operand ports read fewer input flip-flops in
+    all (hw.datapath.regfile.RegisterPlan.ff_read)."""
+    from hw.datapath.regfile import RegisterPlan
+    spec = ts.unit_spec(ts.build_program(load_robot(name)))
+    full, const = registry.UNITS["taskspace"].lanes
+    priority = [k for k in range(len(spec.programs)) if k != ts.FULL] + [ts.FULL]
+    inputs, lengths = {}, {}
+    for affinity in (False, True):
+        sch = schedule(spec, full + const, full=full, allocate=True, single_writer=True,
+                       lane_priority=priority, read_ports=3, lane_affinity=affinity)
+        plan = RegisterPlan.of(sch, full + const, static_bypass=True, read_ports=3)
+        inputs[affinity] = sum(len(r) for r in plan.ff_read.values())
+        lengths[affinity] = sch.lengths
+    print(f"{name}: input reads per port {inputs}, lengths {lengths}")
+    assert all(a <= b for a, b in zip(lengths[True], lengths[False]))
+    assert inputs[True] < 0.95 * inputs[False]
+
+
 def test_reciprocal_result_is_not_read_before_its_latency():
     b = UnitBuilder({"x": ts.A_TS, "a": ts.A_TS})
     b.recip("r", "x")

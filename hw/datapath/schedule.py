@@ -111,7 +111,7 @@ _PRIORITIES = (lambda start, chain, terms, k: (start, -chain, k),
 def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
              allocate: bool = False, single_writer: bool = False,
              lane_priority=None, read_ports: int | None = None,
-             _lane_hint: dict | None = None) -> Schedule:
+             lane_affinity: bool = True, _lane_hint: dict | None = None) -> Schedule:
     """List-schedule each link's statements onto `lanes` lanes (one term per lane per slot).
 
     Lanes 0 .. full-1 multiply register by register; the others (constant lanes) only register
@@ -151,17 +151,24 @@ def schedule(spec, lanes: int, overlap: bool = False, full: int | None = None,
     J^T copy, for every bank. The ablation: read_ports=3 is one LUT-RAM per bank and no copy
     (a RAM32M has three read addresses beside its write address), 2 a dual-ported memory; a
     term whose reads would exceed the limit waits, and a term that multiplies two registers
-    of one bank needs read_ports >= 2 (ValueError)."""
+    of one bank needs read_ports >= 2 (ValueError).
+
+    lane_affinity (with single_writer, the RAM register file's schedule): each program is
+    also placed preferring, among the lanes where a statement can start first, the one that
+    already reads most of its inputs (in this program or an earlier one), and that placement
+    is kept wherever no other is shorter: the operand ports' multiplexers over the input
+    flip-flops then span fewer inputs (docs/RESULTS.md)."""
     if single_writer and lanes == 1:    # one MAC lane (reciprocals have their own): holds
         single_writer = False
     if single_writer and _lane_hint is None:
         return _best_single_writer(spec, lanes, overlap, full, allocate, lane_priority,
-                                   read_ports)
+                                   read_ports, lane_affinity)
     return _Scheduler(spec, lanes, overlap, full, allocate, single_writer, read_ports,
-                      _lane_hint).run()
+                      _lane_hint, lane_affinity).run()
 
 
-def _best_single_writer(spec, lanes, overlap, full, allocate, lane_priority, read_ports):
+def _best_single_writer(spec, lanes, overlap, full, allocate, lane_priority, read_ports,
+                        lane_affinity):
     """single_writer without a lane hint: the shortest (in all) of the schedules made with
     each hint `_lane_hint_of` derives from the unconstrained schedule (schedule's docstring)."""
     free = schedule(spec, lanes, overlap, full, allocate)
@@ -172,7 +179,8 @@ def _best_single_writer(spec, lanes, overlap, full, allocate, lane_priority, rea
     for order in orders:
         for relabel in (False, True):
             hints.append(_lane_hint_of(free, order, lanes, full, relabel))
-    return min((schedule(spec, lanes, overlap, full, allocate, True, None, read_ports, h)
+    return min((schedule(spec, lanes, overlap, full, allocate, True, None, read_ports,
+                         lane_affinity, h)
                 for h in hints), key=lambda sch: sum(sch.lengths))
 
 
@@ -208,7 +216,7 @@ class _Scheduler:
     to (single_writer)."""
 
     def __init__(self, spec, lanes, overlap, full, allocate, single_writer, read_ports,
-                 lane_hint):
+                 lane_hint, lane_affinity=True):
         if read_ports is not None and (not single_writer or read_ports < 1):
             raise ValueError(f"{spec.name}: read_ports={read_ports} needs single_writer and >= 1")
         full = lanes if full is None else full
@@ -235,6 +243,12 @@ class _Scheduler:
         # single_writer: register name -> its lane (the hint where a lane every writer fits)
         self.lane_of = {name: lane for name, lane in (lane_hint or {}).items()
                         if lane in self.name_fits.get(name, ())}
+        # per program and statement: the inputs it reads; per lane: the inputs read on it
+        inputs = set(spec.inputs)
+        self.inputs_of = [[{x for t in st.terms for x in (t.a, t.b) if x in inputs}
+                           for st in p.stmts] for p in spec.programs]
+        self.lane_inputs = {}
+        self.lane_affinity = lane_affinity
 
     def _register_names(self):
         """Inputs, then every result (a carried-state source as two banks "x@0", "x@1")."""
@@ -318,9 +332,14 @@ class _Scheduler:
         prev = None                 # (finish slot per statement dst, length) of program k-1
         for kp, prog in enumerate(self.spec.programs):
             program = self._program(kp, prog, prev)
-            best = min((self._place(program, key_of) for key_of in _PRIORITIES),
-                       key=lambda r: r.length)
+            # single_writer: first the placements that prefer lanes already reading the
+            # statement's inputs (`_place`), kept where no placement is shorter
+            affine = (True, False) if self.single_writer and self.lane_affinity else (False,)
+            best = min((self._place(program, key_of, a) for a in affine
+                        for key_of in _PRIORITIES), key=lambda r: r.length)
             self._bind_lanes(program, best)
+            for k, lane in best.placed.items():
+                self.lane_inputs.setdefault(lane, set()).update(self.inputs_of[kp][k])
             self._pad_for_reciprocals(program, best)
             stmts = program.stmts
             lanes_of.append({stmts[k].dst: lane for k, lane in best.placed.items()})
@@ -403,11 +422,19 @@ class _Scheduler:
             out.append(reads)
         return out
 
-    def _place(self, program, key_of) -> _Placement:
+    def _place(self, program, key_of, affine=False) -> _Placement:
         """List-schedule program with one priority (_PRIORITIES): repeatedly the ready
         statement with the least key_of(start, chain, terms, index) goes on the lane where it
-        can start first (with read_ports: the first start its bank reads fit)."""
+        can start first (with read_ports: the first start its bank reads fit). affine: among
+        the lanes where it can start first, the one that already reads most of its inputs
+        (in this program or an earlier one): an operand port's multiplexer over the input
+        flip-flops then spans fewer of them (hw/datapath/regfile.py)."""
         stmts, deps = program.stmts, program.deps
+        inputs_of = self.inputs_of[program.kp]
+        reading = {lane: set(x) for lane, x in self.lane_inputs.items()}
+
+        def shared(lane, k):            # the statement's inputs the lane already reads
+            return len(inputs_of[k] & reading.get(lane, set())) if affine else 0
         n_lanes = self.lanes + len(self.recip_formats)
         lane_free = [0] * n_lanes
         finish, placed, ready_at = {}, {}, {}       # statement -> last slot, lane, (terms, ready)
@@ -423,7 +450,8 @@ class _Scheduler:
                 if k not in ready_at:
                     ready_at[k] = self._order_terms(program, stmts[k], finish)
                 terms, ready = ready_at[k]
-                lane = min(program.fits[k], key=lambda l: max(lane_free[l], ready))
+                lane = min(program.fits[k],
+                           key=lambda l: (max(lane_free[l], ready), -shared(l, k)))
                 start = max(lane_free[lane], ready)
                 if self.read_ports is not None:     # (reads only grow: the start only rises)
                     if k not in reads_of:
@@ -448,6 +476,7 @@ class _Scheduler:
                     for b, rs in term.items():
                         bank_reads.setdefault((b, start + n), set()).update(rs)
             placed[k] = lane
+            reading.setdefault(lane, set()).update(inputs_of[k])
         length = max(lane_free)
         for sl in lane_slots:
             sl.extend([None] * (length - len(sl)))
