@@ -174,14 +174,14 @@ def test_back_to_back_items_are_accepted_cycles_per_link_apart_and_stay_bit_exac
 
 @pytest.mark.parametrize("name", registry.names("dataflow"))
 @pytest.mark.parametrize("lanes", [3, "default"])
-@pytest.mark.parametrize("in_order", [False, True])
+@pytest.mark.parametrize("regfile", ["ram", "ram_by_link"])
 def test_unit_with_ram_register_file_matches_fixed_model_bit_exact(panda_model, name, lanes,
-                                                                   in_order):
+                                                                   regfile):
     """The LUT-RAM register file (hw/datapath/regfile.py: a bank per lane, the carried-state
     banks and the overlap's bypass included) gives the model's results bit for bit, under
-    stalls on both sides, on every dataflow unit: with one writer lane per register, and
-    in_order (the flip-flop file's schedule, a register in each of its writer lanes' banks,
-    each read from the bank of the write it meets)."""
+    stalls on both sides, on every dataflow unit: with one writer lane per register ("ram"),
+    and "ram_by_link" (the flip-flop file's schedule, a register in each of its writer lanes'
+    banks, each read from the bank of the write it meets)."""
     from hw.datapath import fields
     from hw.datapath.engine import DataflowUnit
     from hw.datapath.lanes import dataflow_lanes
@@ -190,8 +190,8 @@ def test_unit_with_ram_register_file_matches_fixed_model_bit_exact(panda_model, 
     lanes = dataflow_lanes(robot)[name] if lanes == "default" else lanes
     spec = importlib.import_module(registry.UNITS[name].model).unit(robot)
     dut = DataflowUnit(spec, robot.n, *fields.unit_fields(robot, name), lanes=lanes,
-                       regfile="ram", in_order=in_order)
-    if in_order:        # the flip-flop file's schedule: some register has several writers
+                       regfile=regfile)
+    if regfile == "ram_by_link":    # the flip-flop file's schedule: several writers?
         several = any(len(w) > 1 for w in dut.sched.writers.values())
         print(f"{name}: registers with several writer lanes: {several}")
     ins, exp = unit_items(out, name, dut.in_fields, dut.out_fields)

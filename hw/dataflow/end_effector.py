@@ -18,4 +18,4 @@ class EndEffectorUnit(DataflowUnit):
 
     def __init__(self, robot, lanes=2, overlap=True, regfile=AUTO):
         super().__init__(model.unit(robot), robot.n, *fields.unit_fields(robot, "end_effector"),
-                         lanes=lanes, overlap=overlap, regfile=regfile, in_order=True)
+                         lanes=lanes, overlap=overlap, regfile=regfile)

@@ -18,4 +18,4 @@ class ForceUnit(DataflowUnit):
 
     def __init__(self, robot, lanes=3, overlap=True, regfile=AUTO):
         super().__init__(model.unit(robot), robot.n, *fields.unit_fields(robot, "force"),
-                         lanes=lanes, overlap=overlap, regfile=regfile, in_order=True)
+                         lanes=lanes, overlap=overlap, regfile=regfile)

@@ -14,8 +14,8 @@ class PoseUnit(DataflowUnit):
     Ports (hw/datapath/engine.py): i {meta, hw.datapath.fields pose_in}, o {meta, pose_out}; one
     item per link, links 0 .. n-1; `lanes` (full, constant) MAC lanes; overlap: accept the next link
     while this one drains (where it shortens the pass); regfile: "auto"
-    (hw.datapath.engine.choose_regfile), "ff" or "ram"."""
+    (hw.datapath.engine.choose_regfile), "ff", "ram" or "ram_by_link"."""
 
     def __init__(self, robot, lanes=2, overlap=True, regfile=AUTO):
         super().__init__(model.unit(robot), robot.n, *fields.unit_fields(robot, "pose"),
-                         lanes=lanes, overlap=overlap, regfile=regfile, in_order=True)
+                         lanes=lanes, overlap=overlap, regfile=regfile)

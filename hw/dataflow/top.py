@@ -26,8 +26,9 @@ datapath is idle; reuse=False runs one link pass per consumer (hw.datapath.field
 `lanes` = {unit name: (full lanes, constant lanes)} of multiply-accumulate lanes (hw.datapath.mac):
 by default hw.datapath.lanes.choose_lanes(robot), chosen per robot within the DSP budget
 (hw/datapath/lanes.py); units given in `lanes` override it. `regfiles` = {unit name: "ff" |
-"ram" | "auto"}: each unit's register file, by default hw.datapath.lanes.choose_regfiles(robot,
-lanes) (LUT-RAM wherever no cycle gets later; "auto" in the ablation builds); units given
+"ram" | "ram_by_link" | "auto"}: each unit's register file (hw.datapath.engine.REGFILES), by
+default hw.datapath.lanes.choose_regfiles(robot, lanes) (LUT-RAM everywhere, one writer lane
+per register wherever no cycle gets later; "auto" in the ablation builds); units given
 override it. `sincos_units`: the sin/cos unit, by default ("auto")
 hw.datapath.lanes.choose_sincos_units (a SinCosBank of that many iterative CORDICs, or the
 pipelined SinCosUnit, whichever keeps every cycle; the pipelined one in the ablation builds);

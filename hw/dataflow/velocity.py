@@ -17,4 +17,4 @@ class VelocityUnit(DataflowUnit):
 
     def __init__(self, robot, lanes=1, overlap=True, regfile=AUTO):
         super().__init__(model.unit(robot), robot.n, *fields.unit_fields(robot, "velocity"),
-                         lanes=lanes, overlap=overlap, regfile=regfile, in_order=True)
+                         lanes=lanes, overlap=overlap, regfile=regfile)

@@ -59,7 +59,11 @@ from hw.datapath.schedule import B_IMM, B_REG, IDLE, LAT_SLOTS
 from hw.datapath.schedule import schedule as _schedule
 
 LINK_BITS = 4
-REGFILES = ("ram", "ff")        # LUT-RAM banks per lane (hw/datapath/regfile.py), flip-flops
+# LUT-RAM banks per lane (hw/datapath/regfile.py) with one writer lane per register, or
+# with registers the lanes write on different links (BY_LINK: only for units whose items run
+# their programs in order, the dataflow units), or flip-flops
+BY_LINK = "ram_by_link"
+REGFILES = ("ram", BY_LINK, "ff")
 AUTO = "auto"                   # either, per unit: choose_regfile
 MASK_BITS = 5
 META = data.StructLayout({"link": unsigned(LINK_BITS), "mask": unsigned(MASK_BITS),
@@ -133,14 +137,13 @@ def cycles_per_link(sched, overlap) -> list:
 
 
 def plan_schedule(spec, regfile, overlap, lanes, full, allocate=False, lane_priority=None,
-                  read_ports=None, in_order=False):
+                  read_ports=None):
     """(schedule, overlap used) of a DataflowUnit: `spec` scheduled on `lanes` lanes (`full`
-    of them full) for register file `regfile` ("ram": one writer lane per register, unless
-    the items run the programs `in_order`, when a register may live in several lanes' banks:
-    hw.datapath.regfile.read_sources). Overlap (the next item accepted while this one drains,
-    DataflowUnit's elaborate) needs no statement writing an input register, and is used only
-    where it shortens the unit's pass."""
-    one = regfile == "ram" and not in_order
+    of them full) for register file `regfile` ("ram": one writer lane per register; BY_LINK
+    and "ff": any lane may write any register). Overlap (the next item accepted while this
+    one drains, DataflowUnit's elaborate) needs no statement writing an input register, and
+    is used only where it shortens the unit's pass."""
+    one = regfile == "ram"
 
     def made(with_overlap):
         return schedule(spec, lanes, overlap=with_overlap, full=full, allocate=allocate,
@@ -155,21 +158,27 @@ def plan_schedule(spec, regfile, overlap, lanes, full, allocate=False, lane_prio
     return over, True
 
 
+def _no_later(planned, reference) -> bool:
+    """Whether the (schedule, overlap) `planned` makes no item later than `reference`: the
+    same overlap decision, and no program with more issue slots or more cycles to the next
+    item."""
+    (a, a_over), (b, b_over) = planned, reference
+    return (a_over == b_over and all(x <= y for x, y in zip(a.lengths, b.lengths))
+            and all(x <= y for x, y in zip(cycles_per_link(a, a_over),
+                                           cycles_per_link(b, b_over))))
+
+
 def choose_regfile(spec, overlap, **options) -> str:
-    """"ram" if the LUT-RAM file's schedule makes no item of the unit later than the
-    flip-flop file's (the same overlap decision, and no program with more issue slots or more
-    cycles to the next item), else "ff". options: plan_schedule's. The RAM file is the
-    smaller one (the flip-flop file's operand multiplexers span every register: per dataflow
-    unit 22-44 % fewer LUTs, docs/RESULTS.md) but its one writer lane per register lengthens
-    some programs; this keeps every cycle count of the flip-flop build. With in_order the
-    RAM file takes the flip-flop file's very schedule, so it is always "ram"."""
-    ff, ff_over = plan_schedule(spec, "ff", overlap, **options)
-    ram, ram_over = plan_schedule(spec, "ram", overlap, **options)
-    no_later = (ram_over == ff_over
-                and all(a <= b for a, b in zip(ram.lengths, ff.lengths))
-                and all(a <= b for a, b in zip(cycles_per_link(ram, ram_over),
-                                               cycles_per_link(ff, ff_over))))
-    return "ram" if no_later else "ff"
+    """"ram" if one writer lane per register makes no item of the unit later than the
+    flip-flop file's schedule (`_no_later`), else BY_LINK, which takes that very schedule
+    (for units whose items run their programs in order: the dataflow units, the only ones
+    built with "auto"). options: plan_schedule's. Both are LUT-RAM files, smaller than
+    flip-flops (whose operand multiplexers span every register: per dataflow unit 22-44 %
+    fewer LUTs, docs/RESULTS.md); "ram" is the smaller of the two (a register in one bank,
+    fewer banks per operand port) but may lengthen some programs. Every cycle count of the
+    flip-flop build is kept."""
+    return ("ram" if _no_later(plan_schedule(spec, "ram", overlap, **options),
+                               plan_schedule(spec, "ff", overlap, **options)) else BY_LINK)
 
 
 class DataflowUnit(wiring.Component):
@@ -181,20 +190,19 @@ class DataflowUnit(wiring.Component):
     UnitBuilder.recip: operands of several formats may share one, shifted onto its binary point).
     regfile: "ff" (flip-flops behind a multiplexer per operand), "ram" (LUT-RAM banks, one per
     lane: hw/datapath/regfile.py; the scheduler then keeps one writer lane per register,
-    lane_priority telling it which programs choose the lanes first, unless `in_order`: the
-    items run the programs in index order, cyclically, as the dataflow units' links do, and
-    the RAM file takes the flip-flop file's schedule, a register living in the bank of each
-    lane that writes it; read_ports: None gives
+    lane_priority telling it which programs choose the lanes first; read_ports: None gives
     every operand port that reads a bank its own copy, k shares k read ports per bank, the
     scheduler reading at most k distinct registers of a bank per slot; needs a unit that does
-    not overlap items) or "auto" (`choose_regfile`: "ram" where it
-    makes no link's program longer than "ff" does, else "ff"; `self.regfile` is the one
-    chosen). The dataflow unit classes default to "auto" (hw.dataflow.top.Dataflow passes
-    hw.datapath.lanes.choose_regfiles' choice) with in_order, so "ram" (one writer lane per
-    register had lengthened some of their per-link programs, up to +17 % on a UR arm's
-    velocity pass, and kept the pose and acceleration units on flip-flops); the task-space
-    and trajectory units use "ram" with one writer lane per register (the gate picks the
-    task-space programs a step runs, so their order is not fixed). Refuses a spec whose inputs are not all in the
+    not overlap items), BY_LINK (LUT-RAM banks with the flip-flop file's schedule: a register
+    that lanes write on different links lives in each of their banks, and each read takes
+    the bank of the write it meets, hw.datapath.regfile.read_sources; only for a unit whose
+    items run its programs in index order, cyclically, as the dataflow units' links do) or
+    "auto" (`choose_regfile`: "ram" where it makes no link's program longer than "ff" does,
+    else BY_LINK; `self.regfile` is the one chosen). The dataflow unit classes default to
+    "auto" (hw.dataflow.top.Dataflow passes hw.datapath.lanes.choose_regfiles' choice): one
+    writer lane per register lengthens some of their per-link programs (up to +17 % on a UR
+    arm's velocity pass), not all; the task-space and trajectory units use "ram" (the gate
+    picks the task-space programs a step runs, so their order is not fixed). Refuses a spec whose inputs are not all in the
     input stream, and (schedule) programs that break the carried-state rules.
     `stable_inputs` (an attribute a subclass sets, default none): input fields the producer
     keeps stable from an item's acceptance until its result is out; they are read straight
@@ -202,8 +210,7 @@ class DataflowUnit(wiring.Component):
     poses: 2,016 flip-flops)."""
 
     def __init__(self, spec, n_links, in_fields, out_fields, lanes=1, overlap=True,
-                 allocate=False, regfile="ff", lane_priority=None, read_ports=None,
-                 in_order=False):
+                 allocate=False, regfile="ff", lane_priority=None, read_ports=None):
         self.spec = spec
         self.n_links = n_links
         self.in_fields = list(in_fields)
@@ -219,12 +226,8 @@ class DataflowUnit(wiring.Component):
                              f"{REGFILES + (AUTO,)})")
         if read_ports is not None and regfile != "ram":
             raise ValueError(f"{spec.name}: read_ports limits the RAM register file's banks")
-        if in_order and read_ports is not None:
-            raise ValueError(f"{spec.name}: read_ports needs one writer lane per register, "
-                             "not in_order")
-        self.in_order = in_order
         options = dict(lanes=self.lanes, full=self.full_lanes, allocate=allocate,
-                       lane_priority=lane_priority, read_ports=read_ports, in_order=in_order)
+                       lane_priority=lane_priority, read_ports=read_ports)
         if regfile == AUTO:
             regfile = choose_regfile(spec, overlap, **options)
         self.regfile = regfile
@@ -278,8 +281,9 @@ class DataflowUnit(wiring.Component):
         reg_bits = max(1, (len(sch.registers) - 1).bit_length())
         # one item at a time: which reads meet a write-back is fixed by the schedule
         plan = (regfile.RegisterPlan.of(sch, self.lanes, static_bypass=not self.overlap,
-                                        read_ports=self.read_ports, in_order=self.in_order)
-                if self.regfile == "ram" else None)
+                                        read_ports=self.read_ports,
+                                        in_order=self.regfile == BY_LINK)
+                if self.regfile in ("ram", BY_LINK) else None)
         roms, starts, prog_of_link = self._microcode(m, plan, reg_bits)
         regs = self._registers(plan, index)
         lanes = self._mac_lanes(m, plan, reg_bits)

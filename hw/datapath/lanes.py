@@ -4,7 +4,7 @@
     dataflow_lanes(robot, lanes=None)           the lanes hw.dataflow.top.Dataflow builds with
     step_lanes(robot, lanes=None)               the dataflow lanes of a whole step (ControlStep):
                                                 the end-effector unit gets STEP_EXTRA_LANES more
-    choose_regfiles(robot, lanes)               {unit: "ff" | "ram"}: each dataflow unit's
+    choose_regfiles(robot, lanes)               {unit: "ram" | "ram_by_link"}: each dataflow unit's
                                                 register file in the pipelined build
     choose_sincos_units(robot, lanes, regfiles) its sin/cos unit: a bank of iterative
                                                 CORDICs, or None (the pipelined one)
@@ -34,7 +34,8 @@ The chooser (pure Python, deterministic, a few seconds per robot, cached per rob
    full lane to constant ones and back) and transfers between two units, keeping the budget;
    it minimises (latency, II, DSP48E1) and stops when no move improves that.
 4. The search times the units with flip-flop register files; `choose_regfiles` then puts
-   each unit's registers in LUT-RAM wherever the model says no cycle gets later, so the
+   each unit's registers in LUT-RAM with one writer lane per register wherever the model
+   says no cycle gets later, elsewhere in LUT-RAM with the flip-flop schedule, so the
    build is never slower than the search's figures, and `predict` gives the build's own (a
    RAM file's schedule takes several times longer to make: searching on it would make the
    chooser ~5x slower and, on the five arms measured, chose the same lanes).
@@ -47,6 +48,7 @@ import importlib
 from golden.fixed.datapath.formats import IMM_BITS, WORD
 from golden.numerics import dsp_cost
 from hw.datapath import fields
+from hw.datapath.engine import BY_LINK
 from hw import registry
 
 UNITS = registry.names("dataflow")          # pose velocity acceleration force torque end_eff.
@@ -90,15 +92,15 @@ class _Units:
 
     def timing(self, unit, lanes, regfile="ff"):
         """(lengths by link, cycles_per_link by link, overlap) of `unit` on lanes (full, const)
-        with register file `regfile` ("ff" or "ram": the search's is "ff", the build's
-        choose_regfiles'; module docstring), from hw.datapath.engine.DataflowUnit (the RTL's own scheduling and overlap
-        decision)."""
+        with register file `regfile` ("ff", BY_LINK (the same schedule) or "ram": the
+        search's is "ff", the build's choose_regfiles'; module docstring), from
+        hw.datapath.engine.DataflowUnit (the RTL's own scheduling and overlap decision)."""
         key = (unit, tuple(lanes), regfile)
         if key not in self.memo:
             from hw.datapath.engine import DataflowUnit
             spec = self.specs[unit]
             u = DataflowUnit(spec, self.robot.n, *fields.unit_fields(self.robot, unit),
-                             lanes=tuple(lanes), overlap=True, regfile=regfile, in_order=True)
+                             lanes=tuple(lanes), overlap=True, regfile=regfile)
             u._MustUse__silence = True          # built for its schedule only
             order = list(spec.link_order)
             length = {link: u.sched.lengths[k] for k, link in enumerate(order)}
@@ -110,8 +112,7 @@ class _Units:
         """The register file `unit` on lanes chooses by itself (regfile "auto")."""
         from hw.datapath.engine import choose_regfile
         full, const = lanes
-        return choose_regfile(self.specs[unit], True, lanes=full + const, full=full,
-                              in_order=True)
+        return choose_regfile(self.specs[unit], True, lanes=full + const, full=full)
 
     def has_constant_work(self, unit):
         """Whether a constant lane can take anything: a statement without a register x
@@ -395,7 +396,7 @@ def pipeline_cycles(n, timing, states=1, limit=100000, trace=None, sincos_units=
 
 def _evaluate(units, lanes, regfiles=None) -> tuple:
     """(latency, II, DSP48E1) of the pipelined build with `lanes` and the units' register
-    files `regfiles` ({unit: "ff" | "ram"}; None: all "ff") (the pipeline model on a burst of
+    files `regfiles` ({unit: "ff" | "ram" | BY_LINK}; None: all "ff") (the pipeline model on a burst of
     three states: the first result is the latency of a state alone, since the later states
     only ever queue behind it), memoised."""
     return _times(units, lanes, regfiles)[:2] + (lanes_dsp(lanes),)
@@ -524,22 +525,24 @@ def _units_of(robot) -> _Units:
 
 
 def choose_regfiles(robot, lanes) -> dict:
-    """{unit: "ff" | "ram"}: the register file of each dataflow unit of the pipelined build
-    with `lanes` (every unit's). Each unit starts with its own choice (regfile "auto",
-    hw.datapath.engine.choose_regfile: "ram" where no link's program gets longer); then, in
-    unit order, a unit still on flip-flops moves to LUT-RAM if the pipeline model says that
-    none of the latency, the II, the cycle the last link pose leaves and the cycle the
-    end-effector words leave gets later than with every unit on flip-flops (so neither the
-    dataflow part nor a whole step gets slower). The LUT-RAM file is the smaller (the
-    flip-flop file's operand multiplexers span every register: 22-44 % fewer LUTs per
-    dataflow unit, docs/RESULTS.md). Deterministic; cached per robot and lanes."""
+    """{unit: "ram" | BY_LINK}: the register file of each dataflow unit of the pipelined
+    build with `lanes` (every unit's), both LUT-RAM banks. Each unit starts with its own
+    choice (regfile "auto", hw.datapath.engine.choose_regfile: "ram", one writer lane per
+    register, where no link's program gets longer, else BY_LINK, the flip-flop file's
+    schedule); then, in unit order, a unit on BY_LINK moves to "ram" if the pipeline model
+    says that none of the latency, the II, the cycle the last link pose leaves and the cycle
+    the end-effector words leave gets later than with the flip-flop schedule everywhere (so
+    neither the dataflow part nor a whole step gets slower). "ram" is the smaller file (a
+    register in one bank), BY_LINK smaller than flip-flops (whose operand multiplexers span
+    every register: 22-44 % fewer LUTs per dataflow unit, docs/RESULTS.md). Deterministic;
+    cached per robot and lanes."""
     ck = (robot_key(robot), tuple(tuple(lanes[u]) for u in UNITS))
     if ck not in _FILES:
         units = _units_of(robot)
         files = {u: units.auto_regfile(u, lanes[u]) for u in UNITS}
         bound = _times(units, lanes)
         for u in UNITS:
-            if files[u] == "ff":
+            if files[u] != "ram":
                 trial = {**files, u: "ram"}
                 if all(a <= b for a, b in zip(_times(units, lanes, trial), bound)):
                     files = trial
