@@ -64,7 +64,7 @@ LINK_BITS = 4
 # their programs in order, the dataflow units), or flip-flops
 BY_LINK = "ram_by_link"
 REGFILES = ("ram", BY_LINK, "ff")
-AUTO = "auto"                   # either, per unit: choose_regfile
+AUTO = "auto"                   # "ram" or BY_LINK, per unit: choose_regfile
 MASK_BITS = 5
 META = data.StructLayout({"link": unsigned(LINK_BITS), "mask": unsigned(MASK_BITS),
                           "flags": unsigned(FLAG_BITS)})
@@ -202,8 +202,9 @@ class DataflowUnit(wiring.Component):
     "auto" (hw.dataflow.top.Dataflow passes hw.datapath.lanes.choose_regfiles' choice): one
     writer lane per register lengthens some of their per-link programs (up to +17 % on a UR
     arm's velocity pass), not all; the task-space and trajectory units use "ram" (the gate
-    picks the task-space programs a step runs, so their order is not fixed). Refuses a spec whose inputs are not all in the
-    input stream, and (schedule) programs that break the carried-state rules.
+    picks the task-space programs a step runs, so their order is not fixed). Refuses a spec
+    whose inputs are not all in the input stream, and (schedule) programs that break the
+    carried-state rules.
     `stable_inputs` (an attribute a subclass sets, default none): input fields the producer
     keeps stable from an item's acceptance until its result is out; they are read straight
     from i.payload, not latched into registers of their own (hw.taskspace.control_step's

@@ -396,9 +396,9 @@ def pipeline_cycles(n, timing, states=1, limit=100000, trace=None, sincos_units=
 
 def _evaluate(units, lanes, regfiles=None) -> tuple:
     """(latency, II, DSP48E1) of the pipelined build with `lanes` and the units' register
-    files `regfiles` ({unit: "ff" | "ram" | BY_LINK}; None: all "ff") (the pipeline model on a burst of
-    three states: the first result is the latency of a state alone, since the later states
-    only ever queue behind it), memoised."""
+    files `regfiles` ({unit: "ff" | "ram" | BY_LINK}; None: all "ff") (the pipeline model on
+    a burst of three states: the first result is the latency of a state alone, since the
+    later states only ever queue behind it), memoised."""
     return _times(units, lanes, regfiles)[:2] + (lanes_dsp(lanes),)
 
 

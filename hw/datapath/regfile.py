@@ -103,12 +103,14 @@ class RegisterPlan:
     banks: lane -> register indices it writes (its RAM, in address order); in_ff: register
     indices held in flip-flops (inputs); groups: port -> its groups (FF, lanes' banks or
     their shared ports `BankPort`, lanes' results `Bypass`: the order `<port>_sel` counts);
-    ff_read: port -> the flip-flop registers it reads (the order `<port>_loc` counts for FF); loc: register -> address in its bank; bypass: the reads that
+    ff_read: port -> the flip-flop registers it reads (the order `<port>_loc` counts for
+    FF); loc: (register, lane) -> its address in that lane's bank; bypass: the reads that
     take their lane's result off the write-back, {(program, lane, slot, "a" | "b")}, with
     static_bypass (else empty: every bank read compares addresses with its lane's result);
     read_ports: shared read ports per bank (None: a copy per reading port), with port_of
     {(program, lane, slot, "a" | "b"): the bank read port that read takes} and addresses
-    {(program, slot, bank): [the address of each of its read ports then]}."""
+    {(program, slot, bank): [the address of each of its read ports then]}; source: every
+    read's writer lane (`read_sources`, None for an input)."""
     banks: dict
     in_ff: list
     groups: dict
