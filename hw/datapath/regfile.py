@@ -10,9 +10,10 @@ accelerator's LUTs (docs/RESULTS.md). Here instead:
                               port that ever reads the bank (copies), or a few shared by all
                               of them (shared read ports, below). A register has one writer
                               lane (the scheduler's single_writer rule), or, in a unit whose
-                              items run its programs in order (the dataflow units' links,
-                              `in_order`), it may have several and lives in each of their
-                              banks: the schedule says which write each read meets
+                              items run its programs in order (the dataflow units' links:
+                              register-file kind "ram_by_link", RegisterPlan.of(in_order=
+                              True)), it may have several and lives in each of their banks:
+                              the schedule says which write each read meets
                               (`read_sources`), so the microcode names that bank
     flip-flops                the inputs (written at accept, all in one cycle), never written
                               by a lane; and a copy of every output, written with its bank,
