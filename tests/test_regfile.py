@@ -9,20 +9,24 @@ from hw.datapath.regfile import FF, Bypass, RegisterPlan, _reads
 from hw.datapath.schedule import schedule
 
 
-def _taskspace_schedule(robot_name, read_ports=None):
-    """(schedule, MAC lanes) of the robot's task-space program, as TaskSpaceUnit makes it."""
-    spec = model.unit_spec(model.build_program(load_robot(robot_name)))
+def taskspace_ram_schedule(robot, read_ports=None, lane_affinity=True):
+    """(schedule, MAC lanes) of the robot's task-space program with TaskSpaceUnit's options
+    (hw.datapath.engine.schedule: remembered per process, shared with the RTL tests)."""
+    from hw.datapath.engine import schedule as remembered
+    spec = model.unit_spec(model.build_program(robot))
     full, const = registry.UNITS["taskspace"].lanes
     priority = [k for k in range(len(spec.programs)) if k != model.FULL] + [model.FULL]
-    sch = schedule(spec, full + const, full=full, allocate=True, single_writer=True,
+    options = dict(overlap=False, full=full, allocate=True, single_writer=True,
                    lane_priority=priority, read_ports=read_ports)
-    return sch, full + const
+    if not lane_affinity:
+        options["lane_affinity"] = False
+    return remembered(spec, full + const, **options), full + const
 
 
 @pytest.fixture(scope="module", params=["panda", "ur5"])
 def taskspace_schedule(request):
     """Without a limit on the registers read from a bank per slot (copies)."""
-    return _taskspace_schedule(request.param)
+    return taskspace_ram_schedule(load_robot(request.param))
 
 
 def test_single_writer_schedule_writes_each_register_from_one_lane(taskspace_schedule):
@@ -139,7 +143,7 @@ def test_a_register_with_two_writer_lanes_is_refused_by_the_plan():
 def shared_schedule(request):
     """The task-space schedule with at most READ_PORTS registers read from a bank per slot."""
     from hw.taskspace.control_step import READ_PORTS
-    return (*_taskspace_schedule(request.param, READ_PORTS), READ_PORTS)
+    return (*taskspace_ram_schedule(load_robot(request.param), READ_PORTS), READ_PORTS)
 
 
 def test_each_shared_read_port_is_addressed_at_the_register_read_through_it(shared_schedule):

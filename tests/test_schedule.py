@@ -18,6 +18,8 @@ from golden.fixed.datapath.program import UnitBuilder, UnitSpec
 from golden.robot import load_robot
 from hw import registry
 from hw.datapath.schedule import (B_IMM, B_REG, READ_SLOTS, RECIP_READ_SLOTS, schedule)
+from hw.taskspace.control_step import READ_PORTS
+from tests.test_regfile import taskspace_ram_schedule
 
 
 @pytest.fixture(scope="module")
@@ -151,26 +153,11 @@ def test_register_products_only_on_full_lanes_and_reciprocals_on_their_lane(pand
                 assert ins.b_mode != B_REG and not ins.recip, "register product on a const lane"
 
 
-def _taskspace_ram_schedule(robot, lane_affinity=True):
-    """(schedule, MAC lanes) of the robot's task-space program with TaskSpaceUnit's options
-    (hw.datapath.engine.schedule: remembered per process, shared with the RTL tests)."""
-    from hw.datapath.engine import schedule as remembered
-    from hw.taskspace.control_step import READ_PORTS
-    spec = ts.unit_spec(ts.build_program(robot))
-    full, const = registry.UNITS["taskspace"].lanes
-    priority = [k for k in range(len(spec.programs)) if k != ts.FULL] + [ts.FULL]
-    options = dict(overlap=False, full=full, allocate=True, single_writer=True,
-                   lane_priority=priority, read_ports=READ_PORTS)
-    if not lane_affinity:
-        options["lane_affinity"] = False
-    return remembered(spec, full + const, **options), full + const
-
-
 def test_a_product_of_an_input_and_a_result_reads_the_input_on_a(panda):
     """The b ports of the lanes then read few inputs (their multiplexers over the input
     flip-flops shrink, hw/datapath/regfile.py); the products that read two inputs are the
     only ones left reading an input on b."""
-    sch, mac_lanes = _taskspace_ram_schedule(panda)
+    sch, mac_lanes = taskspace_ram_schedule(panda, READ_PORTS)
     counts = {"input on a": 0, "input on b": 0}
     for prog in sch.slots:
         for slots in prog[:mac_lanes]:
@@ -191,7 +178,7 @@ def test_lane_affinity_reads_fewer_inputs_per_operand_port_and_lengthens_no_prog
     from hw.datapath.regfile import RegisterPlan
     inputs, lengths = {}, {}
     for affinity in (False, True):
-        sch, mac_lanes = _taskspace_ram_schedule(load_robot(name), affinity)
+        sch, mac_lanes = taskspace_ram_schedule(load_robot(name), READ_PORTS, affinity)
         plan = RegisterPlan.of(sch, mac_lanes, static_bypass=True, read_ports=3)
         inputs[affinity] = sum(len(r) for r in plan.ff_read.values())
         lengths[affinity] = sch.lengths

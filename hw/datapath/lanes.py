@@ -48,7 +48,7 @@ import importlib
 from golden.fixed.datapath.formats import IMM_BITS, WORD
 from golden.numerics import dsp_cost
 from hw.datapath import fields
-from hw.datapath.engine import BY_LINK
+from hw.datapath.engine import BY_LINK, DataflowUnit, choose_regfile
 from hw import registry
 
 UNITS = registry.names("dataflow")          # pose velocity acceleration force torque end_eff.
@@ -97,7 +97,6 @@ class _Units:
         hw.datapath.engine.DataflowUnit (the RTL's own scheduling and overlap decision)."""
         key = (unit, tuple(lanes), regfile)
         if key not in self.memo:
-            from hw.datapath.engine import DataflowUnit
             spec = self.specs[unit]
             u = DataflowUnit(spec, self.robot.n, *fields.unit_fields(self.robot, unit),
                              lanes=tuple(lanes), overlap=True, regfile=regfile)
@@ -110,7 +109,6 @@ class _Units:
 
     def auto_regfile(self, unit, lanes):
         """The register file `unit` on lanes chooses by itself (regfile "auto")."""
-        from hw.datapath.engine import choose_regfile
         full, const = lanes
         return choose_regfile(self.specs[unit], True, lanes=full + const, full=full)
 
