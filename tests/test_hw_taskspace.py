@@ -124,39 +124,38 @@ def test_a_step_without_taps_gives_the_same_results_and_cycles_gated_or_not():
     print("cycles", [r["cycles"] for r in bare], "updated", [r["updated"] for r in bare])
 
 
-def test_the_pose_words_read_in_place_stay_put_while_an_item_reads_them():
-    """ControlStep's task-space unit reads the link-pose words no tail program reads from its
-    input port, not from copies (hold_poses, held_pose_inputs). On back-to-back steps, full
-    and gated, those words never change from the acceptance of an item before the tail to
-    its result, and every torque == the model."""
+def test_the_pose_banks_are_not_written_while_an_item_that_reads_them_runs():
+    """ControlStep's task-space unit keeps the link-pose words no tail program reads in its
+    pose banks (pose_banks, banked_pose_inputs), written as the poses are gathered. On
+    back-to-back steps, full and gated, every bank write happens outside the run of the items
+    before the tail (the only ones that read them: from acceptance to result), each step's
+    gather does write them, and every torque == the model."""
     from golden.fixed.taskspace.control_step import TAIL
     from sim.step import smooth_words
     robot = load_robot("panda")
     words = smooth_words(robot, 6, gate_on=True, threshold=0.004)
     _, out = model_step(robot, words)
-    seen = {"items": 0, "changes": 0, "snapshots": set()}
+    seen = {"items": 0, "writes": 0, "inside": 0}
 
     async def monitor(ctx, dut):
         tsu = dut.tsu
-        held = [getattr(tsu.i.payload, f) for f in sorted(tsu.stable_inputs)]
-        snap = None
+        running = False
         while True:
             accepted = ctx.get(tsu.i.valid) and ctx.get(tsu.i.ready)
             link = ctx.get(tsu.i.payload.meta.link)
-            now = [ctx.get(v) for v in held]
-            if snap is not None and now != snap:
-                seen["changes"] += 1
+            if ctx.get(tsu.bank_write.en):
+                seen["writes"] += 1
+                seen["inside"] += running
             if ctx.get(tsu.o.valid):
-                snap = None
+                running = False
             if accepted and link < TAIL:
-                snap, seen["items"] = now, seen["items"] + 1
-                seen["snapshots"].add(tuple(now))
+                running, seen["items"] = True, seen["items"] + 1
             await ctx.tick()
     got, dut = run_control_step(robot, words, options=words["opts"], taps=False,
                                 monitor=monitor)
-    assert len(dut.tsu.stable_inputs) > 0
-    # the words do change from step to step (the check can see a change), never inside an item
-    assert seen["items"] >= 6 and len(seen["snapshots"]) > 1 and seen["changes"] == 0, seen
+    assert len(dut.tsu.banked_inputs) > 0
+    # the banks are written (the check can see a write), never while an item reads them
+    assert seen["items"] >= 6 and seen["writes"] >= 6 * robot.n and seen["inside"] == 0, seen
     assert [r["tau"] for r in got] == [[int(x) for x in row] for row in out.tau]
 
 

@@ -180,3 +180,57 @@ def test_shared_read_ports_refuse_a_slot_that_reads_more_registers_of_a_bank(
         RegisterPlan.of(sch, mac_lanes, static_bypass=True, read_ports=1)
     with pytest.raises(ValueError, match="static bypass"):
         RegisterPlan.of(sch, mac_lanes, read_ports=3)
+
+
+def _pose_banks(sch, mac_lanes, n):
+    """{register index: (bank, address)} of the task-space unit's pose banks."""
+    from hw.taskspace.control_step import banked_pose_inputs
+    index = {r: k for k, r in enumerate(sch.registers)}
+    return {index[f]: at for f, at in banked_pose_inputs(sch, n, mac_lanes).items()}
+
+
+@pytest.mark.parametrize("arm", ["panda", "ur5"])
+def test_each_read_of_a_banked_input_addresses_its_bank_at_its_link(arm):
+    """Input banks (the task-space unit's pose banks): every read of a banked input selects
+    its own bank, never a lane's write-back or a flip-flop (InputBank(k) is not Bypass(k)),
+    at the input's address; the banked inputs leave the flip-flops and every other read is
+    planned as without them."""
+    from hw.datapath.regfile import InputBank
+    from hw.taskspace.control_step import READ_PORTS
+    robot = load_robot(arm)
+    sch, mac_lanes = taskspace_ram_schedule(robot, READ_PORTS)
+    banked = _pose_banks(sch, mac_lanes, robot.n)
+    plain = RegisterPlan.of(sch, mac_lanes, static_bypass=True, read_ports=READ_PORTS)
+    plan = RegisterPlan.of(sch, mac_lanes, static_bypass=True, read_ports=READ_PORTS,
+                           input_banks=banked)
+    assert banked and not set(banked) & set(plan.in_ff)
+    assert set(plan.in_ff) | set(banked) == set(plain.in_ff)
+    checked = 0
+    for k, prog in enumerate(sch.slots):
+        for lane, slots in enumerate(prog):
+            for slot, ins in enumerate(slots):
+                if ins is None:
+                    continue
+                f = plan.fields(ins, lane, mac_lanes, (k, slot))
+                g = plain.fields(ins, lane, mac_lanes, (k, slot))
+                for (l, name), reg in _reads(ins, lane, mac_lanes):
+                    group = plan.groups[(l, name)][f[f"{name}_sel"]]
+                    if reg in banked:
+                        assert type(group) is InputBank and group.bank == banked[reg][0]
+                        assert f[f"{name}_loc"] == banked[reg][1]
+                        checked += 1
+                    else:
+                        before = plain.groups[(l, name)][g[f"{name}_sel"]]
+                        assert type(group) is type(before) and group == before
+                        if group == FF:
+                            assert plan.ff_read[(l, name)][f[f"{name}_loc"]] == reg
+                        else:
+                            assert f[f"{name}_loc"] == g[f"{name}_loc"]
+    assert checked > 100
+
+
+def test_only_inputs_live_in_input_banks(taskspace_schedule):
+    sch, mac_lanes = taskspace_schedule
+    written = next(iter(sch.writers))
+    with pytest.raises(ValueError, match="only inputs"):
+        RegisterPlan.of(sch, mac_lanes, input_banks={written: (0, 0)})

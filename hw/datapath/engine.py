@@ -92,6 +92,13 @@ def payload_layout(fields, widths=None):
                               **{f: signed(widths.get(f, WORD)) for f in fields}})
 
 
+def bank_write_layout(banks: int, depth: int):
+    """DataflowUnit's bank_write port: word k of data is written at addr of input bank k
+    while en is high (hw/datapath/regfile.py, input banks)."""
+    return data.StructLayout({"en": 1, "addr": unsigned(max(1, (depth - 1).bit_length())),
+                              "data": data.ArrayLayout(signed(WORD), banks)})
+
+
 def instr_layout(reg_bits, sat_widths=(WORD,), plan=None):
     """Microcode word layout (one field per Instr field; with a RAM register file's plan,
     hw.datapath.regfile.RegisterPlan, the operands' group and address fields too)."""
@@ -205,13 +212,16 @@ class DataflowUnit(wiring.Component):
     picks the task-space programs a step runs, so their order is not fixed). Refuses a spec
     whose inputs are not all in the input stream, and (schedule) programs that break the
     carried-state rules.
-    `stable_inputs` (an attribute a subclass sets, default none): input fields the producer
-    keeps stable from an item's acceptance until its result is out; they are read straight
-    from i.payload, not latched into registers of their own (hw.taskspace.control_step's
-    poses: 2,016 flip-flops)."""
+    input_banks: (banks, depth) of the unit's input banks (hw/datapath/regfile.py; None, the
+    default: none), LUT-RAM the producer writes before the items that read them through the
+    port `bank_write` {en, addr, data[banks]} (word k of data at addr of bank k); the
+    inputs they hold are `banked_inputs` {field: (bank, address)}, set by the subclass
+    (hw.taskspace.control_step's link poses), which are then neither latched at accept nor
+    read from i.payload (needs a RAM register file)."""
 
     def __init__(self, spec, n_links, in_fields, out_fields, lanes=1, overlap=True,
-                 allocate=False, regfile="ff", lane_priority=None, read_ports=None):
+                 allocate=False, regfile="ff", lane_priority=None, read_ports=None,
+                 input_banks=None):
         self.spec = spec
         self.n_links = n_links
         self.in_fields = list(in_fields)
@@ -234,16 +244,18 @@ class DataflowUnit(wiring.Component):
         self.regfile = regfile
         self.read_ports = read_ports
         self.sched, self.overlap = plan_schedule(spec, regfile, overlap, **options)
-        # inputs the producer holds from an item's acceptance until its result is out: not
-        # latched, read from i.payload (a subclass sets it; class docstring)
-        self.stable_inputs = frozenset()
+        # the inputs in input banks (a subclass sets it; class docstring)
+        self.banked_inputs = {}
         self.out_widths = {f: spec.outputs[f].width for f in self.out_fields
                            if f in spec.outputs}
-        super().__init__({
-            "i": In(stream.Signature(payload_layout(self.in_fields))),
-            "o": Out(stream.Signature(payload_layout(self.out_fields, self.out_widths))),
-            "busy": Out(1),
-        })
+        ports = {"i": In(stream.Signature(payload_layout(self.in_fields))),
+                 "o": Out(stream.Signature(payload_layout(self.out_fields, self.out_widths))),
+                 "busy": Out(1)}
+        if input_banks is not None:
+            if regfile not in ("ram", BY_LINK):
+                raise ValueError(f"{spec.name}: input banks need a RAM register file")
+            ports["bank_write"] = In(bank_write_layout(*input_banks))
+        super().__init__(ports)
         self._control_state()
 
     def _control_state(self):
@@ -266,8 +278,8 @@ class DataflowUnit(wiring.Component):
             self.d_meta, self.d_held = self.meta, self.held
 
     def _latched_inputs(self):
-        """The inputs written into their registers at accept (all but stable_inputs)."""
-        return [f for f in self.spec.inputs if f not in self.stable_inputs]
+        """The inputs written into their registers at accept (all but banked_inputs)."""
+        return [f for f in self.spec.inputs if f not in self.banked_inputs]
 
     @property
     def cycles_per_link(self):
@@ -283,7 +295,9 @@ class DataflowUnit(wiring.Component):
         # one item at a time: which reads meet a write-back is fixed by the schedule
         plan = (regfile.RegisterPlan.of(sch, self.lanes, static_bypass=not self.overlap,
                                         read_ports=self.read_ports,
-                                        in_order=self.regfile == BY_LINK)
+                                        in_order=self.regfile == BY_LINK,
+                                        input_banks={index[f]: at for f, at
+                                                     in self.banked_inputs.items()})
                 if self.regfile in ("ram", BY_LINK) else None)
         roms, starts, prog_of_link = self._microcode(m, plan, reg_bits)
         regs = self._registers(plan, index)
@@ -336,11 +350,8 @@ class DataflowUnit(wiring.Component):
         # an input register is as wide as its stream word (WORD): the operand multiplexers
         # over the inputs carry no sign copies
         inputs = {index[f] for f in spec.inputs}
-        regs = {k: Signal(signed(WORD if k in inputs else sch.width),
+        return {k: Signal(signed(WORD if k in inputs else sch.width),
                           name=f"r_{sch.registers[k]}") for k in kept}
-        for f in self.stable_inputs:      # read straight from the port (stable_inputs)
-            regs[index[f]] = getattr(self.i.payload, f)
-        return regs
 
     def _mac_lanes(self, m, plan, reg_bits):
         """The MAC lanes (full ones first, then constant ones) and the reciprocal lanes, one
@@ -488,7 +499,8 @@ class DataflowUnit(wiring.Component):
         self.lane_units, self.plan = lanes, plan
         operand = (self._ff_operands(regs, lanes) if plan is None else
                    regfile.build(m, plan, sch.width, lanes, regs, self.bank_probes,
-                                 self.operand_probes, [rp.data for rp in roms]))
+                                 self.operand_probes, [rp.data for rp in roms],
+                                 self._input_writes()))
         for lane, (rp, mac) in enumerate(zip(roms, lanes)):
             ins = rp.data
             op = mac.op.payload
@@ -518,6 +530,13 @@ class DataflowUnit(wiring.Component):
                 res = lanes[lane].result
                 with m.If(res.valid & (res.payload.dst[:reg_bits] == k)):
                     m.d.sync += regs[k].eq(res.payload.value)
+
+    def _input_writes(self):
+        """{input bank: (en, addr, data)}: bank_write's word of each bank."""
+        if not self.banked_inputs:
+            return {}
+        bw = self.bank_write
+        return {k: (bw.en, bw.addr, bw.data[k]) for k in range(len(bw.data))}
 
     def _ff_operands(self, regs, lanes):
         """Operand reads of the flip-flop register file (regfile "ff"): a multiplexer over

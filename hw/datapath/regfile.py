@@ -18,6 +18,12 @@ accelerator's LUTs (docs/RESULTS.md). Here instead:
     flip-flops                the inputs (written at accept, all in one cycle), never written
                               by a lane; and a copy of every output, written with its bank,
                               read only by the capture (all outputs in one cycle)
+    input banks               inputs the producer writes before the item, one word of each
+                              bank per cycle (`InputBank`; the task-space unit's link poses,
+                              a bank per pose word, a link per address, written while they are
+                              gathered): a LUT-RAM copy per operand port that reads the bank,
+                              so they need no scheduling rule, and the ports' multiplexers
+                              span a bank instead of each of its words
 
 Operand port p (lane, "a" | "b") reads its microcode's `<p>_sel` group (the flip-flops or one
 of the banks it ever reads, numbered per port) at `<p>_loc` (the address in the bank, or the
@@ -71,6 +77,14 @@ class Bypass(NamedTuple):
     lane: int
 
 
+@dataclass(frozen=True, order=True)
+class InputBank:
+    """The operand group "input bank `bank`" (module docstring): its address is the port's
+    `<p>_loc`, the input's place in the bank (RegisterPlan.of's input_banks). A dataclass,
+    not a NamedTuple: it must not compare equal to Bypass(bank)."""
+    bank: int
+
+
 class BankPort(NamedTuple):
     """The operand group "read port `port` of lane `lane`'s bank" (shared read ports: module
     docstring); its address is that lane's microcode field `rd<port>_loc`."""
@@ -84,12 +98,14 @@ def read_address_field(port: int) -> str:
 
 
 def _group_order(group):
-    """FF first, then the banks (or their shared ports) by lane, then the bypasses by lane
-    (the `<port>_sel` order)."""
+    """FF first, then the banks (or their shared ports) by lane, then the bypasses by lane,
+    then the input banks (the `<port>_sel` order)."""
     if group == FF:
         return (0, 0, 0)
     if isinstance(group, Bypass):
         return (2, group.lane, 0)
+    if isinstance(group, InputBank):
+        return (3, group.bank, 0)
     return (1, group.lane, group.port) if isinstance(group, BankPort) else (1, group, 0)
 
 
@@ -111,7 +127,8 @@ class RegisterPlan:
     read_ports: shared read ports per bank (None: a copy per reading port), with port_of
     {(program, lane, slot, "a" | "b"): the bank read port that read takes} and addresses
     {(program, slot, bank): [the address of each of its read ports then]}; source: every
-    read's writer lane (`read_sources`, None for an input)."""
+    read's writer lane (`read_sources`, None for an input); input_banks: input register ->
+    (input bank, address) for the inputs that live in input banks, not in flip-flops."""
     banks: dict
     in_ff: list
     groups: dict
@@ -125,16 +142,24 @@ class RegisterPlan:
     port_of: dict = field(default_factory=dict)
     addresses: dict = field(default_factory=dict)
     source: dict = field(default_factory=dict)
+    input_banks: dict = field(default_factory=dict)
 
     @classmethod
     def of(cls, sched, mac_lanes: int, static_bypass: bool = False, read_ports=None,
-           in_order: bool = False):
+           in_order: bool = False, input_banks=None):
         """The plan of `sched` for `mac_lanes` MAC lanes (then its reciprocal lanes).
         static_bypass: only for a unit that runs one item at a time (no other item's
         write-back in flight while a program issues). read_ports: shared read ports per bank
         (the schedule's own read_ports limit; needs static_bypass). in_order: the unit's items
         run its programs in index order, cyclically (`read_sources`: a register may then have
-        several writer lanes; without, the schedule must be made with single_writer)."""
+        several writer lanes; without, the schedule must be made with single_writer).
+        input_banks: {input register: (input bank, address)}, the inputs that live in input
+        banks (module docstring; the unit writes them, not the plan)."""
+        input_banks = dict(input_banks or {})
+        written = [r for r in input_banks if sched.writers.get(r)]
+        if written:
+            raise ValueError(f"registers {[sched.registers[r] for r in written]} are written "
+                             "by lanes: only inputs live in input banks")
         if read_ports is not None and not static_bypass:
             raise ValueError("shared bank read ports need the static bypass")
         n_lanes = mac_lanes + len(sched.recip_formats)
@@ -143,13 +168,15 @@ class RegisterPlan:
         banks = {w: [r for r in range(len(sched.registers)) if w in writers[r]]
                  for w in range(n_lanes)}
         loc = {(r, w): k for w in banks for k, r in enumerate(banks[w])}
-        in_ff = [r for r in range(len(sched.registers)) if not writers[r]]
+        in_ff = [r for r in range(len(sched.registers))
+                 if not writers[r] and r not in input_banks]
         bypass = bypass_reads(sched, mac_lanes, source) if static_bypass else set()
         port_of, addresses = ({}, {}) if read_ports is None else share_read_ports(
             sched, mac_lanes, source, loc, bypass, read_ports)
         reads = {}
         for key, reg in all_reads(sched, mac_lanes):
-            group = _group(source[key], key in bypass, port_of.get(key))
+            group = (InputBank(input_banks[reg][0]) if reg in input_banks
+                     else _group(source[key], key in bypass, port_of.get(key)))
             reads.setdefault(key[1:4:2], {}).setdefault(group, set()).add(reg)
         groups, ff_read = {}, {}
         for port, by_group in sorted(reads.items()):
@@ -157,11 +184,12 @@ class RegisterPlan:
             ff_read[port] = sorted(by_group.get(FF, ()))
         sel_bits = _bits(max((len(g) for g in groups.values()), default=1))
         loc_bits = _bits(max([len(b) for b in banks.values()]
-                             + [len(f) for f in ff_read.values()] + [1]))
+                             + [len(f) for f in ff_read.values()]
+                             + [a + 1 for _, a in input_banks.values()] + [1]))
         return cls(banks=banks, in_ff=in_ff, groups=groups, ff_read=ff_read, loc=loc,
                    sel_bits=sel_bits, loc_bits=loc_bits, bypass=bypass,
                    static_bypass=static_bypass, read_ports=read_ports, port_of=port_of,
-                   addresses=addresses, source=source)
+                   addresses=addresses, source=source, input_banks=input_banks)
 
     @property
     def field_names(self) -> tuple:
@@ -191,6 +219,11 @@ class RegisterPlan:
         for (l, name), reg in _reads(ins, lane, mac_lanes):
             key = (where[0], lane, where[1], name)
             writer = self.source[key]
+            if reg in self.input_banks:
+                bank, address = self.input_banks[reg]
+                out[f"{name}_sel"] = self.groups[(l, name)].index(InputBank(bank))
+                out[f"{name}_loc"] = address
+                continue
             group = _group(writer, key in self.bypass, self.port_of.get(key))
             out[f"{name}_sel"] = self.groups[(l, name)].index(group)
             out[f"{name}_loc"] = (self.ff_read[(l, name)].index(reg) if group == FF
@@ -383,7 +416,7 @@ def _bank_address(tag, loc_bits):
 
 
 def build(m, plan: RegisterPlan, width: int, lanes, inputs: dict, probes=None,
-          operand_probes=None, words=None):
+          operand_probes=None, words=None, input_writes=None):
     """The banks and their ports in module m. lanes: the lane components (MAC, then
     reciprocal; each has a `result` stream {value, dst}, dst the tag the engine gave the op:
     the register's index in its low reg_bits, its address in the bank (microcode dst_loc)
@@ -394,8 +427,10 @@ def build(m, plan: RegisterPlan, width: int, lanes, inputs: dict, probes=None,
     one that gets (operand port, its microcode word) for every port (tests watch which group
     a read takes: the static bypass exactly when its lane writes the register back); words:
     every lane's microcode word (shared read ports: lane w's addresses bank w's ports; probes
-    then get (bank lane, BankPort, read port))."""
+    then get (bank lane, BankPort, read port)); input_writes: {input bank: (en, addr, data)},
+    the write port of each input bank (plan.input_banks)."""
     mems, shared = {}, {}
+    mems.update(_input_banks(m, plan, input_writes or {}))
     for w, regs in plan.banks.items():
         if not regs:
             continue
@@ -438,11 +473,11 @@ def build(m, plan: RegisterPlan, width: int, lanes, inputs: dict, probes=None,
             if isinstance(group, BankPort):
                 values.append(shared[group].data)
                 continue
-            rp = mems[group].read_port(domain="comb")
+            rp = mems[group].read_port(domain="comb")     # a copy per reading port
             m.d.comb += rp.addr.eq(loc)
             if probes is not None:
                 probes.append((group, port, rp))
-            if plan.static_bypass:
+            if plan.static_bypass or isinstance(group, InputBank):
                 values.append(rp.data)
                 continue
             res = lanes[group].result     # bypass: this bank's lane writing it this cycle
@@ -454,3 +489,22 @@ def build(m, plan: RegisterPlan, width: int, lanes, inputs: dict, probes=None,
         m.d.comb += out.eq(Array(values)[sel] if len(values) > 1 else values[0])
         return out
     return operand
+
+
+def _input_banks(m, plan, input_writes):
+    """{InputBank: its Memory} in module m, each written through its input_writes entry
+    (en, addr, data; data as wide as the bank's words). A bank spans every address its write
+    port can give (the producer writes words no program reads from the bank too: a shallower
+    bank would take them at a wrapped address)."""
+    mems = {}
+    for bank in sorted({bank for bank, _ in plan.input_banks.values()}):
+        if bank not in input_writes:
+            raise ValueError(f"input bank {bank} has no write port")
+        en, addr, data = input_writes[bank]
+        mem = memory.Memory(shape=signed(len(data)), depth=1 << len(addr), init=[],
+                            attrs={"ram_style": "distributed"})
+        m.submodules[f"input_bank{bank}"] = mem
+        wp = mem.write_port()
+        m.d.comb += [wp.addr.eq(addr), wp.data.eq(data), wp.en.eq(en)]
+        mems[InputBank(bank)] = mem
+    return mems

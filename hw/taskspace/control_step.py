@@ -57,12 +57,15 @@ class TaskSpaceUnit(DataflowUnit):
     item at a time. meta.flags gains FLAG_OVERFLOW (a statement saturated) and FLAG_PIVOT.
     read_ports: read ports per register bank (READ_PORTS, or None: a copy of each bank per
     operand port that reads it; hw/datapath/regfile.py).
-    hold_poses (ControlStep's build): the link-pose inputs no tail program reads
-    (held_pose_inputs) are read from i.payload, not latched at accept, so the producer must
-    hold them from an item's acceptance until that item's result is out."""
+    pose_banks (ControlStep's build): the link-pose inputs no tail program reads
+    (banked_pose_inputs) live in input banks (hw/datapath/regfile.py), one per pose word
+    (POSE_WORDS order), link i's at address i, written through bank_write while the poses
+    are gathered, instead of being latched at accept: the producer writes them before the
+    first item that reads them and not again until that item's result is out. An operand
+    port's multiplexer then spans a bank instead of each link's word."""
 
     def __init__(self, robot, lanes=DEFAULT_LANES, regfile="ram", read_ports=READ_PORTS,
-                 taps=True, hold_poses=False):
+                 taps=True, pose_banks=False):
         self.program = model.build_program(robot)
         spec = model.unit_spec(self.program)
         # taps: every exposed register leaves in o (the testbenches compare J, M, Lambda, hx,
@@ -79,23 +82,33 @@ class TaskSpaceUnit(DataflowUnit):
         priority = [k for k in range(len(spec.programs)) if k != model.FULL] + [model.FULL]
         super().__init__(spec, len(spec.programs), self.program.inputs, outs,
                          lanes=lanes, overlap=False, allocate=True, regfile=regfile,
-                         lane_priority=priority, read_ports=read_ports)
-        if hold_poses:
-            self.stable_inputs = frozenset(held_pose_inputs(self.sched, robot.n, self.lanes))
+                         lane_priority=priority, read_ports=read_ports,
+                         input_banks=(len(POSE_WORDS), robot.n) if pose_banks else None)
+        if pose_banks:
+            self.banked_inputs = banked_pose_inputs(self.sched, robot.n, self.lanes)
 
 
-def held_pose_inputs(sched, n, mac_lanes) -> list:
-    """The link-pose inputs no tail program reads (TAIL onwards: golden.fixed.taskspace.
-    control_step): TaskSpaceUnit(hold_poses=True) reads them from its input port instead of
-    latching them. ControlStep holds its gathered poses from one step's gather to the next
-    one's, and the next step is gathered only after it has entered the dataflow part, which
-    it does once this step's tail has taken the dataflow result, that is after every item
-    before the tail (the only ones that read these) has run: so they stay put while read."""
+def pose_field(i, word):
+    """Task-space input name of link i's pose word `word` (POSE_WORDS: R00 .., p0 ..)."""
+    if word.startswith("R"):
+        return model.link_R(i)[int(word[1])][int(word[2])]
+    return model.link_p(i)[int(word[1])]
+
+
+def banked_pose_inputs(sched, n, mac_lanes) -> dict:
+    """{pose input: (bank, address)} of the link-pose inputs no tail program reads (TAIL
+    onwards: golden.fixed.taskspace.control_step): bank = the word's POSE_WORDS index,
+    address = its link. TaskSpaceUnit(pose_banks=True) keeps them in input banks. ControlStep
+    writes them as it gathers a step's poses, and the next step is gathered only after it
+    has entered the dataflow part, which it does once this step's tail has taken the dataflow
+    result, that is after every item before the tail (the only ones that read these) has
+    run: so they stay put while read. The tail's pose words are latched at accept, as
+    every other input."""
     tail = set().union(*(registers_read(sched, k, mac_lanes)
                          for k in range(model.TAIL, len(sched.slots))))
     index = {r: k for k, r in enumerate(sched.registers)}
-    poses = [f for i in range(n) for f in [*sum(model.link_R(i), []), *model.link_p(i)]]
-    return [f for f in poses if f in index and index[f] not in tail]
+    return {pose_field(i, w): (k, i) for i in range(n) for k, w in enumerate(POSE_WORDS)
+            if pose_field(i, w) in index and index[pose_field(i, w)] not in tail}
 
 
 def step_layout(n):
@@ -161,9 +174,9 @@ class ControlStep(wiring.Component):
         # bank per operand port that reads it, the J^T-copy ablation's other side);
         # taps: result.regs holds every exposed task-space register (False: tau, gravity and
         # Lambda's diagonal only, what the accelerator behind the host bus needs)
-        # hold_poses: the link poses gathered here are read in place, not copied again
+        # pose_banks: the link poses gathered here go straight into the unit's pose banks
         self.tsu = TaskSpaceUnit(consts.robot, ts_lanes, read_ports=read_ports, taps=taps,
-                                 hold_poses=True)
+                                 pose_banks=True)
         super().__init__({
             "steps": In(stream.Signature(step_layout(self.n))),
             "result": Out(stream.Signature(step_result_layout(self.tsu))),
@@ -259,12 +272,18 @@ class ControlStep(wiring.Component):
         m.d.comb += tin.dq.eq(st.dq)
     def _gather(self, m, seq, dfl, traj, now):
         """The sequencer reads links 0 .. n-1 of the step's bank (1-cycle read); each link's
-        pose words are latched here for the first item. Also the step's acceptance time and
-        the trajectory unit's targets, held once taken. -> (poses, accepted_at, use_traj,
-        held targets)."""
+        pose words go into the task-space unit's pose banks, those a tail program reads are
+        latched here (the first item's input words). Also the step's acceptance time and the
+        trajectory unit's targets, held once taken. -> (poses: {(link, word index): its
+        latch}, accepted_at, use_traj, held targets)."""
         n = self.n
-        poses = [[Signal(signed(WORD), name=f"pose{i}_{w}") for w in POSE_WORDS]
-                 for i in range(n)]
+        banked = self.tsu.banked_inputs
+        poses = {(i, k): Signal(signed(WORD), name=f"pose{i}_{w}")
+                 for i in range(n) for k, w in enumerate(POSE_WORDS)
+                 if pose_field(i, w) in self.tsu.in_fields and pose_field(i, w) not in banked}
+        bw = self.tsu.bank_write
+        m.d.comb += [bw.en.eq(seq.gather), bw.addr.eq(seq.gather_link)]
+        m.d.comb += [bw.data[k].eq(dfl.pose_data[k]) for k in range(len(POSE_WORDS))]
         accepted_at = Signal(STAMP_BITS)
         m.d.comb += [dfl.pose_addr.eq(seq.pose_addr), seq.poses_done.eq(dfl.poses_done)]
         use_traj = seq.use_traj             # this step's targets come from the trajectory unit
@@ -279,18 +298,15 @@ class ControlStep(wiring.Component):
             with m.Switch(seq.gather_link):
                 for i in range(n):
                     with m.Case(i):
-                        m.d.sync += [poses[i][k].eq(dfl.pose_data[k])
-                                     for k in range(len(POSE_WORDS))]
+                        m.d.sync += [poses[(i, k)].eq(dfl.pose_data[k])
+                                     for k in range(len(POSE_WORDS)) if (i, k) in poses]
         return poses, accepted_at, use_traj, held
 
     def _item_words(self, m, poses, held, use_traj, res, tout):
         """The task-space items' input words: 0 {link poses, damping}; 1 {dx, dJdq, h,
         targets (the step's own or the trajectory unit's), gains}."""
         n = self.n
-        words = {}
-        for i in range(n):
-            for k, w in enumerate(POSE_WORDS):
-                words[self._pose_field(i, w)] = poses[i][k]
+        words = {pose_field(i, POSE_WORDS[k]): latch for (i, k), latch in poses.items()}
 
         def target(field, k):
             return Mux(use_traj, getattr(held, field)[k], getattr(tout, field)[k])
@@ -309,7 +325,8 @@ class ControlStep(wiring.Component):
         words["damping"], words["kn"] = self.damping, self.kn
         ip = self.tsu.i.payload
         for f in self.tsu.in_fields:
-            m.d.comb += getattr(ip, f).eq(words[f])
+            if f not in self.tsu.banked_inputs:     # (those are in the pose banks)
+                m.d.comb += getattr(ip, f).eq(words[f])
 
     def _result(self, m, out, sq, now):
         """Task-space result (program 1's; program 0's output item is dropped) -> StepResult
@@ -329,10 +346,3 @@ class ControlStep(wiring.Component):
         m.d.comb += [out.now.eq(now), out.stamp.payload.eq(sq.r_data),
                      out.stamp.valid.eq(sq.r_rdy), sq.r_en.eq(out.stamp.ready)]
         wiring.connect(m, out.result, wiring.flipped(self.result))
-
-    @staticmethod
-    def _pose_field(i, word):
-        """Task-space input name of link i's pose word (hw.datapath.fields R00.., p0..)."""
-        if word.startswith("R"):
-            return model.link_R(i)[int(word[1])][int(word[2])]
-        return model.link_p(i)[int(word[1])]
