@@ -1678,6 +1678,9 @@ def _step_seq(n, env=SEQ_ENV, reset=False, sequencer=None):
                  sq.room.eq(AnySeq(1)), sq.tick_ready.eq(AnySeq(1)),
                  sq.law.eq(AnySeq(law_bits)), Assume(sq.law < sq.laws),
                  sq.poses_done.eq(AnySeq(1)), sq.targets_valid.eq(AnySeq(1)),
+                 # no task-space unit here: its items never hold the gather back (the
+                 # interlock is watched in the RTL, tests/test_hw_taskspace.py)
+                 sq.banks_free.eq(1),
                  sq.decision.valid.eq(AnySeq(1)), sq.decision.payload.eq(AnySeq(G)),
                  sq.ee_valid.eq(AnySeq(1)), sq.result_valid.eq(AnySeq(1)),
                  sq.item.ready.eq(AnySeq(1))]

@@ -124,13 +124,15 @@ def test_a_step_without_taps_gives_the_same_results_and_cycles_gated_or_not():
     print("cycles", [r["cycles"] for r in bare], "updated", [r["updated"] for r in bare])
 
 
-def test_the_pose_banks_are_not_written_while_an_item_that_reads_them_runs():
-    """ControlStep's task-space unit keeps the link-pose words no tail program reads in its
-    pose banks (pose_banks, banked_pose_inputs), written as the poses are gathered. On
-    back-to-back steps, full and gated, every bank write happens outside the run of the items
-    before the tail (the only ones that read them: from acceptance to result), each step's
-    gather does write them, and every torque == the model."""
+def test_the_link_banks_are_not_written_while_an_item_runs():
+    """ControlStep's task-space unit keeps every link's pose words and dq in its input banks
+    (link_banks, banked_link_inputs), written as the poses are gathered; the tail reads some
+    of them (the joint axes) after the next step has entered the dataflow part, so the
+    gather waits until no item issues (StepSequencer.banks_free). On back-to-back steps,
+    full and gated, every bank write happens outside every item's run (from acceptance to
+    result), each step's gather does write them, and every torque == the model."""
     from golden.fixed.taskspace.control_step import TAIL
+    from hw.datapath.regfile import registers_read
     from sim.step import smooth_words
     robot = load_robot("panda")
     words = smooth_words(robot, 6, gate_on=True, threshold=0.004)
@@ -141,21 +143,23 @@ def test_the_pose_banks_are_not_written_while_an_item_that_reads_them_runs():
         tsu = dut.tsu
         running = False
         while True:
-            accepted = ctx.get(tsu.i.valid) and ctx.get(tsu.i.ready)
-            link = ctx.get(tsu.i.payload.meta.link)
             if ctx.get(tsu.bank_write.en):
                 seen["writes"] += 1
                 seen["inside"] += running
             if ctx.get(tsu.o.valid):
                 running = False
-            if accepted and link < TAIL:
+            if ctx.get(tsu.i.valid) and ctx.get(tsu.i.ready):
                 running, seen["items"] = True, seen["items"] + 1
             await ctx.tick()
     got, dut = run_control_step(robot, words, options=words["opts"], taps=False,
                                 monitor=monitor)
-    assert len(dut.tsu.banked_inputs) > 0
-    # the banks are written (the check can see a write), never while an item reads them
-    assert seen["items"] >= 6 and seen["writes"] >= 6 * robot.n and seen["inside"] == 0, seen
+    tsu = dut.tsu
+    index = {r: k for k, r in enumerate(tsu.sched.registers)}
+    tail = set().union(*(registers_read(tsu.sched, k, tsu.lanes)
+                         for k in range(TAIL, len(tsu.sched.slots))))
+    assert any(index[f] in tail for f in tsu.banked_inputs)     # the tail reads the banks
+    # the banks are written (the check can see a write), never while an item runs
+    assert seen["items"] >= 12 and seen["writes"] >= 6 * robot.n and seen["inside"] == 0, seen
     assert [r["tau"] for r in got] == [[int(x) for x in row] for row in out.tau]
 
 

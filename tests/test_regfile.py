@@ -23,6 +23,15 @@ def taskspace_ram_schedule(robot, read_ports=None, lane_affinity=True):
     return remembered(spec, full + const, **options), full + const
 
 
+def busy_words(sch):
+    """(program, lane, slot, microcode word) of every busy word of `sch`."""
+    for k, prog in enumerate(sch.slots):
+        for lane, slots in enumerate(prog):
+            for slot, ins in enumerate(slots):
+                if ins is not None:
+                    yield k, lane, slot, ins
+
+
 @pytest.fixture(scope="module", params=["panda", "ur5"])
 def taskspace_schedule(request):
     """Without a limit on the registers read from a bank per slot (copies)."""
@@ -44,24 +53,20 @@ def test_plan_fields_address_the_register_each_microcode_word_reads(taskspace_sc
     sch, mac_lanes = taskspace_schedule
     plan = RegisterPlan.of(sch, mac_lanes, static_bypass=static_bypass)
     checked, bypassed = 0, 0
-    for k, prog in enumerate(sch.slots):
-        for lane, slots in enumerate(prog):
-            for slot, ins in enumerate(slots):
-                if ins is None:
-                    continue
-                f = plan.fields(ins, lane, mac_lanes, (k, slot))
-                for (l, name), reg in _reads(ins, lane, mac_lanes):
-                    group = plan.groups[(l, name)][f[f"{name}_sel"]]
-                    loc = f[f"{name}_loc"]
-                    assert f[f"{name}_sel"] < 1 << plan.sel_bits
-                    if isinstance(group, Bypass):
-                        assert group.lane == sch.writer_lane(reg)
-                        bypassed += 1
-                        continue
-                    where = plan.ff_read[(l, name)] if group == FF else plan.banks[group]
-                    assert where[loc] == reg
-                    assert loc < 1 << plan.loc_bits
-                    checked += 1
+    for k, lane, slot, ins in busy_words(sch):
+        f = plan.fields(ins, lane, mac_lanes, (k, slot))
+        for (l, name), reg in _reads(ins, lane, mac_lanes):
+            group = plan.groups[(l, name)][f[f"{name}_sel"]]
+            loc = f[f"{name}_loc"]
+            assert f[f"{name}_sel"] < 1 << plan.sel_bits
+            if isinstance(group, Bypass):
+                assert group.lane == sch.writer_lane(reg)
+                bypassed += 1
+                continue
+            where = plan.ff_read[(l, name)] if group == FF else plan.banks[group]
+            assert where[loc] == reg
+            assert loc < 1 << plan.loc_bits
+            checked += 1
     assert checked > 1000
     assert (bypassed > 100) == static_bypass
 
@@ -182,16 +187,17 @@ def test_shared_read_ports_refuse_a_slot_that_reads_more_registers_of_a_bank(
         RegisterPlan.of(sch, mac_lanes, read_ports=3)
 
 
-def _pose_banks(sch, mac_lanes, n):
-    """{register index: (bank, address)} of the task-space unit's pose banks."""
-    from hw.taskspace.control_step import banked_pose_inputs
+def _link_banks(sch, robot):
+    """{register index: (bank, address)} of the task-space unit's link banks."""
+    from hw.taskspace.control_step import banked_link_inputs
     index = {r: k for k, r in enumerate(sch.registers)}
-    return {index[f]: at for f, at in banked_pose_inputs(sch, n, mac_lanes).items()}
+    inputs = model.build_program(robot).inputs
+    return {index[f]: at for f, at in banked_link_inputs(robot.n, inputs).items()}
 
 
 @pytest.mark.parametrize("arm", ["panda", "ur5"])
 def test_each_read_of_a_banked_input_addresses_its_bank_at_its_link(arm):
-    """Input banks (the task-space unit's pose banks): every read of a banked input selects
+    """Input banks (the task-space unit's link banks): every read of a banked input selects
     its own bank, never a lane's write-back or a flip-flop (InputBank(k) is not Bypass(k)),
     at the input's address; the banked inputs leave the flip-flops and every other read is
     planned as without them."""
@@ -199,33 +205,29 @@ def test_each_read_of_a_banked_input_addresses_its_bank_at_its_link(arm):
     from hw.taskspace.control_step import READ_PORTS
     robot = load_robot(arm)
     sch, mac_lanes = taskspace_ram_schedule(robot, READ_PORTS)
-    banked = _pose_banks(sch, mac_lanes, robot.n)
+    banked = _link_banks(sch, robot)
     plain = RegisterPlan.of(sch, mac_lanes, static_bypass=True, read_ports=READ_PORTS)
     plan = RegisterPlan.of(sch, mac_lanes, static_bypass=True, read_ports=READ_PORTS,
                            input_banks=banked)
     assert banked and not set(banked) & set(plan.in_ff)
     assert set(plan.in_ff) | set(banked) == set(plain.in_ff)
     checked = 0
-    for k, prog in enumerate(sch.slots):
-        for lane, slots in enumerate(prog):
-            for slot, ins in enumerate(slots):
-                if ins is None:
-                    continue
-                f = plan.fields(ins, lane, mac_lanes, (k, slot))
-                g = plain.fields(ins, lane, mac_lanes, (k, slot))
-                for (l, name), reg in _reads(ins, lane, mac_lanes):
-                    group = plan.groups[(l, name)][f[f"{name}_sel"]]
-                    if reg in banked:
-                        assert type(group) is InputBank and group.bank == banked[reg][0]
-                        assert f[f"{name}_loc"] == banked[reg][1]
-                        checked += 1
-                    else:
-                        before = plain.groups[(l, name)][g[f"{name}_sel"]]
-                        assert type(group) is type(before) and group == before
-                        if group == FF:
-                            assert plan.ff_read[(l, name)][f[f"{name}_loc"]] == reg
-                        else:
-                            assert f[f"{name}_loc"] == g[f"{name}_loc"]
+    for k, lane, slot, ins in busy_words(sch):
+        f = plan.fields(ins, lane, mac_lanes, (k, slot))
+        g = plain.fields(ins, lane, mac_lanes, (k, slot))
+        for (l, name), reg in _reads(ins, lane, mac_lanes):
+            group = plan.groups[(l, name)][f[f"{name}_sel"]]
+            if reg in banked:
+                assert type(group) is InputBank and group.bank == banked[reg][0]
+                assert f[f"{name}_loc"] == banked[reg][1]
+                checked += 1
+                continue
+            before = plain.groups[(l, name)][g[f"{name}_sel"]]
+            assert type(group) is type(before) and group == before
+            if group == FF:
+                assert plan.ff_read[(l, name)][f[f"{name}_loc"]] == reg
+            else:
+                assert f[f"{name}_loc"] == g[f"{name}_loc"]
     assert checked > 100
 
 

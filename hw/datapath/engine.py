@@ -288,6 +288,9 @@ class DataflowUnit(wiring.Component):
         return cycles_per_link(self.sched, self.overlap)
 
     def elaborate(self, platform):
+        exposed = sorted(f for f in self.banked_inputs if f in self.out_fields)
+        if exposed:         # the capture copies every output from a register in one cycle
+            raise ValueError(f"{self.spec.name}: outputs {exposed} cannot live in input banks")
         m = Module()
         sch = self.sched
         index = {r: k for k, r in enumerate(sch.registers)}

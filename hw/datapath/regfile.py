@@ -19,11 +19,12 @@ accelerator's LUTs (docs/RESULTS.md). Here instead:
                               by a lane; and a copy of every output, written with its bank,
                               read only by the capture (all outputs in one cycle)
     input banks               inputs the producer writes before the item, one word of each
-                              bank per cycle (`InputBank`; the task-space unit's link poses,
-                              a bank per pose word, a link per address, written while they are
-                              gathered): a LUT-RAM copy per operand port that reads the bank,
-                              so they need no scheduling rule, and the ports' multiplexers
-                              span a bank instead of each of its words
+                              bank per cycle (`InputBank`; the task-space unit's per-link
+                              words, a bank per pose word and one for dq, a link per address,
+                              written while the poses are gathered): a LUT-RAM copy per
+                              operand port that reads the bank, so they need no scheduling
+                              rule, and the ports' multiplexers span a bank instead of each
+                              of its words
 
 Operand port p (lane, "a" | "b") reads its microcode's `<p>_sel` group (the flip-flops or one
 of the banks it ever reads, numbered per port) at `<p>_loc` (the address in the bank, or the

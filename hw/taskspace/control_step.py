@@ -12,7 +12,7 @@
 Bit-accurate model: golden.fixed.taskspace.control_step.run_taskspace on golden.fixed.dataflow.top's
 outputs (the same program: a mismatch is a hardware bug, never a drift between two copies).
 """
-from amaranth.hdl import Cat, Module, Mux, Signal, signed, unsigned
+from amaranth.hdl import Array, Cat, Module, Mux, Signal, signed, unsigned
 from amaranth.lib import data, fifo, stream, wiring
 from amaranth.lib.wiring import In, Out
 
@@ -22,7 +22,6 @@ from golden.fixed.datapath.formats import FLAG_BITS, WORD
 from hw import registry
 from hw.dataflow.top import POSE_WORDS, Dataflow
 from hw.datapath.engine import DataflowUnit
-from hw.datapath.regfile import registers_read
 from hw.datapath.lanes import step_lanes
 from hw.taskspace.gate import COUNTER_BITS, GateUnit, factors_layout
 from hw.taskspace.output import (GROUP_BITS, STAMP_BITS, StepResult, output_stage_registers,
@@ -39,6 +38,9 @@ DEFAULT_LANES = registry.UNITS["taskspace"].lanes
 # three read addresses of one RAM32M / RAM64M, so a bank is one set of LUT-RAM instead of a
 # copy per operand port that reads it (docs/RESULTS.md: +1 cycle on a full step, -8k LUT-RAM).
 READ_PORTS = 3
+# The words the gather writes per link (input banks, TaskSpaceUnit link_banks): its pose
+# words as the scratchpad holds them, then its joint velocity.
+LINK_WORDS = (*POSE_WORDS, "dq")
 
 
 class TaskSpaceUnit(DataflowUnit):
@@ -57,15 +59,16 @@ class TaskSpaceUnit(DataflowUnit):
     item at a time. meta.flags gains FLAG_OVERFLOW (a statement saturated) and FLAG_PIVOT.
     read_ports: read ports per register bank (READ_PORTS, or None: a copy of each bank per
     operand port that reads it; hw/datapath/regfile.py).
-    pose_banks (ControlStep's build): the link-pose inputs no tail program reads
-    (banked_pose_inputs) live in input banks (hw/datapath/regfile.py), one per pose word
-    (POSE_WORDS order), link i's at address i, written through bank_write while the poses
-    are gathered, instead of being latched at accept: the producer writes them before the
-    first item that reads them and not again until that item's result is out. An operand
-    port's multiplexer then spans a bank instead of each link's word."""
+    link_banks (ControlStep's build): the per-link inputs, each link's pose words and joint
+    velocity (banked_link_inputs; but those that are also outputs, with taps), live in input
+    banks (hw/datapath/regfile.py), one per word (LINK_WORDS order), link i's at address i,
+    written through bank_write while the poses are gathered, instead of being latched at
+    accept: the producer writes them before the first item that reads them and not while an
+    item issues (ControlStep's gather waits for `banks_free`). An operand port's multiplexer
+    then spans a bank instead of each link's word."""
 
     def __init__(self, robot, lanes=DEFAULT_LANES, regfile="ram", read_ports=READ_PORTS,
-                 taps=True, pose_banks=False):
+                 taps=True, link_banks=False):
         self.program = model.build_program(robot)
         spec = model.unit_spec(self.program)
         # taps: every exposed register leaves in o (the testbenches compare J, M, Lambda, hx,
@@ -83,32 +86,34 @@ class TaskSpaceUnit(DataflowUnit):
         super().__init__(spec, len(spec.programs), self.program.inputs, outs,
                          lanes=lanes, overlap=False, allocate=True, regfile=regfile,
                          lane_priority=priority, read_ports=read_ports,
-                         input_banks=(len(POSE_WORDS), robot.n) if pose_banks else None)
-        if pose_banks:
-            self.banked_inputs = banked_pose_inputs(self.sched, robot.n, self.lanes)
+                         input_banks=(len(LINK_WORDS), robot.n) if link_banks else None)
+        if link_banks:
+            # (an exposed pose word, J's axis rows with taps, is captured with the outputs
+            # from its register, so it stays one)
+            self.banked_inputs = banked_link_inputs(
+                robot.n, [f for f in self.program.inputs if f not in self.out_fields])
 
 
-def pose_field(i, word):
-    """Task-space input name of link i's pose word `word` (POSE_WORDS: R00 .., p0 ..)."""
+def link_field(i, word):
+    """Task-space input name of link i's word `word` (LINK_WORDS: the pose words R00 .., p0
+    .., then dq)."""
+    if word == "dq":
+        return f"dq_{i}"
     if word.startswith("R"):
         return model.link_R(i)[int(word[1])][int(word[2])]
     return model.link_p(i)[int(word[1])]
 
 
-def banked_pose_inputs(sched, n, mac_lanes) -> dict:
-    """{pose input: (bank, address)} of the link-pose inputs no tail program reads (TAIL
-    onwards: golden.fixed.taskspace.control_step): bank = the word's POSE_WORDS index,
-    address = its link. TaskSpaceUnit(pose_banks=True) keeps them in input banks. ControlStep
-    writes them as it gathers a step's poses, and the next step is gathered only after it
-    has entered the dataflow part, which it does once this step's tail has taken the dataflow
-    result, that is after every item before the tail (the only ones that read these) has
-    run: so they stay put while read. The tail's pose words are latched at accept, as
-    every other input."""
-    tail = set().union(*(registers_read(sched, k, mac_lanes)
-                         for k in range(model.TAIL, len(sched.slots))))
-    index = {r: k for k, r in enumerate(sched.registers)}
-    return {pose_field(i, w): (k, i) for i in range(n) for k, w in enumerate(POSE_WORDS)
-            if pose_field(i, w) in index and index[pose_field(i, w)] not in tail}
+def banked_link_inputs(n, inputs) -> dict:
+    """{input: (bank, address)} of the per-link words among `inputs` (the task-space
+    program's): bank = the word's LINK_WORDS index, address = its link.
+    TaskSpaceUnit(link_banks=True) keeps them in input banks. ControlStep writes them as it
+    gathers a step's poses (and its dq, from the targets FIFO), and the gather of the next
+    step waits until the unit issues no item (`StepSequencer.banks_free`: the tail of this
+    step may read them still), while every item of the next step comes after its gather:
+    so they stay put while read."""
+    return {link_field(i, w): (k, i) for i in range(n) for k, w in enumerate(LINK_WORDS)
+            if link_field(i, w) in inputs}
 
 
 def step_layout(n):
@@ -174,9 +179,10 @@ class ControlStep(wiring.Component):
         # bank per operand port that reads it, the J^T-copy ablation's other side);
         # taps: result.regs holds every exposed task-space register (False: tau, gravity and
         # Lambda's diagonal only, what the accelerator behind the host bus needs)
-        # pose_banks: the link poses gathered here go straight into the unit's pose banks
+        # link_banks: the link poses gathered here (and dq) go straight into the unit's
+        # input banks
         self.tsu = TaskSpaceUnit(consts.robot, ts_lanes, read_ports=read_ports, taps=taps,
-                                 pose_banks=True)
+                                 link_banks=True)
         super().__init__({
             "steps": In(stream.Signature(step_layout(self.n))),
             "result": Out(stream.Signature(step_result_layout(self.tsu))),
@@ -223,9 +229,9 @@ class ControlStep(wiring.Component):
         # unit; here only the data: the words of each item, the targets, the stamps.
         m.submodules.sequencer = seq = StepSequencer(self.n)
         self._admit(m, seq, dfl, gate, traj, tq, sq, tlay)
-        poses, accepted_at, use_traj, held = self._gather(m, seq, dfl, traj, now)
         res, tout = dfl.result.payload, tlay(tq.r_data)
-        self._item_words(m, poses, held, use_traj, res, tout)
+        latched, accepted_at, use_traj, held = self._gather(m, seq, dfl, traj, tout, now)
+        self._item_words(m, latched, held, use_traj, res, tout)
         # Items (the sequencer picks the program: golden.fixed.taskspace.control_step.
         # step_programs); the tail item that takes the dataflow's result carries its flags.
         wiring.connect(m, gate.decision, seq.decision)
@@ -270,22 +276,32 @@ class ControlStep(wiring.Component):
         for k in TARGET_WORDS:
             m.d.comb += getattr(tin, k).eq(getattr(st, k))
         m.d.comb += tin.dq.eq(st.dq)
-    def _gather(self, m, seq, dfl, traj, now):
+    def _gather(self, m, seq, dfl, traj, tout, now):
         """The sequencer reads links 0 .. n-1 of the step's bank (1-cycle read); each link's
-        pose words go into the task-space unit's pose banks, those a tail program reads are
-        latched here (the first item's input words). Also the step's acceptance time and the
-        trajectory unit's targets, held once taken. -> (poses: {(link, word index): its
-        latch}, accepted_at, use_traj, held targets)."""
-        n = self.n
-        banked = self.tsu.banked_inputs
-        poses = {(i, k): Signal(signed(WORD), name=f"pose{i}_{w}")
-                 for i in range(n) for k, w in enumerate(POSE_WORDS)
-                 if pose_field(i, w) in self.tsu.in_fields and pose_field(i, w) not in banked}
+        words (LINK_WORDS: its pose words, and its dq from the targets FIFO's head, `tout`,
+        which is this step's while it is gathered) go into the task-space unit's input banks
+        (link i at address i). Also the step's acceptance time and the trajectory unit's
+        targets, held once taken. -> (latched link words {input field: flip-flop}: those the
+        banks do not hold, J's axis rows with taps; accepted_at, use_traj, held targets)."""
         bw = self.tsu.bank_write
-        m.d.comb += [bw.en.eq(seq.gather), bw.addr.eq(seq.gather_link)]
-        m.d.comb += [bw.data[k].eq(dfl.pose_data[k]) for k in range(len(POSE_WORDS))]
+        link = seq.gather_link
+        dq = Array(self._joint_velocity(tout, i) for i in range(self.n))
+        data = [*(dfl.pose_data[k] for k in range(len(POSE_WORDS))), dq[link]]
+        m.d.comb += [bw.en.eq(seq.gather), bw.addr.eq(link)]
+        m.d.comb += [bw.data[k].eq(word) for k, word in enumerate(data)]
+        latched = {}
+        for i in range(self.n):
+            for k, w in enumerate(LINK_WORDS):
+                f = link_field(i, w)
+                if f in self.tsu.in_fields and f not in self.tsu.banked_inputs:
+                    latched[f] = Signal(signed(WORD), name=f"latched_{f}")
+                    with m.If(seq.gather & (link == i)):
+                        m.d.sync += latched[f].eq(data[k])
         accepted_at = Signal(STAMP_BITS)
-        m.d.comb += [dfl.pose_addr.eq(seq.pose_addr), seq.poses_done.eq(dfl.poses_done)]
+        m.d.comb += [dfl.pose_addr.eq(seq.pose_addr), seq.poses_done.eq(dfl.poses_done),
+                     # no task-space item issues (reads the link banks): cycle by cycle,
+                     # the last slot's read comes with the drain's first cycle
+                     seq.banks_free.eq(~self.tsu.run & (self.tsu.drain == 0))]
         use_traj = seq.use_traj             # this step's targets come from the trajectory unit
         held = Signal(traj.targets.payload.shape())     # ... they are here once taken
         m.d.comb += [traj.targets.ready.eq(seq.targets_ready),
@@ -294,19 +310,14 @@ class ControlStep(wiring.Component):
             m.d.sync += held.eq(traj.targets.payload)
         with m.If(seq.accept):
             m.d.sync += accepted_at.eq(now)
-        with m.If(seq.gather):
-            with m.Switch(seq.gather_link):
-                for i in range(n):
-                    with m.Case(i):
-                        m.d.sync += [poses[(i, k)].eq(dfl.pose_data[k])
-                                     for k in range(len(POSE_WORDS)) if (i, k) in poses]
-        return poses, accepted_at, use_traj, held
+        return latched, accepted_at, use_traj, held
 
-    def _item_words(self, m, poses, held, use_traj, res, tout):
-        """The task-space items' input words: 0 {link poses, damping}; 1 {dx, dJdq, h,
-        targets (the step's own or the trajectory unit's), gains}."""
+    def _item_words(self, m, latched, held, use_traj, res, tout):
+        """The task-space items' input words but the banked link words: the first item's
+        {latched link words, damping, gains, kn}; the tail's {dx, dJdq, h, targets (the
+        step's own or the trajectory unit's)}."""
         n = self.n
-        words = {pose_field(i, POSE_WORDS[k]): latch for (i, k), latch in poses.items()}
+        words = dict(latched)
 
         def target(field, k):
             return Mux(use_traj, getattr(held, field)[k], getattr(tout, field)[k])
@@ -320,13 +331,16 @@ class ControlStep(wiring.Component):
             words[f"kp_{k}"], words[f"kv_{k}"] = self.kp[k], self.kv[k]
         for i in range(n):
             words[f"h_{i}"] = res.h[i]
-            vmax = int(self.consts.dq_max[i])         # the dq the dataflow used (clamped)
-            words[f"dq_{i}"] = clamp(tout.dq[i], -vmax, vmax)[0]
         words["damping"], words["kn"] = self.damping, self.kn
         ip = self.tsu.i.payload
         for f in self.tsu.in_fields:
-            if f not in self.tsu.banked_inputs:     # (those are in the pose banks)
+            if f not in self.tsu.banked_inputs:
                 m.d.comb += getattr(ip, f).eq(words[f])
+
+    def _joint_velocity(self, tout, i):
+        """Joint i's dq as the dataflow used it (clamped to the URDF's limit)."""
+        vmax = int(self.consts.dq_max[i])
+        return clamp(tout.dq[i], -vmax, vmax)[0]
 
     def _result(self, m, out, sq, now):
         """Task-space result (program 1's; program 0's output item is dropped) -> StepResult

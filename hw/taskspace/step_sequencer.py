@@ -60,6 +60,9 @@ class StepSequencer(wiring.Component):
                           latches them when both are high; held until the step ends)
         use_traj     Out  the step in flight takes its targets from the trajectory unit
         poses_done   In   pulse: the step's link poses are in the scratchpad
+        banks_free   In   the task-space unit issues no item (its link banks, which the
+                          gather writes, are not being read: the last step's tail may still
+                          run when this step's poses are done); the gather waits for it
         pose_addr    Out  scratchpad read address bank n + link (1-cycle read)
         gather       Out  latch pose_data into link gather_link's pose registers this cycle
         gather_link  Out  the link being latched
@@ -81,7 +84,8 @@ class StepSequencer(wiring.Component):
     tail: a FULL step's TAIL + law once result_valid; a gated step's TAIL_EE + law once
     ee_valid, then TAIL_H + law once result_valid; each tail item also waits for trajectory
     targets when use_traj) -> idle, the bank flipped. Bound: the gather starts 2 cycles after
-    poses_done and latches one link a cycle; every item is offered in the cycle after the
+    poses_done (with banks_free high; later by as long as it is low) and latches one link
+    a cycle; every item is offered in the cycle after the
     previous one is taken, or as soon as what it waits for (decision, ee_valid, result_valid,
     targets) arrives. So, when poses_done, the decision, ee_valid & the targets and
     result_valid come within P, D, E, R cycles of the acceptance and item.ready is low at
@@ -107,7 +111,7 @@ class StepSequencer(wiring.Component):
             "steps_valid": In(1), "from_traj": In(1), "room": In(1), "tick_ready": In(1),
             "steps_ready": Out(1), "accept": Out(1), "tick_valid": Out(1),
             "targets_valid": In(1), "targets_ready": Out(1), "use_traj": Out(1),
-            "poses_done": In(1), "pose_addr": Out(range(2 * n)),
+            "poses_done": In(1), "banks_free": In(1), "pose_addr": Out(range(2 * n)),
             "gather": Out(1), "gather_link": Out(range(n + 1)),
             "decision": In(stream.Signature(unsigned(len(self.groups)))),
             "law": In(range(laws)),
@@ -157,7 +161,7 @@ class StepSequencer(wiring.Component):
             m.d.sync += [waiting.eq(1), use_traj.eq(self.from_traj)]
         with m.If(self.poses_done):
             m.d.sync += pending.eq(1)
-        with m.If(pending & ~reading):
+        with m.If(pending & ~reading & self.banks_free):
             m.d.sync += [pending.eq(0), reading.eq(1), link.eq(1), got.eq(0)]
         with m.If(reading):
             m.d.sync += [got.eq(got + 1), link.eq(link + 1)]
