@@ -470,3 +470,35 @@ def test_two_read_ports_of_a_j_bank_are_read_at_two_addresses_in_one_cycle():
                         if reg in plan2.writer_of:
                             regs.setdefault(plan2.writer_of[reg], set()).add(reg)
             assert all(len(v) <= 2 for v in regs.values()), (k, slot)
+
+
+@pytest.mark.parametrize("wait", [0, 9])
+def test_the_gather_waits_while_the_link_banks_are_busy(wait):
+    """StepSequencer: the gather (which writes the task-space unit's link banks) starts 2
+    cycles after poses_done when banks_free is high, and while banks_free is low it does not
+    start, however long that is; then it writes links 0 .. n-1, one a cycle."""
+    from hw.taskspace.step_sequencer import StepSequencer
+    n = 3
+    dut = StepSequencer(n)
+    seen = []
+
+    async def bench(ctx):
+        ctx.set(dut.room, 1)
+        ctx.set(dut.steps_valid, 1)
+        await ctx.tick().until(dut.accept)
+        ctx.set(dut.steps_valid, 0)
+        ctx.set(dut.banks_free, 0)
+        ctx.set(dut.poses_done, 1)
+        await ctx.tick()
+        ctx.set(dut.poses_done, 0)
+        for cycle in range(1, 2 + wait + n + 3):
+            if cycle == 1 + wait:
+                ctx.set(dut.banks_free, 1)
+            seen.append((cycle, ctx.get(dut.gather), ctx.get(dut.gather_link)))
+            await ctx.tick()
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    sim.add_testbench(bench)
+    sim.run()
+    writes = [(cycle, link) for cycle, gather, link in seen if gather]
+    assert writes == [(2 + wait + k, k) for k in range(n)], seen

@@ -216,7 +216,7 @@ class DataflowUnit(wiring.Component):
     default: none), LUT-RAM the producer writes before the items that read them through the
     port `bank_write` {en, addr, data[banks]} (word k of data at addr of bank k); the
     inputs they hold are `banked_inputs` {field: (bank, address)}, set by the subclass
-    (hw.taskspace.control_step's link poses), which are then neither latched at accept nor
+    (hw.taskspace.control_step's per-link words), which are then neither latched at accept nor
     read from i.payload (needs a RAM register file)."""
 
     def __init__(self, spec, n_links, in_fields, out_fields, lanes=1, overlap=True,
