@@ -1646,16 +1646,19 @@ def reset_idle_trajectory():
 # or in a row): each is the harness' fairness assumption, not a figure of the design's own
 # units (whose latencies are far longer; the sequencer holds no counter, so its order does
 # not depend on them).
-SEQ_ENV = dict(poses=2, decision=3, ee=3, result=4, targets=3, stall=1)
-SEQ_ENV_N3 = dict(poses=3, decision=4, ee=6, result=24, targets=8, stall=2)   # step_seq_n3's
+# banks: the most cycles in a row banks_free is low (the last step's tail still reading the
+# task-space unit's link banks).
+SEQ_ENV = dict(poses=2, decision=3, ee=3, result=4, targets=3, stall=1, banks=2)
+SEQ_ENV_N3 = dict(poses=3, decision=4, ee=6, result=24, targets=8, stall=2,
+                  banks=1)   # step_seq_n3's
 
 
 def step_seq_bound(n, segments, env=SEQ_ENV):
     """The liveness bound StepSequencer's docstring states, in cycles from acceptance: the
-    first item at A = max(P + n + 2, D), then at most segments + 1 items of stall + 1 cycles
-    each, or the tail's wait for ee_valid & the targets / result_valid."""
+    first item at A = max(P + B + n + 2, D), then at most segments + 1 items of stall + 1
+    cycles each, or the tail's wait for ee_valid & the targets / result_valid."""
     s = env["stall"] + 1
-    first = max(env["poses"] + n + 2, env["decision"])
+    first = max(env["poses"] + env["banks"] + n + 2, env["decision"])
     return max(first + (segments + 1) * s, max(env["ee"], env["targets"]) + 2 * s,
                env["result"] + s) - 1
 
@@ -1678,9 +1681,10 @@ def _step_seq(n, env=SEQ_ENV, reset=False, sequencer=None):
                  sq.room.eq(AnySeq(1)), sq.tick_ready.eq(AnySeq(1)),
                  sq.law.eq(AnySeq(law_bits)), Assume(sq.law < sq.laws),
                  sq.poses_done.eq(AnySeq(1)), sq.targets_valid.eq(AnySeq(1)),
-                 # no task-space unit here: its items never hold the gather back (the
-                 # interlock is watched in the RTL, tests/test_hw_taskspace.py)
-                 sq.banks_free.eq(1),
+                 # no task-space unit here: banks_free is free, low at most env["banks"]
+                 # cycles in a row (ControlStep's, ~run & drain == 0, is watched in the RTL,
+                 # tests/test_hw_taskspace.py)
+                 sq.banks_free.eq(AnySeq(1)),
                  sq.decision.valid.eq(AnySeq(1)), sq.decision.payload.eq(AnySeq(G)),
                  sq.ee_valid.eq(AnySeq(1)), sq.result_valid.eq(AnySeq(1)),
                  sq.item.ready.eq(AnySeq(1))]
@@ -1690,7 +1694,9 @@ def _step_seq(n, env=SEQ_ENV, reset=False, sequencer=None):
 
     # the reference: one step in flight (open_) from acceptance to its result taken
     open_, age = Signal(), Signal(range(L + 2))
-    poses, ps = Signal(), Signal(range(n + 3))      # poses_done seen; cycles since
+    poses = Signal()                                # poses_done seen
+    waits, gs = Signal(), Signal(range(n + 2))      # the gather due, not begun; its cycle
+    waited = Signal()                               # ... and banks_free was low meanwhile
     dec, d_r, law_r = Signal(), Signal(G), Signal(law_bits)   # decision taken, its value, law
     ut, tgt = Signal(), Signal()                    # targets from the trajectory; taken
     bank, gmask, pos = Signal(), Signal(n), Signal(range(S + 3))
@@ -1698,10 +1704,17 @@ def _step_seq(n, env=SEQ_ENV, reset=False, sequencer=None):
     m.d.sync += prev_addr.eq(sq.pose_addr)
     with m.If(open_ & (age <= L)):
         m.d.sync += age.eq(age + 1)
-    with m.If(poses & (ps <= n + 1)):
-        m.d.sync += ps.eq(ps + 1)
+    # the gather begins in the cycle after the first one, from the one after poses_done, in
+    # which banks_free is high, and lasts n cycles (gs = 1 .. n)
+    with m.If((gs >= 1) & (gs <= n)):
+        m.d.sync += gs.eq(gs + 1)
+    with m.If(waits):
+        with m.If(sq.banks_free):
+            m.d.sync += [waits.eq(0), gs.eq(1)]
+        with m.Else():
+            m.d.sync += waited.eq(1)
     with m.If(sq.poses_done):
-        m.d.sync += [poses.eq(1), ps.eq(1)]
+        m.d.sync += [poses.eq(1), waits.eq(1)]
     with m.If(sq.targets_valid & sq.targets_ready):
         m.d.sync += tgt.eq(1)
     with m.If(sq.gather):
@@ -1711,7 +1724,8 @@ def _step_seq(n, env=SEQ_ENV, reset=False, sequencer=None):
         with m.If(pos == 0):
             m.d.sync += [dec.eq(1), d_r.eq(sq.decision.payload), law_r.eq(sq.law)]
     with m.If(finish):
-        m.d.sync += [open_.eq(0), age.eq(0), poses.eq(0), ps.eq(0), dec.eq(0), tgt.eq(0),
+        m.d.sync += [open_.eq(0), age.eq(0), poses.eq(0), gs.eq(0), waited.eq(0),
+                     dec.eq(0), tgt.eq(0),
                      gmask.eq(0), pos.eq(0), bank.eq(~bank)]
     with m.If(sq.accept):
         m.d.sync += [open_.eq(1), age.eq(1), ut.eq(sq.from_traj)]
@@ -1728,6 +1742,9 @@ def _step_seq(n, env=SEQ_ENV, reset=False, sequencer=None):
                  Assume(~(open_ & (age >= env["result"])) | sq.result_valid),
                  Assume(~sq.targets_valid | (open_ & ut & ~tgt)),
                  Assume(~(open_ & ut & ~tgt & (age >= env["targets"])) | sq.targets_valid)]
+    banks_low = Signal(range(env["banks"] + 2))
+    m.d.sync += banks_low.eq(Mux(sq.banks_free, 0, banks_low + 1))
+    m.d.comb += Assume(~(banks_low >= env["banks"]) | sq.banks_free)
     assume_held(m, sq.decision.valid, sq.decision.payload, sq.decision.ready, "decision")
     assume_held(m, sq.targets_valid, Const(0, 1), sq.targets_ready, "targets")
     assume_held(m, sq.ee_valid, Const(0, 1), finish, "ee")
@@ -1742,11 +1759,16 @@ def _step_seq(n, env=SEQ_ENV, reset=False, sequencer=None):
                  Assert(sq.tick_valid == (sq.steps_valid & ~open_ & sq.room & sq.from_traj)),
                  Assert(sq.busy == open_), Assert(~open_ | (sq.use_traj == ut)),
                  Assert(sq.targets_ready == ~tgt)]
-    # (c) the gather: links 0 .. n-1 of the step's bank, each once, in the n cycles from 2
-    # after poses_done, each latched the cycle after its address (the 1-cycle read)
-    m.d.comb += Assert(sq.gather == (poses & (ps >= 2) & (ps <= n + 1)))
+    # (c) the gather: links 0 .. n-1 of the step's bank, each once, in the n cycles from the
+    # one after poses_done and banks_free (the first cycle it is high from the one after
+    # poses_done), each latched the cycle after its address (the 1-cycle read); no item is
+    # offered from then until the gather has ended, so the task-space unit, idle when it
+    # began, stays idle while its link banks are written
+    m.d.comb += Assert(sq.gather == ((gs >= 1) & (gs <= n)))
+    with m.If(sq.gather | (waits & sq.banks_free)):
+        m.d.comb += Assert(~sq.item.valid)
     with m.If(sq.gather):
-        m.d.comb += [Assert(sq.gather_link == ps - 2),
+        m.d.comb += [Assert(sq.gather_link == gs - 1),
                      Assert(prev_addr == bank * n + sq.gather_link)]
     # (d) the items: exactly golden.fixed.taskspace.control_step.step_programs(decision, law),
     # in order, the first one taking the decision, the last one the result (the step's end)
@@ -1789,13 +1811,15 @@ def _step_seq(n, env=SEQ_ENV, reset=False, sequencer=None):
     # already running at the window's start must end within it (the bound) or fail there
     st = sq.state
     m.d.comb += [Assert(st.bank == bank), Assert(st.reading | (st.link == 0)),
-                 Assert(open_ | ((age == 0) & ~poses & (ps == 0) & (pos == 0) & (gmask == 0)
+                 Assert(open_ | ((age == 0) & ~poses & ~waits & (gs == 0) & ~waited
+                                 & (pos == 0) & (gmask == 0)
                                  & ~dec & ~tgt & ~st.ee_done & ~st.pending & ~st.reading))]
     # (e) covers: a FULL step ends, a gated step ends (its tail split, two segments skipped
     # and two run), a step with trajectory targets ends, the next step gathers bank 1
     full = (1 << G) - 1
     m.d.comb += [Cover(finish & (d_r == full)), Cover(finish & (d_r == 0b001)),
-                 Cover(finish & ut & tgt), Cover(sq.gather & bank)]
+                 Cover(finish & ut & tgt), Cover(sq.gather & bank),
+                 Cover(sq.gather & waited & (gs == n))]
     if reset:
         # (b) reset returns it to idle: nothing in flight, no item, a step accepted at once
         busy_at_rst = Signal(reset_less=True)
@@ -1816,12 +1840,13 @@ def step_seq():
     the design's programs (golden.fixed.taskspace.control_step: 5 segments, 2 laws).
 
     Proves: (a) bounded liveness: an accepted step's last item is taken (its result taken,
-    the step ended) within step_seq_bound = 17 cycles of its acceptance (reached); (c)
+    the step ended) within step_seq_bound = 19 cycles of its acceptance (reached); (c)
     steps_ready == no step in flight & room & (the tick taken if needed): never two steps in
     the dataflow part, the next one accepted as soon as the last has ended; no item, gather
     or result read without an accepted step; the gather latches links 0 .. n-1, each exactly
-    once, in the n cycles from 2 after poses_done, from the step's bank (flipped per step)
-    one cycle after its address; (d) the items are exactly golden.fixed.taskspace.control_step.
+    once, in the n cycles from the one after the first cycle (from the one after poses_done)
+    with banks_free high, from the step's bank (flipped per step) one cycle after its
+    address, and no item is offered from that cycle until the gather ends; (d) the items are exactly golden.fixed.taskspace.control_step.
     step_programs(decision, law) in order (FULL then TAIL + law, or "always", the updated
     groups' segments, "post", TAIL_EE + law, TAIL_H + law: nothing duplicated or skipped),
     the first one takes the decision, a tail item waits for the trajectory targets, TAIL_EE
@@ -1831,10 +1856,12 @@ def step_seq():
     result_valid (held until the result is taken; result only with ee), the trajectory
     targets (held until taken, only for a step that sent a tick) each answer only an
     accepted step, once, within 2, 3, 3, 4, 3 cycles of its acceptance; item.ready is low
-    at most 1 cycle in a row while an item waits. Steps, room, tick_ready, from_traj, law
+    at most 1 cycle in a row while an item waits; banks_free (the task-space unit issues no
+    item) is low at most 2 cycles in a row. Steps, room, tick_ready, from_traj, law
     and the decision's bits are free.
     Covers: a FULL step ends; a gated step (J only) ends with its split tail; a step with
-    trajectory targets ends; the next step gathers bank 1; a step ends at the bound."""
+    trajectory targets ends; the next step gathers bank 1; a gather that waited for
+    banks_free ends; a step ends at the bound."""
     return _step_seq(2)
 
 
@@ -1857,9 +1884,9 @@ def step_seq_reset():
 def step_seq_n3():
     """StepSequencer as step_seq with 3 joints and a slower environment where the result
     comes last: poses_done, the decision, ee_valid, result_valid and the trajectory targets
-    within 3, 4, 6, 24, 8 cycles of acceptance, item.ready low at most 2 cycles in a row.
-    Proves and covers as step_seq; the bound is then step_seq_bound = 26 (the result's wait,
-    not the items'), reached."""
+    within 3, 4, 6, 24, 8 cycles of acceptance, item.ready low at most 2 cycles in a row,
+    banks_free at most 1. Proves and covers as step_seq; the bound is then step_seq_bound =
+    26 (the result's wait, and as long the items' after the gather's wait), reached."""
     return _step_seq(3, SEQ_ENV_N3)
 
 

@@ -150,6 +150,26 @@ def test_step_sequencer_proof_fails_when_a_segment_is_skipped_or_the_tail_repeat
     assert "Assert failed" in r.detail, r.detail
 
 
+def test_step_sequencer_proof_fails_when_the_gather_ignores_busy_link_banks(tmp_path):
+    """The step_seq proof sees banks_free: a sequencer that gathers as soon as the poses are
+    done, whether or not the task-space unit still reads its link banks, is caught."""
+    from amaranth.hdl import Const
+    from hw.taskspace.step_sequencer import StepSequencer
+
+    class IgnoresBanks(StepSequencer):
+        def elaborate(self, platform):
+            port, self.banks_free = self.banks_free, Const(1)
+            try:
+                return super().elaborate(platform)
+            finally:
+                self.banks_free = port
+
+    d = formal.write_il(formal._step_seq(2, sequencer=IgnoresBanks), "banks_ignored", tmp_path)
+    r = formal.run_sby(d, "banks_ignored", "bmc", formal.PROOFS["step_seq"].fast)
+    assert not r.ok and r.detail.startswith("FAIL"), r.detail
+    assert "Assert failed" in r.detail, r.detail
+
+
 def test_sincos_unit_keeps_order_and_loses_nothing_under_any_stalls(tmp_path):
     _prove(tmp_path, "sincos")
 

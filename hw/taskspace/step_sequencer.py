@@ -85,17 +85,17 @@ class StepSequencer(wiring.Component):
     ee_valid, then TAIL_H + law once result_valid; each tail item also waits for trajectory
     targets when use_traj) -> idle, the bank flipped. Bound: the gather starts 2 cycles after
     poses_done (with banks_free high; later by as long as it is low) and latches one link
-    a cycle; every item is offered in the cycle after the
-    previous one is taken, or as soon as what it waits for (decision, ee_valid, result_valid,
-    targets) arrives. So, when poses_done, the decision, ee_valid & the targets and
-    result_valid come within P, D, E, R cycles of the acceptance and item.ready is low at
-    most s cycles in a row, a step ends (its result taken) within max(A + I (s + 1),
-    E + 2 (s + 1), R + s + 1) - 1 cycles of its acceptance, where A = max(P + n + 2, D) is
-    when its first item can be offered and I = len(segments) + 1 the most items a step
-    issues (a gated step updating all groups but one; one updating all runs FULL and its
-    tail, 2 items); the bound is reached (proved tight by sim/formal.py
-    step_seq, step_seq_n3). One step at a time: a step is accepted only
-    while none is in flight (at the result's cycle at the earliest).
+    a cycle; no item is offered from its start to its end; every item is offered in the
+    cycle after the previous one is taken, or as soon as what it waits for (decision,
+    ee_valid, result_valid, targets) arrives. So, when poses_done, the decision, ee_valid &
+    the targets and result_valid come within P, D, E, R cycles of the acceptance, item.ready
+    is low at most s cycles in a row and banks_free at most B, a step ends (its result
+    taken) within max(A + I (s + 1), E + 2 (s + 1), R + s + 1) - 1 cycles of its
+    acceptance, where A = max(P + B + n + 2, D) is when its first item can be offered and
+    I = len(segments) + 1 the most items a step issues (a gated step updating all groups but
+    one; one updating all runs FULL and its tail, 2 items); the bound is reached (proved
+    tight by sim/formal.py step_seq, step_seq_n3). One step at a time: a step is accepted
+    only while none is in flight (at the result's cycle at the earliest).
     """
 
     def __init__(self, n, segments=model.SEGMENTS, groups=gate_model.GROUP_NAMES,
