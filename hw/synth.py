@@ -6,9 +6,11 @@
 Generates the Verilog (hw/build.py cache), synthesises it for 7-series, and prints LUT / FF /
 DSP48E1 / BRAM against the XC7Z045 and the paper's whole-accelerator use, plus a timing proxy:
 the deepest chain of logic cells (LUT, MUXF, CARRY4, DSP48E1, distributed-RAM read) between
-sequential elements (flip-flops, ports, and the input registers yosys absorbed into a DSP48E1:
-AREG, BREG, CREG) in the mapped netlist. (yosys' `ltp -noff` does not know the mapped FDRE cells
-as flip-flops, so this walks the netlist itself.) A DSP48E1 counts as one level. Results are
+sequential elements (flip-flops, ports, the input registers yosys absorbed into a DSP48E1:
+AREG, BREG, CREG, and block RAMs, whose address, data and enables are registered at the clock
+edge) in the mapped netlist. (yosys' `ltp -noff` does not know the mapped FDRE cells as
+flip-flops, so this walks the netlist itself.) A DSP48E1 counts as one level, and so does a
+block RAM's read (its clock-to-out) at the start of a path. Results are
 written to build/synth/<design>/ (stat.txt, netlist.json, summary.json).
 
 The ZC706 bitstream: `make bitstream` (hw/host/export.py, then the board flow
@@ -88,6 +90,10 @@ def units_markdown(rows) -> str:
 
 
 SEQUENTIAL = ("FD", "BUFG", "IBUF", "OBUF")     # cell type prefixes that end a path
+# A 7-series block RAM registers its address, data and enables at the clock edge: a path ends
+# at its inputs and starts at its output (one level: the read's clock-to-out, with or without
+# the output register DO*_REG).
+BLOCK_RAM = ("RAMB18E1", "RAMB36E1")
 
 
 def logic_depth(netlist_json):
@@ -117,11 +123,8 @@ def logic_depth(netlist_json):
         return (({"A", "ACIN"} if on("AREG") else set()) | ({"B", "BCIN"} if on("BREG") else set())
                 | ({"C"} if on("CREG") else set()))
 
-    def level(name):
-        if name in depth:
-            return depth[name]
-        c = cells[name]
-        depth[name] = 0                           # breaks combinational loops, if any
+    def deepest_input(c):
+        """(level, driver) of the deepest combinational path into cell c's inputs."""
         best, arg = 0, None
         cut = registered_inputs(c)
         for port, bits in c["connections"].items():
@@ -136,6 +139,17 @@ def logic_depth(netlist_json):
                 lv = level(d)
                 if lv > best:
                     best, arg = lv, d
+        return best, arg
+
+    def level(name):
+        if name in depth:
+            return depth[name]
+        c = cells[name]
+        depth[name] = 0                           # breaks combinational loops, if any
+        if c["type"] in BLOCK_RAM:                # a path starts at its read
+            depth[name], via[name] = 1, None
+            return 1
+        best, arg = deepest_input(c)
         depth[name] = best + 1
         via[name] = arg
         return depth[name]
@@ -144,9 +158,10 @@ def logic_depth(netlist_json):
     for name, c in cells.items():
         if c["type"].startswith(SEQUENTIAL):
             continue
-        lv = level(name)
+        # a block RAM ends the paths into it (not counted, as a flip-flop is not)
+        lv, last = deepest_input(c) if c["type"] in BLOCK_RAM else (level(name), name)
         if lv > worst:
-            worst, end = lv, name
+            worst, end = lv, last
     path = []
     while end is not None:
         path.append(cells[end]["type"])
