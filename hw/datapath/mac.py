@@ -64,8 +64,13 @@ def tiled_product(a, b):
     synth_xilinx (0.23, measured on this lane) cuts both operands into 18-bit pieces: right for
     32 x 32 (4 DSP48E1), but 3 x 3 = 9 for 48 x 48 and 4 for 32 x 25. Where that costs more,
     the product is written as shifted limb products that each fit one 25 x 18 multiplier, the
-    operand that needs fewer limbs on the 25-bit port: 48 x 48 in 2 x 3 = 6, 32 x 25 in 2. The
-    limb sums are fabric adders in the same pipeline stage as the products."""
+    operand that needs fewer limbs on the 25-bit port: 48 x 48 in 2 x 3 = 6, 32 x 25 in 2.
+    Within one limb of the first operand the second's limbs are summed low first in the
+    DSP48E1 cascade's form, y_j = la * lb_j + (y_(j-1) >>> 17), the low 17 bits of each y_j
+    being result bits: yosys packs those adds into the multipliers' post-adders (PCIN), so
+    only the first operand's limbs (2 for 48 bits) meet in a fabric adder, in the same
+    pipeline stage as the products. (A sum of all the shifted limb products instead: 187 LUT
+    more in a 48-bit task-space lane, 66 in a constant one; yosys 0.23 synth_xilinx.)"""
     wa, wb = len(a), len(b)
     if dsp_pieces(wa, DSP_B_BITS) * dsp_pieces(wb, DSP_B_BITS) <= dsp_cost(wa, wb):
         return a * b
@@ -73,9 +78,21 @@ def tiled_product(a, b):
         a, b = b, a
     total = None
     for ka, la in limbs(a, DSP_A_BITS):
-        for kb, lb in limbs(b, DSP_B_BITS):
-            term = (la * lb) << (ka + kb)
-            total = term if total is None else total + term
+        # b's limbs low first: each product plus the last sum's bits above its low 17 (the
+        # cascade's P = M + (PCIN >>> 17)); floor shifts, so the sum stays exact
+        bl = limbs(b, DSP_B_BITS)
+        low, carry = [], None
+        for j, (kb, lb) in enumerate(bl):
+            y = la * lb if carry is None else la * lb + carry
+            if j + 1 < len(bl):
+                step = bl[j + 1][0] - kb
+                low.append(y[:step])
+                carry = y >> step
+            else:
+                low.append(y)
+        part = Cat(*low[:-1], low[-1]).as_signed() if len(low) > 1 else low[0]
+        term = part << ka
+        total = term if total is None else total + term
     return total
 
 
