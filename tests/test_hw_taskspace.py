@@ -163,6 +163,105 @@ def test_the_link_banks_are_not_written_while_an_item_runs():
     assert [r["tau"] for r in got] == [[int(x) for x in row] for row in out.tau]
 
 
+def test_a_step_takes_its_gains_as_they_were_at_its_acceptance_and_items_hold_while_they_wait():
+    """kp, kv, damping and kn change at random cycles while two steps run back to back and
+    the result is held back (so the second step's items wait for the task-space unit): each
+    task-space item's words hold while it waits (a stream source), and each step's torques
+    == the model's with the registers as they were in the cycle the step was accepted."""
+    from dataclasses import replace
+    from golden.fixed.taskspace.control_step import DAMPING, GAIN
+    robot = load_robot("panda")
+    rng = np.random.default_rng(SEED + 5)
+    print(f"seed {SEED + 5}")
+    words = steps_for(robot, 2, rng)
+    opts = ts.Options(law="joint-bias", kn=GAIN.to_fixed(10.0)[0].item())
+    words["opts"] = opts
+    configs = [(tuple(int(x) for x in words["kp"]), tuple(int(x) for x in words["kv"]),
+                int(words["damping"]), opts.kn),
+               (tuple(int(x) // 2 + 1 for x in words["kp"]),
+                tuple(int(x) * 2 for x in words["kv"]),
+                int(DAMPING.to_fixed(0.05)[0]), GAIN.to_fixed(3.0)[0].item())]
+    dut = ControlStep(fixed_constants(robot), taps=False)
+    tsu = dut.tsu
+    held_fields = [f for f in tsu.in_fields if f not in tsu.banked_inputs]
+    taken, got, seen = [], [], {"waits": 0, "changed": 0}
+
+    def set_config(ctx, c):
+        kp, kv, damping, kn = configs[c]
+        for k in range(ts.TASK_AXES):
+            ctx.set(dut.kp[k], kp[k])
+            ctx.set(dut.kv[k], kv[k])
+        ctx.set(dut.damping, damping)
+        ctx.set(dut.kn, kn)
+
+    async def bench(ctx):
+        sim_configure(ctx, dut, words)
+        ctx.set(dut.result.ready, 0)
+        c = 0
+        for b in range(2):
+            sim_offer(ctx, dut, words, b)
+            ctx.set(dut.steps.valid, 1)
+            while True:
+                if rng.random() < 0.2:
+                    c = 1 - c
+                    set_config(ctx, c)
+                if ctx.get(dut.steps.ready):
+                    taken.append(c)
+                    await ctx.tick()
+                    break
+                await ctx.tick()
+            ctx.set(dut.steps.valid, 0)
+        for _ in range(6000):               # keep changing them while the steps run
+            if rng.random() < 0.2:
+                c = 1 - c
+                set_config(ctx, c)
+            await ctx.tick()
+
+    async def collect(ctx):
+        stalled = 0
+        while len(got) < 2:
+            # the first result is held back 300 cycles, the next ones at random
+            ready = stalled >= 300 if not got else rng.random() < 0.5
+            ctx.set(dut.result.ready, int(ready))
+            if ctx.get(dut.result.valid):
+                stalled += 1
+                if ready:
+                    got.append([int(x) for x in ctx.get(dut.result.payload.tau)])
+            await ctx.tick()
+
+    async def watch(ctx):
+        last = None
+        while True:
+            waiting = ctx.get(tsu.i.valid) and not ctx.get(tsu.i.ready)
+            now = [ctx.get(getattr(tsu.i.payload, f)) for f in held_fields]
+            live = [ctx.get(dut.kp[0]), ctx.get(dut.damping)]
+            if last is not None:
+                assert now == last[0], "an item's words changed while it waited"
+                seen["waits"] += 1
+                seen["changed"] += live != last[1]
+            last = (now, live) if waiting else None
+            await ctx.tick()
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    sim.add_testbench(bench, background=True)
+    sim.add_testbench(collect)
+    sim.add_testbench(watch, background=True)
+    sim.run()
+    # the registers did change while an item waited: the check could see a change
+    assert seen["waits"] > 0 and seen["changed"] > 0, seen
+
+    def model_tau(b, c):
+        kp, kv, damping, kn = configs[c]
+        one = {k: (v[b:b + 1] if isinstance(v, np.ndarray) and len(v) == 2 else v)
+               for k, v in words.items()}
+        one.update(kp=np.array(kp), kv=np.array(kv), damping=damping, opts=replace(opts, kn=kn))
+        return [int(x) for x in model_step(robot, one)[1].tau[0]]
+    assert got == [model_tau(b, c) for b, c in enumerate(taken)], taken
+    # each step's registers matter: with the other set its torques would differ
+    assert all(got[b] != model_tau(b, 1 - c) for b, c in enumerate(taken))
+    print("configs at acceptance", taken, seen)
+
+
 def test_the_static_bypass_takes_each_lane_result_in_the_cycle_it_is_written_back():
     """The task-space register file's bypass is chosen by the microcode (hw/datapath/
     regfile.py, static bypass): watched in the RTL on full and gated steps back to back, every

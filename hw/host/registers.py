@@ -401,18 +401,20 @@ def register_map(robot) -> RegisterMap:
         Register("DAMPING", 0x014, "rw", cs.DAMPING.width, damping, signed=True,
                  limits=cs.DAMPING_WORDS,
                  doc=f"damping of Lambda (ts_damping, 2^-{cs.DAMPING.frac}; reset "
-                     f"{cs.DEFAULT_DAMPING}; saturated to [0, 1))"),
+                     f"{cs.DEFAULT_DAMPING}; saturated to [0, 1); a step takes it when it is "
+                     "accepted)"),
         Register("RATE_LIMIT", 0x018, "rw", TORQUE.width, 0, signed=True,
                  doc=f"torque-rate limit per step (TORQUE, 2^-{TORQUE.frac} N m; 0 or negative: "
                      "off)"),
         Register("KN", 0x01C, "rw", cs.GAIN.width, 0, signed=True, limits=cs.GAIN_WORDS,
-                 doc=f"null-space damping gain (ts_gain, 2^-{cs.GAIN.frac}; saturated at 0)"),
+                 doc=f"null-space damping gain (ts_gain, 2^-{cs.GAIN.frac}; saturated at 0; a "
+                     "step takes it when it is accepted)"),
         Register("KP", 0x020, "rw", cs.GAIN.width, kp, axes, signed=True, limits=cs.GAIN_WORDS,
                  doc=f"position gains per task axis (ts_gain, 2^-{cs.GAIN.frac}; reset 400; "
-                     "saturated at 0)"),
+                     "saturated at 0; a step takes them when it is accepted)"),
         Register("KV", 0x040, "rw", cs.GAIN.width, kv, axes, signed=True, limits=cs.GAIN_WORDS,
                  doc=f"velocity gains per task axis (ts_gain, 2^-{cs.GAIN.frac}; reset 40; "
-                     "saturated at 0)"),
+                     "saturated at 0; a step takes them when it is accepted)"),
         Register("WATCHDOG", 0x060, "rw", WORD, WATCHDOG_RESET,
                  doc="watchdog bound in cycles (0: off): work held without progress (no state "
                      "word taken, no step started, no result frame begun) for this many cycles, "

@@ -136,8 +136,10 @@ class ControlStep(wiring.Component):
         result   Out stream step_result_layout
         kp, kv   In  6 GAIN words each (per task axis), damping In DAMPING word, law In
                      (golden.fixed.taskspace.control_step.LAWS index), kn In GAIN word (null-space
-                     damping): sampled when a step's items enter the task-space unit (the law
-                     at its first item, for all its tail items);
+                     damping): kp, kv, damping and kn sampled when a step is accepted (for its
+                     items and its gate decision: a write while a step is in flight applies
+                     from the next step, and an item's words hold while it waits), the law at
+                     its first item, for all its tail items;
         gravity_free In, rate_limit In TORQUE word (0 or negative: off): the output stage's options
         segment  In  stream hw.taskspace.trajectory.segment_layout(): loads the trajectory unit
         targets_from In  0: a step's targets are its own words; 1: the trajectory unit's at
@@ -211,8 +213,9 @@ class ControlStep(wiring.Component):
         m.submodules.gate = gate = GateUnit(self.consts.robot)
         m.submodules.trajectory = traj = TrajectoryUnit()
         wiring.connect(m, wiring.flipped(self.segment), traj.segment)
+        config = Signal(self._config_layout())  # kp, kv, damping, kn as the step was accepted
         m.d.comb += [gate.enable.eq(self.gate), gate.threshold.eq(self.threshold),
-                     gate.damping.eq(self.damping), gate.factors.eq(self.factors),
+                     gate.damping.eq(config.damping), gate.factors.eq(self.factors),
                      self.updates.eq(gate.updates),
                      self.skips.eq(gate.skips)]
         m.submodules.result = out = StepResult(tsu)
@@ -229,9 +232,12 @@ class ControlStep(wiring.Component):
         # unit; here only the data: the words of each item, the targets, the stamps.
         m.submodules.sequencer = seq = StepSequencer(self.n)
         self._admit(m, seq, dfl, gate, traj, tq, sq, tlay)
+        with m.If(seq.accept):
+            m.d.sync += [config.kp.eq(self.kp), config.kv.eq(self.kv),
+                         config.damping.eq(self.damping), config.kn.eq(self.kn)]
         res, tout = dfl.result.payload, tlay(tq.r_data)
         latched, accepted_at, use_traj, held = self._gather(m, seq, dfl, traj, tout, now)
-        self._item_words(m, latched, held, use_traj, res, tout)
+        self._item_words(m, latched, held, use_traj, res, tout, config)
         # Items (the sequencer picks the program: golden.fixed.taskspace.control_step.
         # step_programs); the tail item that takes the dataflow's result carries its flags.
         wiring.connect(m, gate.decision, seq.decision)
@@ -250,6 +256,13 @@ class ControlStep(wiring.Component):
         m.d.comb += self.busy.eq(dfl.busy | seq.busy | tsu.busy | out.result.valid
                                  | gate.q.valid | ~gate.q.ready | traj.busy)
         return m
+
+    @staticmethod
+    def _config_layout():
+        """The registers a step takes as they were at its acceptance."""
+        gains = data.ArrayLayout(signed(WORD), model.TASK_AXES)
+        return data.StructLayout({"kp": gains, "kv": gains, "damping": signed(WORD),
+                                  "kn": signed(WORD)})
 
     def _targets_layout(self):
         """A step's words that wait in the targets FIFO: its targets and its dq."""
@@ -312,10 +325,10 @@ class ControlStep(wiring.Component):
             m.d.sync += accepted_at.eq(now)
         return latched, accepted_at, use_traj, held
 
-    def _item_words(self, m, latched, held, use_traj, res, tout):
+    def _item_words(self, m, latched, held, use_traj, res, tout, config):
         """The task-space items' input words but the banked link words: the first item's
-        {latched link words, damping, gains, kn}; the tail's {dx, dJdq, h, targets (the
-        step's own or the trajectory unit's)}."""
+        {latched link words, damping, gains, kn} (`config`: as at the step's acceptance);
+        the tail's {dx, dJdq, h, targets (the step's own or the trajectory unit's)}."""
         n = self.n
         words = dict(latched)
 
@@ -328,10 +341,10 @@ class ControlStep(wiring.Component):
         for k in range(6):
             words[f"dx_{k}"], words[f"dJ_{k}"] = res.dx[k], res.dJdq[k]
             words[f"dxd_{k}"], words[f"ddxd_{k}"] = target("dx_d", k), target("ddx_d", k)
-            words[f"kp_{k}"], words[f"kv_{k}"] = self.kp[k], self.kv[k]
+            words[f"kp_{k}"], words[f"kv_{k}"] = config.kp[k], config.kv[k]
         for i in range(n):
             words[f"h_{i}"] = res.h[i]
-        words["damping"], words["kn"] = self.damping, self.kn
+        words["damping"], words["kn"] = config.damping, config.kn
         ip = self.tsu.i.payload
         for f in self.tsu.in_fields:
             if f not in self.tsu.banked_inputs:
