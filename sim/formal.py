@@ -1194,31 +1194,47 @@ def frame_out():
 
     Proves: o (m_axis) is a stream source; every result taken becomes exactly one frame of W
     beats, TLAST on the last beat only, its header word RESULT_MAGIC << 16 | the seq taken
-    with it, its last word the CRC register of FrameOut's lib.crc Processor (CHECKSUM),
+    with it, then the result's words in the order of hw.host.frames.result_words (tau[0 ..
+    n-1], flags, cycles, updated | expired << G | early << G + 1; a swap fails), its last
+    word the CRC register of FrameOut's lib.crc Processor (CHECKSUM),
     which is restarted when the result is taken and fed every beat before the last, as sent;
     result and seq are taken together and only between frames. (The CRC arithmetic is
     lib.crc's, checked against zlib.crc32 in tests/test_host_frames.py: a second Processor
     in the harness made the solver prove two XOR networks equal, 20-30 s a step.)
     Assumes: result and seq are protocol-abiding sources; o.ready free.
     Covers: two frames out; a stall inside a frame."""
-    from hw.host.frames import MAGIC_SHIFT, RESULT_MAGIC, FrameOut
+    from golden.fixed.taskspace.gate import GROUP_NAMES
+    from hw.host.frames import MAGIC_SHIFT, RESULT_MAGIC, FrameOut, result_words
     m = Module()
     no_reset(m)
-    m.submodules.dut = f = FrameOut(1)
+    n = 1
+    m.submodules.dut = f = FrameOut(n)
     W = f.words
     crc = f.crc_unit
     taken_r, _ = drive_source(m, f.result, "result")
     taken_s, seqv = drive_source(m, f.seq, "seq")
     taken_o = check_sink(m, f.o, "o")
+    res = f.result.payload
     m.d.comb += Assert(taken_r == taken_s)
     beat, frames = Signal(range(W + 1)), Signal(3)
     seq = Signal(16)
     sending = Signal()
+    # the result's words as the frame format lists them (result_words), kept from the take
+    G = len(GROUP_NAMES)
+    spec = {**{f"tau{i}": res.tau[i] for i in range(n)}, "flags": res.flags,
+            "cycles": res.cycles, "groups": res.updated | (res.expired << G) | (res.early << G + 1)}
+    names = result_words(n)
+    assert len(names) == W - 2 and set(names) == set(spec), names
+    words = [Signal(32, name=f"want{j}") for j in range(W - 2)]
     with m.If(taken_r):
         m.d.comb += Assert(~sending)
         m.d.sync += [sending.eq(1), beat.eq(0), seq.eq(seqv)]
+        m.d.sync += [w.eq(spec[name]) for w, name in zip(words, names)]
     with m.If(taken_o):
         m.d.comb += [Assert(sending), Assert(f.o.payload.last == (beat == W - 1))]
+        for j, w in enumerate(words):
+            with m.If(beat == j + 1):
+                m.d.comb += Assert(f.o.payload.data == w)
         with m.If(beat == 0):
             m.d.comb += Assert(f.o.payload.data == ((RESULT_MAGIC << MAGIC_SHIFT) | seq))
         with m.If(beat == W - 1):
@@ -1235,6 +1251,8 @@ def frame_out():
                  Assert(~sending | (beat < W))]
     with m.If(sending & (beat == 0)):
         m.d.comb += Assert(f.o.payload.data == ((RESULT_MAGIC << MAGIC_SHIFT) | seq))
+    with m.If(sending):                     # ... and the words to go are the result's
+        m.d.comb += [Assert(f.frame[j + 1] == w) for j, w in enumerate(words)]
     m.d.comb += Cover(taken_o & f.o.payload.last & (frames == 1))
     return m
 
@@ -1252,23 +1270,40 @@ def frame_in():
     equalled the CRC register of FrameIn's lib.crc Processor (CHECKSUM), which is restarted
     at each frame's first beat and fed every beat taken (the CRC arithmetic itself is
     lib.crc's, checked against zlib.crc32 in tests/test_host_frames.py, as in frame_out);
-    while a step is offered no beat is taken (i.ready low: back-pressure reaches the host).
+    while a step is offered no beat is taken (i.ready low: back-pressure reaches the host);
+    the step offered is the frame's: each field of state_words(n, mode) the beat at its place
+    (a swap fails), the fields the mode does not send 0, seq the header's, mode TRAJECTORY as
+    it was at the header.
     Assumes: i is a protocol-abiding source; trajectory and run free.
     Covers: a step offered, stalled and taken; a dropped frame; a frame dropped for its
     checksum."""
-    from hw.host.frames import FrameIn
+    from hw.host.frames import SEQ_BITS, FrameIn, state_words
     from hw.taskspace.control_step import step_layout
     m = Module()
     no_reset(m)
-    m.submodules.dut = f = FrameIn(1, step_layout(1))
+    n = 1
+    m.submodules.dut = f = FrameIn(n, step_layout(n))
     taken_i, _ = drive_source(m, f.i, "i")
     crc = f.crc_unit
     first = Signal(init=1)                  # the next beat starts a frame
     matched = Signal()                      # the last TLAST beat was its frame's CRC
+    # the frame's beats after its header, its seq and the mode at its header, as they came
+    longest = len(f.buf)
+    beats = [Signal(32, name=f"beat{j}") for j in range(longest)]
+    got, seq_r, mode_r = Signal(range(longest + 2)), Signal(SEQ_BITS), Signal()
     with m.If(taken_i):
         m.d.sync += first.eq(f.i.payload.last)
         with m.If(f.i.payload.last):
             m.d.sync += matched.eq(~first & (f.i.payload.data == crc.crc))
+        with m.If(first):
+            m.d.sync += [got.eq(0), seq_r.eq(f.i.payload.data[:SEQ_BITS]),
+                         mode_r.eq(f.trajectory)]
+        with m.Else():
+            with m.If(got <= longest):
+                m.d.sync += got.eq(got + 1)
+            for j, b in enumerate(beats):
+                with m.If(got == j):
+                    m.d.sync += b.eq(f.i.payload.data)
     m.d.comb += [Assert(crc.start == (taken_i & first)), Assert(crc.valid == taken_i),
                  Assert(crc.data == f.i.payload.data)]
     m.d.comb += [f.trajectory.eq(AnySeq(1)), f.run.eq(AnySeq(1))]
@@ -1285,6 +1320,19 @@ def frame_in():
     m.d.sync += rose.eq(steps.valid)
     with m.If(steps.valid & ~rose):
         m.d.comb += [Assert(last_beat), Assert(matched)]
+    # the step offered is the frame's words, each in its place
+    pl = steps.payload
+    with m.If(steps.valid):
+        m.d.comb += [Assert(f.seq == seq_r), Assert(f.mode == mode_r)]
+        for mode in (False, True):
+            sent = state_words(n, mode)
+            with m.If(mode_r == mode):
+                for j, (field, idx) in enumerate(sent):
+                    word = Value.cast(getattr(pl, field)[idx]).as_unsigned()
+                    m.d.comb += Assert(word == beats[j][:len(word)])
+                for field, idx in state_words(n, not mode):
+                    if (field, idx) not in sent:
+                        m.d.comb += Assert(getattr(pl, field)[idx] == 0)
     # the invariant that closes the induction: the reference's frame boundary is the reader's,
     # and a frame on offer came in whole with its checksum
     from hw.host.frames import _In
@@ -1294,6 +1342,16 @@ def frame_in():
                  Assert(~offer | (last_beat & matched))]
     with m.If(f.state == _In.WORDS):
         m.d.comb += Assert(f.k <= Mux(f.traj, f.lengths[True] - 1, f.lengths[False] - 1))
+    # ... and the words read so far are the beats that came, with the header's seq and mode
+    reading = (f.state == _In.WORDS) | (f.state == _In.CHECKSUM) | offer
+    with m.If(reading):
+        m.d.comb += [Assert(f.seq == seq_r), Assert(f.traj == mode_r),
+                     Assert(got == f.k + offer)]
+        for j in range(longest):
+            with m.If(j < f.k):
+                m.d.comb += Assert(f.buf[j] == beats[j])
+    with m.If((f.state == _In.CHECKSUM) | offer):     # every word of the frame read
+        m.d.comb += Assert(f.k == Mux(f.traj, f.lengths[True], f.lengths[False]))
     m.d.comb += [Cover(steps.valid & steps.ready & rose), Cover(f.dropped),
                  Cover(f.bad_checksum)]
     return m

@@ -211,6 +211,38 @@ def test_frame_out_sends_each_result_as_one_sealed_frame(tmp_path):
     _prove(tmp_path, "frame_out")
 
 
+def test_frame_in_proof_fails_when_two_words_of_a_frame_are_swapped(tmp_path, monkeypatch):
+    """The frame_in proof checks each word's place: a FrameIn that puts a frame's first two
+    words in each other's fields fails."""
+    from hw.host import frames
+    first, second = frames.state_words(1, False)[:2]
+
+    def swapped(self, m):
+        out = self.steps.payload
+        m.d.comb += [getattr(out, first[0])[first[1]].eq(self.buf[1]),
+                     getattr(out, second[0])[second[1]].eq(self.buf[0])]
+    r = _broken(tmp_path, monkeypatch, frames, "FrameIn", "frame_in", swapped,
+                "frame_in_swapped", 12)
+    assert not r.ok and r.detail.startswith("FAIL"), r.detail
+    assert "Assert failed" in r.detail, r.detail
+
+
+def test_frame_out_proof_fails_when_two_words_of_a_frame_are_swapped(tmp_path, monkeypatch):
+    """The frame_out proof checks each word's place: a FrameOut that sends tau[0] and flags
+    in each other's place (its checksum over the words as sent, so still sealed) fails."""
+    from amaranth.hdl import Array, Mux
+    from hw.host import frames
+
+    def swapped(self, m):
+        k, w = self.k, self.frame
+        m.d.comb += self.o.payload.data.eq(Mux(k == 1, w[2], Mux(k == 2, w[1], Mux(
+            k == self.words - 1, self.crc_unit.crc, Array(w)[k]))))
+    r = _broken(tmp_path, monkeypatch, frames, "FrameOut", "frame_out", swapped,
+                "frame_out_swapped", 12)
+    assert not r.ok and r.detail.startswith("FAIL"), r.detail
+    assert "Assert failed" in r.detail, r.detail
+
+
 def test_gate_gives_one_held_decision_per_state_at_its_latency(tmp_path):
     _prove(tmp_path, "gate")
 

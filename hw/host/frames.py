@@ -169,11 +169,12 @@ class FrameIn(wiring.Component):
                           "seq": Out(SEQ_BITS), "mode": Out(1), "trajectory": In(1),
                           "run": In(1),
                           "dropped": Out(1), "bad_checksum": Out(1), "busy": Out(1)})
-        # the reader's state, payload word index and frame mode (not ports; made here so that
-        # a proof's k-induction can tie its reference to them)
+        # the reader's state, payload word index, frame mode and words (not ports; made here
+        # so that a proof's k-induction can tie its reference to them)
         self.state = Signal(_In, name="state")
         self.k = Signal(range(max(self.lengths.values()) + 1), name="k")
         self.traj = Signal(name="traj")
+        self.buf = [Signal(WORD, name=f"word{j}") for j in range(max(self.lengths.values()))]
 
     def elaborate(self, platform):
         m = Module()
@@ -184,7 +185,7 @@ class FrameIn(wiring.Component):
         k = self.k                                  # payload word index
         traj = self.traj                            # the mode of the frame being read
         seq = Signal(SEQ_BITS)
-        buf = [Signal(WORD, name=f"word{j}") for j in range(longest)]
+        buf = self.buf
         beat = self.i.payload
         take = self.i.valid & self.i.ready
         last_k = Signal.like(k)
@@ -264,17 +265,17 @@ class FrameOut(wiring.Component):
         super().__init__({"result": In(stream.Signature(result_layout(n))),
                           "seq": In(stream.Signature(unsigned(SEQ_BITS))),
                           "o": Out(stream.Signature(BEAT))})
-        # the beat being sent and whether a frame is (not ports; made here so that a proof's
-        # k-induction can tie its reference to them)
+        # the beat being sent, whether a frame is, and its words but the checksum (not ports;
+        # made here so that a proof's k-induction can tie its reference to them)
         self.k = Signal(range(self.words + 1), name="k")
         self.sending = Signal(name="sending")
+        self.frame = [Signal(WORD, name=f"word{j}") for j in range(self.words - 1)]
 
     def elaborate(self, platform):
         m = Module()
         m.submodules.checksum = check = self.crc_unit
         n, W = self.n, self.words
-        frame = [Signal(WORD, name=f"word{j}") for j in range(W - 1)]
-        k, sending = self.k, self.sending
+        frame, k, sending = self.frame, self.k, self.sending
         r = self.result.payload
         G = len(GROUP_NAMES)
         load = self.result.valid & self.seq.valid & ~sending
