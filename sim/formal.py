@@ -1154,6 +1154,33 @@ def sincos_iterative():
     return m
 
 
+@inductive("reciprocal", k=4, cover_depth=12, fast_cover=12)
+def reciprocal():
+    """Reciprocal (hw/datapath/reciprocal.py), the smallest format of tests/test_reciprocal.py
+    (24-bit input, 30-bit output; the task-space lanes' ReciprocalLane holds its o.ready high,
+    this proves the stalls it would take elsewhere).
+
+    Proves: o is a stream source (valid holds, the payload stable while stalled); i.ready ==
+    o.ready | ~o.valid (the pipeline advances as a whole); the items inside are exactly the
+    ones taken and not yet given (each taken item leaves once, none appears from nowhere, at
+    most LATENCY inside; a stage pipeline, so in order). Unbounded (k-induction: the count is
+    the stages' valid bits).
+    Assumes: i is a protocol-abiding source.
+    Covers: a stall that ends in a transfer; the pipeline full."""
+    from hw.datapath.reciprocal import LATENCY, Reciprocal
+    m = Module()
+    no_reset(m)
+    m.submodules.dut = u = Reciprocal(24, 10, 30, 4)
+    taken_i, _ = drive_source(m, u.i, "i")
+    taken_o = check_sink(m, u.o, "o")
+    inside = Signal(range(LATENCY + 2))
+    m.d.sync += inside.eq(inside + taken_i - taken_o)
+    count = sum(u.stage_valid[k] for k in range(LATENCY))
+    m.d.comb += [Assert(u.i.ready == (u.o.ready | ~u.o.valid)), Assert(inside == count),
+                 Assert(u.o.valid == u.stage_valid[-1]), Cover(u.stage_valid.all())]
+    return m
+
+
 @inductive("sincos_bank", k=4, cover_depth=40, fast_cover=40)
 def sincos_bank():
     """SinCosBank (hw/datapath/sincos.py) of three real IterativeSinCosUnits (the Panda's

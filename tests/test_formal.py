@@ -170,6 +170,10 @@ def test_step_sequencer_proof_fails_when_the_gather_ignores_busy_link_banks(tmp_
     assert "Assert failed" in r.detail, r.detail
 
 
+def test_reciprocal_holds_its_output_and_keeps_every_item_under_any_stalls(tmp_path):
+    _prove(tmp_path, "reciprocal")
+
+
 def test_sincos_unit_keeps_order_and_loses_nothing_under_any_stalls(tmp_path):
     _prove(tmp_path, "sincos")
 

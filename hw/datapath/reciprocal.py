@@ -90,6 +90,9 @@ class Reciprocal(wiring.Component):
             "i": In(stream.Signature(signed(w_in))),
             "o": Out(stream.Signature(output_layout(w_in, f_in, w_out))),
         })
+        # each register stage's valid bit (not a port; made here so that sim/formal.py's
+        # k-induction can count the items inside)
+        self.stage_valid = Signal(LATENCY, name="stage_valid")
 
     def elaborate(self, platform):
         m = Module()
@@ -99,7 +102,7 @@ class Reciprocal(wiring.Component):
         mag = w_in - 1                                    # magnitude bits of a positive x
 
         ce = Signal()                                     # pipeline advance
-        valid = Signal(LATENCY)                           # valid bit of each stage
+        valid = self.stage_valid                          # valid bit of each stage
         m.d.comb += [ce.eq(self.o.ready | ~self.o.valid), self.i.ready.eq(ce)]
         with m.If(ce):
             m.d.sync += valid.eq(Cat(self.i.valid, valid[:-1]))
