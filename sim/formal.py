@@ -1708,6 +1708,66 @@ def reset_idle_taskspace():
     return m
 
 
+@inductive("reset_idle_host", k=2, cover_depth=6, fast_cover=6)
+def reset_idle_host():
+    """Reset of the host side's and the datapath's remaining buffering units: FrameIn and
+    FrameOut (n = 1), the AXI4-Lite slave of the Panda's register map, the scratchpad (n =
+    2), a depth-8 SyncFIFO (the host top's seq queue) and the Reciprocal unit, side by side,
+    the reset and every input free (no protocol assumed).
+
+    Proves: in the cycle after any reset cycle FrameIn reads no frame (waiting for a header,
+    busy and steps.valid low), FrameOut sends none (o.valid low), the slave owes no response
+    (bvalid, rvalid low) and every rw register holds its reset value (register_map's, as
+    the datapath sees it), the scratchpad writes bank 0 and signals no step done, the FIFO
+    is empty, the reciprocal pipeline holds nothing (o.valid low). Unbounded (k = 2).
+    Covers: a reset while each held something (a frame read, a frame out, a response owed,
+    bank 1, an item queued, an item in the pipeline)."""
+    from amaranth.lib.fifo import SyncFIFO
+    from golden.robot import load_robot
+    from hw.dataflow.scratchpad import Scratchpad
+    from hw.datapath.reciprocal import Reciprocal
+    from hw.host.axi_lite import AxiLiteRegisters, _stored
+    from hw.host.frames import FrameIn, FrameOut, _In
+    from hw.host.registers import register_map
+    from hw.taskspace.control_step import step_layout
+    m = Module()
+    m.submodules.fin = fin = FrameIn(1, step_layout(1))
+    m.submodules.fout = fout = FrameOut(1)
+    regmap = register_map(load_robot("panda"))
+    m.submodules.regs = regs = AxiLiteRegisters(regmap)
+    m.submodules.sp = sp = Scratchpad(2, 1, 8)
+    m.submodules.q8 = q8 = SyncFIFO(width=4, depth=8)
+    m.submodules.rcp = rcp = Reciprocal(24, 10, 30, 4)
+    rst, after = _free_reset_of(m, fin, fout, regs, sp, rcp)
+    bus = regs.axil
+    for sig in (bus.awvalid, bus.awaddr, bus.awprot, bus.wvalid, bus.wdata, bus.wstrb,
+                bus.arvalid, bus.araddr, bus.arprot, bus.bready, bus.rready):
+        m.d.comb += sig.eq(AnySeq(len(sig)))
+    m.d.comb += [q8.w_en.eq(AnySeq(1)), q8.w_data.eq(AnySeq(4)), q8.r_en.eq(AnySeq(1))]
+    resets = []
+    for reg in regmap:
+        if reg.access != "rw":
+            continue
+        port = Value.cast(getattr(regs, reg.port_name)).as_unsigned()
+        elems = reg.reset if isinstance(reg.reset, tuple) else (reg.reset,) * reg.count
+        mask = (sum(((1 << f.width) - 1) << f.bit for f in _stored(reg)) if reg.fields
+                else (1 << reg.width) - 1)
+        want = sum((e & mask) << (k * reg.width) for k, e in enumerate(elems))
+        assert len(port) == reg.width * reg.count, (reg.name, len(port))
+        resets.append(port == want)
+    with m.If(after):
+        m.d.comb += [Assert(fin.state == _In.HEADER), Assert(~fin.busy),
+                     Assert(~fin.steps.valid), Assert(~fout.o.valid), Assert(~fout.sending),
+                     Assert(~bus.bvalid), Assert(~bus.rvalid),
+                     Assert(~sp.bank), Assert(~sp.done), Assert(~q8.r_rdy),
+                     Assert(rcp.stage_valid == 0), Assert(~rcp.o.valid),
+                     *(Assert(r) for r in resets)]
+    _cover_reset_while(m, rst, after, {"frame_in": fin.busy, "frame_out": fout.sending,
+                                       "bus": bus.bvalid | bus.rvalid, "scratchpad": sp.bank,
+                                       "fifo": q8.r_rdy, "reciprocal": rcp.stage_valid.any()})
+    return m
+
+
 @inductive("reset_idle_trajectory", k=2, cover_depth=4, fast_cover=4)
 def reset_idle_trajectory():
     """Reset of the TrajectoryUnit (the real one), the reset and every input free.

@@ -113,7 +113,8 @@ def test_program_unit_keeps_order_loses_nothing_and_idles_within_its_bound(tmp_p
     _prove(tmp_path, name)
 
 
-@pytest.mark.parametrize("name", ["seq_reset", "unit_reset", "reset_idle", "reset_idle_taskspace"])
+@pytest.mark.parametrize("name", ["seq_reset", "unit_reset", "reset_idle", "reset_idle_taskspace",
+                                  "reset_idle_host"])
 def test_reset_returns_the_unit_to_idle(tmp_path, name):
     _prove(tmp_path, name)
 
