@@ -91,6 +91,10 @@ def test_sim_run_refuses_bad_state_files_with_one_line_before_any_simulation(cas
     (["--pause", "nan"], "--pause is a probability"),
     (["--damping", "1e-12"], "below its word's resolution"),
     (["--robot", "GARBAGE"], "not well-formed XML"),
+    (["--rate-limit", "nan"], "rate limit must be finite and >= 0"),
+    (["--rate-limit", "-1"], "rate limit must be finite and >= 0"),
+    (["--rate", "1e30"], "more than traj_elapsed holds"),
+    (["--rate", "1e-30"], "must exceed one control period"),
 ])
 def test_closed_loop_refuses_absurd_options_with_one_line(args, says, tmp_path, capsys):
     from golden.trajectory import save_segments
@@ -112,6 +116,39 @@ def test_trajectories_refuse_a_start_pose_outside_the_joint_limits(tmp_path, cap
     assert main(["circle", "--q0", "9,9,9,9,9,9,9", "--out", str(tmp_path / "s.npz")]) == 2
     assert "--q0 is outside the joint limits" in one_line(capsys.readouterr().err)
     assert not (tmp_path / "s.npz").exists()
+
+
+@pytest.mark.parametrize("args, says", [
+    (["--radius", "nan"], "radius must be finite and > 0"),
+    (["--period", "0"], "period must be finite and > 0"),
+    (["--turns", "-1"], "turns must be finite and > 0"),
+    (["--segment", "nan"], "segment must be finite and > 0"),
+    (["--q0", "0.1,0.2"], "--q0 must be 7 finite numbers"),
+])
+def test_trajectories_refuse_absurd_circle_options_with_one_line(args, says, tmp_path, capsys):
+    from sim.trajectories import main
+    assert main(["circle", *args, "--out", str(tmp_path / "s.npz")]) == 2
+    assert says in one_line(capsys.readouterr().err)
+    assert not (tmp_path / "s.npz").exists()
+
+
+@pytest.mark.parametrize("robot, says", [("no_such_arm", "unknown robot 'no_such_arm'"),
+                                          ("GARBAGE", "cannot parse URDF")])
+def test_export_refuses_an_arm_the_loader_cannot_serve_with_one_line(robot, says, tmp_path,
+                                                                     capsys):
+    from hw.export import main
+    (tmp_path / "garbage.urdf").write_text("not xml at all")
+    robot = str(tmp_path / "garbage.urdf") if robot == "GARBAGE" else robot
+    assert main(["--robot", robot, "--out", str(tmp_path / "out")]) != 0
+    assert says in one_line(capsys.readouterr().err)
+    assert not (tmp_path / "out").exists()
+
+
+def test_speedup_refuses_policy_results_that_are_not_json_with_one_line(tmp_path, capsys):
+    from sim.speedup import main
+    (tmp_path / "garbage.json").write_text("not json")
+    assert main(["--policy-results", str(tmp_path / "garbage.json")]) == 2
+    assert "cannot read" in one_line(capsys.readouterr().err)
 
 
 @pytest.mark.parametrize("args, says", [
