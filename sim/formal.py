@@ -815,8 +815,10 @@ def _sequencer(passes, pipelined, reset=False):
             m.d.comb += [Assert(seq.states.ready == seq.can_accept),
                          Assert(~seq.links.valid | accepted)]
         m.d.comb += Cover(after & busy_at_rst)
+    # (the last link out at w = n x passes - 1: the liveness bound is reached, tight)
     m.d.comb += [Cover(accepted & (w == 0) & (pk == 0) & open_ == 0),
-                 Cover(taken & (lk == n - 1) & (pk == npass - 1) & ~accepted)]
+                 Cover(taken & (lk == n - 1) & (pk == npass - 1) & ~accepted
+                       & (w == n * npass - 1))]
     return m
 
 
@@ -836,7 +838,8 @@ def seq_reuse():
     can_accept); bounded liveness: a step's links are all out after n x passes cycles with
     links.ready high (K = 2 here), so the sequencer returns to idle.
     Assumes: states is a protocol-abiding source; can_accept, idle and links.ready free.
-    Covers: a step accepted while idle; a step's last link out."""
+    Covers: a step accepted while idle; a step's last link out at the bound (n x passes - 1
+    cycles with links.ready counted: tight)."""
     return _sequencer(_passes("PASSES_REUSE"), True)
 
 
@@ -856,7 +859,7 @@ def seq_unpipelined():
     return _sequencer(_passes("PASSES_REUSE"), False)
 
 
-@inductive("seq_reset", k=6, cover_depth=24, fast_cover=8)
+@inductive("seq_reset", k=6, cover_depth=24, fast_cover=12)
 def seq_reset():
     """Sequencer, pipelined, without data reuse, 2 joints, the reset free (any cycles).
 
