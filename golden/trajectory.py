@@ -169,6 +169,10 @@ def save_segments(path, segments) -> None:
 
 
 def load_segments(path) -> list[Segment]:
+    """The segments save_segments wrote to `path`; ValueError for anything else."""
+    import zipfile
+    if not zipfile.is_zipfile(path):        # np.load would guess a pickle and say so
+        raise ValueError("not an .npz of segments (save_segments)")
     with np.load(path) as data:
         if tuple(data["layout"]) != tuple(name for name, _ in LAYOUT):
             raise ValueError(f"{path}: segment layout {tuple(data['layout'])} is not this version's")

@@ -101,6 +101,7 @@ def test_command_line_writes_the_documented_arrays(tmp_path):
 
 @pytest.mark.parametrize("args, says", [
     (["--segments", "missing.npz"], "cannot read segments"),
+    (["--segments", "text.npz"], "not an .npz of segments"),
     (["--kp", "nan"], "--kp must be finite"),
     (["--q0", "0,1"], "--q0 must be 7"),
     (["--q0", "0,0,0,0,0,0,0"], "outside the joint limits"),
@@ -114,6 +115,7 @@ def test_command_line_refuses_bad_input_with_one_line(args, says, tmp_path, caps
     robot = load_robot("panda")
     seg = tmp_path / "seg.npz"
     save_segments(seg, circle(robot, radius=0.01, period=0.2, segment=0.1))
+    (tmp_path / "text.npz").write_text("a text file named .npz")
     base = {"--robot": "panda", "--segments": str(seg), "--controller": "golden",
             "--out": str(tmp_path / "out.npz")}
     for k, v in zip(args[::2], args[1::2]):
