@@ -61,19 +61,18 @@ def limbs(value, port):
 
 def tiled_product(a, b):
     """a * b in dsp_cost(len(a), len(b)) DSP48E1 (golden.fixed.datapath.formats). yosys'
-    synth_xilinx (0.23, measured on this lane) cuts both operands into 18-bit pieces: right for
-    32 x 32 (4 DSP48E1), but 3 x 3 = 9 for 48 x 48 and 4 for 32 x 25. Where that costs more,
-    the product is written as shifted limb products that each fit one 25 x 18 multiplier, the
-    operand that needs fewer limbs on the 25-bit port: 48 x 48 in 2 x 3 = 6, 32 x 25 in 2.
+    synth_xilinx (0.23, measured on this lane) cuts both operands of a * b into 18-bit pieces:
+    4 DSP48E1 for 32 x 32, but 3 x 3 = 9 for 48 x 48 and 4 for 32 x 25. Here the product is
+    written as shifted limb products that each fit one 25 x 18 multiplier, the operand that
+    needs fewer limbs on the 25-bit port: 48 x 48 in 2 x 3 = 6, 32 x 25 in 2, 32 x 32 in 4.
     Within one limb of the first operand the second's limbs are summed low first in the
     DSP48E1 cascade's form, y_j = la * lb_j + (y_(j-1) >>> 17), the low 17 bits of each y_j
     being result bits: yosys packs those adds into the multipliers' post-adders (PCIN), so
     only the first operand's limbs (2 for 48 bits) meet in a fabric adder, in the same
     pipeline stage as the products. (A sum of all the shifted limb products instead: 187 LUT
-    more in a 48-bit task-space lane, 66 in a constant one; yosys 0.23 synth_xilinx.)"""
+    more in a 48-bit task-space lane, 66 in a constant one; yosys' own a * b: 41 more in a
+    32-bit dataflow lane; yosys 0.23 synth_xilinx.)"""
     wa, wb = len(a), len(b)
-    if dsp_pieces(wa, DSP_B_BITS) * dsp_pieces(wb, DSP_B_BITS) <= dsp_cost(wa, wb):
-        return a * b
     if dsp_cost(wa, wb) < dsp_pieces(wa, DSP_A_BITS) * dsp_pieces(wb, DSP_B_BITS):
         a, b = b, a
     total = None
