@@ -1001,6 +1001,14 @@ def unit_reset():
 
 # -- the AXI4-Lite slave
 
+def free_master(m, bus):
+    """Drive an AXI4-Lite slave's master-side signals (every channel's valid and payload,
+    bready, rready) free every cycle."""
+    for sig in (bus.awvalid, bus.awaddr, bus.awprot, bus.wvalid, bus.wdata, bus.wstrb,
+                bus.arvalid, bus.araddr, bus.arprot, bus.bready, bus.rready):
+        m.d.comb += sig.eq(AnySeq(len(sig)))
+
+
 def _axi_lite(robot="panda"):
     """AxiLiteRegisters harness (see axi_lite's docstring)."""
     from amaranth.lib import wiring
@@ -1016,9 +1024,7 @@ def _axi_lite(robot="panda"):
             m.d.comb += Value.cast(port).eq(AnySeq(len(Value.cast(port))))
     bus = dut.axil
     # the master: channels free, but held (valid and payload) until their handshake
-    for sig in (bus.awvalid, bus.awaddr, bus.awprot, bus.wvalid, bus.wdata, bus.wstrb,
-                bus.arvalid, bus.araddr, bus.arprot, bus.bready, bus.rready):
-        m.d.comb += sig.eq(AnySeq(len(sig)))
+    free_master(m, bus)
     assume_held(m, bus.awvalid, Cat(bus.awaddr, bus.awprot), bus.awready, "aw")
     assume_held(m, bus.wvalid, Cat(bus.wdata, bus.wstrb), bus.wready, "w")
     assume_held(m, bus.arvalid, Cat(bus.araddr, bus.arprot), bus.arready, "ar")
@@ -1743,9 +1749,7 @@ def reset_idle_host():
     m.submodules.rcp = rcp = Reciprocal(24, 10, 30, 4)
     rst, after = _free_reset_of(m, fin, fout, regs, sp, rcp)
     bus = regs.axil
-    for sig in (bus.awvalid, bus.awaddr, bus.awprot, bus.wvalid, bus.wdata, bus.wstrb,
-                bus.arvalid, bus.araddr, bus.arprot, bus.bready, bus.rready):
-        m.d.comb += sig.eq(AnySeq(len(sig)))
+    free_master(m, bus)
     m.d.comb += [q8.w_en.eq(AnySeq(1)), q8.w_data.eq(AnySeq(4)), q8.r_en.eq(AnySeq(1))]
     resets = []
     for reg in regmap:

@@ -76,10 +76,10 @@ def tiled_product(a, b):
     if dsp_cost(wa, wb) < dsp_pieces(wa, DSP_A_BITS) * dsp_pieces(wb, DSP_B_BITS):
         a, b = b, a
     total = None
+    bl = limbs(b, DSP_B_BITS)
     for ka, la in limbs(a, DSP_A_BITS):
         # b's limbs low first: each product plus the last sum's bits above its low 17 (the
         # cascade's P = M + (PCIN >>> 17)); floor shifts, so the sum stays exact
-        bl = limbs(b, DSP_B_BITS)
         low, carry = [], None
         for j, (kb, lb) in enumerate(bl):
             y = la * lb if carry is None else la * lb + carry

@@ -41,6 +41,8 @@ READ_PORTS = 3
 # The words the gather writes per link (input banks, TaskSpaceUnit link_banks): its pose
 # words as the scratchpad holds them, then its joint velocity.
 LINK_WORDS = (*POSE_WORDS, "dq")
+# The configuration ports a step takes as they were at its acceptance (ControlStep).
+CONFIG = ("kp", "kv", "damping", "kn")
 
 
 class TaskSpaceUnit(DataflowUnit):
@@ -213,7 +215,8 @@ class ControlStep(wiring.Component):
         m.submodules.gate = gate = GateUnit(self.consts.robot)
         m.submodules.trajectory = traj = TrajectoryUnit()
         wiring.connect(m, wiring.flipped(self.segment), traj.segment)
-        config = Signal(self._config_layout())  # kp, kv, damping, kn as the step was accepted
+        # kp, kv, damping, kn as the step was accepted
+        config = Signal(data.StructLayout({k: getattr(self, k).shape() for k in CONFIG}))
         m.d.comb += [gate.enable.eq(self.gate), gate.threshold.eq(self.threshold),
                      gate.damping.eq(config.damping), gate.factors.eq(self.factors),
                      self.updates.eq(gate.updates),
@@ -233,8 +236,7 @@ class ControlStep(wiring.Component):
         m.submodules.sequencer = seq = StepSequencer(self.n)
         self._admit(m, seq, dfl, gate, traj, tq, sq, tlay)
         with m.If(seq.accept):
-            m.d.sync += [config.kp.eq(self.kp), config.kv.eq(self.kv),
-                         config.damping.eq(self.damping), config.kn.eq(self.kn)]
+            m.d.sync += [getattr(config, k).eq(getattr(self, k)) for k in CONFIG]
         res, tout = dfl.result.payload, tlay(tq.r_data)
         latched, accepted_at, use_traj, held = self._gather(m, seq, dfl, traj, tout, now)
         self._item_words(m, latched, held, use_traj, res, tout, config)
@@ -256,13 +258,6 @@ class ControlStep(wiring.Component):
         m.d.comb += self.busy.eq(dfl.busy | seq.busy | tsu.busy | out.result.valid
                                  | gate.q.valid | ~gate.q.ready | traj.busy)
         return m
-
-    @staticmethod
-    def _config_layout():
-        """The registers a step takes as they were at its acceptance."""
-        gains = data.ArrayLayout(signed(WORD), model.TASK_AXES)
-        return data.StructLayout({"kp": gains, "kv": gains, "damping": signed(WORD),
-                                  "kn": signed(WORD)})
 
     def _targets_layout(self):
         """A step's words that wait in the targets FIFO: its targets and its dq."""
