@@ -999,6 +999,90 @@ def unit_reset():
     return _unit(True, reset=True)
 
 
+def bank_spec():
+    """Two programs whose output is exact (coefficients 1.0, in ROT: no rounding): link 0
+    y = x (one slot, at the accept), link 1 u = w, y = u + x (a dependent statement: it reads
+    the lane's own register file, and the bank again slots after the accept)."""
+    from golden.fixed.datapath.formats import ROT
+    from golden.fixed.datapath.program import UnitBuilder, UnitSpec
+    progs = []
+    b = UnitBuilder({"x": ROT, "w": ROT})
+    b.stmt("y", ROT, [("x", 1.0)])
+    progs.append(b.program(["y"]))
+    b = UnitBuilder({"x": ROT, "w": ROT})
+    b.stmt("u", ROT, [("w", 1.0)])
+    b.stmt("y", ROT, [("u", 1.0), ("x", 1.0)])
+    progs.append(b.program(["y"]))
+    return UnitSpec(name="banks", inputs={"x": ROT, "w": ROT}, outputs={"y": ROT}, carry={},
+                    carry_fmt={}, programs=progs, link_order=[0, 1])
+
+
+# where bank_spec's inputs live: (input bank, address), as TaskSpaceUnit's link words do
+BANKED = {"x": (0, 1), "w": (1, 0)}
+
+
+def _unit_banks(guarded=True):
+    """DataflowUnit input-bank harness (see unit_banks' docstring)."""
+    from hw.datapath.engine import DataflowUnit
+    m = Module()
+    no_reset(m)
+    u = DataflowUnit(bank_spec(), 2, ["x", "w", "t"], ["y", "t"], lanes=1, overlap=False,
+                     regfile="ram", input_banks=(2, 2))
+    u.banked_inputs = dict(BANKED)
+    m.submodules.dut = u
+    taken_i, _ = drive_source(m, u.i, "i")
+    m.d.comb += Assume(u.i.payload.meta.link < 2)
+    taken_o = check_sink(m, u.o, "o")
+    bw = u.bank_write
+    m.d.comb += bw.as_value().eq(AnySeq(len(bw.as_value())))
+    # words within +-2^29 (ROT +-0.5): link 1's sum then never saturates
+    for k in range(len(bw.data)):
+        m.d.comb += Assume((bw.data[k] < (1 << 29)) & (bw.data[k] >= -(1 << 29)))
+    if guarded:     # the producer's rule: no write in a cycle an item issues (accept included)
+        m.d.comb += Assume(~bw.en | ~(u.run | taken_i))
+    # the words the programs read, as the banks hold them (LUT-RAM starts at zero)
+    shadow = {f: Signal(signed(32), name=f"bank_{f}") for f in BANKED}
+    for f, (bank, addr) in BANKED.items():
+        with m.If(bw.en & (bw.addr == addr)):
+            m.d.sync += shadow[f].eq(bw.data[bank])
+    # the expected y of each item inside, oldest first: the word its program reads, as it was
+    # in the cycle the item was accepted (at most two inside: issuing or draining or complete,
+    # and the output register)
+    slots = [Signal(signed(32), name=f"expect{k}") for k in range(3)]
+    count = Signal(range(4), name="inside")
+    expect = Mux(u.i.payload.meta.link == 0, shadow["x"], shadow["w"] + shadow["x"])
+    m.d.comb += Assert(count <= 2)
+    with m.If(taken_o):
+        for k in range(2):
+            m.d.sync += slots[k].eq(slots[k + 1])
+    with m.If(taken_i):
+        m.d.sync += Array(slots)[count - taken_o].eq(expect)
+    m.d.sync += count.eq(count + taken_i - taken_o)
+    with m.If(u.o.valid):
+        m.d.comb += [Assert(count >= 1), Assert(u.o.payload.y == slots[0])]
+    m.d.comb += [Cover(taken_o & (u.o.payload.meta.link == 1) & (u.o.payload.y != 0)),
+                 Cover(bw.en & u.busy & ~u.run)]     # written while an item drains or waits
+    return m
+
+
+@proof("unit_banks", depth=14, fast=13)
+def unit_banks():
+    """DataflowUnit with input banks (hw/datapath/engine.py `input_banks`, the task-space
+    unit's link banks) on bank_spec: x in bank 0 at address 1, w in bank 1 at address 0, one
+    MAC lane, overlap=False, the RAM register file (TaskSpaceUnit's build).
+
+    Proves: o is a stream source; each item's y is what its program makes of the bank words
+    (link 0: x, link 1: w + x, x read slots after the accept) as they were in the cycle the item was accepted, for any writes to any address
+    of either bank while no item issues: a write to another address, or while an item drains
+    or waits in the output register, changes no result, and no item sees a word of the
+    step before. Assumes: i is a protocol-abiding source (meta.link 0 or 1); bank_write.en
+    low in every cycle an item issues, its accept included (ControlStep's rule: the gather
+    writes only after banks_free, ~run & drain == 0, and offers no item until it ends: the
+    step_seq proofs). Covers: a link-1 result with a nonzero word; a write while an item
+    drains or waits."""
+    return _unit_banks()
+
+
 # -- the AXI4-Lite slave
 
 def free_master(m, bus):

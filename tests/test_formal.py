@@ -113,6 +113,19 @@ def test_program_unit_keeps_order_loses_nothing_and_idles_within_its_bound(tmp_p
     _prove(tmp_path, name)
 
 
+def test_input_banks_give_each_item_the_words_as_they_were_at_its_acceptance(tmp_path):
+    _prove(tmp_path, "unit_banks")
+
+
+def test_input_bank_proof_fails_when_a_bank_is_written_while_an_item_issues(tmp_path):
+    """The unit_banks proof can fail: without the producer's rule (no write while an item
+    issues), a word the item reads slots after its acceptance is caught changing under it."""
+    d = formal.write_il(formal._unit_banks(guarded=False), "banks_unguarded", tmp_path)
+    r = formal.run_sby(d, "banks_unguarded", "bmc", formal.PROOFS["unit_banks"].fast)
+    assert not r.ok and r.detail.startswith("FAIL"), r.detail
+    assert "Assert failed" in r.detail, r.detail
+
+
 @pytest.mark.parametrize("name", ["seq_reset", "unit_reset", "reset_idle", "reset_idle_taskspace",
                                   "reset_idle_host"])
 def test_reset_returns_the_unit_to_idle(tmp_path, name):
