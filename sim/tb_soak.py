@@ -19,8 +19,9 @@ in trajectory mode (a new segment through the SEGMENT registers, frames of q, dq
 the segment sometimes ending or starting within the batch; faults then hit the tick word where
 host mode's hit a target, reported as traj_<fault>), register writes between batches (gains,
 damping, threshold, gate, rate limit, Kn, law, gravity-free: the model follows them), SOFT_RESET
-and aresetn pulses between batches, and with faults hangs (the watchdog must trip) and resets
-timed into a step. Every result frame is compared (==) with the model's (the cycles word
+and aresetn pulses between batches, and with faults hangs (the watchdog must trip), resets
+timed into a step, and SOFT_RESETs timed into a burst of 2-4 frames (several steps in flight,
+queued or half read). Every result frame is compared (==) with the model's (the cycles word
 aside); the seqs give lost / duplicated / reordered; the counters (STEPS, DROPPED_FRAMES,
 CHECKSUM_ERRORS, LOST_STEPS, WATCHDOG_TRIPS, UPDATES / SKIPS, CYCLES_LAST) and STATUS are read
 after every batch and compared with the testbench's own counts.
@@ -286,13 +287,14 @@ class Soak:
     async def monitor(self):
         d = self.dut
         in_frame = False
-        self.ev = dict(h0=[], hl=[], o0=[], ol=[], b=[])
+        self.ev = dict(h0=[], hl=[], o0=[], ol=[], b=[], beats=[])
         out_frame = False
         bprev = 0
         while True:
             await RisingEdge(d.aclk)
             self.cycle += 1
             if int(d.s_axis_tvalid.value) and int(d.s_axis_tready.value):
+                self.ev["beats"].append(self.cycle)
                 if not in_frame:
                     self.ev["h0"].append(self.cycle)
                 in_frame = not int(d.s_axis_tlast.value)
@@ -753,9 +755,9 @@ class Soak:
                 self.error(f"reset in {phase}: LOST_STEPS +{dl}, DROPPED_FRAMES +{dd} for "
                            f"{unanswered} unanswered")
             self.c["lost"], self.c["dropped"] = lost, dropped
-            # the rest of a cut frame is read as a new one: a header-like word could make it
-            # a checksum error, so the testbench takes the count rather than predicting it
-            self.c["checksum"] = await self.rd("CHECKSUM_ERRORS")
+            # CHECKSUM_ERRORS is predicted unchanged: the rest of a cut frame, read as a new
+            # one, is shorter than a frame, and FrameIn counts a checksum error only in a
+            # frame of the right length (check_counters compares it)
             if dd:
                 self.sticky |= self.fe_bit
             how = "+".join(x for x, d in (("LOST_STEPS", dl), ("DROPPED_FRAMES", dd)) if d)
@@ -769,6 +771,98 @@ class Soak:
                 self.reset_counts()
                 self.new_epoch()
         await self.check_counters(f"after a reset {kind} in {phase}")
+
+    def _same(self, got, expect):
+        """A received result frame equals the model's (cycles word aside), no side effect."""
+        try:
+            g = list(self.open_result(list(got), self.n))
+        except ValueError:
+            return False
+        if len(g) > self.cw:
+            g[self.cw] = 0
+        return g == expect
+
+    async def burst_reset(self):
+        """Several frames back to back (2 .. 4) and a SOFT_RESET at a random time among them:
+        several steps in flight, queued or half read when it comes. Frame k's header is beat
+        k L of the stream (the monitor's beat times), so the frames whose header came after
+        the reset must all be answered, in order, from the reset state (the fresh chain from
+        the first of them, m); those before it are answered from the old state as a prefix
+        0 .. j-1 or lost; the m - j lost ones each show in LOST_STEPS (at most m - j) or, for
+        the one cut in admission, in DROPPED_FRAMES (at most one more). A reset within
+        SLACK cycles of a header leaves that frame's side open (the reset pulse is placed
+        from the write response, to a cycle or two)."""
+        SLACK = 4
+        B = self.rng.randint(2, 4)
+        w = self.states(B)
+        frames = [self.frame_of(w, b, self.seq + b) for b in range(B)]
+        self.seq += B
+        L = len(frames[0])
+        old, _ = self.model(frames, copy.deepcopy(self.carry))
+        fresh = {m: self.model(frames[m:], self.ts.Carry(self.n)) for m in range(B + 1)}
+        # half the time while the frames go in (a reset among their headers), else anywhere
+        # in their life
+        total = (B * L + 8 if self.rng.random() < 0.5
+                 else B * (L + self.last_latency) + self.W + 40)
+        delay = self.rng.randrange(0, total)
+        self.clear_events()
+        before = dict(self.c)
+        for f in frames:
+            await self.source.send(AxiStreamFrame(to_bytes(f)))
+        await ClockCycles(self.dut.aclk, delay)
+        await self.wr("CONTROL", self.control_word(soft=True))
+        at = self.ev["b"][-1] if self.ev["b"] else self.cycle
+        self.stats["frames_sent"] += B
+        got = await self.collect(B, 3000 + 1500 * B)
+        while not self.source.idle():
+            await ClockCycles(self.dut.aclk, 8)
+        got += await self.settle(200)
+        heads = [self.ev["beats"][k * L] if k * L < len(self.ev["beats"]) else None
+                 for k in range(B)]
+        lo = sum(1 for h in heads if h is not None and h < at - SLACK)
+        hi = sum(1 for h in heads if h is not None and h <= at + SLACK)
+        seqs = [f[0] & 0xFFFF for f in frames]
+        idx = [seqs.index(g[0] & 0xFFFF) if (g[0] & 0xFFFF) in seqs else None for g in got]
+        split = None                      # (j, m): old prefix 0 .. j-1, fresh chain m ..
+        for p in range(len(got) + 1):
+            j, m = p, (idx[p] if p < len(got) else B)
+            if m is None or not lo <= m <= hi or j > m:
+                continue
+            if idx != list(range(j)) + list(range(m, B)):
+                continue
+            if all(self._same(got[k], old[k]) for k in range(j)) and all(
+                    self._same(got[p + k], e) for k, e in enumerate(fresh[m][0])):
+                split = (j, m)
+                break
+        self.stats["soft_resets"] += 1
+        self.count(self.injected, f"reset_soft:burst of {B}")
+        if split is None:
+            self.stats["mismatches"] += 1
+            self.error(f"burst of {B}, SOFT_RESET at {at} (headers {heads}): result seqs "
+                       f"{[g[0] & 0xFFFF for g in got]} fit no old prefix + fresh chain "
+                       f"(sent {seqs})")
+            self.check(got, old, f"burst of {B}")          # counts what it can
+            self.new_epoch()
+        else:
+            j, m = split
+            self.check(got[:j], old[:j], f"burst of {B}, before the reset")
+            self.new_epoch()
+            self.check(got[j:], fresh[m][0], f"burst of {B}, after the reset")
+            if m < B:
+                self.carry = self.ts.Carry(self.n)
+                self.model(frames[m:], self.carry)
+            lost = await self.rd("LOST_STEPS")
+            dropped = await self.rd("DROPPED_FRAMES")
+            dl, dd = lost - before["lost"], dropped - before["dropped"]
+            if dl > m - j or dd > 1 or dl + dd < m - j:
+                self.error(f"burst of {B}, SOFT_RESET: LOST_STEPS +{dl}, DROPPED_FRAMES +{dd} "
+                           f"for {m - j} unanswered")
+            self.c["lost"], self.c["dropped"] = lost, dropped   # CHECKSUM_ERRORS: timed_reset
+            if dd:
+                self.sticky |= self.fe_bit
+            self.count(self.detected, f"reset_soft:burst of {B}: {j} answered before, "
+                       f"{m - j} lost, {B - m} after")
+        await self.check_counters(f"after a burst of {B} and a SOFT_RESET")
 
     def phase_of(self, at):
         ev = self.ev
@@ -827,7 +921,7 @@ async def soak(dut):
     t0 = time.time()
     events = ["batch"] * 11 + ["trajectory"] * 3 + ["config"] * 3 + ["soft", "areset"]
     if faults:
-        events += ["hang", "timed_reset", "timed_reset"]
+        events += ["hang", "timed_reset", "timed_reset", "burst_reset"]
     while S.stats["steps"] < steps:
         ev = rng.choice(events)
         if ev == "batch":
@@ -845,6 +939,8 @@ async def soak(dut):
                 await S.check_counters("after aresetn", full=True)
         elif ev == "hang":
             await S.hang()
+        elif ev == "burst_reset":
+            await S.burst_reset()
         else:
             await S.timed_reset()
         if progress:
