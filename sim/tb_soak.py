@@ -18,7 +18,9 @@ back (at most one of them faulty with --faults), in host-target mode or (about o
 in trajectory mode (a new segment through the SEGMENT registers, frames of q, dq and a tick,
 the segment sometimes ending or starting within the batch; faults then hit the tick word where
 host mode's hit a target, reported as traj_<fault>), register writes between batches (gains,
-damping, threshold, gate, rate limit, Kn, law, gravity-free: the model follows them), SOFT_RESET
+damping, threshold, gate, rate limit, Kn, law, gravity-free: the model follows them; with
+faults some KP / KV / KN / DAMPING words raw, any 32 bits: the slave saturates them and sets
+STATUS.CONFIG_SAT), SOFT_RESET
 and aresetn pulses between batches, and with faults hangs (the watchdog must trip), resets
 timed into a step, and SOFT_RESETs timed into a burst of 2-4 frames (several steps in flight,
 queued or half read). Every result frame is compared (==) with the model's (the cycles word
@@ -91,6 +93,7 @@ class Soak:
         self.fe_bit = 1 << st.field("FRAME_ERROR").bit
         self.wd_bit = 1 << st.field("WATCHDOG").bit
         self.busy_bit = 1 << st.field("BUSY").bit
+        self.sat_bit = 1 << st.field("CONFIG_SAT").bit
         self.seq = 0
         self.cycle = 0
         self.frame_restart = False         # the frame input restarted (a trip): next beat a header
@@ -597,7 +600,11 @@ class Soak:
         for _ in range(self.rng.randint(1, 4)):
             what = self.rng.choice(("kp", "kv", "damping", "threshold", "gate", "rate", "kn",
                                     "law", "gravity_free", "watchdog"))
-            if what in ("kp", "kv"):
+            raw = what in ("kp", "kv", "kn", "damping") and self.faults
+            if raw and self.rng.random() < 0.3:
+                await self.raw_config(what)
+                opts = self.opts
+            elif what in ("kp", "kv"):
                 k = self.rng.randrange(6)
                 hi = 800.0 if what == "kp" else 80.0
                 value = int(ts.GAIN.to_fixed(self.rng.uniform(0.0, hi))[0])
@@ -637,6 +644,32 @@ class Soak:
         back = await self.rd("WATCHDOG")
         if back != self.watchdog:
             self.error(f"WATCHDOG reads {back}, written {self.watchdog}")
+
+    async def raw_config(self, what):
+        """A KP, KV, KN or DAMPING word written raw (any 32 bits, as a host past the driver's
+        checks could): the slave keeps it saturated to the register's limits (Register.clamp)
+        and sets the sticky STATUS.CONFIG_SAT if it had to; the model follows the kept word."""
+        reg = self.reg[what.upper()]
+        k = self.rng.randrange(reg.count)
+        bits = self.rng.choice((self.rng.getrandbits(32), -self.rng.randrange(1, 1 << 20),
+                                self.rng.randrange(1 << 30, 1 << 31)))
+        kept, saturated = reg.clamp(bits)
+        value = reg.value_of(kept)
+        await self.wr(what.upper(), bits & MASK, k)
+        if what in ("kp", "kv"):
+            getattr(self, what)[k] = value
+        elif what == "damping":
+            self.damping = value
+        else:
+            self.opts = dataclasses.replace(self.opts, kn=value)
+        if saturated:
+            self.sticky |= self.sat_bit
+        self.count(self.injected, f"raw_{what}")
+        self.count(self.detected, f"raw_{what}:" + ("saturated to its limit, STATUS.CONFIG_SAT"
+                                                    if saturated else "within its limits, kept"))
+        if await self.rd(what.upper(), k) != kept:
+            self.error(f"{what.upper()}[{k}] reads back {await self.rd(what.upper(), k):#x}, "
+                       f"kept {kept:#x} for {bits & MASK:#x} written")
 
     async def soft_reset(self):
         await self.wr("CONTROL", self.control_word(soft=True))
