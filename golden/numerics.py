@@ -372,7 +372,7 @@ def gate_section(robot, steps: int = GATE_STEPS, thresholds=GATE_THRESHOLDS) -> 
     threshold against the gate off): skips per group and the torque difference it costs."""
     from golden.fixed.taskspace import gate
     q, dq = smooth_motion(robot, steps)
-    t = terms(robot, q, dq)
+    t = terms(robot, q, dq, damping=ts.DEFAULT_DAMPING)     # p, R, dx: any pose, singular too
     targets = (t.p + 0.01, t.R, t.dx, np.zeros((steps, 6)), KP, KV)
     qf, dqf, _ = dfm.quantize_states(q, dq)
     df = dfm.run_dataflow(dfm.fixed_constants(robot), qf, dqf)

@@ -365,7 +365,9 @@ def smooth_words(robot, count, **options):
     from golden.numerics import smooth_motion
     from golden.tsctc import terms
     q, dq = smooth_motion(robot, count)
-    tt = terms(robot, q, dq)
+    # the targets need p, R and dx only; damping keeps A invertible where the motion passes a
+    # singular pose (a UR arm's q_home: stretched out, wrist aligned)
+    tt = terms(robot, q, dq, damping=ts.DEFAULT_DAMPING)
     return step_words(robot, q, dq, tt.p + 0.01, tt.R, tt.dx, np.zeros((count, 6)), 400.0,
                       40.0, ts.DEFAULT_DAMPING, **options)[0]
 

@@ -143,3 +143,20 @@ def test_trajectory_mode_steps_bit_exact_after_every_reset(sim):
     assert list(res["model"].early) == [True, False, False, False]
     assert list(res["model"].expired) == [False, False, False, True]
     print(f"trajectory-mode latency on {sim}: {res['timing']['latency']} cycles")
+
+
+@pytest.mark.parametrize("name", ["panda", "ur3", "ur5", "ur10"])
+def test_the_smooth_motion_serves_every_named_arm_through_its_singular_home(name):
+    """sim.step.smooth_words (make sim's gate row) and golden.numerics.gate_section (make
+    numerics) start at the robot's q_home, where a UR arm is singular (stretched out, wrist
+    aligned): the targets come from the damped terms, so neither raises there, and the model
+    runs the steps it makes."""
+    from sim.step import model_step, smooth_words
+    robot = load_robot(name)
+    if name.startswith("ur"):               # the case this test is for: a singular start
+        J = terms(robot, robot.q_home, 0 * robot.q_home, damping=0.01).J
+        assert np.linalg.matrix_rank(J) < 6
+    words = smooth_words(robot, 3, gate_on=True, threshold=0.002)
+    _, out = model_step(robot, words)
+    assert out.tau.shape == (3, robot.n) and np.isfinite(out.tau).all()
+    assert "Approximation gate" in nm.gate_section(robot, steps=4)
