@@ -464,7 +464,7 @@ def cycles_by_update(robot, law="paper") -> dict:
     from golden.tsctc import terms
     q = np.stack([robot.q_home, robot.q_home + 0.01])
     dq = np.zeros_like(q)
-    t = terms(robot, q, dq)
+    t = terms(robot, q, dq, damping=ts.DEFAULT_DAMPING)    # p, R, dx; q_home may be singular
     base = step_words(robot, q, dq, t.p + 0.01, t.R, t.dx, np.zeros((2, 6)), 400.0, 40.0,
                       ts.DEFAULT_DAMPING, law=law, gate_on=True, threshold=0.0)[0]
     table = {}
