@@ -3,8 +3,9 @@
     python -m sim.trajectories circle --robot panda [--q0 Q0,...] [--radius 0.05]
         [--period 2.4] [--turns 1] [--segment 0.3] [--plane yz] --out SEG.npz
 
-A circle of `radius` starting at the end-effector pose of q0 (default: the robot's q_home),
-so that the episode starts on it, traversed `turns` times at one turn per `period` seconds,
+A circle of `radius` starting at the end-effector pose of q0 (default: the robot's q_home;
+a warning if that pose is near-singular, as a UR arm's q_home is), so that the episode starts
+on it, traversed `turns` times at one turn per `period` seconds,
 orientation held. The angle along the circle follows a smooth ramp (zero speed and
 acceleration at both ends, a quintic blend over RAMP of the time), so the arm starts and ends
 at rest rather than with a step in the desired velocity. Each `segment` seconds become one
@@ -108,7 +109,22 @@ def main(argv=None) -> int:
         return 2
     save_segments(args.out, segs)
     print(f"{len(segs)} segments, {segs[-1].t_end:.3f} s, wrote {args.out}")
+    sigma = start_conditioning(robot, robot.q_home if q0 is None else q0)
+    from golden.numerics import SIGMA_OK
+    if sigma < SIGMA_OK:
+        print(f"sim.trajectories: warning: the circle starts at a near-singular pose of "
+              f"{robot.name} (sigma_min(J) = {sigma:.2g} < {SIGMA_OK}"
+              f"{', its q_home' if q0 is None else ''}): torques may clamp and tracking "
+              f"suffer; give --q0", file=sys.stderr)
     return 0
+
+
+def start_conditioning(robot, q0) -> float:
+    """sigma_min of the end-effector Jacobian at q0 (SPEC §4's torque bound holds where it is
+    >= golden.numerics.SIGMA_OK)."""
+    from golden.tsctc import terms
+    J = terms(robot, q0, np.zeros_like(q0), damping=0.01).J     # J alone; damping: any pose
+    return float(np.linalg.svd(J, compute_uv=False).min())
 
 
 if __name__ == "__main__":

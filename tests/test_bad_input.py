@@ -118,6 +118,21 @@ def test_trajectories_refuse_a_start_pose_outside_the_joint_limits(tmp_path, cap
     assert not (tmp_path / "s.npz").exists()
 
 
+@pytest.mark.parametrize("robot, warned", [("panda", False), ("ur5", True)])
+def test_trajectories_warn_of_a_circle_from_a_near_singular_start(robot, warned, tmp_path,
+                                                                  capsys):
+    """A UR arm's q_home (the middle of its +-2 pi joint ranges, all zeros) is singular: the
+    circle is still written, with one warning line naming --q0; the Panda's is not."""
+    from sim.trajectories import main
+    assert main(["circle", "--robot", robot, "--out", str(tmp_path / "s.npz")]) == 0
+    err = capsys.readouterr().err
+    if warned:
+        assert "near-singular pose of " + robot in one_line(err) and "give --q0" in err, err
+    else:
+        assert err.strip() == "", err
+    assert (tmp_path / "s.npz").exists()
+
+
 @pytest.mark.parametrize("args, says", [
     (["--radius", "nan"], "radius must be finite and > 0"),
     (["--period", "0"], "period must be finite and > 0"),
