@@ -20,10 +20,9 @@ the segment sometimes ending or starting within the batch; faults then hit the t
 host mode's hit a target, reported as traj_<fault>), register writes between batches (gains,
 damping, threshold, gate, rate limit, Kn, law, gravity-free: the model follows them; with
 faults some KP / KV / KN / DAMPING words raw, any 32 bits: the slave saturates them and sets
-STATUS.CONFIG_SAT), SOFT_RESET
-and aresetn pulses between batches, and with faults hangs (the watchdog must trip), resets
-timed into a step, and SOFT_RESETs timed into a burst of 2-4 frames (several steps in flight,
-queued or half read). Every result frame is compared (==) with the model's (the cycles word
+STATUS.CONFIG_SAT), SOFT_RESET and aresetn pulses between batches, and with faults hangs (the
+watchdog must trip), resets timed into a step, and SOFT_RESETs timed into a burst of 2-4
+frames (several steps in flight, queued or half read). Every result frame is compared (==) with the model's (the cycles word
 aside); the seqs give lost / duplicated / reordered; the counters (STEPS, DROPPED_FRAMES,
 CHECKSUM_ERRORS, LOST_STEPS, WATCHDOG_TRIPS, UPDATES / SKIPS, CYCLES_LAST) and STATUS are read
 after every batch and compared with the testbench's own counts.
