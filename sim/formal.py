@@ -1065,7 +1065,7 @@ def _unit_banks(guarded=True):
     return m
 
 
-@proof("unit_banks", depth=14, fast=13)
+@proof("unit_banks", depth=14, fast=12)
 def unit_banks():
     """DataflowUnit with input banks (hw/datapath/engine.py `input_banks`, the task-space
     unit's link banks) on bank_spec: x in bank 0 at address 1, w in bank 1 at address 0, one
