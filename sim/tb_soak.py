@@ -374,10 +374,8 @@ class Soak:
                            else "lost"] += j - k
                 self.error(f"{what}: seqs {seqs_exp[k:j]} skipped before {s}")
             e = expect[j]
-            gg = list(g)
-            cyc = gg[self.cw] if len(gg) > self.cw else None
-            if len(gg) > self.cw:
-                gg[self.cw] = 0
+            cyc = g[self.cw] if len(g) > self.cw else None
+            gg = self._without_cycles(g)
             if gg != e:
                 self.stats["mismatches"] += 1
                 self.error(f"{what}: seq {s}: rtl {gg} model {e}")
@@ -804,15 +802,19 @@ class Soak:
                 self.new_epoch()
         await self.check_counters(f"after a reset {kind} in {phase}")
 
+    def _without_cycles(self, words):
+        """A result frame's words (checksum off) with the cycles word 0, as the model has it."""
+        g = list(words)
+        if len(g) > self.cw:
+            g[self.cw] = 0
+        return g
+
     def _same(self, got, expect):
         """A received result frame equals the model's (cycles word aside), no side effect."""
         try:
-            g = list(self.open_result(list(got), self.n))
+            return self._without_cycles(self.open_result(list(got), self.n)) == expect
         except ValueError:
             return False
-        if len(g) > self.cw:
-            g[self.cw] = 0
-        return g == expect
 
     async def burst_reset(self):
         """Several frames back to back (2 .. 4) and a SOFT_RESET at a random time among them:
@@ -831,7 +833,10 @@ class Soak:
         self.seq += B
         L = len(frames[0])
         old, _ = self.model(frames, copy.deepcopy(self.carry))
-        fresh = {m: self.model(frames[m:], self.ts.Carry(self.n)) for m in range(B + 1)}
+        fresh = {}                  # m -> (frames m .. from the reset state, the carry after)
+        for m in range(B + 1):
+            carry = self.ts.Carry(self.n)
+            fresh[m] = (self.model(frames[m:], carry)[0], carry)
         # half the time while the frames go in (a reset among their headers), else anywhere
         # in their life
         total = (B * L + 8 if self.rng.random() < 0.5
@@ -880,9 +885,7 @@ class Soak:
             self.check(got[:j], old[:j], f"burst of {B}, before the reset")
             self.new_epoch()
             self.check(got[j:], fresh[m][0], f"burst of {B}, after the reset")
-            if m < B:
-                self.carry = self.ts.Carry(self.n)
-                self.model(frames[m:], self.carry)
+            self.carry = fresh[m][1]
             lost = await self.rd("LOST_STEPS")
             dropped = await self.rd("DROPPED_FRAMES")
             dl, dd = lost - before["lost"], dropped - before["dropped"]
